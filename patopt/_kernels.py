@@ -1,0 +1,149 @@
+"""Compiled kernels of the peak search (numba, compiled once per machine and cached).
+
+Why numba: the refinement is a short scalar iteration per (pattern, blade, engine
+order) over a few dozen modes; NumPy would need large temporaries and index gathers
+for it, which cost 5-10x more on this size of problem.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(parallel=True, cache=True)
+def resolvent(lam, pts, eta):  # pragma: no cover - compiled
+    """``1 / (lambda_m (1 + i eta) - s_p)``, shape (B, m, P), complex64 (for sampling)."""
+    n_b, m = lam.shape
+    p_n = pts.shape[1]
+    h = np.empty((n_b, m, p_n), np.complex64)
+    for b in numba.prange(n_b):
+        for i in range(m):
+            lr = lam[b, i]
+            li = lr * eta
+            for p in range(p_n):
+                a = lr - pts[b, p]
+                inv = 1.0 / (a * a + li * li)
+                h[b, i, p] = complex(a * inv, -li * inv)
+    return h
+
+
+@numba.njit(parallel=True, cache=True)
+def abs2(x):  # pragma: no cover - compiled
+    """``|x|^2`` of a complex64 array of shape (B, R, P), as float32."""
+    n_b, n_r, p_n = x.shape
+    out = np.empty((n_b, n_r, p_n), np.float32)
+    for b in numba.prange(n_b):
+        for r in range(n_r):
+            for p in range(p_n):
+                v = x[b, r, p]
+                out[b, r, p] = v.real * v.real + v.imag * v.imag
+    return out
+
+
+@numba.njit(cache=True)
+def _modal_sum(coef, lam, eta, s):  # pragma: no cover - compiled
+    """|x|^2, Re(conj(x) x') and |x'|^2 + Re(conj(x) x'') of the modal sum at s."""
+    x0 = 0j
+    x1 = 0j
+    x2 = 0j
+    for k in range(coef.shape[0]):
+        a = lam[k] - s
+        b = lam[k] * eta
+        inv = 1.0 / (a * a + b * b)
+        h = complex(a * inv, -b * inv)
+        c1 = coef[k] * h
+        c2 = c1 * h
+        x0 += c1
+        x1 += c2
+        x2 += c2 * h
+    x2 *= 2.0
+    f = x0.real * x0.real + x0.imag * x0.imag
+    g = (x0.conjugate() * x1).real
+    curv = x1.real * x1.real + x1.imag * x1.imag + (x0.conjugate() * x2).real
+    return f, g, curv
+
+
+@numba.njit(cache=True)
+def _newton(coef, lam, eta, s, lo, hi, tol, max_iter):  # pragma: no cover - compiled
+    """Maximise |x(s)|^2 from seed s by safeguarded Newton on 1/|x|^2."""
+    f, g, curv = _modal_sum(coef, lam, eta, s)
+    trust = eta * s
+    for _ in range(max_iter):
+        # phi = 1/|x|^2 is exactly quadratic in s near an isolated resonance:
+        # phi'' > 0  <=>  4 g^2/f - curv > 0, and the Newton step is g / (4 g^2/f - curv).
+        denom = 4.0 * g * g / f - curv if f > 0 else -1.0
+        if denom > 0:
+            step = g / denom
+        else:
+            step = trust if g > 0 else -trust
+        step = min(max(step, -trust), trust)
+        s_new = min(max(s + step, lo), hi)
+        f_new, g_new, c_new = _modal_sum(coef, lam, eta, s_new)
+        moved = abs(s_new - s)
+        if f_new >= f:
+            s, f, g, curv = s_new, f_new, g_new, c_new
+        else:
+            trust *= 0.5
+        if moved <= tol * eta * s:
+            break
+    return s, f
+
+
+@numba.njit(parallel=True, cache=True)
+def refine_peaks(
+    sampled, pts, coef, lam, eta, s_lo, s_hi, margin, tol, max_iter
+):  # pragma: no cover
+    """Peak of every row from its sampled curve.
+
+    Parameters
+    ----------
+    sampled : ndarray, shape (B, R, P), float32
+        ``|x|^2`` of row r of pattern b at the sorted points ``pts[b]``.
+    pts : ndarray, shape (B, P)
+        Sample points in ``s = w^2``, ascending per pattern.
+    coef : ndarray, shape (B, R, m), complex128
+        Modal coefficients.
+    lam : ndarray, shape (B, m)
+        Eigenvalues (undamped, squared natural frequencies).
+    eta : float
+        Loss factor.
+    s_lo, s_hi : ndarray, shape (B,)
+        Band limits in s.
+    margin : float
+        A sampled local maximum seeds Newton if ``|x|^2 >= (1 - margin) * row best``.
+    tol : float
+        Newton stops when a step is below ``tol`` half-power widths.
+    max_iter : int
+
+    Returns
+    -------
+    peak2, peak_s : ndarray, shape (B, R)
+        ``|x|^2`` at each row's peak and where it is.
+    """
+    n_b, n_r, p_n = sampled.shape
+    peak2 = np.empty((n_b, n_r))
+    peak_s = np.empty((n_b, n_r))
+    for job in numba.prange(n_b * n_r):
+        b = job // n_r
+        r = job % n_r
+        row = sampled[b, r]
+        best = row.max()
+        floor = (1.0 - margin) * best
+        top_f = -1.0
+        top_s = 0.0
+        for p in range(p_n):
+            v = row[p]
+            if v < floor:
+                continue
+            if p > 0 and row[p - 1] > v:
+                continue
+            if p < p_n - 1 and row[p + 1] > v:
+                continue
+            s, f = _newton(coef[b, r], lam[b], eta, pts[b, p], s_lo[b], s_hi[b], tol, max_iter)
+            if f > top_f:
+                top_f = f
+                top_s = s
+        peak2[b, r] = top_f
+        peak_s[b, r] = top_s
+    return peak2, peak_s

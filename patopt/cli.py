@@ -1,0 +1,125 @@
+"""The ``patopt`` command.
+
+Errors in the input (config, CSV, arguments) end the command with exit code 2 and one
+line on standard error, ``patopt: error: ...``, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from . import __version__
+from .config import load_config
+from .io import read_patterns, write_json_atomic
+from .response import forced_response
+
+
+def _evaluate(args) -> int:
+    cfg = load_config(args.config)
+    model = cfg.model
+    if args.deviations:
+        names, d = read_patterns(args.deviations, model.n_blades)
+    else:
+        names, d = ["tuned"], np.zeros((1, model.n_blades))
+    res = forced_response(model, d, cfg.engine_orders, band=cfg.band)
+    eos = [int(e) for e in cfg.engine_orders]
+    import pandas as pd
+
+    table = pd.DataFrame(res.amplification, index=names, columns=[f"AF {e}EO" for e in eos])
+    table["AF max"] = res.amplification.max(axis=1)
+    table.index.name = "pattern"
+    print(
+        f"model: {type(model).__name__}, N = {model.n_blades}, loss factor = "
+        f"{model.loss_factor:g}, mistuning = {model.mistuning}"
+    )
+    print(table.to_string(float_format=lambda v: f"{v:.4f}"))
+    if args.json:
+        data = {
+            "config": str(args.config),
+            "model": type(model).__name__,
+            "n_blades": model.n_blades,
+            "engine_orders": eos,
+            "tuned_peak": {str(e): float(v) for e, v in zip(eos, res.tuned_peak)},
+            "tuned_peak_frequency": {
+                str(e): float(v) for e, v in zip(eos, res.tuned_peak_frequency)
+            },
+            "patterns": [
+                {
+                    "name": names[b],
+                    "deviations": d[b].tolist(),
+                    "amplification": {
+                        str(e): float(res.amplification[b, i]) for i, e in enumerate(eos)
+                    },
+                    "peak_frequency": {
+                        str(e): float(res.peak_frequency[b, i]) for i, e in enumerate(eos)
+                    },
+                    "blade_peaks": {
+                        str(e): res.blade_peaks[b, :, i].tolist() for i, e in enumerate(eos)
+                    },
+                    "band": res.band[b].tolist(),
+                }
+                for b in range(len(names))
+            ],
+        }
+        write_json_atomic(args.json, data)
+        print(f"wrote {args.json}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="patopt",
+        description=(
+            "Design intentional (large) mistuning patterns for bladed discs: exact "
+            "mistuned forced response, robust objectives and pattern search. Every "
+            "subcommand reads a TOML config with [model] and [excitation] sections "
+            "(see README.md, 'Config reference')."
+        ),
+    )
+    parser.add_argument("--version", action="version", version=f"patopt {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    ev = sub.add_parser(
+        "evaluate",
+        help="amplification factors of given patterns",
+        description=(
+            "Evaluate one or more mistuning patterns on the config's model and engine "
+            "orders: prints the amplification factor (AF) per engine order and their max, "
+            "and optionally writes everything (AF, peak frequencies, blade peaks) as JSON."
+        ),
+    )
+    ev.add_argument("config", help="TOML config with [model] and [excitation] sections")
+    ev.add_argument(
+        "--deviations",
+        metavar="FILE.csv",
+        help=(
+            "patterns to evaluate: one row per pattern, N blade frequency deviations as "
+            "fractions (0.02 = +2%%), optionally preceded by a name; '#' starts a comment. "
+            "Default: the tuned disc"
+        ),
+    )
+    ev.add_argument("--json", metavar="OUT", help="write the results to this JSON file")
+    ev.set_defaults(func=_evaluate)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``patopt`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as exc:  # includes ConfigError: bad input, one clear line
+        print(f"patopt: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("patopt: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

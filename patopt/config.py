@@ -1,0 +1,289 @@
+"""TOML configuration: schema, validation and model construction.
+
+Every key is checked before any computation starts; errors name the section, the key,
+the value and what is allowed, e.g. ``[model] loss_factor: must be > 0, got -0.1``.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .models import CyclicModel, FamilyModel, LumpedDisc
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["Config", "ConfigError", "load_config", "parse_config", "build_model", "read_matrix"]
+
+
+class ConfigError(ValueError):
+    """A configuration file or value is invalid; the message names the key."""
+
+
+#: Sections a config may hold. Later subcommands read their own sections.
+SECTIONS = ("model", "excitation", "output")
+
+_INT, _FLOAT, _STR, _INTS, _FLOATS, _MATRIX = "int", "float", "str", "ints", "floats", "matrix"
+
+_MODEL_KEYS = {
+    "lumped": {
+        "n_blades": _INT,
+        "blade_mass": _FLOAT,
+        "disc_mass": _FLOAT,
+        "blade_stiffness": _FLOAT,
+        "disc_stiffness": _FLOAT,
+        "coupling_stiffness": _FLOAT,
+        "loss_factor": _FLOAT,
+        "mistuning": _STR,
+        "family": _INT,
+    },
+    "family": {
+        "n_blades": _INT,
+        "tuned_frequencies": _FLOATS,
+        "loss_factor": _FLOAT,
+        "mistuning": _STR,
+        "participation": _FLOATS,
+        "blade_amplitude": _FLOATS,
+    },
+    "cyclic": {
+        "n_blades": _INT,
+        "sector_mass": _MATRIX,
+        "sector_stiffness": _MATRIX,
+        "sector_coupling": _MATRIX,
+        "blade_dofs": _INTS,
+        "force_dofs": _INTS,
+        "response_dofs": _INTS,
+        "loss_factor": _FLOAT,
+        "mistuning": _STR,
+        "family": _INT,
+        "blade_mass_matrix": _MATRIX,
+        "blade_stiffness_matrix": _MATRIX,
+    },
+}
+_MODEL_REQUIRED = {
+    "lumped": (
+        "n_blades",
+        "blade_mass",
+        "disc_mass",
+        "blade_stiffness",
+        "disc_stiffness",
+        "coupling_stiffness",
+        "loss_factor",
+    ),
+    "family": ("n_blades", "tuned_frequencies", "loss_factor"),
+    "cyclic": (
+        "n_blades",
+        "sector_mass",
+        "sector_stiffness",
+        "sector_coupling",
+        "blade_dofs",
+        "force_dofs",
+        "response_dofs",
+        "loss_factor",
+    ),
+}
+_MODEL_CLASS = {"lumped": LumpedDisc, "family": FamilyModel, "cyclic": CyclicModel}
+
+
+@dataclass(frozen=True)
+class Config:
+    """A validated configuration.
+
+    Attributes
+    ----------
+    model : LumpedDisc, FamilyModel or CyclicModel
+    engine_orders : list of int
+    band : tuple of float or None
+    output_directory : pathlib.Path
+    raw : dict
+        The parsed TOML, for subcommands that read further sections.
+    path : pathlib.Path or None
+    """
+
+    model: object
+    engine_orders: list
+    band: tuple | None
+    output_directory: Path
+    raw: dict = field(repr=False)
+    path: Path | None = None
+
+
+def _type_name(kind: str) -> str:
+    return {
+        _INT: "an integer",
+        _FLOAT: "a number",
+        _STR: "a string",
+        _INTS: "a list of integers",
+        _FLOATS: "a list of numbers (or a .npy/.csv file name)",
+        _MATRIX: "a matrix: a .npy or .csv file name, or a list of lists of numbers",
+    }[kind]
+
+
+def read_matrix(value, base: Path | None, where: str) -> np.ndarray:
+    """A matrix or vector from a ``.npy``/``.csv`` file name (relative to the config) or a list."""
+    if isinstance(value, str):
+        path = Path(value)
+        if not path.is_absolute() and base is not None:
+            path = base / path
+        if not path.exists():
+            raise ConfigError(f"{where}: file {str(path)!r} does not exist")
+        try:
+            if path.suffix == ".npy":
+                return np.load(path, allow_pickle=False)
+            if path.suffix == ".csv":
+                return np.loadtxt(path, delimiter=",", ndmin=1)
+        except (ValueError, OSError) as exc:
+            raise ConfigError(f"{where}: cannot read {str(path)!r}: {exc}") from None
+        raise ConfigError(f"{where}: file {str(path)!r} must end in .npy or .csv")
+    try:
+        return np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}: must be numbers, got {value!r}") from None
+
+
+def _check_value(where: str, value, kind: str, base: Path | None):
+    def is_int(v):
+        return isinstance(v, int) and not isinstance(v, bool)
+
+    def is_num(v):
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    ok = {
+        _INT: lambda v: is_int(v),
+        _FLOAT: lambda v: is_num(v),
+        _STR: lambda v: isinstance(v, str),
+        _INTS: lambda v: isinstance(v, list) and all(is_int(x) for x in v),
+        _FLOATS: lambda v: (
+            isinstance(v, str) or (isinstance(v, list) and all(is_num(x) for x in v))
+        ),
+        _MATRIX: lambda v: isinstance(v, (str, list)),
+    }[kind](value)
+    if not ok:
+        raise ConfigError(f"{where}: must be {_type_name(kind)}, got {value!r}")
+    if kind in (_MATRIX, _FLOATS):
+        return read_matrix(value, base, where)
+    return value
+
+
+def build_model(section: dict, base: Path | None = None):
+    """Construct the model described by a ``[model]`` table."""
+    if not isinstance(section, dict):
+        raise ConfigError("[model]: must be a table")
+    kind = section.get("type")
+    if kind is None:
+        raise ConfigError('[model] type: missing; allowed: "lumped", "family", "cyclic"')
+    if kind not in _MODEL_KEYS:
+        raise ConfigError(f'[model] type: got {kind!r}; allowed: "lumped", "family", "cyclic"')
+    keys = _MODEL_KEYS[kind]
+    kwargs = {}
+    for key, value in section.items():
+        if key == "type":
+            continue
+        if key not in keys:
+            allowed = ", ".join(keys)
+            raise ConfigError(
+                f"[model] {key}: unknown key for type {kind!r}; allowed: type, {allowed}"
+            )
+        kwargs[key] = _check_value(f"[model] {key}", value, keys[key], base)
+    for key in _MODEL_REQUIRED[kind]:
+        if key not in kwargs:
+            raise ConfigError(f"[model] {key}: missing (required for type {kind!r})")
+    try:
+        return _MODEL_CLASS[kind](**kwargs)
+    except ValueError as exc:
+        msg = str(exc)
+        key = msg.split(" ", 1)[0]
+        prefix = f"[model] {key}:" if key in keys else "[model]:"
+        rest = msg[len(key) + 1 :] if key in keys else msg
+        raise ConfigError(f"{prefix} {rest}") from None
+
+
+def _parse_excitation(section) -> tuple[list, tuple | None]:
+    if not isinstance(section, dict):
+        raise ConfigError("[excitation]: must be a table")
+    for key in section:
+        if key not in ("engine_orders", "band"):
+            raise ConfigError(f"[excitation] {key}: unknown key; allowed: engine_orders, band")
+    if "engine_orders" not in section:
+        raise ConfigError("[excitation] engine_orders: missing (a non-empty list of integers)")
+    eos = section["engine_orders"]
+    if not isinstance(eos, list) or not all(
+        isinstance(e, int) and not isinstance(e, bool) for e in eos
+    ):
+        raise ConfigError(f"[excitation] engine_orders: must be a list of integers, got {eos!r}")
+    if not eos:
+        raise ConfigError("[excitation] engine_orders: must hold at least one engine order, got []")
+    band = section.get("band")
+    if band is not None:
+        if (
+            not isinstance(band, list)
+            or len(band) != 2
+            or not all(isinstance(b, (int, float)) and not isinstance(b, bool) for b in band)
+        ):
+            raise ConfigError(f"[excitation] band: must be two numbers [low, high], got {band!r}")
+        if not (0 < band[0] < band[1]):
+            raise ConfigError(f"[excitation] band: must satisfy 0 < low < high, got {band!r}")
+        band = (float(band[0]), float(band[1]))
+    return eos, band
+
+
+def parse_config(raw: dict, base: Path | None = None, sections=SECTIONS, path=None) -> Config:
+    """Validate a parsed TOML document and build its model.
+
+    Parameters
+    ----------
+    raw : dict
+        The TOML document.
+    base : pathlib.Path, optional
+        Directory that relative file names are resolved against.
+    sections : sequence of str
+        Top-level tables allowed (each subcommand allows its own).
+    """
+    for key in raw:
+        if key not in sections:
+            raise ConfigError(f"[{key}]: unknown section; allowed: {', '.join(sections)}")
+    if "model" not in raw:
+        raise ConfigError("[model]: missing section")
+    if "excitation" not in raw:
+        raise ConfigError("[excitation]: missing section")
+    model = build_model(raw["model"], base)
+    eos, band = _parse_excitation(raw["excitation"])
+    out = raw.get("output", {})
+    if not isinstance(out, dict):
+        raise ConfigError("[output]: must be a table")
+    out_dir = out.get("directory", "results")
+    if not isinstance(out_dir, str) or not out_dir:
+        raise ConfigError(f"[output] directory: must be a non-empty string, got {out_dir!r}")
+    directory = Path(out_dir)
+    if band is not None:
+        from .response import _check_band
+
+        try:
+            _check_band(model, band)
+        except ValueError as exc:
+            raise ConfigError(f"[excitation] {exc}") from None
+    return Config(
+        model=model, engine_orders=eos, band=band, output_directory=directory, raw=raw, path=path
+    )
+
+
+def load_config(path, sections=SECTIONS) -> Config:
+    """Read and validate a TOML config file.
+
+    Relative file names of matrices and vectors are resolved against the directory of
+    the config file; ``[output] directory`` is relative to the current working directory.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"config file {str(path)!r} does not exist")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    return parse_config(raw, base=path.parent, sections=sections, path=path)

@@ -1,0 +1,88 @@
+"""Reading pattern files and writing results atomically."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["read_patterns", "write_json_atomic", "write_text_atomic"]
+
+
+def read_patterns(path, n_blades: int) -> tuple[list[str], np.ndarray]:
+    """Read patterns from a CSV file: one row per pattern, N deviations (fractions).
+
+    Blank lines and lines starting with ``#`` are ignored. A row may start with a
+    non-numeric name, so it has N + 1 fields; otherwise patterns are named
+    ``pattern_0``, ``pattern_1``, ...
+
+    Returns
+    -------
+    names : list of str
+    deviations : ndarray, shape (B, N)
+
+    Raises
+    ------
+    ValueError
+        Missing file, a row of the wrong length or a value that is not a number, with
+        the line number.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ValueError(f"deviations file {str(path)!r} does not exist")
+    names, rows = [], []
+    for lineno, line in enumerate(path.read_text().splitlines(), start=1):
+        text = line.strip()
+        if not text or text.startswith("#"):
+            continue
+        fields = [f.strip() for f in text.split(",")]
+        name = None
+        if len(fields) == n_blades + 1:
+            name, fields = fields[0], fields[1:]
+        if len(fields) != n_blades:
+            raise ValueError(
+                f"{path}:{lineno}: expected {n_blades} deviations (one per blade), "
+                f"got {len(fields)} fields"
+            )
+        try:
+            values = [float(f) for f in fields]
+        except ValueError:
+            raise ValueError(f"{path}:{lineno}: deviations must be numbers, got {text!r}") from None
+        names.append(name or f"pattern_{len(rows)}")
+        rows.append(values)
+    if not rows:
+        raise ValueError(f"{path}: holds no pattern")
+    return names, np.array(rows)
+
+
+def write_text_atomic(path, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file and an atomic rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json_atomic(path, data) -> None:
+    """Write ``data`` as indented JSON, atomically (NumPy scalars and arrays allowed)."""
+
+    def default(o):
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, Path):
+            return str(o)
+        raise TypeError(f"cannot serialise {type(o).__name__}")
+
+    write_text_atomic(path, json.dumps(data, indent=2, default=default) + "\n")

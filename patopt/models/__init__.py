@@ -1,0 +1,8 @@
+"""Bladed-disc models: cyclic sector matrices, the lumped disc, one mode family."""
+
+from .base import BladedDiscModel
+from .cyclic import CyclicModel
+from .family import FamilyModel
+from .lumped import LumpedDisc
+
+__all__ = ["BladedDiscModel", "CyclicModel", "FamilyModel", "LumpedDisc"]

@@ -1,0 +1,188 @@
+"""One isolated mode family, reduced in the travelling-wave basis."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._validation import check_choice, check_int, check_positive
+from .base import MISTUNING_KINDS, BladedDiscModel, freeze, real_fourier_basis
+from .cyclic import CyclicModel
+
+
+def _per_nodal_diameter(name: str, value, n_blades: int, *, upper: float | None = None):
+    try:
+        a = np.array(value, dtype=float).ravel()
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a list of numbers") from exc
+    want = n_blades // 2 + 1
+    if a.size != want:
+        raise ValueError(
+            f"{name} must have {want} values (nodal diameters 0..{n_blades // 2} for "
+            f"{n_blades} blades), got {a.size}"
+        )
+    if not np.all(np.isfinite(a)) or np.any(a <= 0):
+        raise ValueError(f"{name} must be finite and > 0, got {a.tolist()}")
+    if upper is not None and np.any(a > upper * (1 + 1e-12)):
+        raise ValueError(f"{name} must be <= {upper}, got {a.tolist()}")
+    return freeze(a)
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class FamilyModel(BladedDiscModel):
+    r"""One isolated mode family in the travelling-wave basis (FMM / SNM).
+
+    Built from the tuned natural frequencies of the family for nodal diameters
+    0..N//2, what any FE cyclic-symmetry run gives (the idea of Feiner & Griffin's
+    Fundamental Mistuning Model). With ``E[j, n] = exp(i 2 pi j n / N) / sqrt(N)``,
+    ``W = diag(w_n)`` (``w_n = w_{N-n}``) and ``G = diag(sqrt(p_n))`` the blade modal
+    participation (identity by default), in modal coordinates ``q``:
+
+    * stiffness mistuning: ``K = W^2 + W G E^H diag(s) E G W``, ``M = I``,
+      ``s_j = (1 + d_j)^2 - 1`` (the exact ratio, not the linearised ``2 d_j``);
+    * mass mistuning: ``K = W^2``, ``M = I + G E^H diag(u) E G``,
+      ``u_j = (1 + d_j)^-2 - 1``;
+    * damping ``K (1 + i eta)``; engine order e forces harmonic ``e mod N`` with modal
+      force ``sqrt(N) a_e``; blade responses ``x = E A q`` with ``A = diag(a_n)`` the
+      blade amplitude (``a_n = sqrt(p_n)`` by default, so ``A = G``).
+
+    With ``G = A = I`` a tuned blade has peak ``1/(w_e^2 eta)`` and, for mass
+    mistuning, no pattern can exceed Whitehead's bound ``(1 + sqrt(N))/2``.
+    Internally the problem is solved in the equivalent real cos/sin basis.
+
+    Parameters
+    ----------
+    n_blades : int
+        Number of blades N >= 3.
+    tuned_frequencies : array_like, shape (N//2 + 1,)
+        Tuned natural frequencies of the family for nodal diameters 0..N//2, in any
+        unit (Hz or rad/s); bands and peak frequencies are reported in that unit.
+    loss_factor : float
+        Structural damping loss factor ``eta`` > 0.
+    mistuning : {"mass", "stiffness"}
+        How a deviation is realised (default ``"mass"``).
+    participation : array_like, shape (N//2 + 1,), optional
+        ``p_n`` in (0, 1]: the blade's share of the modal mass (mass mistuning) or of
+        the modal strain energy (stiffness mistuning) per nodal diameter, a
+        subset-of-nominal-modes projection. Default: all ones (blade-dominated family).
+    blade_amplitude : array_like, shape (N//2 + 1,), optional
+        Relative modal amplitude ``a_n`` at the forced and measured blade DOF; default
+        ``sqrt(participation)``. Only ratios matter.
+    """
+
+    n_blades: int
+    tuned_frequencies: np.ndarray
+    loss_factor: float
+    mistuning: str = "mass"
+    participation: np.ndarray | None = None
+    blade_amplitude: np.ndarray | None = None
+    _ops: dict = field(default_factory=dict, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        n = check_int("n_blades", self.n_blades, minimum=3)
+        s(self, "n_blades", n)
+        s(
+            self,
+            "tuned_frequencies",
+            _per_nodal_diameter("tuned_frequencies", self.tuned_frequencies, n),
+        )
+        s(self, "loss_factor", check_positive("loss_factor", self.loss_factor))
+        check_choice("mistuning", self.mistuning, MISTUNING_KINDS)
+        p = np.ones(n // 2 + 1) if self.participation is None else self.participation
+        s(self, "participation", _per_nodal_diameter("participation", p, n, upper=1.0))
+        a = np.sqrt(self.participation) if self.blade_amplitude is None else self.blade_amplitude
+        s(self, "blade_amplitude", _per_nodal_diameter("blade_amplitude", a, n))
+        basis, nd = real_fourier_basis(n)
+        w = self.tuned_frequencies[nd]
+        g = np.sqrt(self.participation[nd])
+        amp = self.blade_amplitude[nd]
+        self._ops.update(
+            basis=basis,
+            w=w,
+            mix_mass=basis * (g / w)[None, :],
+            mix_stiffness=basis * (g * w)[None, :],
+            response=basis * amp[None, :],
+            amp=amp,
+        )
+
+    @classmethod
+    def from_cyclic(cls, model, family: int = 0) -> FamilyModel:
+        """Reduce one mode family of a cyclic (or lumped) model.
+
+        The tuned frequencies, the blade participation (``phi^H Mb phi`` for mass
+        mistuning, ``phi^H Kb phi / w^2`` for stiffness) and the blade amplitude at the
+        first force DOF are taken from the family's tuned sector modes for nodal
+        diameters 0..N//2.
+
+        Parameters
+        ----------
+        model : CyclicModel or LumpedDisc
+        family : int
+            Mode family, 0 = lowest.
+        """
+        cyc = getattr(model, "cyclic", model)
+        if not isinstance(cyc, CyclicModel):
+            raise ValueError(
+                f"from_cyclic needs a CyclicModel or LumpedDisc, got {type(model).__name__}"
+            )
+        family = check_int("family", family, minimum=0)
+        if family >= cyc.n_sector_dofs:
+            raise ValueError(f"family must be < {cyc.n_sector_dofs}, got {family}")
+        freqs, part, amp = [], [], []
+        fdof = cyc.force_dofs[0]
+        for nd in range(cyc.n_blades // 2 + 1):
+            lam, phi = cyc.tuned_mode(nd, family)
+            if cyc.mistuning == "mass":
+                p = np.real(np.conj(phi) @ cyc.blade_mass_matrix @ phi)
+            else:
+                p = np.real(np.conj(phi) @ cyc.blade_stiffness_matrix @ phi) / lam
+            freqs.append(np.sqrt(lam))
+            part.append(min(max(p, 1e-12), 1.0))
+            amp.append(max(abs(phi[fdof]), 1e-12))
+        amp = np.array(amp)
+        return cls(
+            n_blades=cyc.n_blades,
+            tuned_frequencies=np.array(freqs),
+            loss_factor=cyc.loss_factor,
+            mistuning=cyc.mistuning,
+            participation=np.array(part),
+            blade_amplitude=amp / amp.max(),
+        )
+
+    def tuned_family_frequencies(self) -> np.ndarray:
+        return np.array(self.tuned_frequencies)
+
+    def _eig(self, deviations):
+        d = deviations
+        if self.mistuning == "stiffness":
+            s = (1.0 + d) ** 2 - 1.0
+            b = self._ops["mix_stiffness"]
+            a = (b.T[None, :, :] * s[:, None, :]) @ b
+            idx = np.arange(self.n_blades)
+            a[:, idx, idx] += self._ops["w"] ** 2
+            lam, modes = np.linalg.eigh(a)
+        else:
+            # K = W^2 is diagonal: with psi = W phi, W^-1 M W^-1 psi = (1/lambda) psi.
+            u = (1.0 + d) ** -2 - 1.0
+            b = self._ops["mix_mass"]
+            a = (b.T[None, :, :] * u[:, None, :]) @ b
+            idx = np.arange(self.n_blades)
+            a[:, idx, idx] += self._ops["w"] ** -2
+            mu, psi = np.linalg.eigh(a)
+            mu, psi = mu[:, ::-1], psi[:, :, ::-1]
+            lam = 1.0 / mu
+            modes = psi / self._ops["w"][None, :, None] / np.sqrt(mu)[:, None, :]
+        return lam, modes
+
+    def _force(self, engine_orders):
+        j = np.arange(self.n_blades)
+        phase = np.exp(2j * np.pi * np.outer(j, engine_orders) / self.n_blades)
+        return self._ops["amp"][:, None] * (self._ops["basis"].T @ phase)
+
+    def _response(self, modes):
+        return self._ops["response"] @ modes
+
+    def _family_modes(self) -> slice:
+        return slice(0, self.n_blades)

@@ -1,0 +1,276 @@
+"""Exact, batched mistuned forced response and amplification factors.
+
+The method, for each pattern of a batch:
+
+1. one real eigen-decomposition of the undamped mistuned system (shared by all engine
+   orders). With structural damping ``K (1 + i eta)`` the modes are the undamped ones, so
+   the response of blade ``r`` is exactly the modal sum, with ``s = w^2``::
+
+       x_r(s) = sum_m  C[r, m] / (lambda_m (1 + i eta) - s),   C[r, m] = phi_m[r] * (phi_m^T f)
+
+2. ``|x_r|^2`` is sampled (one batched complex matrix product) at every natural frequency
+   of the band, at the geometric midpoints between them and at the band edges;
+3. for every blade and engine order the best sampled points seed a safeguarded Newton
+   iteration on ``d|x|^2/ds = 0`` using the exact analytic first and second derivatives
+   of the modal sum, vectorised over patterns, blades, engine orders and seeds. The peak
+   is the best value seen, so it never falls below a sampled value.
+
+No Python loop runs over frequency points or patterns (only over fixed-size chunks of
+the batch, to bound memory). Newton converges quadratically, so peaks are accurate to
+far better than 1e-6 relative; ``tests/test_conformance.py`` checks this against a
+dense direct solve on a fine grid with local refinement.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from . import _kernels
+from ._validation import as_deviations, as_engine_orders
+
+__all__ = ["ForcedResponse", "forced_response", "frequency_response"]
+
+#: Default band half-padding, in units of the half-power bandwidth ``eta * w``.
+BAND_PADDING = 5.0
+#: Sample offsets around every natural frequency, in half-power widths (eta * w^2).
+SAMPLE_OFFSETS = np.array([-0.5, -0.25, 0.0, 0.25, 0.5])
+#: Every sampled local maximum whose |x|^2 is within this fraction of the blade's best
+#: sample seeds a Newton refinement.
+SEED_MARGIN = 0.3
+#: Newton iterations at most; convergence usually takes 3-4.
+MAX_NEWTON = 30
+#: Newton stops when no seed moves more than this times the half-power width.
+NEWTON_TOL = 1e-2
+#: Patterns per chunk (bounds the memory of the modal-sum arrays).
+CHUNK = 128
+
+
+@dataclass(frozen=True)
+class ForcedResponse:
+    """Peak forced response of a batch of mistuned patterns.
+
+    Shapes are given for a batch input of shape (B, N) and a list of n_eo engine orders;
+    for a single (N,) pattern the leading batch axis is dropped and for a single int
+    engine order the EO axis is dropped.
+
+    Attributes
+    ----------
+    amplification : ndarray, shape (B, n_eo)
+        Amplification factor: max over blades and band of the mistuned amplitude divided
+        by the tuned peak (max over blades and band of the tuned disc, same EO).
+    blade_peaks : ndarray, shape (B, N, n_eo)
+        Each blade's peak amplitude over the band, divided by the same tuned peak.
+    peak_frequency : ndarray, shape (B, n_eo)
+        Frequency of the largest blade peak (model frequency unit).
+    blade_peak_frequency : ndarray, shape (B, N, n_eo)
+        Frequency of each blade's peak.
+    tuned_peak : ndarray, shape (n_eo,)
+        Tuned peak amplitude (force amplitude 1), the normalisation.
+    tuned_peak_frequency : ndarray, shape (n_eo,)
+    band : ndarray, shape (B, 2)
+        The band searched for each pattern, [low, high] (model frequency unit).
+    engine_orders : ndarray of int, shape (n_eo,)
+    """
+
+    amplification: np.ndarray
+    blade_peaks: np.ndarray
+    peak_frequency: np.ndarray
+    blade_peak_frequency: np.ndarray
+    tuned_peak: np.ndarray
+    tuned_peak_frequency: np.ndarray
+    band: np.ndarray
+    engine_orders: np.ndarray
+
+
+def _check_band(model, band) -> tuple[float, float] | None:
+    if band is None:
+        model._check_band_overlap()
+        return None
+    try:
+        lo, hi = (float(v) for v in band)
+    except (TypeError, ValueError):
+        raise ValueError(f"band must be two numbers [low, high], got {band!r}") from None
+    if not (np.isfinite(lo) and np.isfinite(hi)) or lo <= 0 or hi <= lo:
+        raise ValueError(f"band must satisfy 0 < low < high, got {band!r}")
+    tuned = model.tuned_family_frequencies()
+    if not np.any((tuned >= lo) & (tuned <= hi)):
+        raise ValueError(
+            f"band [{lo:g}, {hi:g}] contains no tuned resonance of the targeted family "
+            f"(its frequencies span {tuned.min():g} to {tuned.max():g})"
+        )
+    return lo, hi
+
+
+def _band_and_seeds(model, lam: np.ndarray, band):
+    """Per-pattern band in s = w^2 and the sample points, shape (B, P)."""
+    eta = model.loss_factor
+    if band is None:
+        fam = model._family_modes()
+        lam_f = lam[:, fam]
+        pad = (1.0 + BAND_PADDING * eta) ** 2
+        s_lo = lam_f[:, 0] / pad
+        s_hi = lam_f[:, -1] * pad
+        if fam.start > 0:
+            s_lo = np.maximum(s_lo, np.sqrt(lam[:, fam.start - 1] * lam_f[:, 0]))
+        if fam.stop < lam.shape[1]:
+            s_hi = np.minimum(s_hi, np.sqrt(lam[:, fam.stop] * lam_f[:, -1]))
+    else:
+        lam_f = lam
+        s_lo = np.full(lam.shape[0], band[0] ** 2)
+        s_hi = np.full(lam.shape[0], band[1] ** 2)
+    near = lam_f[:, :, None] * (1.0 + eta * SAMPLE_OFFSETS)[None, None, :]
+    mid = np.sqrt(lam_f[:, 1:] * lam_f[:, :-1])
+    pts = np.concatenate([near.reshape(len(lam), -1), mid, s_lo[:, None], s_hi[:, None]], axis=1)
+    pts = np.sort(np.clip(pts, s_lo[:, None], s_hi[:, None]), axis=1)
+    return s_lo, s_hi, pts
+
+
+def _modal_coefficients(model, lam, modes, engine_orders):
+    """C[b, r*E + e, m]: response-DOF amplitude times modal force."""
+    force = model._force(engine_orders)  # (n, E)
+    mt = np.swapaxes(modes, 1, 2)
+    modal_force = (mt @ force.real) + 1j * (mt @ force.imag)  # (B, m, E)
+    resp = model._response(modes)  # (B, R, m)
+    coef = resp[:, :, None, :] * np.swapaxes(modal_force, 1, 2)[:, None, :, :]
+    b, r, e, m = coef.shape
+    return coef.reshape(b, r * e, m), r, e
+
+
+def _peaks_chunk(model, d, engine_orders, band):
+    lam, modes = model._eig(d)
+    eta = model.loss_factor
+    coef, n_r, n_e = _modal_coefficients(model, lam, modes, engine_orders)
+    s_lo, s_hi, pts = _band_and_seeds(model, lam, band)
+    # 1. |x|^2 at the sorted sample points: one batched complex GEMM; single precision
+    #    is plenty to choose seeds (the peaks themselves are computed in double)
+    x = coef.astype(np.complex64) @ _kernels.resolvent(lam, pts, eta)
+    sampled = _kernels.abs2(x)
+    # 2. Newton from every sampled local maximum within SEED_MARGIN of its row's best
+    peak2, peak_s = _kernels.refine_peaks(
+        sampled, pts, coef, lam, eta, s_lo, s_hi, SEED_MARGIN, NEWTON_TOL, MAX_NEWTON
+    )
+    b = d.shape[0]
+    peak = np.sqrt(peak2).reshape(b, -1, model.n_response, n_e)
+    peak_s = peak_s.reshape(b, -1, model.n_response, n_e)
+    k_dof = peak.argmax(axis=2)[:, :, None, :]
+    peak = np.take_along_axis(peak, k_dof, axis=2)[:, :, 0, :]
+    peak_w = np.sqrt(np.take_along_axis(peak_s, k_dof, axis=2)[:, :, 0, :])
+    band_w = np.sqrt(np.stack([s_lo, s_hi], axis=1))
+    return peak, peak_w, band_w
+
+
+def _peaks(model, d, engine_orders, band):
+    out = [
+        _peaks_chunk(model, d[i : i + CHUNK], engine_orders, band) for i in range(0, len(d), CHUNK)
+    ]
+    return tuple(np.concatenate(parts, axis=0) for parts in zip(*out))
+
+
+@lru_cache(maxsize=256)
+def _tuned_reference(model, engine_orders: tuple, band):
+    peaks, freqs, _ = _peaks(model, np.zeros((1, model.n_blades)), np.array(engine_orders), band)
+    k = peaks[0].argmax(axis=0)
+    e = np.arange(len(engine_orders))
+    return peaks[0][k, e], freqs[0][k, e]
+
+
+def forced_response(model, deviations, engine_order, band=None) -> ForcedResponse:
+    """Mistuned forced response and amplification factor of a batch of patterns.
+
+    Parameters
+    ----------
+    model : LumpedDisc, CyclicModel or FamilyModel
+        The bladed-disc model (tuned properties, damping, mistuning kind).
+    deviations : array_like, shape (N,) or (B, N)
+        Blade-alone frequency deviations as fractions (0.02 = +2 %), in slot order.
+        Each must be finite and > -1.
+    engine_order : int or sequence of int
+        Engine order(s) e. Blade j is forced by ``exp(i 2 pi e j / N)`` at the force
+        DOFs; a negative e is the other travelling direction and e aliases as e mod N.
+        All engine orders share one eigen-decomposition per pattern.
+    band : (float, float), optional
+        Excitation band [low, high] in the model's frequency unit, used for the mistuned
+        patterns and the tuned reference alike. Default: for each pattern, from the
+        lowest to the highest natural frequency of the targeted family's N modes,
+        widened by ``5 * eta`` (relative) on each side but never past halfway
+        (geometrically) to the neighbouring family; the tuned reference uses the same
+        rule on the tuned disc. It therefore covers every resonance of the family.
+
+    Returns
+    -------
+    ForcedResponse
+        ``amplification``, ``blade_peaks``, ``peak_frequency`` and the tuned reference.
+
+    Raises
+    ------
+    ValueError
+        Wrong pattern length, non-finite or <= -1 deviations, non-integer engine orders,
+        a malformed band or one with no tuned resonance of the family.
+
+    Examples
+    --------
+    >>> import numpy as np, patopt
+    >>> disc = patopt.LumpedDisc(n_blades=26, blade_mass=1.0, disc_mass=1.0,
+    ...     blade_stiffness=1.0, disc_stiffness=1.0, coupling_stiffness=0.05,
+    ...     loss_factor=0.003)
+    >>> res = patopt.forced_response(disc, np.zeros(26), engine_order=[3, 6])
+    >>> np.allclose(res.amplification, 1.0)
+    True
+    """
+    d, single = as_deviations(deviations, model.n_blades)
+    eos, single_eo = as_engine_orders(engine_order)
+    band = _check_band(model, band)
+    tuned, tuned_w = _tuned_reference(model, tuple(int(e) for e in eos), band)
+    peaks, peak_w, band_w = _peaks(model, d, eos, band)
+    blade_peaks = peaks / tuned[None, None, :]
+    k = blade_peaks.argmax(axis=1)
+    amp = np.take_along_axis(blade_peaks, k[:, None, :], axis=1)[:, 0, :]
+    amp_w = np.take_along_axis(peak_w, k[:, None, :], axis=1)[:, 0, :]
+
+    def shape(a, batch_axis=True):
+        if single_eo:
+            a = a[..., 0]
+        if single and batch_axis:
+            a = a[0]
+        return a
+
+    return ForcedResponse(
+        amplification=shape(amp),
+        blade_peaks=shape(blade_peaks),
+        peak_frequency=shape(amp_w),
+        blade_peak_frequency=shape(peak_w),
+        tuned_peak=tuned[0] if single_eo else tuned,
+        tuned_peak_frequency=tuned_w[0] if single_eo else tuned_w,
+        band=band_w[0] if single else band_w,
+        engine_orders=eos,
+    )
+
+
+def frequency_response(model, deviations, engine_order, frequencies) -> np.ndarray:
+    """Blade response amplitudes on a frequency grid (for plots, not for peaks).
+
+    Parameters
+    ----------
+    model : bladed-disc model
+    deviations : array_like, shape (N,)
+        One pattern.
+    engine_order : int
+    frequencies : array_like, shape (F,)
+        Model frequency unit.
+
+    Returns
+    -------
+    ndarray, shape (F, N)
+        Blade amplitudes (largest over each blade's response DOFs) for force amplitude 1.
+    """
+    d, _ = as_deviations(deviations, model.n_blades)
+    eos, _ = as_engine_orders(engine_order)
+    lam, modes = model._eig(d[:1])
+    coef, n_r, _ = _modal_coefficients(model, lam, modes, eos[:1])
+    s = np.asarray(frequencies, dtype=float) ** 2
+    h = 1.0 / (lam[0] * (1.0 + 1j * model.loss_factor) - s[:, None])  # (F, m)
+    x = np.abs(h @ coef[0].T)  # (F, R)
+    return x.reshape(len(s), -1, model.n_response).max(axis=2)

@@ -1,0 +1,65 @@
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+import patopt  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def lumped(n=26, kc=0.05, kind="mass", eta=0.003):
+    return patopt.LumpedDisc(
+        n_blades=n,
+        blade_mass=1.0,
+        disc_mass=1.0,
+        blade_stiffness=1.0,
+        disc_stiffness=1.0,
+        coupling_stiffness=kc,
+        loss_factor=eta,
+        mistuning=kind,
+    )
+
+
+def three_dof_sector(n=7, kind="mass"):
+    """A CyclicModel with a two-DOF blade and a consistent (non-diagonal) blade mass.
+
+    Sector DOFs: (blade tip, blade mid, disc). Exercises the general Cholesky path.
+    """
+    m0 = np.array([[0.5, 0.1, 0.0], [0.1, 0.8, 0.0], [0.0, 0.0, 2.0]])
+    k_blade = np.array([[1.0, -1.0, 0.0], [-1.0, 3.0, -2.0], [0.0, -2.0, 2.0]])
+    kc = 0.08
+    k0 = k_blade + np.diag([0.0, 0.0, 1.5 + 2 * kc])
+    k1 = np.zeros((3, 3))
+    k1[2, 2] = -kc
+    mb = np.zeros((3, 3))
+    mb[:2, :2] = m0[:2, :2]
+    return patopt.CyclicModel(
+        n_blades=n,
+        sector_mass=m0,
+        sector_stiffness=k0,
+        sector_coupling=k1,
+        blade_dofs=[0, 1],
+        force_dofs=[0],
+        response_dofs=[0, 1],
+        loss_factor=0.004,
+        mistuning=kind,
+        blade_mass_matrix=mb,
+        blade_stiffness_matrix=k_blade,
+    )
+
+
+def family(n=26, kind="mass"):
+    nd = np.arange(n // 2 + 1)
+    freqs = 100.0 * (1.0 + 0.08 * (1 - np.exp(-nd / 3.0)))
+    return patopt.FamilyModel(
+        n_blades=n, tuned_frequencies=freqs, loss_factor=0.003, mistuning=kind
+    )
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)

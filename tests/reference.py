@@ -1,0 +1,102 @@
+"""A slow, independent reference: dense direct solves on a fine grid, then refinement.
+
+Nothing here calls patopt's eigen-decomposition or its peak finder. The system matrices
+are assembled from first principles (springs and masses, or the FMM formulas in the
+complex travelling-wave basis) and the damped system ``(K (1 + i eta) - w^2 M) x = f``
+is solved directly at every grid frequency.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def lumped_matrices(n, mb, md, kb, kd, kc, deviations, kind="mass"):
+    """Full (2N x 2N) K, M of the lumped disc, DOF order (blade_0, disc_0, blade_1, ...)."""
+    d = np.asarray(deviations, dtype=float)
+    K = np.zeros((2 * n, 2 * n))
+    M = np.zeros((2 * n, 2 * n))
+
+    def spring(i, j, k):
+        K[i, i] += k
+        K[j, j] += k
+        K[i, j] -= k
+        K[j, i] -= k
+
+    for j in range(n):
+        b, dd = 2 * j, 2 * j + 1
+        kbj = kb * (1 + d[j]) ** 2 if kind == "stiffness" else kb
+        mbj = mb / (1 + d[j]) ** 2 if kind == "mass" else mb
+        spring(b, dd, kbj)
+        K[dd, dd] += kd  # to ground
+        spring(dd, 2 * ((j + 1) % n) + 1, kc)
+        M[b, b] = mbj
+        M[dd, dd] = md
+    force_dofs = np.arange(0, 2 * n, 2)
+    return K, M, force_dofs
+
+
+def family_matrices(n, freqs, deviations, kind="mass", participation=None, amplitude=None):
+    """Complex FMM matrices in the basis E[j, n] = exp(i 2 pi j n / N)/sqrt(N)."""
+    d = np.asarray(deviations, dtype=float)
+    nd = np.minimum(np.arange(n), n - np.arange(n))
+    w = np.asarray(freqs, dtype=float)[nd]
+    p = np.ones(n) if participation is None else np.asarray(participation)[nd]
+    a = np.sqrt(p) if amplitude is None else np.asarray(amplitude)[nd]
+    j = np.arange(n)
+    E = np.exp(2j * np.pi * np.outer(j, np.arange(n)) / n) / np.sqrt(n)
+    W = np.diag(w)
+    G = np.diag(np.sqrt(p))
+    if kind == "stiffness":
+        s = (1 + d) ** 2 - 1
+        K = W @ W + W @ G @ E.conj().T @ np.diag(s) @ E @ G @ W
+        M = np.eye(n, dtype=complex)
+    else:
+        u = (1 + d) ** -2 - 1
+        K = (W @ W).astype(complex)
+        M = np.eye(n) + G @ E.conj().T @ np.diag(u) @ E @ G
+    return K, M, E @ np.diag(a), a
+
+
+def _blade_amplitudes(K, M, eta, f, out, w):
+    """|out @ x(w)| for a vector of frequencies w; out maps DOFs to blade responses."""
+    A = K[None] * (1 + 1j * eta) - (w**2)[:, None, None] * M[None]
+    x = np.linalg.solve(A, np.broadcast_to(f, (len(w), len(f)))[..., None])[..., 0]
+    return np.abs(x @ out.T)
+
+
+def dense_peaks(K, M, eta, f, out, band, n_grid=4000, n_refine=60):
+    """Peak of each blade's amplitude over ``band`` = (low, high).
+
+    A uniform grid of ``n_grid`` frequencies, then for every blade golden-section
+    refinement around its three highest grid local maxima (and the edges).
+    """
+    lo, hi = band
+    w = np.linspace(lo, hi, n_grid)
+    amp = _blade_amplitudes(K, M, eta, f, out, w)  # (G, R)
+    step = w[1] - w[0]
+    peaks = amp.max(axis=0).copy()
+    gr = (np.sqrt(5) - 1) / 2
+    for r in range(amp.shape[1]):
+        a = amp[:, r]
+        interior = np.flatnonzero((a[1:-1] >= a[:-2]) & (a[1:-1] >= a[2:])) + 1
+        cand = interior[np.argsort(-a[interior])[:3]]
+        for c in cand:
+            x0, x1 = w[c] - step, w[c] + step
+
+            def val(x, r=r):
+                return _blade_amplitudes(K, M, eta, f, out[r : r + 1], np.array([x]))[0, 0]
+
+            c1, c2 = x1 - gr * (x1 - x0), x0 + gr * (x1 - x0)
+            f1, f2 = val(c1), val(c2)
+            for _ in range(n_refine):
+                if f1 > f2:
+                    x1, c2, f2 = c2, c1, f1
+                    c1 = x1 - gr * (x1 - x0)
+                    f1 = val(c1)
+                else:
+                    x0, c1, f1 = c1, c2, f2
+                    c2 = x0 + gr * (x1 - x0)
+                    f2 = val(c2)
+            peaks[r] = max(peaks[r], f1, f2)
+    return peaks
