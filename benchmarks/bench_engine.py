@@ -1,0 +1,91 @@
+"""Throughput of the forced-response engine against a naive baseline, same process.
+
+    python benchmarks/bench_engine.py [--patterns 2000] [--baseline-patterns 8]
+
+For N = 26 blades, random +-2 % patterns and engine orders 3, 6, 13 it prints the
+pattern x EO evaluations per second of :func:`patopt.forced_response` for the
+``LumpedDisc`` and its ``FamilyModel``, and of a naive baseline: a dense complex solve
+of the full system at each of 2,000 grid frequencies over the band, per pattern and EO.
+The ratio compares the two. It also reports the baseline's own peak error (a fixed grid
+is not exact), which the engine does not have.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import patopt
+
+EOS = [3, 6, 13]
+
+
+def naive_peaks(model, d, eos, band, n_grid=2000):
+    """Dense direct solve at n_grid frequencies; max over the grid per blade and EO."""
+    k, m = model.matrices(d[None])[0][0], model.matrices(d[None])[1][0]
+    w = np.linspace(band[0], band[1], n_grid)
+    out = []
+    n_dof = k.shape[0]
+    blade = np.arange(0, n_dof, 2)
+    for e in eos:
+        f = np.zeros(n_dof, complex)
+        f[blade] = np.exp(2j * np.pi * e * np.arange(model.n_blades) / model.n_blades)
+        a = k[None] * (1 + 1j * model.loss_factor) - (w**2)[:, None, None] * m[None]
+        x = np.linalg.solve(a, np.broadcast_to(f, (n_grid, n_dof))[..., None])[..., 0]
+        out.append(np.abs(x[:, blade]).max(axis=0))
+    return np.array(out)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--patterns", type=int, default=2000)
+    ap.add_argument("--baseline-patterns", type=int, default=8)
+    args = ap.parse_args(argv)
+
+    lumped = patopt.LumpedDisc(
+        n_blades=26,
+        blade_mass=1.0,
+        disc_mass=1.0,
+        blade_stiffness=1.0,
+        disc_stiffness=1.0,
+        coupling_stiffness=0.05,
+        loss_factor=0.003,
+    )
+    fmm = patopt.FamilyModel.from_cyclic(lumped)
+    d = np.random.default_rng(0).uniform(-0.02, 0.02, (args.patterns, 26))
+    evals = args.patterns * len(EOS)
+
+    rates = {}
+    for name, model in (("LumpedDisc", lumped), ("FamilyModel", fmm)):
+        patopt.forced_response(model, d[:8], EOS)  # compile kernels, warm caches
+        best = np.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            patopt.forced_response(model, d, EOS)
+            best = min(best, time.perf_counter() - t0)
+        rates[name] = evals / best
+        print(
+            f"{name:12s} {args.patterns} patterns x {len(EOS)} EOs in {best:.3f} s: "
+            f"{rates[name]:,.0f} evaluations/s"
+        )
+
+    nb = args.baseline_patterns
+    res = patopt.forced_response(lumped, d[:nb], EOS)
+    t0 = time.perf_counter()
+    naive = np.array([naive_peaks(lumped, d[b], EOS, res.band[b]) for b in range(nb)])
+    dt = time.perf_counter() - t0
+    naive_rate = nb * len(EOS) / dt
+    exact = res.blade_peaks * res.tuned_peak[None, None, :]
+    grid_err = np.abs(naive.transpose(0, 2, 1) / exact - 1).max()
+    print(
+        f"naive baseline (dense solve at 2,000 frequencies): {naive_rate:,.1f} evaluations/s "
+        f"(worst peak error of the grid {grid_err:.1e})"
+    )
+    for name, rate in rates.items():
+        print(f"ratio {name} / naive: {rate / naive_rate:,.0f}x")
+
+
+if __name__ == "__main__":
+    main()
