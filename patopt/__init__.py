@@ -10,8 +10,10 @@ The public API, in one flat namespace::
     res.amplification
 """
 
+from . import stats
 from .models import BladedDiscModel, CyclicModel, FamilyModel, LumpedDisc
 from .response import ForcedResponse, forced_response, frequency_response
+from .stats import MonteCarloResult, fit_all, moments, monte_carlo, random_deviations
 
 __version__ = "0.1.0"
 
@@ -21,6 +23,12 @@ __all__ = [
     "FamilyModel",
     "ForcedResponse",
     "LumpedDisc",
+    "MonteCarloResult",
+    "fit_all",
+    "moments",
+    "monte_carlo",
+    "random_deviations",
+    "stats",
     "forced_response",
     "frequency_response",
     "whitehead_bound",

@@ -69,6 +69,23 @@ def _evaluate(args) -> int:
     return 0
 
 
+def _mc(args) -> int:
+    from pathlib import Path
+
+    from .mc import parse_mc, run_mc
+
+    cfg = load_config(args.config)
+    settings = parse_mc(cfg.raw)
+    if args.scheduler:
+        settings = type(settings)(**{**settings.__dict__, "scheduler": args.scheduler})
+    out = Path(args.output) if args.output else cfg.output_directory / "mc"
+    res = run_mc(cfg, settings, out)
+    from .mc import summary_markdown
+
+    print(summary_markdown(res["summary"], res["reduction"]), end="")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="patopt",
@@ -104,6 +121,30 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.add_argument("--json", metavar="OUT", help="write the results to this JSON file")
     ev.set_defaults(func=_evaluate)
+
+    mc = sub.add_parser(
+        "mc",
+        help="Monte-Carlo statistics of random mistuning over tolerance ranges",
+        description=(
+            "For each tolerance range of [mc] ranges and each engine order, evaluate "
+            "n_samples seeded random patterns; write summary.csv/.md (max, mean, min AF per "
+            "range and EO, like thesis Table 6-1), samples.csv (per-disc max, mean, min and "
+            "every blade's AF), moments.csv (with confidence intervals), fits.csv (ML fits "
+            "with Kolmogorov-Smirnov and chi-square verdicts), sample_size.csv, "
+            "exceedance.csv and plots into [output] directory/mc."
+        ),
+    )
+    mc.add_argument("config", help="TOML config with [model], [excitation] and [mc]")
+    mc.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run batches on a Dask cluster: 'local' or e.g. tcp://host:8786 "
+        "(needs pip install 'patopt[dask]'); same numbers as a local run",
+    )
+    mc.add_argument(
+        "--output", metavar="DIR", help="output directory (default: [output] directory/mc)"
+    )
+    mc.set_defaults(func=_mc)
     return parser
 
 

@@ -26,8 +26,18 @@ class ConfigError(ValueError):
     """A configuration file or value is invalid; the message names the key."""
 
 
-#: Sections a config may hold. Later subcommands read their own sections.
-SECTIONS = ("model", "excitation", "output")
+#: Sections a config may hold; each subcommand validates the ones it reads.
+SECTIONS = (
+    "model",
+    "excitation",
+    "output",
+    "mc",
+    "compute",
+    "pattern",
+    "objective",
+    "search",
+    "pareto",
+)
 
 _INT, _FLOAT, _STR, _INTS, _FLOATS, _MATRIX = "int", "float", "str", "ints", "floats", "matrix"
 

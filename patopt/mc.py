@@ -1,0 +1,469 @@
+"""``patopt mc``: Monte-Carlo statistics of random mistuning, from a config to files.
+
+Reads ``[mc]`` and ``[compute]``, runs :func:`patopt.stats.monte_carlo`, and writes
+``summary.csv``/``summary.md`` (Table 6-1 style), ``samples.csv`` (per-disc max, mean,
+min and every blade's AF), ``moments.csv``, ``fits.csv``, ``sample_size.csv``,
+``exceedance.csv`` and PNG plots into ``[output] directory``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .config import ConfigError
+from .io import write_text_atomic
+from .stats import DISTRIBUTIONS, exceedance, fit_all, moments, monte_carlo
+from .stats.montecarlo import DISTRIBUTION_KINDS, evaluate_batch
+
+MC_KEYS = {
+    "ranges": "list of fractions in (0, 1), e.g. [0.005, 0.01, 0.4]",
+    "n_samples": "integer >= 10",
+    "seed": "integer >= 0",
+    "distribution": '"uniform" or "normal"',
+    "batch_size": "integer >= 1",
+    "confidence": "number in (0, 1)",
+    "alpha": "number in (0, 1)",
+    "exceedance": "list of AF levels > 0",
+    "fit": "true or false",
+    "distributions": f"list from {', '.join(DISTRIBUTIONS)}",
+    "sample_sizes": "list of integers >= 10",
+}
+COMPUTE_KEYS = {"scheduler": '"local" or a Dask scheduler address', "workers": "integer >= 1"}
+
+
+@dataclass(frozen=True)
+class McSettings:
+    ranges: list
+    n_samples: int
+    seed: int
+    distribution: str = "uniform"
+    batch_size: int = 500
+    confidence: float = 0.95
+    alpha: float = 0.01
+    exceedance: tuple = (1.5, 2.0)
+    fit: bool = True
+    distributions: tuple = tuple(DISTRIBUTIONS)
+    sample_sizes: tuple = (50, 100, 200, 500, 1000)
+    scheduler: str | None = None
+    workers: int = 2
+
+
+def _num(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _int(v):
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def parse_mc(raw: dict) -> McSettings:
+    """Validate the ``[mc]`` and ``[compute]`` sections."""
+    mc = raw.get("mc")
+    if not isinstance(mc, dict):
+        raise ConfigError("[mc]: missing section (needs ranges, n_samples, seed)")
+    for key in mc:
+        if key not in MC_KEYS:
+            raise ConfigError(f"[mc] {key}: unknown key; allowed: {', '.join(MC_KEYS)}")
+
+    def bad(key, value):
+        return ConfigError(f"[mc] {key}: must be a {MC_KEYS[key]}, got {value!r}")
+
+    for key in ("ranges", "n_samples", "seed"):
+        if key not in mc:
+            raise ConfigError(f"[mc] {key}: missing ({MC_KEYS[key]})")
+    ranges = mc["ranges"]
+    if not isinstance(ranges, list) or not ranges or not all(_num(r) and 0 < r < 1 for r in ranges):
+        raise bad("ranges", ranges)
+    checks = {
+        "n_samples": lambda v: _int(v) and v >= 10,
+        "seed": lambda v: _int(v) and v >= 0,
+        "distribution": lambda v: v in DISTRIBUTION_KINDS,
+        "batch_size": lambda v: _int(v) and v >= 1,
+        "confidence": lambda v: _num(v) and 0 < v < 1,
+        "alpha": lambda v: _num(v) and 0 < v < 1,
+        "exceedance": lambda v: isinstance(v, list) and all(_num(x) and x > 0 for x in v),
+        "fit": lambda v: isinstance(v, bool),
+        "distributions": lambda v: isinstance(v, list) and v and all(x in DISTRIBUTIONS for x in v),
+        "sample_sizes": lambda v: isinstance(v, list) and all(_int(x) and x >= 10 for x in v),
+    }
+    kwargs = {}
+    for key, ok in checks.items():
+        if key in mc:
+            if not ok(mc[key]):
+                raise bad(key, mc[key])
+            kwargs[key] = tuple(mc[key]) if isinstance(mc[key], list) else mc[key]
+    compute = raw.get("compute", {})
+    if not isinstance(compute, dict):
+        raise ConfigError("[compute]: must be a table")
+    for key in compute:
+        if key not in COMPUTE_KEYS:
+            raise ConfigError(f"[compute] {key}: unknown key; allowed: {', '.join(COMPUTE_KEYS)}")
+    if "scheduler" in compute and not (
+        isinstance(compute["scheduler"], str) and compute["scheduler"]
+    ):
+        raise ConfigError(
+            f"[compute] scheduler: must be a {COMPUTE_KEYS['scheduler']}, "
+            f"got {compute['scheduler']!r}"
+        )
+    if "workers" in compute and not (_int(compute["workers"]) and compute["workers"] >= 1):
+        raise ConfigError(f"[compute] workers: must be an integer >= 1, got {compute['workers']!r}")
+    return McSettings(
+        ranges=[float(r) for r in ranges],
+        scheduler=compute.get("scheduler"),
+        workers=compute.get("workers", 2),
+        **kwargs,
+    )
+
+
+def dask_mapper(model, engine_orders, band, scheduler: str, workers: int):
+    """A ``map_batches`` that runs batches on a Dask cluster (lazy import).
+
+    ``scheduler="local"`` starts a ``LocalCluster`` of ``workers`` single-threaded
+    processes; anything else is a scheduler address such as ``tcp://host:8786``.
+    Results come back in submission order, so the numbers equal a serial run's.
+    """
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise ValueError(
+            "a Dask scheduler needs the dask extra: pip install 'patopt[dask]'"
+        ) from None
+    if scheduler == "local":
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, dashboard_address=None, processes=True
+        )
+        client = Client(cluster)
+    else:
+        cluster, client = None, Client(scheduler)
+    model_f = client.scatter(model, broadcast=True)
+    eos = list(engine_orders)
+
+    def map_batches(batches):
+        futures = client.map(
+            evaluate_batch,
+            [model_f] * len(batches),
+            batches,
+            [eos] * len(batches),
+            [band] * len(batches),
+            pure=False,
+        )
+        return client.gather(futures)
+
+    def close():
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+    map_batches.close = close
+    return map_batches
+
+
+def summarise(result) -> pd.DataFrame:
+    """Table 6-1: per range and EO, the extreme per-disc max and min and the mean."""
+    rows = []
+    for i, r in enumerate(result.ranges):
+        for k, e in enumerate(result.engine_orders):
+            mx, mn, me = result.disc_max[i, k], result.disc_min[i, k], result.disc_mean[i, k]
+            rows.append(
+                {
+                    "range": r,
+                    "engine_order": int(e),
+                    "max": mx.max(),
+                    "mean": me.mean(),
+                    "min": mn.min(),
+                    "mean_of_max": mx.mean(),
+                    "std_of_max": mx.std(ddof=1),
+                    "p99_of_max": np.quantile(mx, 0.99),
+                    "mean_of_min": mn.mean(),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def reduction(summary: pd.DataFrame) -> pd.DataFrame:
+    """% reduction of the max AF from its peak range to the widest range, per EO."""
+    rows = []
+    for e, g in summary.groupby("engine_order"):
+        g = g.sort_values("range")
+        peak = g.loc[g["max"].idxmax()]
+        last = g.iloc[-1]
+        rows.append(
+            {
+                "engine_order": e,
+                "peak_range": peak["range"],
+                "peak_max": peak["max"],
+                "widest_range": last["range"],
+                "widest_max": last["max"],
+                "reduction_pct": 100 * (peak["max"] - last["max"]) / peak["max"],
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def summary_markdown(summary: pd.DataFrame, red: pd.DataFrame) -> str:
+    eos = sorted(summary["engine_order"].unique())
+    head = "| range | " + " | ".join(f"{e}EO max | {e}EO min | {e}EO mean" for e in eos) + " |"
+    sep = "|---" * (1 + 3 * len(eos)) + "|"
+    lines = [head, sep]
+    for r, g in summary.groupby("range"):
+        g = g.set_index("engine_order")
+        cells = " | ".join(
+            f"{g.at[e, 'max']:.2f} | {g.at[e, 'min']:.2f} | {g.at[e, 'mean']:.2f}" for e in eos
+        )
+        lines.append(f"| ±{100 * r:g}% | {cells} |")
+    lines.append("")
+    for _, row in red.iterrows():
+        lines.append(
+            f"- {int(row.engine_order)}EO: max AF {row.peak_max:.2f} at ±{100 * row.peak_range:g}% "
+            f"falls to {row.widest_max:.2f} at ±{100 * row.widest_range:g}%: "
+            f"{row.reduction_pct:.1f}% reduction"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _statistics(result, s: McSettings):
+    mom_rows, fit_rows, size_rows, exc_rows = [], [], [], []
+    stats = {"max": result.disc_max, "mean": result.disc_mean, "min": result.disc_min}
+    best_fits = {}
+    for i, r in enumerate(result.ranges):
+        for k, e in enumerate(result.engine_orders):
+            for stat, arr in stats.items():
+                x = arr[i, k]
+                m = moments(x, s.confidence)
+                mom_rows.append(
+                    {
+                        "range": r,
+                        "engine_order": int(e),
+                        "statistic": stat,
+                        **{
+                            key: (v if not isinstance(v, tuple) else None)
+                            for key, v in m.items()
+                            if not isinstance(v, tuple)
+                        },
+                        **{f"{key}_low": v[0] for key, v in m.items() if isinstance(v, tuple)},
+                        **{f"{key}_high": v[1] for key, v in m.items() if isinstance(v, tuple)},
+                    }
+                )
+                if not s.fit:
+                    continue
+                fits = fit_all(x, s.distributions, s.alpha)
+                for rank, f in enumerate(fits):
+                    fit_rows.append(
+                        {
+                            "range": r,
+                            "engine_order": int(e),
+                            "statistic": stat,
+                            "distribution": f.name,
+                            "rank": rank + 1,
+                            "best": rank == 0,
+                            "params": " ".join(f"{p:.6g}" for p in f.params),
+                            "ks_D": f.ks_statistic,
+                            "ks_lambda": f.ks_lambda,
+                            "ks_critical": f.ks_critical,
+                            "ks_accept": f.ks_accept,
+                            "chi2": f.chi2_statistic,
+                            "chi2_dof": f.chi2_dof,
+                            "chi2_critical": f.chi2_critical,
+                            "chi2_accept": f.chi2_accept,
+                            "log_likelihood": f.log_likelihood,
+                        }
+                    )
+                if fits:
+                    best_fits[(i, k, stat)] = fits[0]
+            if s.fit:
+                x = result.disc_max[i, k]
+                for size in s.sample_sizes:
+                    if size > x.size:
+                        continue
+                    for f in fit_all(x[:size], s.distributions, s.alpha):
+                        size_rows.append(
+                            {
+                                "range": r,
+                                "engine_order": int(e),
+                                "sample_size": size,
+                                "distribution": f.name,
+                                "ks_lambda": f.ks_lambda,
+                                "ks_accept": f.ks_accept,
+                                "chi2": f.chi2_statistic,
+                                "chi2_accept": f.chi2_accept,
+                            }
+                        )
+            for level in s.exceedance:
+                ex = exceedance(
+                    result.disc_max[i, k], level, s.confidence, best_fits.get((i, k, "max"))
+                )
+                exc_rows.append(
+                    {
+                        "range": r,
+                        "engine_order": int(e),
+                        "level": level,
+                        "empirical": ex["empirical"],
+                        "ci_low": ex["ci"][0],
+                        "ci_high": ex["ci"][1],
+                        "fitted": ex.get("fitted"),
+                        "best_fit": getattr(best_fits.get((i, k, "max")), "name", None),
+                    }
+                )
+    return (
+        pd.DataFrame(mom_rows),
+        pd.DataFrame(fit_rows),
+        pd.DataFrame(size_rows),
+        pd.DataFrame(exc_rows),
+        best_fits,
+    )
+
+
+def _plots(result, best_fits, out: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    eos = result.engine_orders
+    r_pct = 100 * result.ranges
+    fig, axes = plt.subplots(1, len(eos), figsize=(4.5 * len(eos), 3.8), squeeze=False, sharey=True)
+    for k, e in enumerate(eos):
+        ax = axes[0, k]
+        ax.plot(r_pct, result.disc_max[:, k].max(axis=1), "o-", label="max")
+        ax.plot(r_pct, result.disc_mean[:, k].mean(axis=1), "s-", label="mean")
+        ax.plot(r_pct, result.disc_min[:, k].min(axis=1), "^-", label="min")
+        ax.fill_between(
+            r_pct,
+            np.quantile(result.disc_max[:, k], 0.05, axis=1),
+            np.quantile(result.disc_max[:, k], 0.95, axis=1),
+            alpha=0.2,
+            label="per-disc max, 5-95 %",
+        )
+        ax.set_xscale("log")
+        ax.set_xlabel("tolerance range ± (%)")
+        ax.set_title(f"{e}EO")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].set_ylabel("amplification factor")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"Random mistuning, {result.blade_af.shape[2]} discs per range")
+    fig.tight_layout()
+    fig.savefig(out / "af_vs_range.png", dpi=120)
+    plt.close(fig)
+    written.append("af_vs_range.png")
+
+    picks = sorted({0, int(np.argmax(result.disc_max[:, 0].max(axis=1))), len(result.ranges) - 1})
+    for kind in ("hist", "cdf"):
+        fig, axes = plt.subplots(
+            len(eos), len(picks), figsize=(4 * len(picks), 3 * len(eos)), squeeze=False
+        )
+        for k, e in enumerate(eos):
+            for j, i in enumerate(picks):
+                ax = axes[k, j]
+                x = np.sort(result.disc_max[i, k])
+                fit = best_fits.get((i, k, "max"))
+                grid = np.linspace(x.min(), x.max(), 200)
+                if kind == "hist":
+                    ax.hist(x, bins="sturges", density=True, alpha=0.5, label="per-disc max")
+                    if fit is not None:
+                        ax.plot(grid, fit.distribution.pdf(grid), label=f"{fit.name} (best)")
+                else:
+                    ax.step(x, np.arange(1, x.size + 1) / x.size, where="post", label="empirical")
+                    if fit is not None:
+                        ax.plot(grid, fit.distribution.cdf(grid), label=f"{fit.name} (best)")
+                ax.set_title(f"{e}EO, ±{100 * result.ranges[i]:g}%", fontsize=9)
+                ax.set_xlabel("max AF of a disc")
+                ax.legend(fontsize=7)
+        fig.tight_layout()
+        name = "histograms_max.png" if kind == "hist" else "cdf_max.png"
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        written.append(name)
+    return written
+
+
+def run_mc(cfg, settings: McSettings, out_dir: Path, log=None) -> dict:
+    """Run the study and write every output; returns the tables."""
+    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    model = cfg.model
+    mapper = None
+    if settings.scheduler:
+        mapper = dask_mapper(
+            model, cfg.engine_orders, cfg.band, settings.scheduler, settings.workers
+        )
+    t0 = time.perf_counter()
+
+    def progress(done, total):
+        el = time.perf_counter() - t0
+        eta = el / done * (total - done)
+        log(f"  range {done}/{total} done, {el:.1f} s elapsed, ETA {eta:.1f} s")
+
+    log(
+        f"Monte Carlo: {settings.n_samples} discs x {len(settings.ranges)} ranges x "
+        f"{len(cfg.engine_orders)} EOs on {type(model).__name__} (N = {model.n_blades})"
+    )
+    try:
+        result = monte_carlo(
+            model,
+            settings.ranges,
+            cfg.engine_orders,
+            settings.n_samples,
+            settings.seed,
+            settings.distribution,
+            cfg.band,
+            settings.batch_size,
+            map_batches=mapper,
+            progress=progress,
+        )
+    finally:
+        if mapper is not None:
+            mapper.close()
+    t_mc = time.perf_counter() - t0
+    summary = summarise(result)
+    red = reduction(summary)
+    t1 = time.perf_counter()
+    mom, fits, sizes, exc, best = _statistics(result, settings)
+    t_stats = time.perf_counter() - t1
+
+    n, nb = settings.n_samples, model.n_blades
+    samples = pd.DataFrame(
+        {
+            "range": np.repeat(result.ranges, len(result.engine_orders) * n),
+            "engine_order": np.tile(np.repeat(result.engine_orders, n), len(result.ranges)),
+            "disc": np.tile(np.arange(n), len(result.ranges) * len(result.engine_orders)),
+            "max": result.disc_max.ravel(),
+            "mean": result.disc_mean.ravel(),
+            "min": result.disc_min.ravel(),
+        }
+    )
+    blades = pd.DataFrame(result.blade_af.reshape(-1, nb), columns=[f"b_{j}" for j in range(nb)])
+    samples = pd.concat([samples, blades], axis=1)
+    for name, table in (
+        ("summary.csv", summary),
+        ("samples.csv", samples),
+        ("moments.csv", mom),
+        ("fits.csv", fits),
+        ("sample_size.csv", sizes),
+        ("exceedance.csv", exc),
+    ):
+        write_text_atomic(out_dir / name, table.to_csv(index=False))
+    write_text_atomic(out_dir / "summary.md", summary_markdown(summary, red))
+    plots = _plots(result, best, out_dir)
+    rate = n * len(settings.ranges) * len(cfg.engine_orders) / t_mc
+    log(
+        f"forced response {t_mc:.1f} s ({rate:,.0f} pattern x EO evaluations/s), "
+        f"statistics {t_stats:.1f} s; wrote {out_dir}"
+    )
+    return {
+        "result": result,
+        "summary": summary,
+        "reduction": red,
+        "moments": mom,
+        "fits": fits,
+        "sample_size": sizes,
+        "exceedance": exc,
+        "plots": plots,
+        "seconds": t_mc,
+    }
