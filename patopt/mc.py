@@ -33,6 +33,7 @@ MC_KEYS = {
     "fit": "true or false",
     "distributions": f"list from {', '.join(DISTRIBUTIONS)}",
     "sample_sizes": "list of integers >= 10",
+    "fit_blades": "true or false",
 }
 COMPUTE_KEYS = {"scheduler": '"local" or a Dask scheduler address', "workers": "integer >= 1"}
 
@@ -49,7 +50,8 @@ class McSettings:
     exceedance: tuple = (1.5, 2.0)
     fit: bool = True
     distributions: tuple = tuple(DISTRIBUTIONS)
-    sample_sizes: tuple = (50, 100, 200, 500, 1000)
+    sample_sizes: tuple = (1000, 6500, 13000)
+    fit_blades: bool = False
     scheduler: str | None = None
     workers: int = 2
 
@@ -91,6 +93,7 @@ def parse_mc(raw: dict) -> McSettings:
         "fit": lambda v: isinstance(v, bool),
         "distributions": lambda v: isinstance(v, list) and v and all(x in DISTRIBUTIONS for x in v),
         "sample_sizes": lambda v: isinstance(v, list) and all(_int(x) and x >= 10 for x in v),
+        "fit_blades": lambda v: isinstance(v, bool),
     }
     kwargs = {}
     for key, ok in checks.items():
@@ -227,77 +230,72 @@ def summary_markdown(summary: pd.DataFrame, red: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _fit_rows(x, s, **keys):
+    fits = fit_all(x, s.distributions, s.alpha)
+    rows = [
+        {
+            **keys,
+            "distribution": f.name,
+            "rank": rank + 1,
+            "best": rank == 0,
+            "params": " ".join(f"{p:.6g}" for p in f.params),
+            "ks_D": f.ks_statistic,
+            "ks_lambda": f.ks_lambda,
+            "ks_critical": f.ks_critical,
+            "ks_accept": f.ks_accept,
+            "chi2": f.chi2_statistic,
+            "chi2_dof": f.chi2_dof,
+            "chi2_critical": f.chi2_critical,
+            "chi2_accept": f.chi2_accept,
+            "log_likelihood": f.log_likelihood,
+        }
+        for rank, f in enumerate(fits)
+    ]
+    return rows, (fits[0] if fits else None)
+
+
 def _statistics(result, s: McSettings):
+    """Moments, fits, the sample-size effect and exceedance, as tables."""
     mom_rows, fit_rows, size_rows, exc_rows = [], [], [], []
-    stats = {"max": result.disc_max, "mean": result.disc_mean, "min": result.disc_min}
     best_fits = {}
     for i, r in enumerate(result.ranges):
         for k, e in enumerate(result.engine_orders):
-            for stat, arr in stats.items():
-                x = arr[i, k]
+            samples = {
+                "max": result.disc_max[i, k],
+                "mean": result.disc_mean[i, k],
+                "min": result.disc_min[i, k],
+                "blades": result.blade_af[i, k].ravel(),
+            }
+            for stat, x in samples.items():
                 m = moments(x, s.confidence)
-                mom_rows.append(
-                    {
-                        "range": r,
-                        "engine_order": int(e),
-                        "statistic": stat,
-                        **{
-                            key: (v if not isinstance(v, tuple) else None)
-                            for key, v in m.items()
-                            if not isinstance(v, tuple)
-                        },
-                        **{f"{key}_low": v[0] for key, v in m.items() if isinstance(v, tuple)},
-                        **{f"{key}_high": v[1] for key, v in m.items() if isinstance(v, tuple)},
-                    }
-                )
-                if not s.fit:
-                    continue
-                fits = fit_all(x, s.distributions, s.alpha)
-                for rank, f in enumerate(fits):
-                    fit_rows.append(
-                        {
-                            "range": r,
-                            "engine_order": int(e),
-                            "statistic": stat,
-                            "distribution": f.name,
-                            "rank": rank + 1,
-                            "best": rank == 0,
-                            "params": " ".join(f"{p:.6g}" for p in f.params),
-                            "ks_D": f.ks_statistic,
-                            "ks_lambda": f.ks_lambda,
-                            "ks_critical": f.ks_critical,
-                            "ks_accept": f.ks_accept,
-                            "chi2": f.chi2_statistic,
-                            "chi2_dof": f.chi2_dof,
-                            "chi2_critical": f.chi2_critical,
-                            "chi2_accept": f.chi2_accept,
-                            "log_likelihood": f.log_likelihood,
-                        }
+                row = {"range": r, "engine_order": int(e), "statistic": stat}
+                for key, v in m.items():
+                    if isinstance(v, tuple):
+                        row[f"{key}_low"], row[f"{key}_high"] = v
+                    else:
+                        row[key] = v
+                mom_rows.append(row)
+                if s.fit and (stat != "blades" or s.fit_blades):
+                    rows, best = _fit_rows(x, s, range=r, engine_order=int(e), statistic=stat)
+                    fit_rows += rows
+                    best_fits[(i, k, stat)] = best
+            if s.fit and i == 0:
+                # Table 6-6: goodness of fit of the pooled blade AFs against sample size
+                pooled = samples["blades"]
+                sizes = sorted({n for n in s.sample_sizes if n < pooled.size} | {pooled.size})
+                for size in sizes:
+                    rows, _ = _fit_rows(
+                        pooled[:size],
+                        s,
+                        range=r,
+                        engine_order=int(e),
+                        statistic="blades",
+                        sample_size=size,
                     )
-                if fits:
-                    best_fits[(i, k, stat)] = fits[0]
-            if s.fit:
-                x = result.disc_max[i, k]
-                for size in s.sample_sizes:
-                    if size > x.size:
-                        continue
-                    for f in fit_all(x[:size], s.distributions, s.alpha):
-                        size_rows.append(
-                            {
-                                "range": r,
-                                "engine_order": int(e),
-                                "sample_size": size,
-                                "distribution": f.name,
-                                "ks_lambda": f.ks_lambda,
-                                "ks_accept": f.ks_accept,
-                                "chi2": f.chi2_statistic,
-                                "chi2_accept": f.chi2_accept,
-                            }
-                        )
+                    size_rows += rows
             for level in s.exceedance:
-                ex = exceedance(
-                    result.disc_max[i, k], level, s.confidence, best_fits.get((i, k, "max"))
-                )
+                best = best_fits.get((i, k, "max"))
+                ex = exceedance(samples["max"], level, s.confidence, best)
                 exc_rows.append(
                     {
                         "range": r,
@@ -307,7 +305,7 @@ def _statistics(result, s: McSettings):
                         "ci_low": ex["ci"][0],
                         "ci_high": ex["ci"][1],
                         "fitted": ex.get("fitted"),
-                        "best_fit": getattr(best_fits.get((i, k, "max")), "name", None),
+                        "best_fit": getattr(best, "name", None),
                     }
                 )
     return (

@@ -145,7 +145,7 @@ SMALL_MC = """
 ranges = [0.01, 0.4]
 n_samples = 60
 seed = 3
-sample_sizes = [20, 60]
+sample_sizes = [100, 1000]
 exceedance = [1.2]
 distributions = ["gaussian", "gumbel_max", "weibull"]
 """
