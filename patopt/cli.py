@@ -86,6 +86,34 @@ def _mc(args) -> int:
     return 0
 
 
+def _run(args) -> int:
+    from .run import run_config
+
+    cfg = load_config(args.config)
+    res = run_config(cfg, out_dir=args.output, workers=args.workers, n_trials=args.n_trials)
+    best = res["best"]
+    print(f"best {best['family']} pattern: {best['description']}")
+    print(
+        f"objective {best['objective']:.4f} "
+        f"(out-of-sample {best['out_of_sample']['objective']:.4f}),"
+        f" blade types {best['blade_types']}, nominal AF "
+        + ", ".join(f"{e}EO {v:.3f}" for e, v in best["nominal_amplification"].items())
+    )
+    return 0
+
+
+def _study(args) -> int:
+    from .run import study_config
+
+    cfg = load_config(args.config)
+    table = study_config(cfg, out_dir=args.output)
+    import pandas as pd
+
+    with pd.option_context("display.width", 200, "display.max_columns", 50):
+        print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="patopt",
@@ -121,6 +149,52 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.add_argument("--json", metavar="OUT", help="write the results to this JSON file")
     ev.set_defaults(func=_evaluate)
+
+    run = sub.add_parser(
+        "run",
+        help="optimise a pattern family under a robust objective (optuna)",
+        description=(
+            "Search the [pattern] family's parameters for the lowest [objective] with an "
+            "optuna study ([search]: sampler tpe|random|grid|cmaes, n_trials, timeout, seed, "
+            "storage, study_name, workers). The study is stored (default: SQLite "
+            "study.db in [output] directory), so rerunning continues it: n_trials is the "
+            "total wanted. Writes trials.csv, best.json (deviations, blade types, objective "
+            "breakdown, nominal AF per EO, out-of-sample re-score) and PNG plots."
+        ),
+    )
+    run.add_argument(
+        "config",
+        help="TOML config with [model], [excitation], [pattern], [objective], [search], [output]",
+    )
+    run.add_argument(
+        "--workers",
+        type=int,
+        metavar="K",
+        help="K processes on one storage (overrides [search] workers)",
+    )
+    run.add_argument(
+        "--n-trials",
+        type=int,
+        metavar="N",
+        help="total finished trials wanted (overrides [search] n_trials)",
+    )
+    run.add_argument(
+        "--output", metavar="DIR", help="output directory (default [output] directory)"
+    )
+    run.set_defaults(func=_run)
+
+    st = sub.add_parser(
+        "study",
+        help="compare named patterns: nominal, perturbed, %% diff, permuted per EO",
+        description=(
+            "Evaluate the [study] patterns (thesis Tables 6-10 to 6-15) under the nominal AF, "
+            "the worst of n perturbations of +-range and the worst of n random blade "
+            "rearrangements; writes study.csv and study.md into [output] directory."
+        ),
+    )
+    st.add_argument("config", help="TOML config with [model], [excitation] and [study]")
+    st.add_argument("--output", metavar="DIR", help="output directory")
+    st.set_defaults(func=_study)
 
     mc = sub.add_parser(
         "mc",

@@ -36,6 +36,7 @@ SECTIONS = (
     "pattern",
     "objective",
     "search",
+    "study",
     "pareto",
 )
 

@@ -139,8 +139,27 @@ def _modal_coefficients(model, lam, modes, engine_orders):
     return coef.reshape(b, r * e, m), r, e
 
 
+def _eig_threaded(model, d):
+    """``model._eig`` on two halves of the chunk in two threads (LAPACK frees the GIL)."""
+    if len(d) < 16:
+        return model._eig(d)
+    half = len(d) // 2
+    first = _pool().submit(model._eig, d[:half])
+    lam2, modes2 = model._eig(d[half:])
+    lam1, modes1 = first.result()
+    return np.concatenate([lam1, lam2]), np.concatenate([modes1, modes2])
+
+
+def _pool():
+    if "pool" not in _BLAS:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _BLAS["pool"] = ThreadPoolExecutor(1, thread_name_prefix="patopt-eig")
+    return _BLAS["pool"]
+
+
 def _peaks_chunk(model, d, engine_orders, band):
-    lam, modes = model._eig(d)
+    lam, modes = _eig_threaded(model, d)
     eta = model.loss_factor
     coef, n_r, n_e = _modal_coefficients(model, lam, modes, engine_orders)
     s_lo, s_hi, pts = _band_and_seeds(model, lam, band)
@@ -162,7 +181,28 @@ def _peaks_chunk(model, d, engine_orders, band):
     return peak, peak_w, band_w
 
 
+_BLAS = {}
+
+
+def _single_threaded_blas():
+    """Limit BLAS to one thread: for these small matrices OpenBLAS threads cost 30-40 %.
+
+    (numba's kernels use the cores instead.) The user's global setting is restored
+    after each call.
+    """
+    if "controller" not in _BLAS:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS["controller"] = ThreadpoolController()
+    return _BLAS["controller"].limit(limits=1, user_api="blas")
+
+
 def _peaks(model, d, engine_orders, band):
+    with _single_threaded_blas():
+        return _peaks_serial(model, d, engine_orders, band)
+
+
+def _peaks_serial(model, d, engine_orders, band):
     out = [
         _peaks_chunk(model, d[i : i + CHUNK], engine_orders, band) for i in range(0, len(d), CHUNK)
     ]

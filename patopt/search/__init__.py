@@ -1,0 +1,1 @@
+"""Search adapters: pattern spaces and objectives from configs, optuna studies."""
