@@ -10,9 +10,12 @@ The public API, in one flat namespace::
     res.amplification
 """
 
-from . import stats
+from . import patterns, stats
+from .config import load_config
 from .models import BladedDiscModel, CyclicModel, FamilyModel, LumpedDisc
+from .patterns import make_pattern, quantize
 from .response import ForcedResponse, forced_response, frequency_response
+from .search.pareto import ParetoResult, ParetoSpace, pareto_search, random_reference
 from .stats import MonteCarloResult, fit_all, moments, monte_carlo, random_deviations
 
 __version__ = "0.1.0"
@@ -24,6 +27,14 @@ __all__ = [
     "ForcedResponse",
     "LumpedDisc",
     "MonteCarloResult",
+    "ParetoResult",
+    "ParetoSpace",
+    "load_config",
+    "make_pattern",
+    "pareto_search",
+    "patterns",
+    "quantize",
+    "random_reference",
     "fit_all",
     "moments",
     "monte_carlo",

@@ -114,6 +114,15 @@ def _study(args) -> int:
     return 0
 
 
+def _pareto(args) -> int:
+    from .pareto_run import front_table, run_pareto
+
+    cfg = load_config(args.config)
+    res = run_pareto(cfg, out_dir=args.output, workers=args.workers, scheduler=args.scheduler)
+    print(front_table(res["front"]), end="")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="patopt",
@@ -195,6 +204,28 @@ def build_parser() -> argparse.ArgumentParser:
     st.add_argument("config", help="TOML config with [model], [excitation] and [study]")
     st.add_argument("--output", metavar="DIR", help="output directory")
     st.set_defaults(func=_study)
+
+    pa = sub.add_parser(
+        "pareto",
+        help="multi-objective search: blade types against robust response (NSGA-II)",
+        description=(
+            "NSGA-II (pymoo) over a mixed space of [pareto] families, blade types k, "
+            "amplitude, harmonic number and phase: minimise the robust response "
+            "([objective], default worst of 100 +-0.5 %% perturbations) and the number of "
+            "blade types (optionally maximise the tolerance range), under optional "
+            "constraints. Writes pareto.csv, history.csv, evaluations.csv and pareto.png."
+        ),
+    )
+    pa.add_argument("config", help="TOML config with [model], [excitation], [pareto]")
+    pa.add_argument("--workers", type=int, metavar="K", help="evaluate in K local processes")
+    pa.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="evaluate on Dask: 'local' or "
+        "tcp://host:8786 (pip install 'patopt[dask]'); same front as serial",
+    )
+    pa.add_argument("--output", metavar="DIR", help="output directory")
+    pa.set_defaults(func=_pareto)
 
     mc = sub.add_parser(
         "mc",

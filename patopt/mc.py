@@ -18,6 +18,7 @@ import pandas as pd
 
 from .config import ConfigError
 from .io import write_text_atomic
+from .runners import DaskRunner
 from .stats import DISTRIBUTIONS, exceedance, fit_all, moments, monte_carlo
 from .stats.montecarlo import DISTRIBUTION_KINDS, evaluate_batch
 
@@ -125,45 +126,17 @@ def parse_mc(raw: dict) -> McSettings:
 
 
 def dask_mapper(model, engine_orders, band, scheduler: str, workers: int):
-    """A ``map_batches`` that runs batches on a Dask cluster (lazy import).
+    """A ``map_batches`` that runs batches on a Dask cluster (see :class:`DaskRunner`).
 
-    ``scheduler="local"`` starts a ``LocalCluster`` of ``workers`` single-threaded
-    processes; anything else is a scheduler address such as ``tcp://host:8786``.
     Results come back in submission order, so the numbers equal a serial run's.
     """
-    try:
-        from dask.distributed import Client, LocalCluster
-    except ImportError:
-        raise ValueError(
-            "a Dask scheduler needs the dask extra: pip install 'patopt[dask]'"
-        ) from None
-    if scheduler == "local":
-        cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, dashboard_address=None, processes=True
-        )
-        client = Client(cluster)
-    else:
-        cluster, client = None, Client(scheduler)
-    model_f = client.scatter(model, broadcast=True)
+    runner = DaskRunner(scheduler, workers)
     eos = list(engine_orders)
 
     def map_batches(batches):
-        futures = client.map(
-            evaluate_batch,
-            [model_f] * len(batches),
-            batches,
-            [eos] * len(batches),
-            [band] * len(batches),
-            pure=False,
-        )
-        return client.gather(futures)
+        return runner.map(evaluate_batch, [(model, b, eos, band) for b in batches])
 
-    def close():
-        client.close()
-        if cluster is not None:
-            cluster.close()
-
-    map_batches.close = close
+    map_batches.close = runner.close
     return map_batches
 
 

@@ -1,0 +1,255 @@
+"""``patopt pareto``: blade types against robust response, from a config to files.
+
+Writes ``pareto.csv`` (one row per non-dominated design), ``history.csv`` (per
+generation), ``evaluations.csv`` (every distinct design) and ``pareto.png`` into
+``[output] directory``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .config import ConfigError
+from .io import write_text_atomic
+from .runners import make_runner
+from .search.pareto import PARETO_FAMILIES, ParetoSpace, pareto_search, random_reference
+from .search.space import parse_objective
+
+PARETO_KEYS = {
+    "families": f"a non-empty list from {', '.join(PARETO_FAMILIES)}",
+    "blade_types": "[k_min, k_max], integers >= 1",
+    "amplitude": "[low, high] fractions in (0, 1) or {choices = [...]}",
+    "harmonic": "[low, high] integers >= 1",
+    "phase": "[low, high] radians",
+    "n_damaged": "[low, high] integers >= 1",
+    "damaged_base": "a number in [0, 1)",
+    "pop_size": "an integer >= 4",
+    "n_generations": "an integer >= 1",
+    "seed": "an integer >= 0",
+    "maximize_tolerance_range": "true or false",
+    "max_nominal_af": "a number > 0",
+    "min_tolerance_range": "a number >= 0",
+    "hv_reference": "a list of 2 (or 3) numbers",
+    "random_reference_samples": "an integer >= 1",
+    "workers": "an integer >= 1",
+    "chunks": "an integer >= 1",
+}
+
+
+def _num(v):
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _int(v, low):
+    return isinstance(v, int) and not isinstance(v, bool) and v >= low
+
+
+def _pair(v, ints=False, low=None):
+    ok = (
+        isinstance(v, list)
+        and len(v) == 2
+        and all((_int(x, -(10**9)) if ints else _num(x)) for x in v)
+    )
+    return ok and v[0] <= v[1] and (low is None or v[0] >= low)
+
+
+def parse_pareto(raw: dict, n_blades: int) -> dict:
+    """Validate ``[pareto]``; returns keyword arguments for the search."""
+    sec = raw.get("pareto")
+    if not isinstance(sec, dict):
+        raise ConfigError("[pareto]: missing section (needs pop_size, n_generations, seed)")
+    for key in sec:
+        if key not in PARETO_KEYS:
+            raise ConfigError(f"[pareto] {key}: unknown key; allowed: {', '.join(PARETO_KEYS)}")
+
+    def bad(key):
+        return ConfigError(f"[pareto] {key}: must be {PARETO_KEYS[key]}, got {sec[key]!r}")
+
+    fams = sec.get("families", ["pseudo_harmonic", "pseudo_linear", "n_periodic"])
+    if not (isinstance(fams, list) and fams and all(f in PARETO_FAMILIES for f in fams)):
+        raise ConfigError(f"[pareto] families: must be {PARETO_KEYS['families']}, got {fams!r}")
+    space_kw = {"families": tuple(dict.fromkeys(fams))}
+    amp = sec.get("amplitude", [0.005, 0.4])
+    if isinstance(amp, dict):
+        ch = amp.get("choices")
+        if set(amp) != {"choices"} or not (
+            isinstance(ch, list) and ch and all(_num(c) and 0 <= c < 1 for c in ch)
+        ):
+            raise bad("amplitude")
+        space_kw.update(amplitude=tuple(float(c) for c in ch), amplitude_choices=True)
+    elif _pair(amp, low=0) and amp[1] < 1:
+        space_kw["amplitude"] = (float(amp[0]), float(amp[1]))
+    else:
+        raise bad("amplitude")
+    for key, ints, low in (
+        ("blade_types", True, 1),
+        ("harmonic", True, 1),
+        ("phase", False, None),
+        ("n_damaged", True, 1),
+    ):
+        if key in sec:
+            if not _pair(sec[key], ints, low):
+                raise bad(key)
+            space_kw[key] = tuple(sec[key])
+    if "harmonic" not in sec:
+        space_kw["harmonic"] = (1, n_blades // 2)
+    if "damaged_base" in sec:
+        if not (_num(sec["damaged_base"]) and 0 <= sec["damaged_base"] < 1):
+            raise bad("damaged_base")
+        space_kw["damaged_base"] = float(sec["damaged_base"])
+    checks = {
+        "pop_size": lambda v: _int(v, 4),
+        "n_generations": lambda v: _int(v, 1),
+        "seed": lambda v: _int(v, 0),
+        "maximize_tolerance_range": lambda v: isinstance(v, bool),
+        "max_nominal_af": lambda v: _num(v) and v > 0,
+        "min_tolerance_range": lambda v: _num(v) and v >= 0,
+        "hv_reference": lambda v: isinstance(v, list) and len(v) in (2, 3) and all(map(_num, v)),
+        "random_reference_samples": lambda v: _int(v, 1),
+        "workers": lambda v: _int(v, 1),
+        "chunks": lambda v: _int(v, 1),
+    }
+    for key, ok in checks.items():
+        if key in sec and not ok(sec[key]):
+            raise bad(key)
+    seed = sec.get("seed", 0)
+    space_kw["seed"] = seed
+    kw = {
+        k: sec[k]
+        for k in (
+            "pop_size",
+            "n_generations",
+            "maximize_tolerance_range",
+            "max_nominal_af",
+            "min_tolerance_range",
+            "hv_reference",
+            "chunks",
+        )
+        if k in sec
+    }
+    n_obj = 3 if kw.get("maximize_tolerance_range") else 2
+    if "hv_reference" in kw and len(kw["hv_reference"]) != n_obj:
+        raise ConfigError(
+            f"[pareto] hv_reference: needs {n_obj} values (one per objective), got "
+            f"{kw['hv_reference']!r}"
+        )
+    return {
+        "space": ParetoSpace(**space_kw),
+        "seed": seed,
+        **kw,
+        "random_reference_samples": sec.get("random_reference_samples", 200),
+        "workers": sec.get("workers", 1),
+    }
+
+
+def _plot(front, out: Path, reference):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    families = list(dict.fromkeys(front["family"]))
+    markers = dict(zip(families, "osD^v<>p"))
+    for fam in families:
+        f = front[front["family"] == fam]
+        ax.scatter(f["blade_types"], f["objective"], marker=markers[fam], s=55, label=fam, zorder=3)
+    ax.plot(front["blade_types"], front["objective"], "-", color="0.6", lw=1, zorder=2)
+    ax.scatter(
+        front["blade_types"],
+        reference,
+        marker="x",
+        color="0.35",
+        zorder=3,
+        label="random mistuning, same tolerance range (worst disc)",
+    )
+    for k, r, y in zip(front["blade_types"], reference, front["objective"]):
+        ax.plot([k, k], [y, r], ":", color="0.6", lw=0.8)
+    for _, row in front.iterrows():
+        ax.annotate(
+            f"±{50 * row['tolerance_range']:.1f}%",
+            (row["blade_types"], row["objective"]),
+            textcoords="offset points",
+            xytext=(5, 5),
+            fontsize=7,
+        )
+    ax.set_xlabel("blade types k")
+    ax.set_ylabel("robust AF (objective)")
+    ax.set_title("Pareto front: blade types against robust response")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "pareto.png", dpi=120)
+    plt.close(fig)
+
+
+def run_pareto(
+    cfg,
+    out_dir: Path | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    log=None,
+) -> dict:
+    """Run the Pareto study of a config and write its outputs."""
+    log = log or (lambda m: print(m, file=sys.stderr, flush=True))
+    kw = parse_pareto(cfg.raw, cfg.model.n_blades)
+    objective = parse_objective(cfg.raw.get("objective"), default_seed=kw["seed"])
+    compute = cfg.raw.get("compute", {})
+    scheduler = scheduler or (compute.get("scheduler") if isinstance(compute, dict) else None)
+    n_workers = workers or kw.pop("workers")
+    kw.pop("workers", None)
+    n_ref = kw.pop("random_reference_samples")
+    out = Path(out_dir) if out_dir is not None else cfg.output_directory
+    out.mkdir(parents=True, exist_ok=True)
+    runner = make_runner(n_workers, scheduler)
+    log(
+        f"patopt pareto: families {', '.join(kw['space'].families)}, population "
+        f"{kw.get('pop_size', 40)}, {kw.get('n_generations', 30)} generations, objective "
+        f"{objective.name}, runner {type(runner).__name__}"
+    )
+    try:
+        res = pareto_search(
+            cfg.model, cfg.engine_orders, objective=objective, band=cfg.band, runner=runner, **kw
+        )
+    finally:
+        runner.close()
+    front = res.front.copy()
+    front["random_reference"] = random_reference(
+        cfg.model,
+        cfg.engine_orders,
+        front["tolerance_range"],
+        n_ref,
+        kw["seed"],
+        cfg.band,
+        getattr(objective, "range", 0.0),
+    )
+    write_text_atomic(out / "pareto.csv", front.to_csv(index=False))
+    write_text_atomic(out / "history.csv", res.history.to_csv(index=False))
+    write_text_atomic(out / "evaluations.csv", res.evaluations.to_csv(index=False))
+    _plot(front, out, front["random_reference"].to_numpy())
+    n_eval = int(res.history["evaluations"].iloc[-1]) if len(res.history) else 0
+    designs = len(res.evaluations)
+    per_s = designs * getattr(objective, "n", 1) * len(cfg.engine_orders) / res.seconds
+    log(
+        f"{n_eval} evaluations ({designs} distinct designs) in {res.seconds:.1f} s: "
+        f"{designs / res.seconds:.1f} designs/s, {per_s:,.0f} pattern x EO evaluations/s; "
+        f"front of {len(front)}; wrote {out}"
+    )
+    return {"front": front, "history": res.history, "seconds": res.seconds}
+
+
+def front_table(front) -> str:
+    """Markdown: k, robust AF, family, tolerance range, random reference."""
+    lines = [
+        "| k | robust AF | family | tolerance range | random mistuning at that range |",
+        "|---|---|---|---|---|",
+    ]
+    for _, r in front.iterrows():
+        lines.append(
+            f"| {int(r['blade_types'])} | {r['objective']:.4f} | {r['family']} | "
+            f"±{50 * r['tolerance_range']:.1f}% | {r.get('random_reference', np.nan):.3f} |"
+        )
+    return "\n".join(lines) + "\n"

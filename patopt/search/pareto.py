@@ -1,0 +1,416 @@
+"""Multi-objective search: blade types against robust response (pymoo NSGA-II).
+
+The design space is mixed: the family (categorical), the number of blade types k
+(integer), the amplitude (real, or a list of choices), and the harmonic number, phase
+and damaged-blade positions where a chosen family has them. Objectives, all minimised:
+the robust response (any objective of ``objectives/``; default the worst of 100 ±0.5 %
+perturbations, max over the EOs), the number of distinct blade types actually produced
+and, optionally, minus the tolerance range (wider is cheaper). Constraints (``<= 0``):
+nominal AF below a limit, tolerance range above a floor.
+
+NSGA-II's survival (rank and crowding) runs on pymoo's mixed-variable GA. Evaluations
+are batched through the engine and split into deterministic chunks for a runner, so the
+front is the same serially, in processes or on Dask. The returned front is the
+non-dominated set of *every* feasible design evaluated (an archive).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+import objectives as obj_mod
+
+from ..patterns import (
+    Alternate,
+    Damaged,
+    Harmonic,
+    Linear,
+    NPeriodic,
+    PseudoHarmonic,
+    PseudoLinear,
+    Random,
+    count_blade_types,
+)
+from ..runners import SerialRunner
+from ..stats.montecarlo import random_deviations
+
+__all__ = [
+    "PARETO_FAMILIES",
+    "ParetoSpace",
+    "ParetoResult",
+    "pareto_search",
+    "non_dominated",
+    "design_deviations",
+    "score_batch",
+]
+
+#: The variables each family reads (others are ignored for that family).
+PARETO_FAMILIES = {
+    "pseudo_harmonic": ("amplitude", "blade_types", "harmonic", "phase"),
+    "pseudo_linear": ("amplitude", "blade_types"),
+    "n_periodic": ("amplitude", "blade_types"),
+    "harmonic": ("amplitude", "harmonic", "phase"),
+    "linear": ("amplitude",),
+    "alternate": ("amplitude",),
+    "damaged": ("amplitude", "n_damaged", "first_position"),
+    "random": ("amplitude",),
+}
+
+
+@dataclass(frozen=True)
+class ParetoSpace:
+    """The mixed design space.
+
+    Attributes
+    ----------
+    families : tuple of str
+    blade_types : (int, int)
+        Range of k.
+    amplitude : (float, float) or tuple of choices
+    harmonic : (int, int)
+    phase : (float, float)
+    n_damaged : (int, int)
+    damaged_base : float
+        Random ±base under damaged blades.
+    seed : int
+        Seed of random and damaged bases.
+    amplitude_choices : bool
+        True when ``amplitude`` lists discrete choices.
+    """
+
+    families: tuple
+    blade_types: tuple = (1, 8)
+    amplitude: tuple = (0.005, 0.4)
+    harmonic: tuple = (1, 13)
+    phase: tuple = (0.0, 2 * np.pi)
+    n_damaged: tuple = (1, 3)
+    damaged_base: float = 0.05
+    seed: int = 0
+    amplitude_choices: bool = False
+
+    def variables(self, n_blades: int) -> dict:
+        """pymoo variables of the families' union."""
+        from pymoo.core.variable import Choice, Integer, Real
+
+        used = {v for f in self.families for v in PARETO_FAMILIES[f]}
+        out = {"family": Choice(options=list(self.families))}
+        if self.amplitude_choices:
+            out["amplitude"] = Choice(options=list(self.amplitude))
+        else:
+            out["amplitude"] = Real(bounds=tuple(self.amplitude))
+        if "blade_types" in used:
+            out["blade_types"] = Integer(bounds=tuple(self.blade_types))
+        if "harmonic" in used:
+            out["harmonic"] = Integer(bounds=tuple(self.harmonic))
+        if "phase" in used:
+            out["phase"] = Real(bounds=tuple(self.phase))
+        if "n_damaged" in used:
+            out["n_damaged"] = Integer(bounds=tuple(self.n_damaged))
+            out["first_position"] = Integer(bounds=(0, n_blades - 1))
+        return out
+
+
+def _pattern(x: dict, space: ParetoSpace):
+    fam, a = str(x["family"]), float(x["amplitude"])
+    k = int(x.get("blade_types", 1))
+    if fam == "pseudo_harmonic":
+        return PseudoHarmonic(
+            amplitude=a, harmonic=int(x["harmonic"]), phase=float(x["phase"]), levels=k
+        )
+    if fam == "pseudo_linear":
+        return PseudoLinear(amplitude=a, levels=k)
+    if fam == "n_periodic":
+        return NPeriodic(amplitude=a, period=k)
+    if fam == "harmonic":
+        return Harmonic(amplitude=a, harmonic=int(x["harmonic"]), phase=float(x["phase"]))
+    if fam == "linear":
+        return Linear(amplitude=a)
+    if fam == "alternate":
+        return Alternate(high=a)
+    if fam == "damaged":
+        return Damaged(
+            deviation=a,
+            n_damaged=int(x["n_damaged"]),
+            first_position=int(x["first_position"]),
+            base=space.damaged_base,
+            seed=space.seed,
+        )
+    return Random(amplitude=a, seed=space.seed)
+
+
+def design_params(x: dict) -> dict:
+    """The variables a design's family uses, as plain Python values."""
+    fam = str(x["family"])
+    out = {"family": fam}
+    for v in PARETO_FAMILIES[fam]:
+        val = x[v]
+        out[v] = float(val) if isinstance(val, (float, np.floating)) else int(val)
+    return out
+
+
+def design_deviations(x: dict, space: ParetoSpace, n_blades: int) -> np.ndarray:
+    """Blade deviations of one design, shape (N,)."""
+    return _pattern(x, space).deviations(n_blades)
+
+
+def score_batch(model, objective, deviations, engine_orders, band):
+    """Robust value (B,), robust per EO (B, E) and nominal AF per EO (B, E) of a batch."""
+    score = objective.evaluate(model, deviations, engine_orders, band)
+    nominal = obj_mod.Nominal().evaluate(model, deviations, engine_orders, band).per_eo
+    per_eo = score.per_eo if score.per_eo is not None else np.full_like(nominal, np.nan)
+    return score.value, per_eo, nominal
+
+
+def non_dominated(F: np.ndarray) -> np.ndarray:
+    """Indices of the non-dominated rows of F (minimisation), duplicates kept once."""
+    F = np.asarray(F, dtype=float)
+    keep = []
+    for i in range(len(F)):
+        dominated = np.any(np.all(F <= F[i], axis=1) & np.any(F < F[i], axis=1))
+        if not dominated:
+            keep.append(i)
+    keep = np.array(keep, dtype=int)
+    _, first = np.unique(np.round(F[keep], 12), axis=0, return_index=True)
+    return np.sort(keep[first])
+
+
+@dataclass
+class ParetoResult:
+    """The front, the per-generation history and every evaluated design.
+
+    Attributes
+    ----------
+    front : pandas.DataFrame
+        One row per non-dominated design: ``family``, ``blade_types``, ``objective``,
+        ``tolerance_range``, the robust and nominal values per EO, the design's parameters
+        and ``d_0`` ... ``d_{N-1}``.
+    history : pandas.DataFrame
+        ``generation``, ``evaluations``, ``front_size``, ``hypervolume``,
+        ``best_objective``, ``min_blade_types``.
+    evaluations : pandas.DataFrame
+        Every distinct design evaluated (same columns as ``front`` plus ``feasible``).
+    seconds : float
+    """
+
+    front: pd.DataFrame
+    history: pd.DataFrame
+    evaluations: pd.DataFrame
+    seconds: float
+
+
+def pareto_search(
+    model,
+    engine_orders,
+    space: ParetoSpace,
+    *,
+    objective=None,
+    pop_size=40,
+    n_generations=30,
+    seed=0,
+    maximize_tolerance_range=False,
+    max_nominal_af=None,
+    min_tolerance_range=None,
+    hv_reference=None,
+    band=None,
+    runner=None,
+    chunks=4,
+    resolution=1e-4,
+    progress=True,
+):
+    """NSGA-II over a mixed pattern space; see the module docstring.
+
+    Parameters
+    ----------
+    model : bladed-disc model
+    engine_orders : sequence of int
+    space : ParetoSpace
+    objective : objectives.Objective, optional
+        The robust response (default ``Perturbed(n=100, range=0.005, seed=seed)``).
+    pop_size, n_generations, seed : int
+    maximize_tolerance_range : bool
+        Add ``-tolerance range`` as a third objective.
+    max_nominal_af, min_tolerance_range : float, optional
+        Constraints.
+    hv_reference : sequence of float, optional
+        Hypervolume reference point (default: robust 3.0, k_max + 1, and 0).
+    runner : runner, optional
+        Where chunks run (:mod:`patopt.runners`); default serial.
+    chunks : int
+        Chunks per generation given to the runner (fixed, so results do not depend on
+        the runner).
+
+    Returns
+    -------
+    ParetoResult
+    """
+    from pymoo.algorithms.moo.nsga2 import RankAndCrowdingSurvival
+    from pymoo.core.callback import Callback
+    from pymoo.core.mixed import MixedVariableGA
+    from pymoo.core.problem import Problem
+    from pymoo.indicators.hv import HV
+    from pymoo.optimize import minimize
+
+    objective = objective or obj_mod.Perturbed(n=100, range=0.005, seed=seed)
+    runner = runner or SerialRunner()
+    eos = [int(e) for e in engine_orders]
+    n = model.n_blades
+    n_obj = 3 if maximize_tolerance_range else 2
+    constraints = [c for c in (max_nominal_af, min_tolerance_range) if c is not None]
+    cache: dict = {}
+    rows: list = []
+
+    def evaluate(designs):
+        devs = [design_deviations(x, space, n) for x in designs]
+        keys = [np.round(d, 12).tobytes() for d in devs]
+        todo = [i for i, k in enumerate(keys) if k not in cache]
+        uniq = {}
+        for i in todo:
+            uniq.setdefault(keys[i], i)
+        idx = list(uniq.values())
+        if idx:
+            batch = np.array([devs[i] for i in idx])
+            parts = np.array_split(np.arange(len(idx)), min(chunks, len(idx)))
+            out = runner.map(score_batch, [(model, objective, batch[p], eos, band) for p in parts])
+            value = np.concatenate([o[0] for o in out])
+            per_eo = np.concatenate([o[1] for o in out])
+            nominal = np.concatenate([o[2] for o in out])
+            for j, i in enumerate(idx):
+                d = devs[i]
+                rec = {
+                    **design_params(designs[i]),
+                    "blade_types": count_blade_types(d, resolution),
+                    "objective": float(value[j]),
+                    "tolerance_range": float(d.max() - d.min()),
+                    "nominal": float(nominal[j].max()),
+                    **{f"robust_{e}EO": float(per_eo[j, k]) for k, e in enumerate(eos)},
+                    **{f"nominal_{e}EO": float(nominal[j, k]) for k, e in enumerate(eos)},
+                    **{f"d_{b}": float(d[b]) for b in range(n)},
+                }
+                cache[keys[i]] = rec
+                rows.append(rec)
+        return [cache[k] for k in keys]
+
+    def objectives_of(recs):
+        return np.array(
+            [
+                [r["objective"], r["blade_types"]] + ([-r["tolerance_range"]] if n_obj == 3 else [])
+                for r in recs
+            ],
+            float,
+        )
+
+    class _Problem(Problem):
+        def __init__(self):
+            super().__init__(vars=space.variables(n), n_obj=n_obj, n_ieq_constr=len(constraints))
+
+        def _evaluate(self, X, out, *args, **kwargs):
+            recs = evaluate(list(X))
+            out["F"] = objectives_of(recs)
+            if constraints:
+                G = []
+                for r in recs:
+                    g = []
+                    if max_nominal_af is not None:
+                        g.append(r["nominal"] - max_nominal_af)
+                    if min_tolerance_range is not None:
+                        g.append(min_tolerance_range - r["tolerance_range"])
+                    G.append(g)
+                out["G"] = np.array(G, dtype=float)
+
+    ref = np.array(
+        hv_reference
+        if hv_reference is not None
+        else [3.0, space.blade_types[1] + 1.0] + ([0.0] if n_obj == 3 else []),
+        float,
+    )
+    hv = HV(ref_point=ref)
+    history = []
+    t0 = time.perf_counter()
+
+    def feasible(r):
+        ok = True
+        if max_nominal_af is not None:
+            ok &= r["nominal"] <= max_nominal_af
+        if min_tolerance_range is not None:
+            ok &= r["tolerance_range"] >= min_tolerance_range
+        return ok
+
+    class _Progress(Callback):
+        def notify(self, algorithm):
+            ok = [r for r in rows if feasible(r)]
+            F = objectives_of(ok) if ok else np.zeros((0, n_obj))
+            front = F[non_dominated(F)] if len(F) else F
+            vol = float(hv(front)) if len(front) else 0.0
+            history.append(
+                {
+                    "generation": algorithm.n_gen,
+                    "evaluations": algorithm.evaluator.n_eval,
+                    "distinct_designs": len(rows),
+                    "front_size": len(front),
+                    "hypervolume": vol,
+                    "best_objective": float(F[:, 0].min()) if len(F) else np.nan,
+                    "min_blade_types": float(F[:, 1].min()) if len(F) else np.nan,
+                }
+            )
+            if progress:
+                el = time.perf_counter() - t0
+                eta = el / algorithm.n_gen * (n_generations - algorithm.n_gen)
+                print(
+                    f"  generation {algorithm.n_gen}/{n_generations}: "
+                    f"{algorithm.evaluator.n_eval} evaluations, front {len(front)}, "
+                    f"hypervolume {vol:.4f}, ETA {eta:.0f} s",
+                    file=sys.stderr,
+                    flush=True,
+                )
+
+    algorithm = MixedVariableGA(pop_size=pop_size, survival=RankAndCrowdingSurvival())
+    minimize(
+        _Problem(),
+        algorithm,
+        ("n_gen", n_generations),
+        seed=seed,
+        callback=_Progress(),
+        verbose=False,
+    )
+    evals = pd.DataFrame(rows)
+    evals["feasible"] = [feasible(r) for r in rows]
+    ok = evals[evals["feasible"]].reset_index(drop=True)
+    F = objectives_of(ok.to_dict("records")) if len(ok) else np.zeros((0, n_obj))
+    front = ok.iloc[non_dominated(F)] if len(ok) else ok
+    front = front.sort_values(["blade_types", "objective"]).reset_index(drop=True)
+    lead = ["family", "blade_types", "objective", "tolerance_range", "nominal"]
+    cols = lead + [c for c in front.columns if c not in lead]
+    return ParetoResult(
+        front=front[cols],
+        history=pd.DataFrame(history),
+        evaluations=evals,
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def random_reference(
+    model, engine_orders, tolerance_ranges, n_samples=200, seed=0, band=None, scatter=0.0
+):
+    """Worst nominal AF of ``n_samples`` random discs for each tolerance range T.
+
+    The discs are U(-h, h) with ``h = max(T/2, scatter)``: a disc made to a tolerance
+    band T, but never with less scatter than ``scatter`` (the robust objective's
+    perturbation range), which every real disc has.
+    """
+    from ..response import forced_response
+
+    unit = random_deviations(n_samples, model.n_blades, 1.0, seed)
+    out = []
+    for t in tolerance_ranges:
+        h = max(float(t) / 2.0, scatter)
+        if h <= 0:
+            out.append(1.0)
+            continue
+        af = forced_response(model, unit * h, list(engine_orders), band=band).amplification
+        out.append(float(af.max()))
+    return np.array(out)
