@@ -36,8 +36,13 @@ def lumped_matrices(n, mb, md, kb, kd, kc, deviations, kind="mass"):
     return K, M, force_dofs
 
 
-def family_matrices(n, freqs, deviations, kind="mass", participation=None, amplitude=None):
-    """Complex FMM matrices in the basis E[j, n] = exp(i 2 pi j n / N)/sqrt(N)."""
+def family_matrices(
+    n, freqs, deviations, kind="mass", participation=None, amplitude=None, values=None
+):
+    """Complex FMM matrices in the basis E[j, n] = exp(i 2 pi j n / N)/sqrt(N).
+
+    ``values``: the per-blade u (mass) or s (stiffness), default the exact formulas.
+    """
     d = np.asarray(deviations, dtype=float)
     nd = np.minimum(np.arange(n), n - np.arange(n))
     w = np.asarray(freqs, dtype=float)[nd]
@@ -48,11 +53,11 @@ def family_matrices(n, freqs, deviations, kind="mass", participation=None, ampli
     W = np.diag(w)
     G = np.diag(np.sqrt(p))
     if kind == "stiffness":
-        s = (1 + d) ** 2 - 1
+        s = (1 + d) ** 2 - 1 if values is None else values
         K = W @ W + W @ G @ E.conj().T @ np.diag(s) @ E @ G @ W
         M = np.eye(n, dtype=complex)
     else:
-        u = (1 + d) ** -2 - 1
+        u = (1 + d) ** -2 - 1 if values is None else values
         K = (W @ W).astype(complex)
         M = np.eye(n) + G @ E.conj().T @ np.diag(u) @ E @ G
     return K, M, E @ np.diag(a), a

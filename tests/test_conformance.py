@@ -89,7 +89,7 @@ def _reference_lumped(n, kc, kind, d, eo, band, tuned_band):
 def _reference_family(model, d, eo, band, tuned_band):
     n = model.n_blades
     args = (model.tuned_frequencies, d, model.mistuning, model.participation, model.blade_amplitude)
-    K, M, out, a = family_matrices(n, *args)
+    K, M, out, a = family_matrices(n, *args, values=model.mistuning_values(d))
     Kt, Mt, _, _ = family_matrices(
         n,
         model.tuned_frequencies,

@@ -33,9 +33,24 @@ def test_family_model_tracks_full_model_at_small_mistuning(kc):
     err_1 = _fmm_error(kc, 0.01)
     assert err_1.max() < 0.01
     err_5 = _fmm_error(kc, 0.05)
-    # measured: mean 0.4 %, worst 1.1-1.6 % (README, "Reduced model accuracy")
-    assert err_5.mean() < 0.01
-    assert err_5.max() < 0.02
+    # measured: mean 0.4 %, worst 0.85-0.96 % (README, "Reduced-model accuracy")
+    assert err_5.max() < 0.01
+
+
+def test_sector_calibration_is_what_brings_the_worst_case_under_one_percent():
+    full = lumped(26, 0.05)
+    plain = patopt.FamilyModel.from_cyclic(full, calibrate=False)
+    calibrated = patopt.FamilyModel.from_cyclic(full)
+    assert plain.calibration is None and calibrated.calibration is not None
+    d = np.random.default_rng(8).uniform(-0.05, 0.05, (300, 26))
+    exact = patopt.forced_response(full, d, EOS).amplification
+    err_plain = np.abs(patopt.forced_response(plain, d, EOS).amplification / exact - 1).max()
+    err_cal = np.abs(patopt.forced_response(calibrated, d, EOS).amplification / exact - 1).max()
+    assert err_cal < 0.01 < err_plain
+    # the calibrated u(d) is the exact one to first order
+    np.testing.assert_allclose(
+        calibrated.mistuning_values(np.array([1e-4])), (1 + 1e-4) ** -2 - 1, rtol=2e-3
+    )
 
 
 def test_family_model_error_grows_with_large_mistuning():

@@ -29,6 +29,35 @@ def _per_nodal_diameter(name: str, value, n_blades: int, *, upper: float | None 
     return freeze(a)
 
 
+def _sector_calibration(cyc, family, w2, participation, grid=None):
+    """Effective u(d) or s(d) that makes a uniformly mistuned FMM match the exact sector.
+
+    For a uniform deviation d the reduced model gives ``w_n^2 / (1 + u p_n)`` (mass) or
+    ``w_n^2 (1 + s p_n)`` (stiffness); the exact mistuned sector gives ``lambda_n(d)``.
+    Solving per nodal diameter and averaging gives the table value.
+    """
+    import scipy.linalg
+
+    grid = np.linspace(-0.4, 0.6, 101) if grid is None else grid
+    values = np.empty_like(grid)
+    nds = range(cyc.n_blades // 2 + 1)
+    stiff = [cyc.sector_stiffness_at(nd) for nd in nds]
+    for i, d in enumerate(grid):
+        lam = np.empty(len(stiff))
+        for k, kn in enumerate(stiff):
+            if cyc.mistuning == "mass":
+                m = cyc.sector_mass + ((1 + d) ** -2 - 1) * cyc.blade_mass_matrix
+                lam[k] = scipy.linalg.eigh(kn, m, eigvals_only=True)[family]
+            else:
+                kk = kn + ((1 + d) ** 2 - 1) * cyc.blade_stiffness_matrix
+                lam[k] = scipy.linalg.eigh(kk, cyc.sector_mass, eigvals_only=True)[family]
+        if cyc.mistuning == "mass":
+            values[i] = np.mean((w2 / lam - 1.0) / participation)
+        else:
+            values[i] = np.mean((lam / w2 - 1.0) / participation)
+    return grid, values
+
+
 @dataclass(frozen=True, kw_only=True, eq=False)
 class FamilyModel(BladedDiscModel):
     r"""One isolated mode family in the travelling-wave basis (FMM / SNM).
@@ -69,6 +98,13 @@ class FamilyModel(BladedDiscModel):
     blade_amplitude : array_like, shape (N//2 + 1,), optional
         Relative modal amplitude ``a_n`` at the forced and measured blade DOF; default
         ``sqrt(participation)``. Only ratios matter.
+    calibration : (array_like, array_like), optional
+        A table ``(deviations, values)`` replacing the exact ``u(d)`` (mass) or ``s(d)``
+        (stiffness) by a sector-calibrated effective value: the one that makes a
+        uniformly mistuned reduced disc reproduce the exact mistuned sector frequencies
+        (averaged over nodal diameters). It absorbs, per blade, the leading (second
+        order) coupling to the truncated mode families. ``from_cyclic`` builds it;
+        outside the table the correction at its nearest end is kept.
     """
 
     n_blades: int
@@ -77,6 +113,7 @@ class FamilyModel(BladedDiscModel):
     mistuning: str = "mass"
     participation: np.ndarray | None = None
     blade_amplitude: np.ndarray | None = None
+    calibration: tuple | None = None
     _ops: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -94,6 +131,19 @@ class FamilyModel(BladedDiscModel):
         s(self, "participation", _per_nodal_diameter("participation", p, n, upper=1.0))
         a = np.sqrt(self.participation) if self.blade_amplitude is None else self.blade_amplitude
         s(self, "blade_amplitude", _per_nodal_diameter("blade_amplitude", a, n))
+        if self.calibration is not None:
+            try:
+                grid, values = (np.asarray(a, dtype=float).ravel() for a in self.calibration)
+            except (TypeError, ValueError):
+                raise ValueError("calibration must be two arrays (deviations, values)") from None
+            if grid.size != values.size or grid.size < 2 or np.any(np.diff(grid) <= 0):
+                raise ValueError(
+                    "calibration must be two arrays of equal length >= 2 with "
+                    "strictly increasing deviations"
+                )
+            if not np.all(np.isfinite(values)):
+                raise ValueError("calibration values must be finite")
+            s(self, "calibration", (freeze(grid), freeze(values)))
         basis, nd = real_fourier_basis(n)
         w = self.tuned_frequencies[nd]
         g = np.sqrt(self.participation[nd])
@@ -108,19 +158,24 @@ class FamilyModel(BladedDiscModel):
         )
 
     @classmethod
-    def from_cyclic(cls, model, family: int = 0) -> FamilyModel:
+    def from_cyclic(cls, model, family: int = 0, calibrate: bool = True) -> FamilyModel:
         """Reduce one mode family of a cyclic (or lumped) model.
 
         The tuned frequencies, the blade participation (``phi^H Mb phi`` for mass
         mistuning, ``phi^H Kb phi / w^2`` for stiffness) and the blade amplitude at the
         first force DOF are taken from the family's tuned sector modes for nodal
-        diameters 0..N//2.
+        diameters 0..N//2. With ``calibrate`` (default) and mass mistuning, the blade
+        mistuning is calibrated on the exact sector (see ``calibration``) over deviations
+        -40 %..+60 %. (Stiffness mistuning keeps the exact formula: there the family's
+        frequency is far from linear in ``s``, and no per-blade value represents it.)
 
         Parameters
         ----------
         model : CyclicModel or LumpedDisc
         family : int
             Mode family, 0 = lowest.
+        calibrate : bool
+            Build the sector calibration table (False: the plain blade-alone formulas).
         """
         cyc = getattr(model, "cyclic", model)
         if not isinstance(cyc, CyclicModel):
@@ -142,22 +197,39 @@ class FamilyModel(BladedDiscModel):
             part.append(min(max(p, 1e-12), 1.0))
             amp.append(max(abs(phi[fdof]), 1e-12))
         amp = np.array(amp)
+        freqs, part = np.array(freqs), np.array(part)
+        calibrate = calibrate and cyc.mistuning == "mass"
+        table = _sector_calibration(cyc, family, freqs**2, part) if calibrate else None
         return cls(
             n_blades=cyc.n_blades,
-            tuned_frequencies=np.array(freqs),
+            tuned_frequencies=freqs,
             loss_factor=cyc.loss_factor,
             mistuning=cyc.mistuning,
-            participation=np.array(part),
+            participation=part,
             blade_amplitude=amp / amp.max(),
+            calibration=table,
         )
 
     def tuned_family_frequencies(self) -> np.ndarray:
         return np.array(self.tuned_frequencies)
 
+    def mistuning_values(self, deviations) -> np.ndarray:
+        """``u(d) = (1+d)^-2 - 1`` (mass) or ``s(d) = (1+d)^2 - 1`` (stiffness), or the
+        calibrated effective values when a calibration table is set."""
+        d = np.asarray(deviations, dtype=float)
+        exact = (1.0 + d) ** -2 - 1.0 if self.mistuning == "mass" else (1.0 + d) ** 2 - 1.0
+        if self.calibration is None:
+            return exact
+        grid, values = self.calibration
+        base = (1.0 + grid) ** -2 - 1.0 if self.mistuning == "mass" else (1.0 + grid) ** 2 - 1.0
+        return exact + np.interp(d, grid, values - base)
+
     def _eig(self, deviations):
         d = deviations
         if self.mistuning == "stiffness":
-            s = (1.0 + d) ** 2 - 1.0
+            s = self.mistuning_values(d)
+            if s.min() <= -1.0:
+                raise ValueError("the calibrated stiffness mistuning makes a blade stiffness <= 0")
             b = self._ops["mix_stiffness"]
             a = (b.T[None, :, :] * s[:, None, :]) @ b
             idx = np.arange(self.n_blades)
@@ -165,7 +237,9 @@ class FamilyModel(BladedDiscModel):
             lam, modes = np.linalg.eigh(a)
         else:
             # K = W^2 is diagonal: with psi = W phi, W^-1 M W^-1 psi = (1/lambda) psi.
-            u = (1.0 + d) ** -2 - 1.0
+            u = self.mistuning_values(d)
+            if u.min() <= -1.0:
+                raise ValueError("the calibrated mass mistuning makes a blade mass <= 0")
             b = self._ops["mix_mass"]
             a = (b.T[None, :, :] * u[:, None, :]) @ b
             idx = np.arange(self.n_blades)
