@@ -29,6 +29,35 @@ def resolvent(lam, pts, eta):  # pragma: no cover - compiled
 
 
 @numba.njit(parallel=True, cache=True)
+def modal_coefficients(resp, modal_force):  # pragma: no cover - compiled
+    """``C[b, r*E + e, m] = resp[b, r, m] * modal_force[b, m, e]``, in double and single.
+
+    Parameters
+    ----------
+    resp : ndarray, shape (B, R, m), float64
+    modal_force : ndarray, shape (B, m, E), complex128
+
+    Returns
+    -------
+    coef : ndarray, shape (B, R*E, m), complex128
+    coef32 : ndarray, shape (B, R*E, m), complex64
+    """
+    n_b, n_r, m = resp.shape
+    n_e = modal_force.shape[2]
+    coef = np.empty((n_b, n_r * n_e, m), np.complex128)
+    coef32 = np.empty((n_b, n_r * n_e, m), np.complex64)
+    for b in numba.prange(n_b):
+        for r in range(n_r):
+            for e in range(n_e):
+                row = r * n_e + e
+                for k in range(m):
+                    v = resp[b, r, k] * modal_force[b, k, e]
+                    coef[b, row, k] = v
+                    coef32[b, row, k] = v
+    return coef, coef32
+
+
+@numba.njit(parallel=True, cache=True)
 def abs2(x):  # pragma: no cover - compiled
     """``|x|^2`` of a complex64 array of shape (B, R, P), as float32."""
     n_b, n_r, p_n = x.shape

@@ -129,25 +129,30 @@ def _band_and_seeds(model, lam: np.ndarray, band):
 
 
 def _modal_coefficients(model, lam, modes, engine_orders):
-    """C[b, r*E + e, m]: response-DOF amplitude times modal force."""
+    """C[b, r*E + e, m]: response-DOF amplitude times modal force (double and single)."""
     force = model._force(engine_orders)  # (n, E)
     mt = np.swapaxes(modes, 1, 2)
     modal_force = (mt @ force.real) + 1j * (mt @ force.imag)  # (B, m, E)
-    resp = model._response(modes)  # (B, R, m)
-    coef = resp[:, :, None, :] * np.swapaxes(modal_force, 1, 2)[:, None, :, :]
-    b, r, e, m = coef.shape
-    return coef.reshape(b, r * e, m), r, e
+    resp = np.ascontiguousarray(model._response(modes))  # (B, R, m)
+    coef, coef32 = _kernels.modal_coefficients(resp, np.ascontiguousarray(modal_force))
+    return coef, coef32, resp.shape[1], len(engine_orders)
 
 
-def _eig_threaded(model, d):
-    """``model._eig`` on two halves of the chunk in two threads (LAPACK frees the GIL)."""
-    if len(d) < 16:
-        return model._eig(d)
-    half = len(d) // 2
-    first = _pool().submit(model._eig, d[:half])
-    lam2, modes2 = model._eig(d[half:])
-    lam1, modes1 = first.result()
-    return np.concatenate([lam1, lam2]), np.concatenate([modes1, modes2])
+def _in_two_threads(fn, *arrays):
+    """``fn`` on the two halves (first axis) of ``arrays`` in two threads, concatenated.
+
+    LAPACK and BLAS release the GIL, so with BLAS limited to one thread per call the
+    two halves use both cores. Small batches run in this thread alone.
+    """
+    if len(arrays[0]) < 16:
+        return fn(*arrays)
+    half = len(arrays[0]) // 2
+    first = _pool().submit(fn, *(a[:half] for a in arrays))
+    second = fn(*(a[half:] for a in arrays))
+    first = first.result()
+    if isinstance(second, tuple):
+        return tuple(np.concatenate([a, b]) for a, b in zip(first, second))
+    return np.concatenate([first, second])
 
 
 def _pool():
@@ -159,13 +164,13 @@ def _pool():
 
 
 def _peaks_chunk(model, d, engine_orders, band):
-    lam, modes = _eig_threaded(model, d)
+    lam, modes = _in_two_threads(model._eig, d)
     eta = model.loss_factor
-    coef, n_r, n_e = _modal_coefficients(model, lam, modes, engine_orders)
+    coef, coef32, n_r, n_e = _modal_coefficients(model, lam, modes, engine_orders)
     s_lo, s_hi, pts = _band_and_seeds(model, lam, band)
     # 1. |x|^2 at the sorted sample points: one batched complex GEMM; single precision
     #    is plenty to choose seeds (the peaks themselves are computed in double)
-    x = coef.astype(np.complex64) @ _kernels.resolvent(lam, pts, eta)
+    x = coef32 @ _kernels.resolvent(lam, pts, eta)
     sampled = _kernels.abs2(x)
     # 2. Newton from every sampled local maximum within SEED_MARGIN of its row's best
     peak2, peak_s = _kernels.refine_peaks(
@@ -309,7 +314,7 @@ def frequency_response(model, deviations, engine_order, frequencies) -> np.ndarr
     d, _ = as_deviations(deviations, model.n_blades)
     eos, _ = as_engine_orders(engine_order)
     lam, modes = model._eig(d[:1])
-    coef, n_r, _ = _modal_coefficients(model, lam, modes, eos[:1])
+    coef, _, _, _ = _modal_coefficients(model, lam, modes, eos[:1])
     s = np.asarray(frequencies, dtype=float) ** 2
     h = 1.0 / (lam[0] * (1.0 + 1j * model.loss_factor) - s[:, None])  # (F, m)
     x = np.abs(h @ coef[0].T)  # (F, R)
