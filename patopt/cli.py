@@ -123,6 +123,18 @@ def _pareto(args) -> int:
     return 0
 
 
+def _command(sub, name, *, help, description, config_help, func, output=True):
+    """A subcommand with its CONFIG argument (and ``--output DIR``)."""
+    cmd = sub.add_parser(name, help=help, description=description)
+    cmd.add_argument("config", help=config_help)
+    if output:
+        cmd.add_argument(
+            "--output", metavar="DIR", help="output directory (default: from [output] directory)"
+        )
+    cmd.set_defaults(func=func)
+    return cmd
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="patopt",
@@ -137,16 +149,19 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
-    ev = sub.add_parser(
+    ev = _command(
+        sub,
         "evaluate",
+        output=False,
+        func=_evaluate,
         help="amplification factors of given patterns",
         description=(
             "Evaluate one or more mistuning patterns on the config's model and engine "
             "orders: prints the amplification factor (AF) per engine order and their max, "
             "and optionally writes everything (AF, peak frequencies, blade peaks) as JSON."
         ),
+        config_help="TOML config with [model] and [excitation] sections",
     )
-    ev.add_argument("config", help="TOML config with [model] and [excitation] sections")
     ev.add_argument(
         "--deviations",
         metavar="FILE.csv",
@@ -157,10 +172,11 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     ev.add_argument("--json", metavar="OUT", help="write the results to this JSON file")
-    ev.set_defaults(func=_evaluate)
 
-    run = sub.add_parser(
+    run = _command(
+        sub,
         "run",
+        func=_run,
         help="optimise a pattern family under a robust objective (optuna)",
         description=(
             "Search the [pattern] family's parameters for the lowest [objective] with an "
@@ -170,10 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
             "total wanted. Writes trials.csv, best.json (deviations, blade types, objective "
             "breakdown, nominal AF per EO, out-of-sample re-score) and PNG plots."
         ),
-    )
-    run.add_argument(
-        "config",
-        help="TOML config with [model], [excitation], [pattern], [objective], [search], [output]",
+        config_help="TOML config with [model], [excitation], [pattern], [objective], [search]",
     )
     run.add_argument(
         "--workers",
@@ -187,26 +200,24 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="total finished trials wanted (overrides [search] n_trials)",
     )
-    run.add_argument(
-        "--output", metavar="DIR", help="output directory (default [output] directory)"
-    )
-    run.set_defaults(func=_run)
 
-    st = sub.add_parser(
+    _command(
+        sub,
         "study",
+        func=_study,
         help="compare named patterns: nominal, perturbed, %% diff, permuted per EO",
         description=(
             "Evaluate the [study] patterns (thesis Tables 6-10 to 6-15) under the nominal AF, "
             "the worst of n perturbations of +-range and the worst of n random blade "
             "rearrangements; writes study.csv and study.md into [output] directory."
         ),
+        config_help="TOML config with [model], [excitation] and [study]",
     )
-    st.add_argument("config", help="TOML config with [model], [excitation] and [study]")
-    st.add_argument("--output", metavar="DIR", help="output directory")
-    st.set_defaults(func=_study)
 
-    pa = sub.add_parser(
+    pa = _command(
+        sub,
         "pareto",
+        func=_pareto,
         help="multi-objective search: blade types against robust response (NSGA-II)",
         description=(
             "NSGA-II (pymoo) over a mixed space of [pareto] families, blade types k, "
@@ -215,20 +226,14 @@ def build_parser() -> argparse.ArgumentParser:
             "blade types (optionally maximise the tolerance range), under optional "
             "constraints. Writes pareto.csv, history.csv, evaluations.csv and pareto.png."
         ),
+        config_help="TOML config with [model], [excitation], [pareto]",
     )
-    pa.add_argument("config", help="TOML config with [model], [excitation], [pareto]")
     pa.add_argument("--workers", type=int, metavar="K", help="evaluate in K local processes")
-    pa.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="evaluate on Dask: 'local' or "
-        "tcp://host:8786 (pip install 'patopt[dask]'); same front as serial",
-    )
-    pa.add_argument("--output", metavar="DIR", help="output directory")
-    pa.set_defaults(func=_pareto)
 
-    mc = sub.add_parser(
+    mc = _command(
+        sub,
         "mc",
+        func=_mc,
         help="Monte-Carlo statistics of random mistuning over tolerance ranges",
         description=(
             "For each tolerance range of [mc] ranges and each engine order, evaluate "
@@ -238,18 +243,15 @@ def build_parser() -> argparse.ArgumentParser:
             "with Kolmogorov-Smirnov and chi-square verdicts), sample_size.csv, "
             "exceedance.csv and plots into [output] directory/mc."
         ),
+        config_help="TOML config with [model], [excitation] and [mc]",
     )
-    mc.add_argument("config", help="TOML config with [model], [excitation] and [mc]")
-    mc.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="run batches on a Dask cluster: 'local' or e.g. tcp://host:8786 "
-        "(needs pip install 'patopt[dask]'); same numbers as a local run",
-    )
-    mc.add_argument(
-        "--output", metavar="DIR", help="output directory (default: [output] directory/mc)"
-    )
-    mc.set_defaults(func=_mc)
+    for cmd in (pa, mc):
+        cmd.add_argument(
+            "--scheduler",
+            metavar="ADDRESS",
+            help="evaluate on a Dask cluster: 'local' or e.g. tcp://host:8786 (needs pip "
+            "install 'patopt[dask]'); the same numbers as a local run",
+        )
     return parser
 
 

@@ -19,11 +19,59 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["Config", "ConfigError", "load_config", "parse_config", "build_model", "read_matrix"]
+__all__ = [
+    "Config",
+    "ConfigError",
+    "load_config",
+    "parse_config",
+    "build_model",
+    "read_matrix",
+    "is_number",
+    "is_int",
+    "section",
+]
 
 
 class ConfigError(ValueError):
     """A configuration file or value is invalid; the message names the key."""
+
+
+def is_number(value) -> bool:
+    """A TOML number (int or float), not a boolean."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def is_int(value, minimum=None) -> bool:
+    """A TOML integer (not a boolean), optionally ``>= minimum``."""
+    ok = isinstance(value, int) and not isinstance(value, bool)
+    return ok and (minimum is None or value >= minimum)
+
+
+def section(raw: dict, name: str, allowed, missing: str | None = None) -> dict:
+    """The table ``[name]`` of a config, its keys checked against ``allowed``.
+
+    Parameters
+    ----------
+    raw : dict
+        The parsed TOML document.
+    name : str
+    allowed : iterable of str
+    missing : str, optional
+        If given, the section is required and this says what it needs; otherwise a
+        missing section is an empty table.
+    """
+    value = raw.get(name)
+    if value is None:
+        if missing is not None:
+            raise ConfigError(f"[{name}]: missing section ({missing})")
+        return {}
+    if not isinstance(value, dict):
+        raise ConfigError(f"[{name}]: must be a table")
+    allowed = list(allowed)
+    for key in value:
+        if key not in allowed:
+            raise ConfigError(f"[{name}] {key}: unknown key; allowed: {', '.join(allowed)}")
+    return value
 
 
 #: Sections a config may hold; each subcommand validates the ones it reads.
@@ -159,12 +207,7 @@ def read_matrix(value, base: Path | None, where: str) -> np.ndarray:
 
 
 def _check_value(where: str, value, kind: str, base: Path | None):
-    def is_int(v):
-        return isinstance(v, int) and not isinstance(v, bool)
-
-    def is_num(v):
-        return isinstance(v, (int, float)) and not isinstance(v, bool)
-
+    is_num = is_number
     ok = {
         _INT: lambda v: is_int(v),
         _FLOAT: lambda v: is_num(v),

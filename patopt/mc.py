@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .config import ConfigError
+from .config import ConfigError, is_int, is_number, section
 from .io import write_text_atomic
 from .runners import DaskRunner
 from .stats import DISTRIBUTIONS, exceedance, fit_all, moments, monte_carlo
@@ -57,22 +57,9 @@ class McSettings:
     workers: int = 2
 
 
-def _num(v):
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _int(v):
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
 def parse_mc(raw: dict) -> McSettings:
     """Validate the ``[mc]`` and ``[compute]`` sections."""
-    mc = raw.get("mc")
-    if not isinstance(mc, dict):
-        raise ConfigError("[mc]: missing section (needs ranges, n_samples, seed)")
-    for key in mc:
-        if key not in MC_KEYS:
-            raise ConfigError(f"[mc] {key}: unknown key; allowed: {', '.join(MC_KEYS)}")
+    mc = section(raw, "mc", MC_KEYS, missing="needs ranges, n_samples, seed")
 
     def bad(key, value):
         return ConfigError(f"[mc] {key}: must be a {MC_KEYS[key]}, got {value!r}")
@@ -81,19 +68,23 @@ def parse_mc(raw: dict) -> McSettings:
         if key not in mc:
             raise ConfigError(f"[mc] {key}: missing ({MC_KEYS[key]})")
     ranges = mc["ranges"]
-    if not isinstance(ranges, list) or not ranges or not all(_num(r) and 0 < r < 1 for r in ranges):
+    if (
+        not isinstance(ranges, list)
+        or not ranges
+        or not all(is_number(r) and 0 < r < 1 for r in ranges)
+    ):
         raise bad("ranges", ranges)
     checks = {
-        "n_samples": lambda v: _int(v) and v >= 10,
-        "seed": lambda v: _int(v) and v >= 0,
+        "n_samples": lambda v: is_int(v) and v >= 10,
+        "seed": lambda v: is_int(v) and v >= 0,
         "distribution": lambda v: v in DISTRIBUTION_KINDS,
-        "batch_size": lambda v: _int(v) and v >= 1,
-        "confidence": lambda v: _num(v) and 0 < v < 1,
-        "alpha": lambda v: _num(v) and 0 < v < 1,
-        "exceedance": lambda v: isinstance(v, list) and all(_num(x) and x > 0 for x in v),
+        "batch_size": lambda v: is_int(v) and v >= 1,
+        "confidence": lambda v: is_number(v) and 0 < v < 1,
+        "alpha": lambda v: is_number(v) and 0 < v < 1,
+        "exceedance": lambda v: isinstance(v, list) and all(is_number(x) and x > 0 for x in v),
         "fit": lambda v: isinstance(v, bool),
         "distributions": lambda v: isinstance(v, list) and v and all(x in DISTRIBUTIONS for x in v),
-        "sample_sizes": lambda v: isinstance(v, list) and all(_int(x) and x >= 10 for x in v),
+        "sample_sizes": lambda v: isinstance(v, list) and all(is_int(x, 10) for x in v),
         "fit_blades": lambda v: isinstance(v, bool),
     }
     kwargs = {}
@@ -102,12 +93,7 @@ def parse_mc(raw: dict) -> McSettings:
             if not ok(mc[key]):
                 raise bad(key, mc[key])
             kwargs[key] = tuple(mc[key]) if isinstance(mc[key], list) else mc[key]
-    compute = raw.get("compute", {})
-    if not isinstance(compute, dict):
-        raise ConfigError("[compute]: must be a table")
-    for key in compute:
-        if key not in COMPUTE_KEYS:
-            raise ConfigError(f"[compute] {key}: unknown key; allowed: {', '.join(COMPUTE_KEYS)}")
+    compute = section(raw, "compute", COMPUTE_KEYS)
     if "scheduler" in compute and not (
         isinstance(compute["scheduler"], str) and compute["scheduler"]
     ):
@@ -115,7 +101,7 @@ def parse_mc(raw: dict) -> McSettings:
             f"[compute] scheduler: must be a {COMPUTE_KEYS['scheduler']}, "
             f"got {compute['scheduler']!r}"
         )
-    if "workers" in compute and not (_int(compute["workers"]) and compute["workers"] >= 1):
+    if "workers" in compute and not (is_int(compute["workers"]) and compute["workers"] >= 1):
         raise ConfigError(f"[compute] workers: must be an integer >= 1, got {compute['workers']!r}")
     return McSettings(
         ranges=[float(r) for r in ranges],

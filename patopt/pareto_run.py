@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ConfigError
+from .config import ConfigError, is_int, is_number, section
 from .io import write_text_atomic
 from .runners import make_runner
 from .search.pareto import PARETO_FAMILIES, ParetoSpace, pareto_search, random_reference
@@ -39,31 +39,18 @@ PARETO_KEYS = {
 }
 
 
-def _num(v):
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _int(v, low):
-    return isinstance(v, int) and not isinstance(v, bool) and v >= low
-
-
 def _pair(v, ints=False, low=None):
     ok = (
         isinstance(v, list)
         and len(v) == 2
-        and all((_int(x, -(10**9)) if ints else _num(x)) for x in v)
+        and all((is_int(x, -(10**9)) if ints else is_number(x)) for x in v)
     )
     return ok and v[0] <= v[1] and (low is None or v[0] >= low)
 
 
 def parse_pareto(raw: dict, n_blades: int) -> dict:
     """Validate ``[pareto]``; returns keyword arguments for the search."""
-    sec = raw.get("pareto")
-    if not isinstance(sec, dict):
-        raise ConfigError("[pareto]: missing section (needs pop_size, n_generations, seed)")
-    for key in sec:
-        if key not in PARETO_KEYS:
-            raise ConfigError(f"[pareto] {key}: unknown key; allowed: {', '.join(PARETO_KEYS)}")
+    sec = section(raw, "pareto", PARETO_KEYS, missing="needs pop_size, n_generations, seed")
 
     def bad(key):
         return ConfigError(f"[pareto] {key}: must be {PARETO_KEYS[key]}, got {sec[key]!r}")
@@ -76,7 +63,7 @@ def parse_pareto(raw: dict, n_blades: int) -> dict:
     if isinstance(amp, dict):
         ch = amp.get("choices")
         if set(amp) != {"choices"} or not (
-            isinstance(ch, list) and ch and all(_num(c) and 0 <= c < 1 for c in ch)
+            isinstance(ch, list) and ch and all(is_number(c) and 0 <= c < 1 for c in ch)
         ):
             raise bad("amplitude")
         space_kw.update(amplitude=tuple(float(c) for c in ch), amplitude_choices=True)
@@ -97,20 +84,22 @@ def parse_pareto(raw: dict, n_blades: int) -> dict:
     if "harmonic" not in sec:
         space_kw["harmonic"] = (1, n_blades // 2)
     if "damaged_base" in sec:
-        if not (_num(sec["damaged_base"]) and 0 <= sec["damaged_base"] < 1):
+        if not (is_number(sec["damaged_base"]) and 0 <= sec["damaged_base"] < 1):
             raise bad("damaged_base")
         space_kw["damaged_base"] = float(sec["damaged_base"])
     checks = {
-        "pop_size": lambda v: _int(v, 4),
-        "n_generations": lambda v: _int(v, 1),
-        "seed": lambda v: _int(v, 0),
+        "pop_size": lambda v: is_int(v, 4),
+        "n_generations": lambda v: is_int(v, 1),
+        "seed": lambda v: is_int(v, 0),
         "maximize_tolerance_range": lambda v: isinstance(v, bool),
-        "max_nominal_af": lambda v: _num(v) and v > 0,
-        "min_tolerance_range": lambda v: _num(v) and v >= 0,
-        "hv_reference": lambda v: isinstance(v, list) and len(v) in (2, 3) and all(map(_num, v)),
-        "random_reference_samples": lambda v: _int(v, 1),
-        "workers": lambda v: _int(v, 1),
-        "chunks": lambda v: _int(v, 1),
+        "max_nominal_af": lambda v: is_number(v) and v > 0,
+        "min_tolerance_range": lambda v: is_number(v) and v >= 0,
+        "hv_reference": lambda v: (
+            isinstance(v, list) and len(v) in (2, 3) and all(map(is_number, v))
+        ),
+        "random_reference_samples": lambda v: is_int(v, 1),
+        "workers": lambda v: is_int(v, 1),
+        "chunks": lambda v: is_int(v, 1),
     }
     for key, ok in checks.items():
         if key in sec and not ok(sec[key]):

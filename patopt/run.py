@@ -21,7 +21,8 @@ import pandas as pd
 
 import objectives as obj_mod
 
-from .config import ConfigError
+from .config import ConfigError, is_int, is_number
+from .config import section as config_section
 from .io import write_json_atomic, write_text_atomic
 from .patterns import make_pattern
 from .response import forced_response, frequency_response
@@ -52,27 +53,18 @@ class SearchSettings:
     grid_points: int = 5
 
 
-def _int(v, low):
-    return isinstance(v, int) and not isinstance(v, bool) and v >= low
-
-
 def parse_search(section) -> SearchSettings:
     """Validate ``[search]``."""
-    section = {} if section is None else section
-    if not isinstance(section, dict):
-        raise ConfigError("[search]: must be a table")
-    for key in section:
-        if key not in SEARCH_KEYS:
-            raise ConfigError(f"[search] {key}: unknown key; allowed: {', '.join(SEARCH_KEYS)}")
+    section = config_section({"search": section}, "search", SEARCH_KEYS)
     checks = {
         "sampler": lambda v: v in SAMPLERS,
-        "n_trials": lambda v: _int(v, 1),
-        "timeout": lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0,
-        "seed": lambda v: _int(v, 0),
+        "n_trials": lambda v: is_int(v, 1),
+        "timeout": lambda v: is_number(v) and v > 0,
+        "seed": lambda v: is_int(v, 0),
         "storage": lambda v: isinstance(v, str) and "://" in v,
         "study_name": lambda v: isinstance(v, str) and bool(v),
-        "workers": lambda v: _int(v, 1),
-        "grid_points": lambda v: _int(v, 2),
+        "workers": lambda v: is_int(v, 1),
+        "grid_points": lambda v: is_int(v, 2),
     }
     for key, ok in checks.items():
         if key in section and not ok(section[key]):
@@ -258,11 +250,7 @@ STUDY_KEYS = ("patterns", "n", "range", "seed", "permutations")
 def parse_study(section, n_blades):
     """Validate ``[study]``: ``patterns`` (tables with ``family``, optional ``name``,
     parameters and a ``sweep`` table of lists expanded as a cartesian product)."""
-    if not isinstance(section, dict):
-        raise ConfigError("[study]: missing section (needs patterns)")
-    for key in section:
-        if key not in STUDY_KEYS:
-            raise ConfigError(f"[study] {key}: unknown key; allowed: {', '.join(STUDY_KEYS)}")
+    section = config_section({"study": section}, "study", STUDY_KEYS, missing="needs patterns")
     pats = section.get("patterns")
     if not isinstance(pats, list) or not pats:
         raise ConfigError("[study] patterns: must be a non-empty list of tables [[study.patterns]]")
@@ -305,7 +293,7 @@ def study_config(cfg, out_dir: Path | None = None, log=None) -> pd.DataFrame:
     n = section.get("n", 100)
     rng_ = section.get("range", 0.005)
     seed = section.get("seed", 0)
-    if not (_int(n, 1) and isinstance(rng_, (int, float)) and 0 <= rng_ < 1 and _int(seed, 0)):
+    if not (is_int(n, 1) and is_number(rng_) and 0 <= rng_ < 1 and is_int(seed, 0)):
         raise ConfigError(
             f"[study]: n must be an integer >= 1, range in [0, 1), seed >= 0; got "
             f"n={n!r}, range={rng_!r}, seed={seed!r}"

@@ -238,12 +238,9 @@ class Arrangement(Pattern):
 
 
 @dataclass(frozen=True, kw_only=True)
-class PseudoHarmonic(Harmonic):
-    """The harmonic pattern quantised optimally to k blade types."""
+class _Quantised:
+    """Mixin: the parent family's pattern quantised optimally to ``levels`` blade types."""
 
-    FAMILY: ClassVar[str] = "pseudo_harmonic"
-    DESCRIPTION: ClassVar[str] = "harmonic pattern quantised optimally to k blade types"
-    SPACE: ClassVar[dict] = {**Harmonic.SPACE, "levels": Parameter(1, 8, "int")}
     levels: int = 3
     error: str = "l2"
 
@@ -252,17 +249,21 @@ class PseudoHarmonic(Harmonic):
 
 
 @dataclass(frozen=True, kw_only=True)
-class PseudoLinear(Linear):
+class PseudoHarmonic(_Quantised, Harmonic):
+    """The harmonic pattern quantised optimally to k blade types."""
+
+    FAMILY: ClassVar[str] = "pseudo_harmonic"
+    DESCRIPTION: ClassVar[str] = "harmonic pattern quantised optimally to k blade types"
+    SPACE: ClassVar[dict] = {**Harmonic.SPACE, "levels": Parameter(1, 8, "int")}
+
+
+@dataclass(frozen=True, kw_only=True)
+class PseudoLinear(_Quantised, Linear):
     """The linear pattern quantised optimally to k blade types."""
 
     FAMILY: ClassVar[str] = "pseudo_linear"
     DESCRIPTION: ClassVar[str] = "linear pattern quantised optimally to k blade types"
     SPACE: ClassVar[dict] = {**Linear.SPACE, "levels": Parameter(1, 8, "int")}
-    levels: int = 3
-    error: str = "l2"
-
-    def deviations(self, n_blades):
-        return quantize(super().deviations(n_blades), self.levels, self.error)
 
 
 FAMILIES = {

@@ -12,7 +12,7 @@ import numpy as np
 
 import objectives as obj_mod
 
-from ..config import ConfigError
+from ..config import ConfigError, is_int, is_number
 from ..patterns import FAMILIES, Parameter, make_pattern
 
 __all__ = ["PatternSpace", "parse_pattern", "parse_objective", "OBJECTIVE_KINDS"]
@@ -58,10 +58,6 @@ class PatternSpace:
             else:
                 out[name] = [float(v) for v in np.linspace(p.low, p.high, points)]
         return out
-
-
-def _is_num(v):
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 def parse_pattern(section, n_blades: int) -> PatternSpace:
@@ -119,7 +115,9 @@ def parse_pattern(section, n_blades: int) -> PatternSpace:
                     )
                 search[key] = Parameter(kind="choice", choices=tuple(choices))
                 continue
-            if not (isinstance(value, list) and len(value) == 2 and all(_is_num(v) for v in value)):
+            if not (
+                isinstance(value, list) and len(value) == 2 and all(is_number(v) for v in value)
+            ):
                 raise ConfigError(
                     f"{where}: must be [low, high] or {{choices = [...]}}, got {value!r}"
                 )
@@ -184,22 +182,16 @@ def parse_objective(section, default_seed: int = 0, where: str = "[objective]"):
             )
     s = dict(section)
     checks = {
-        "n": (
-            lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 1,
-            "an integer >= 1",
-        ),
-        "range": (lambda v: _is_num(v) and 0 <= v < 1, "a number in [0, 1)"),
+        "n": (lambda v: is_int(v, 1), "an integer >= 1"),
+        "range": (lambda v: is_number(v) and 0 <= v < 1, "a number in [0, 1)"),
         "statistic": (lambda v: v in obj_mod.STATISTICS, f"one of {obj_mod.STATISTICS}"),
-        "q": (lambda v: _is_num(v) and 0 < v <= 1, "a number in (0, 1]"),
-        "seed": (
-            lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
-            "an integer >= 0",
-        ),
+        "q": (lambda v: is_number(v) and 0 < v <= 1, "a number in (0, 1]"),
+        "seed": (lambda v: is_int(v, 0), "an integer >= 0"),
         "aggregate": (lambda v: v in obj_mod.AGGREGATES, f"one of {obj_mod.AGGREGATES}"),
-        "resolution": (lambda v: _is_num(v) and v > 0, "a number > 0"),
+        "resolution": (lambda v: is_number(v) and v > 0, "a number > 0"),
         "base": (lambda v: v in ("perturbed", "permuted"), "'perturbed' or 'permuted'"),
         "mode": (lambda v: v in ("sum", "max"), "'sum' or 'max'"),
-        "weight": (lambda v: _is_num(v), "a number"),
+        "weight": (lambda v: is_number(v), "a number"),
     }
     for key, (ok, what) in checks.items():
         if key in s and not ok(s[key]):
