@@ -264,3 +264,55 @@ def test_shipped_configs_load():
     for name in ("fan26.toml", "quickstart.toml", "family26.toml"):
         cfg = load_config(ROOT / "configs" / name)
         assert cfg.model.n_blades == 26 and cfg.engine_orders
+
+
+def test_cyclic_and_family_configs_read_matrix_files(tmp_path):
+    """A user's FE sector as .npy/.csv files gives the same AF as the built-in model."""
+    from patopt.config import load_config
+
+    disc = lumped(26, 0.05)
+    cyc = disc.cyclic
+    np.save(tmp_path / "M0.npy", cyc.sector_mass)
+    np.savetxt(tmp_path / "K0.csv", cyc.sector_stiffness, delimiter=",")
+    np.save(tmp_path / "K1.npy", cyc.sector_coupling)
+    np.save(tmp_path / "Kb.npy", cyc.blade_stiffness_matrix)
+    np.save(tmp_path / "Mb.npy", cyc.blade_mass_matrix)
+    cfg = tmp_path / "cyclic.toml"
+    cfg.write_text(textwrap.dedent("""
+        [model]
+        type = "cyclic"
+        n_blades = 26
+        sector_mass = "M0.npy"
+        sector_stiffness = "K0.csv"
+        sector_coupling = "K1.npy"
+        blade_mass_matrix = "Mb.npy"
+        blade_stiffness_matrix = "Kb.npy"
+        blade_dofs = [0]
+        force_dofs = [0]
+        response_dofs = [0]
+        loss_factor = 0.003
+
+        [excitation]
+        engine_orders = [3, 13]
+    """))
+    model = load_config(cfg).model
+    d = np.random.default_rng(1).uniform(-0.05, 0.05, (4, 26))
+    np.testing.assert_allclose(patopt.forced_response(model, d, [3, 13]).amplification,
+                               patopt.forced_response(disc, d, [3, 13]).amplification, rtol=1e-12)
+    np.savetxt(tmp_path / "freqs.csv", disc.tuned_family_frequencies(), delimiter=",")
+    fam = tmp_path / "family.toml"
+    fam.write_text(textwrap.dedent("""
+        [model]
+        type = "family"
+        n_blades = 26
+        tuned_frequencies = "freqs.csv"
+        loss_factor = 0.003
+
+        [excitation]
+        engine_orders = [3]
+    """))
+    fm = load_config(fam).model
+    np.testing.assert_allclose(fm.tuned_frequencies, disc.tuned_family_frequencies())
+    cfg.write_text(cfg.read_text().replace('"K1.npy"', '"missing.npy"'))
+    rc = main(["evaluate", str(cfg)])
+    assert rc == 2
