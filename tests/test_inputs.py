@@ -278,7 +278,8 @@ def test_cyclic_and_family_configs_read_matrix_files(tmp_path):
     np.save(tmp_path / "Kb.npy", cyc.blade_stiffness_matrix)
     np.save(tmp_path / "Mb.npy", cyc.blade_mass_matrix)
     cfg = tmp_path / "cyclic.toml"
-    cfg.write_text(textwrap.dedent("""
+    cfg.write_text(
+        textwrap.dedent("""
         [model]
         type = "cyclic"
         n_blades = 26
@@ -294,14 +295,19 @@ def test_cyclic_and_family_configs_read_matrix_files(tmp_path):
 
         [excitation]
         engine_orders = [3, 13]
-    """))
+    """)
+    )
     model = load_config(cfg).model
     d = np.random.default_rng(1).uniform(-0.05, 0.05, (4, 26))
-    np.testing.assert_allclose(patopt.forced_response(model, d, [3, 13]).amplification,
-                               patopt.forced_response(disc, d, [3, 13]).amplification, rtol=1e-12)
+    np.testing.assert_allclose(
+        patopt.forced_response(model, d, [3, 13]).amplification,
+        patopt.forced_response(disc, d, [3, 13]).amplification,
+        rtol=1e-12,
+    )
     np.savetxt(tmp_path / "freqs.csv", disc.tuned_family_frequencies(), delimiter=",")
     fam = tmp_path / "family.toml"
-    fam.write_text(textwrap.dedent("""
+    fam.write_text(
+        textwrap.dedent("""
         [model]
         type = "family"
         n_blades = 26
@@ -310,7 +316,8 @@ def test_cyclic_and_family_configs_read_matrix_files(tmp_path):
 
         [excitation]
         engine_orders = [3]
-    """))
+    """)
+    )
     fm = load_config(fam).model
     np.testing.assert_allclose(fm.tuned_frequencies, disc.tuned_family_frequencies())
     cfg.write_text(cfg.read_text().replace('"K1.npy"', '"missing.npy"'))

@@ -227,6 +227,7 @@ BAD = [
     ("[pattern.search]\nlevels = [0, 3]", "k (blade types) must be >= 1"),
     ('[pattern.search]\nlevels = "3"', "[pattern.search] levels: must be [low, high]"),
     ('[search]\nn_trials = "many"', "[search] n_trials: must be an integer"),
+    ("[pattern]\nresolution = 0", "[pattern] resolution: must be a number > 0"),
     ('[search]\nsampler = "bayes"', "[search] sampler: must be one of"),
     ("[search]\ncolour = 2", "[search] colour: unknown key"),
     ('[objective]\nkind = "best"', "[objective] kind: got 'best'"),

@@ -74,6 +74,13 @@ def parse_pattern(section, n_blades: int) -> PatternSpace:
             raise ConfigError(
                 f"[pattern] {key}: unknown key; allowed: family, fixed, search, resolution"
             )
+    if "resolution" in section and not (
+        is_number(section["resolution"]) and section["resolution"] > 0
+    ):
+        raise ConfigError(
+            f"[pattern] resolution: must be a number > 0 (a fraction), got "
+            f"{section['resolution']!r}"
+        )
     family = section.get("family")
     if family not in FAMILIES:
         raise ConfigError(f"[pattern] family: got {family!r}; allowed: {', '.join(FAMILIES)}")
