@@ -277,3 +277,31 @@ def test_study_writes_csv_and_markdown(tmp_path):
     assert row["6EO nominal"] == pytest.approx(patopt.forced_response(model, d, 6).amplification)
     assert row["3EO % diff"] == pytest.approx(100 * (row["3EO perturbed"] / row["3EO nominal"] - 1))
     assert (tmp_path / "st" / "study.md").read_text().count("\n") == len(table) + 2
+
+
+@pytest.mark.parametrize("sampler", ["random", "grid"])
+def test_other_samplers_run(tmp_path, sampler):
+    text = RUN.replace('sampler = "tpe"', f'sampler = "{sampler}"\ngrid_points = 2')
+    text = text.replace("n_trials = 6", "n_trials = 4")
+    cfg, out = _write(tmp_path, sampler, text)
+    assert main(["run", str(cfg)]) == 0
+    trials = pd.read_csv(out / "trials.csv")
+    assert len(trials) == 4
+    if sampler == "grid":  # amplitude takes only the grid's two values
+        assert set(trials["param_amplitude"].round(6)) <= {0.005, 0.3}
+
+
+def test_cmaes_without_the_package_is_a_clear_error(tmp_path, capsys, monkeypatch):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_cmaes(name, *args, **kwargs):
+        if name == "cmaes":
+            raise ImportError("no cmaes")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_cmaes)
+    cfg, _ = _write(tmp_path, "c", RUN.replace('sampler = "tpe"', 'sampler = "cmaes"'))
+    assert main(["run", str(cfg)]) == 2
+    assert "pip install 'patopt[cmaes]'" in capsys.readouterr().err
