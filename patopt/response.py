@@ -8,17 +8,19 @@ The method, for each pattern of a batch:
 
        x_r(s) = sum_m  C[r, m] / (lambda_m (1 + i eta) - s),   C[r, m] = phi_m[r] * (phi_m^T f)
 
-2. ``|x_r|^2`` is sampled (one batched complex matrix product) at every natural frequency
-   of the band, at the geometric midpoints between them and at the band edges;
-3. for every blade and engine order the best sampled points seed a safeguarded Newton
-   iteration on ``d|x|^2/ds = 0`` using the exact analytic first and second derivatives
-   of the modal sum, vectorised over patterns, blades, engine orders and seeds. The peak
-   is the best value seen, so it never falls below a sampled value.
+2. ``|x_r|^2`` is sampled, in single precision by one batched complex matrix product, at
+   five points around every natural frequency of the band (``SAMPLE_OFFSETS``
+   half-power widths), at the geometric midpoints between them and at the band edges;
+3. every sampled local maximum within ``SEED_MARGIN`` of its row's best seeds a
+   safeguarded Newton iteration (in double precision) on ``1/|x|^2``, which is exactly
+   quadratic near an isolated resonance, with the analytic derivatives of the modal sum
+   (a compiled numba kernel, parallel over rows). A row's peak is the best point found.
 
 No Python loop runs over frequency points or patterns (only over fixed-size chunks of
-the batch, to bound memory). Newton converges quadratically, so peaks are accurate to
-far better than 1e-6 relative; ``tests/test_conformance.py`` checks this against a
-dense direct solve on a fine grid with local refinement.
+the batch, to bound memory). ``tests/test_conformance.py`` checks the peaks against a
+dense direct solve on a fine grid with local refinement (worst relative error 5e-10) and
+against a 30,000-point grid of the modal sum (two resonances within a half-power width
+once fooled a sparser seed strategy).
 """
 
 from __future__ import annotations
@@ -156,11 +158,11 @@ def _in_two_threads(fn, *arrays):
 
 
 def _pool():
-    if "pool" not in _BLAS:
+    if "pool" not in _RUNTIME:
         from concurrent.futures import ThreadPoolExecutor
 
-        _BLAS["pool"] = ThreadPoolExecutor(1, thread_name_prefix="patopt-eig")
-    return _BLAS["pool"]
+        _RUNTIME["pool"] = ThreadPoolExecutor(1, thread_name_prefix="patopt-eig")
+    return _RUNTIME["pool"]
 
 
 def _peaks_chunk(model, d, engine_orders, band):
@@ -186,7 +188,8 @@ def _peaks_chunk(model, d, engine_orders, band):
     return peak, peak_w, band_w
 
 
-_BLAS = {}
+#: Lazily created runtime helpers: the BLAS thread controller and a one-thread pool.
+_RUNTIME = {}
 
 
 def _single_threaded_blas():
@@ -195,11 +198,11 @@ def _single_threaded_blas():
     (numba's kernels use the cores instead.) The user's global setting is restored
     after each call.
     """
-    if "controller" not in _BLAS:
+    if "controller" not in _RUNTIME:
         from threadpoolctl import ThreadpoolController
 
-        _BLAS["controller"] = ThreadpoolController()
-    return _BLAS["controller"].limit(limits=1, user_api="blas")
+        _RUNTIME["controller"] = ThreadpoolController()
+    return _RUNTIME["controller"].limit(limits=1, user_api="blas")
 
 
 def _peaks(model, d, engine_orders, band):
