@@ -332,6 +332,24 @@ def load_config(path, sections=SECTIONS) -> Config:
 
     Relative file names of matrices and vectors are resolved against the directory of
     the config file; ``[output] directory`` is relative to the current working directory.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The ``.toml`` file.
+    sections : sequence of str
+        Top-level tables allowed.
+
+    Returns
+    -------
+    Config
+        With the constructed ``model``, ``engine_orders``, ``band``,
+        ``output_directory`` and the parsed document as ``raw``.
+
+    Raises
+    ------
+    ConfigError
+        A missing file, invalid TOML, or a bad key or value (the message names it).
     """
     path = Path(path)
     if not path.exists():

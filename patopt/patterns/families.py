@@ -284,7 +284,24 @@ FAMILIES = {
 
 
 def make_pattern(family: str, **params) -> Pattern:
-    """Build a pattern of a named family; unknown families or parameters raise ValueError."""
+    """Build a pattern of a named family.
+
+    Parameters
+    ----------
+    family : str
+        A key of :data:`FAMILIES` (``"harmonic"``, ``"pseudo_linear"``, ...).
+    **params
+        The family's parameters (see its class).
+
+    Returns
+    -------
+    Pattern
+
+    Raises
+    ------
+    ValueError
+        An unknown family or parameter, or ``levels < 1``.
+    """
     if family not in FAMILIES:
         raise ValueError(f"family must be one of {', '.join(FAMILIES)}, got {family!r}")
     cls = FAMILIES[family]

@@ -401,6 +401,22 @@ def random_reference(
     The discs are U(-h, h) with ``h = max(T/2, scatter)``: a disc made to a tolerance
     band T, but never with less scatter than ``scatter`` (the robust objective's
     perturbation range), which every real disc has.
+
+    Parameters
+    ----------
+    model : bladed-disc model
+    engine_orders : sequence of int
+    tolerance_ranges : sequence of float
+        T = max - min deviation of each design (fractions).
+    n_samples, seed : int
+        Random discs per range and their seed (common random numbers across ranges).
+    band : (float, float), optional
+    scatter : float
+        Least half-range of the random discs.
+
+    Returns
+    -------
+    ndarray, shape (len(tolerance_ranges),)
     """
     from ..response import forced_response
 

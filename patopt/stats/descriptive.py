@@ -206,7 +206,22 @@ def fit_distribution(x, name: str, alpha: float = 0.01) -> Fit:
 
 
 def fit_all(x, names=None, alpha: float = 0.01) -> list[Fit]:
-    """Fit every named distribution; sorted best first (smallest KS statistic)."""
+    """Fit every named distribution; sorted best first (smallest KS statistic).
+
+    Parameters
+    ----------
+    x : array_like, shape (n,)
+        Sample.
+    names : sequence of str, optional
+        Keys of :data:`DISTRIBUTIONS` (default: all eight).
+    alpha : float
+        Significance level of the goodness-of-fit verdicts.
+
+    Returns
+    -------
+    list of Fit
+        Fits that failed to converge are left out.
+    """
     names = list(DISTRIBUTIONS) if names is None else list(names)
     fits = []
     for name in names:
