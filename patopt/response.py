@@ -46,8 +46,9 @@ SEED_MARGIN = 0.3
 MAX_NEWTON = 30
 #: Newton stops when no seed moves more than this times the half-power width.
 NEWTON_TOL = 1e-2
-#: Patterns per chunk (bounds the memory of the modal-sum arrays).
-CHUNK = 128
+#: Patterns per chunk: bounds the memory of the modal-sum arrays (about 50 MB for a
+#: 26-blade lumped disc and 3 EOs); larger chunks amortise fixed costs.
+CHUNK = 512
 
 
 @dataclass(frozen=True)
