@@ -157,12 +157,12 @@ def _plot(front, out: Path, reference):
     )
     for k, r, y in zip(front["blade_types"], reference, front["objective"]):
         ax.plot([k, k], [y, r], ":", color="0.6", lw=0.8)
-    for _, row in front.iterrows():
+    for i, (_, row) in enumerate(front.iterrows()):  # labels alternate above and below
         ax.annotate(
-            f"±{50 * row['tolerance_range']:.1f}%",
+            f"{row['family']}, ±{50 * row['tolerance_range']:.1f}%",
             (row["blade_types"], row["objective"]),
             textcoords="offset points",
-            xytext=(5, 5),
+            xytext=(-20, 8) if i % 2 == 0 else (-20, -14),
             fontsize=7,
         )
     ax.set_xlabel("blade types k")
