@@ -131,7 +131,7 @@ def _band_and_seeds(model, lam: np.ndarray, band):
     return s_lo, s_hi, pts
 
 
-def _modal_coefficients(model, lam, modes, engine_orders):
+def _modal_coefficients(model, modes, engine_orders):
     """C[b, r*E + e, m]: response-DOF amplitude times modal force (double and single)."""
     force = model._force(engine_orders)  # (n, E)
     mt = np.swapaxes(modes, 1, 2)
@@ -169,7 +169,7 @@ def _pool():
 def _peaks_chunk(model, d, engine_orders, band):
     lam, modes = _in_two_threads(model._eig, d)
     eta = model.loss_factor
-    coef, coef32, n_r, n_e = _modal_coefficients(model, lam, modes, engine_orders)
+    coef, coef32, n_r, n_e = _modal_coefficients(model, modes, engine_orders)
     s_lo, s_hi, pts = _band_and_seeds(model, lam, band)
     # 1. |x|^2 at the sorted sample points: one batched complex GEMM; single precision
     #    is plenty to choose seeds (the peaks themselves are computed in double)
@@ -318,7 +318,7 @@ def frequency_response(model, deviations, engine_order, frequencies) -> np.ndarr
     d, _ = as_deviations(deviations, model.n_blades)
     eos, _ = as_engine_orders(engine_order)
     lam, modes = model._eig(d[:1])
-    coef, _, _, _ = _modal_coefficients(model, lam, modes, eos[:1])
+    coef, _, _, _ = _modal_coefficients(model, modes, eos[:1])
     s = np.asarray(frequencies, dtype=float) ** 2
     h = 1.0 / (lam[0] * (1.0 + 1j * model.loss_factor) - s[:, None])  # (F, m)
     x = np.abs(h @ coef[0].T)  # (F, R)

@@ -123,7 +123,7 @@ def _plots_run(out: Path, model, eos, band, trials: pd.DataFrame, best_d: np.nda
     return ["history.png", "best_pattern.png", "envelope.png"]
 
 
-def trials_table(study, space) -> pd.DataFrame:
+def trials_table(study) -> pd.DataFrame:
     """One row per finished trial: parameters, value and every objective component."""
     import optuna
 
@@ -198,7 +198,7 @@ def run_config(
             study = open_study(
                 storage, search.study_name, make_sampler(search.sampler, search.seed, space)
             )
-        trials = trials_table(study, space)
+        trials = trials_table(study)
         if len(trials):
             write_text_atomic(out / "trials.csv", trials.to_csv(index=False))
     elapsed = time.perf_counter() - t0
