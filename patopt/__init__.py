@@ -10,13 +10,49 @@ The public API, in one flat namespace::
     res.amplification
 """
 
-from . import patterns, stats
-from .config import load_config
-from .models import BladedDiscModel, CyclicModel, FamilyModel, LumpedDisc
-from .patterns import make_pattern, quantize
-from .response import ForcedResponse, forced_response, frequency_response
-from .search.pareto import ParetoResult, ParetoSpace, pareto_search, random_reference
-from .stats import MonteCarloResult, fit_all, moments, monte_carlo, random_deviations
+import importlib
+
+#: Public name -> module that defines it. Imported on first use, so ``import patopt``
+#: and ``patopt --help`` stay fast and no layer imports a layer above it.
+_LAZY = {
+    "BladedDiscModel": "patopt.models",
+    "CyclicModel": "patopt.models",
+    "FamilyModel": "patopt.models",
+    "LumpedDisc": "patopt.models",
+    "ModalSystem": "patopt.modal",
+    "load_config": "patopt.config",
+    "make_pattern": "patopt.patterns",
+    "quantize": "patopt.patterns",
+    "ForcedResponse": "patopt.response",
+    "forced_response": "patopt.response",
+    "frequency_response": "patopt.response",
+    "ParetoResult": "patopt.search.pareto",
+    "ParetoSpace": "patopt.search.pareto",
+    "pareto_search": "patopt.search.pareto",
+    "random_reference": "patopt.search.pareto",
+    "MonteCarloResult": "patopt.stats",
+    "fit_all": "patopt.stats",
+    "moments": "patopt.stats",
+    "monte_carlo": "patopt.stats",
+    "random_deviations": "patopt.stats",
+}
+_SUBMODULES = ("patterns", "stats", "models", "testing", "runners", "jobs")
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+    elif name in _SUBMODULES:
+        value = importlib.import_module(f"patopt.{name}")
+    else:
+        raise AttributeError(f"module 'patopt' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY) | set(_SUBMODULES))
+
 
 __version__ = "0.1.0"
 

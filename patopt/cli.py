@@ -8,28 +8,35 @@ from __future__ import annotations
 
 import argparse
 import sys
-
-import numpy as np
+from pathlib import Path
 
 from . import __version__
-from .config import load_config
-from .io import read_patterns, write_json_atomic
-from .response import forced_response
+
+
+def _abs(path):
+    return None if path is None else str(Path(path).resolve())
+
+
+def _job(command, args, **options):
+    from .jobs import prepare
+
+    options = {k: v for k, v in options.items() if v is not None}
+    return prepare(command, args.config, options=options)
 
 
 def _evaluate(args) -> int:
-    cfg = load_config(args.config)
-    model = cfg.model
-    if args.deviations:
-        names, d = read_patterns(args.deviations, model.n_blades)
-    else:
-        names, d = ["tuned"], np.zeros((1, model.n_blades))
-    res = forced_response(model, d, cfg.engine_orders, band=cfg.band)
-    eos = [int(e) for e in cfg.engine_orders]
+    job = _job("evaluate", args, deviations=_abs(args.deviations))
+    result = job.execute(None)
     import pandas as pd
 
-    table = pd.DataFrame(res.amplification, index=names, columns=[f"AF {e}EO" for e in eos])
-    table["AF max"] = res.amplification.max(axis=1)
+    model = job.config.model
+    eos = result["engine_orders"]
+    table = pd.DataFrame(
+        [[p["amplification"][str(e)] for e in eos] for p in result["patterns"]],
+        index=[p["name"] for p in result["patterns"]],
+        columns=[f"AF {e}EO" for e in eos],
+    )
+    table["AF max"] = table.max(axis=1)
     table.index.name = "pattern"
     print(
         f"model: {type(model).__name__}, N = {model.n_blades}, loss factor = "
@@ -37,61 +44,28 @@ def _evaluate(args) -> int:
     )
     print(table.to_string(float_format=lambda v: f"{v:.4f}"))
     if args.json:
-        data = {
-            "config": str(args.config),
-            "model": type(model).__name__,
-            "n_blades": model.n_blades,
-            "engine_orders": eos,
-            "tuned_peak": {str(e): float(v) for e, v in zip(eos, res.tuned_peak)},
-            "tuned_peak_frequency": {
-                str(e): float(v) for e, v in zip(eos, res.tuned_peak_frequency)
-            },
-            "patterns": [
-                {
-                    "name": names[b],
-                    "deviations": d[b].tolist(),
-                    "amplification": {
-                        str(e): float(res.amplification[b, i]) for i, e in enumerate(eos)
-                    },
-                    "peak_frequency": {
-                        str(e): float(res.peak_frequency[b, i]) for i, e in enumerate(eos)
-                    },
-                    "blade_peaks": {
-                        str(e): res.blade_peaks[b, :, i].tolist() for i, e in enumerate(eos)
-                    },
-                    "band": res.band[b].tolist(),
-                }
-                for b in range(len(names))
-            ],
-        }
-        write_json_atomic(args.json, data)
+        from .io import write_json_atomic
+
+        result = {**result, "config": str(args.config)}
+        write_json_atomic(args.json, result)
         print(f"wrote {args.json}")
     return 0
 
 
 def _mc(args) -> int:
-    from pathlib import Path
+    import pandas as pd
 
-    from .mc import parse_mc, run_mc
-
-    cfg = load_config(args.config)
-    settings = parse_mc(cfg.raw)
-    if args.scheduler:
-        settings = type(settings)(**{**settings.__dict__, "scheduler": args.scheduler})
-    out = Path(args.output) if args.output else cfg.output_directory / "mc"
-    res = run_mc(cfg, settings, out)
     from .mc import summary_markdown
 
-    print(summary_markdown(res["summary"], res["reduction"]), end="")
+    job = _job("mc", args, scheduler=args.scheduler)
+    res = job.execute(args.output)
+    print(summary_markdown(pd.DataFrame(res["summary"]), pd.DataFrame(res["reduction"])), end="")
     return 0
 
 
 def _run(args) -> int:
-    from .run import run_config
-
-    cfg = load_config(args.config)
-    res = run_config(cfg, out_dir=args.output, workers=args.workers, n_trials=args.n_trials)
-    best = res["best"]
+    job = _job("run", args, workers=args.workers, n_trials=args.n_trials)
+    best = job.execute(args.output)
     print(f"best {best['family']} pattern: {best['description']}")
     print(
         f"objective {best['objective']:.4f} "
@@ -103,23 +77,23 @@ def _run(args) -> int:
 
 
 def _study(args) -> int:
-    from .run import study_config
-
-    cfg = load_config(args.config)
-    table = study_config(cfg, out_dir=args.output)
     import pandas as pd
 
+    res = _job("study", args).execute(args.output)
+    table = pd.DataFrame(res["patterns"])
     with pd.option_context("display.width", 200, "display.max_columns", 50):
         print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     return 0
 
 
 def _pareto(args) -> int:
-    from .pareto_run import front_table, run_pareto
+    import pandas as pd
 
-    cfg = load_config(args.config)
-    res = run_pareto(cfg, out_dir=args.output, workers=args.workers, scheduler=args.scheduler)
-    print(front_table(res["front"]), end="")
+    from .pareto_run import front_table
+
+    job = _job("pareto", args, workers=args.workers, scheduler=args.scheduler)
+    res = job.execute(args.output)
+    print(front_table(pd.DataFrame(res["front"])), end="")
     return 0
 
 

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .models import CyclicModel, FamilyModel, LumpedDisc
+from . import models as _models  # noqa: F401  (registers the model types)
+from .models.registry import MODEL_TYPES, model_schema
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -90,65 +91,6 @@ SECTIONS = (
 
 _INT, _FLOAT, _STR, _INTS, _FLOATS, _MATRIX = "int", "float", "str", "ints", "floats", "matrix"
 
-_MODEL_KEYS = {
-    "lumped": {
-        "n_blades": _INT,
-        "blade_mass": _FLOAT,
-        "disc_mass": _FLOAT,
-        "blade_stiffness": _FLOAT,
-        "disc_stiffness": _FLOAT,
-        "coupling_stiffness": _FLOAT,
-        "loss_factor": _FLOAT,
-        "mistuning": _STR,
-        "family": _INT,
-    },
-    "family": {
-        "n_blades": _INT,
-        "tuned_frequencies": _FLOATS,
-        "loss_factor": _FLOAT,
-        "mistuning": _STR,
-        "participation": _FLOATS,
-        "blade_amplitude": _FLOATS,
-    },
-    "cyclic": {
-        "n_blades": _INT,
-        "sector_mass": _MATRIX,
-        "sector_stiffness": _MATRIX,
-        "sector_coupling": _MATRIX,
-        "blade_dofs": _INTS,
-        "force_dofs": _INTS,
-        "response_dofs": _INTS,
-        "loss_factor": _FLOAT,
-        "mistuning": _STR,
-        "family": _INT,
-        "blade_mass_matrix": _MATRIX,
-        "blade_stiffness_matrix": _MATRIX,
-    },
-}
-_MODEL_REQUIRED = {
-    "lumped": (
-        "n_blades",
-        "blade_mass",
-        "disc_mass",
-        "blade_stiffness",
-        "disc_stiffness",
-        "coupling_stiffness",
-        "loss_factor",
-    ),
-    "family": ("n_blades", "tuned_frequencies", "loss_factor"),
-    "cyclic": (
-        "n_blades",
-        "sector_mass",
-        "sector_stiffness",
-        "sector_coupling",
-        "blade_dofs",
-        "force_dofs",
-        "response_dofs",
-        "loss_factor",
-    ),
-}
-_MODEL_CLASS = {"lumped": LumpedDisc, "family": FamilyModel, "cyclic": CyclicModel}
-
 
 @dataclass(frozen=True)
 class Config:
@@ -181,6 +123,8 @@ def _type_name(kind: str) -> str:
         _INTS: "a list of integers",
         _FLOATS: "a list of numbers (or a .npy/.csv file name)",
         _MATRIX: "a matrix: a .npy or .csv file name, or a list of lists of numbers",
+        "bool": "true or false",
+        "table": "a table",
     }[kind]
 
 
@@ -217,6 +161,8 @@ def _check_value(where: str, value, kind: str, base: Path | None):
             isinstance(v, str) or (isinstance(v, list) and all(is_num(x) for x in v))
         ),
         _MATRIX: lambda v: isinstance(v, (str, list)),
+        "bool": lambda v: isinstance(v, bool),
+        "table": lambda v: isinstance(v, dict),
     }[kind](value)
     if not ok:
         raise ConfigError(f"{where}: must be {_type_name(kind)}, got {value!r}")
@@ -226,15 +172,24 @@ def _check_value(where: str, value, kind: str, base: Path | None):
 
 
 def build_model(section: dict, base: Path | None = None):
-    """Construct the model described by a ``[model]`` table."""
+    """Construct the model described by a ``[model]`` table.
+
+    The allowed keys, the required ones and the kind of each value come from the model
+    class registered for ``type`` (:mod:`patopt.models.registry`). A ``file`` key names
+    a TOML file (relative to ``base``) whose top-level table is the model: the other
+    keys of ``[model]`` then override it, so shipped configs share one model.
+    """
     if not isinstance(section, dict):
         raise ConfigError("[model]: must be a table")
+    section = _with_model_file(section, base)
     kind = section.get("type")
+    allowed_types = ", ".join(f'"{t}"' for t in MODEL_TYPES)
     if kind is None:
-        raise ConfigError('[model] type: missing; allowed: "lumped", "family", "cyclic"')
-    if kind not in _MODEL_KEYS:
-        raise ConfigError(f'[model] type: got {kind!r}; allowed: "lumped", "family", "cyclic"')
-    keys = _MODEL_KEYS[kind]
+        raise ConfigError(f"[model] type: missing; allowed: {allowed_types}")
+    if not isinstance(kind, str) or kind not in MODEL_TYPES:
+        raise ConfigError(f"[model] type: got {kind!r}; allowed: {allowed_types}")
+    schema = model_schema(kind)
+    keys = schema.kinds
     kwargs = {}
     for key, value in section.items():
         if key == "type":
@@ -242,20 +197,49 @@ def build_model(section: dict, base: Path | None = None):
         if key not in keys:
             allowed = ", ".join(keys)
             raise ConfigError(
-                f"[model] {key}: unknown key for type {kind!r}; allowed: type, {allowed}"
+                f"[model] {key}: unknown key for type {kind!r}; allowed: type, file, {allowed}"
             )
         kwargs[key] = _check_value(f"[model] {key}", value, keys[key], base)
-    for key in _MODEL_REQUIRED[kind]:
+    for key in schema.required:
         if key not in kwargs:
             raise ConfigError(f"[model] {key}: missing (required for type {kind!r})")
     try:
-        return _MODEL_CLASS[kind](**kwargs)
+        return schema.cls(**kwargs)
     except ValueError as exc:
+        key = getattr(exc, "field", None)
         msg = str(exc)
-        key = msg.split(" ", 1)[0]
-        prefix = f"[model] {key}:" if key in keys else "[model]:"
-        rest = msg[len(key) + 1 :] if key in keys else msg
-        raise ConfigError(f"{prefix} {rest}") from None
+        if key is None:
+            first = msg.split(" ", 1)[0]
+            key = first if first in keys else None
+        if key is not None and msg.startswith(key + " "):
+            msg = msg[len(key) + 1 :]
+        prefix = f"[model] {key}:" if key is not None else "[model]:"
+        raise ConfigError(f"{prefix} {msg}") from None
+
+
+def _with_model_file(section: dict, base: Path | None) -> dict:
+    """``[model] file = "models/x.toml"``: that file's table, overridden by the others."""
+    if "file" not in section:
+        return section
+    name = section["file"]
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"[model] file: must be a TOML file name, got {name!r}")
+    path = Path(name)
+    if not path.is_absolute() and base is not None:
+        path = base / path
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"[model] file: cannot read {str(path)!r}: {exc.strerror}") from None
+    try:
+        table = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"[model] file: {str(path)!r} is not valid TOML: {exc}") from None
+    table = table.get("model", table)
+    if "file" in table:
+        raise ConfigError(f"[model] file: {str(path)!r} must not name another file")
+    merged = {**table, **{k: v for k, v in section.items() if k != "file"}}
+    return merged
 
 
 def _parse_excitation(section) -> tuple[list, tuple | None]:

@@ -9,6 +9,7 @@ import scipy.linalg
 
 from .._validation import check_choice, check_int, check_positive
 from .base import MISTUNING_KINDS, BladedDiscModel, freeze
+from .registry import register_model
 
 
 def _as_square(name: str, value, n: int | None = None) -> np.ndarray:
@@ -48,6 +49,9 @@ def _as_dofs(name: str, value, n_dof: int) -> np.ndarray:
     return dofs
 
 
+@register_model(
+    "cyclic", kinds={"blade_dofs": "ints", "force_dofs": "ints", "response_dofs": "ints"}
+)
 @dataclass(frozen=True, kw_only=True, eq=False)
 class CyclicModel(BladedDiscModel):
     r"""Cyclic assembly of N identical sectors from its sector matrices.

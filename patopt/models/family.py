@@ -9,6 +9,7 @@ import numpy as np
 from .._validation import check_choice, check_int, check_positive
 from .base import MISTUNING_KINDS, BladedDiscModel, freeze, real_fourier_basis
 from .cyclic import CyclicModel
+from .registry import register_model
 
 
 def _per_nodal_diameter(name: str, value, n_blades: int, *, upper: float | None = None):
@@ -58,6 +59,11 @@ def _sector_calibration(cyc, family, w2, participation, grid=None):
     return grid, values
 
 
+@register_model(
+    "family",
+    kinds={"tuned_frequencies": "floats", "participation": "floats", "blade_amplitude": "floats"},
+    exclude=("calibration",),
+)
 @dataclass(frozen=True, kw_only=True, eq=False)
 class FamilyModel(BladedDiscModel):
     r"""One isolated mode family in the travelling-wave basis (FMM / SNM).

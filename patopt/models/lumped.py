@@ -9,8 +9,10 @@ import numpy as np
 from .._validation import check_choice, check_int, check_positive
 from .base import MISTUNING_KINDS, BladedDiscModel
 from .cyclic import CyclicModel
+from .registry import register_model
 
 
+@register_model("lumped")
 @dataclass(frozen=True, kw_only=True, eq=False)
 class LumpedDisc(BladedDiscModel):
     r"""Lumped mass–spring bladed disc, two DOFs per sector.

@@ -1,0 +1,35 @@
+"""Design objectives that do not need a forced response: blade types, tolerance range."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from patopt.patterns import count_blade_types
+
+from .base import Objective, Score
+
+__all__ = ["BladeTypes", "ToleranceRange"]
+
+
+class BladeTypes(Objective):
+    """Number of distinct blade types at a manufacturing resolution (default 1e-4)."""
+
+    def __init__(self, resolution=1e-4, name="blade_types"):
+        self.resolution, self.name = resolution, name
+
+    def evaluate(self, model, deviations, engine_orders, band=None):
+        d = np.atleast_2d(np.asarray(deviations, dtype=float))
+        v = np.array([count_blade_types(row, self.resolution) for row in d], dtype=float)
+        return Score(v, None, {self.name: v})
+
+
+class ToleranceRange(Objective):
+    """``max - min`` deviation of the pattern (wider is cheaper to make)."""
+
+    def __init__(self, name="tolerance_range"):
+        self.name = name
+
+    def evaluate(self, model, deviations, engine_orders, band=None):
+        d = np.atleast_2d(np.asarray(deviations, dtype=float))
+        v = d.max(axis=1) - d.min(axis=1)
+        return Score(v, None, {self.name: v})

@@ -1,0 +1,142 @@
+"""Commands as jobs: validate up front, then run, with progress and cancellation.
+
+This is the one entry point that the CLI, a notebook and the HTTP service share::
+
+    job = patopt.jobs.prepare("evaluate", "configs/fan26.toml",
+                              options={"deviations": "patterns.csv"})
+    result = job.execute("results/x", progress=print_progress, cancel=event)
+
+:func:`prepare` validates everything a command will read (config sections, input
+files, options) and raises :class:`patopt.config.ConfigError` with the CLI's one-line
+message before any computing. :meth:`Job.execute` computes, writes the command's output
+files into ``out_dir`` and returns the typed result as a JSON-serialisable dict (for
+``evaluate``: the object that ``patopt evaluate --json`` writes).
+
+Contract (used by the CLI and the service)
+------------------------------------------
+- ``config``: a path to a TOML file, TOML text, or the parsed structure (a dict).
+  Relative file names in it resolve against ``base_dir`` (default: the config file's
+  folder, or the current directory for text and dicts).
+- ``options``: the CLI's flags by name: ``workers``, ``n_trials``, ``scheduler``,
+  ``deviations``, ``blades``, ``spares``, ``worst``, ``target``, ... (file options are
+  file names, relative to ``base_dir``).
+- ``progress(fraction, message)``: ``fraction`` in [0, 1] or None when unknown.
+- ``cancel``: anything with ``is_set()`` (a ``threading.Event``); a cancelled job stops
+  at the next safe point and returns its partial result with ``"complete": False``.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .config import SECTIONS, Config, ConfigError, load_config, parse_config
+
+__all__ = ["Job", "COMMANDS", "register_command", "prepare", "read_config"]
+
+
+def read_config(config, base_dir=None) -> Config:
+    """A validated :class:`~patopt.config.Config` from a path, TOML text or a dict."""
+    if isinstance(config, Config):
+        return config
+    if isinstance(config, dict):
+        base = Path(base_dir) if base_dir is not None else Path.cwd()
+        return parse_config(config, base=base, sections=SECTIONS)
+    if isinstance(config, Path) or (
+        isinstance(config, str) and "\n" not in config and config.endswith(".toml")
+    ):
+        cfg = load_config(config)
+        if base_dir is not None:
+            cfg = parse_config(cfg.raw, base=Path(base_dir), sections=SECTIONS, path=cfg.path)
+        return cfg
+    if isinstance(config, str):
+        from .config import tomllib
+
+        try:
+            raw = tomllib.loads(config)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"config: not valid TOML: {exc}") from None
+        base = Path(base_dir) if base_dir is not None else Path.cwd()
+        return parse_config(raw, base=base, sections=SECTIONS)
+    raise ConfigError(f"config: must be a TOML file name, TOML text or a table, got {config!r}")
+
+
+def stderr_progress(fraction, message):
+    """The default progress reporter: one line on standard error."""
+    print(message, file=sys.stderr, flush=True)
+
+
+@dataclass
+class Job:
+    """A validated command, ready to run.
+
+    Attributes
+    ----------
+    command : str
+    config : Config
+    options : dict
+    base_dir : pathlib.Path
+    """
+
+    command: str
+    config: Config
+    options: dict = field(default_factory=dict)
+    base_dir: Path = field(default_factory=Path.cwd)
+    _run: object = field(default=None, repr=False)
+
+    def execute(self, out_dir=None, *, progress=None, cancel=None) -> dict:
+        """Compute, write the output files into ``out_dir`` and return the result.
+
+        Parameters
+        ----------
+        out_dir : path, optional
+            Default: the config's ``[output] directory`` (for ``mc``, its ``mc`` folder).
+        progress : callable(fraction, message), optional
+            Default: lines on standard error.
+        cancel : threading.Event-like, optional
+
+        Returns
+        -------
+        dict
+            The typed result, JSON-serialisable.
+        """
+        progress = progress or stderr_progress
+        return self._run(self, out_dir, progress, cancel)
+
+
+#: command name -> preparer(cfg, options, base_dir) -> run(job, out_dir, progress, cancel)
+COMMANDS: dict = {}
+
+
+def register_command(name: str):
+    """Decorator: ``fn(cfg, options, base_dir)`` validates and returns the run function."""
+
+    def decorate(fn):
+        COMMANDS[name] = fn
+        return fn
+
+    return decorate
+
+
+def prepare(command: str, config, *, base_dir=None, options=None) -> Job:
+    """Validate a command's config, input files and options; raise ConfigError if bad."""
+    _load_builtin_commands()
+    if command not in COMMANDS:
+        raise ConfigError(f"command: got {command!r}; allowed: {', '.join(sorted(COMMANDS))}")
+    cfg = read_config(config, base_dir)
+    if base_dir is None:
+        base_dir = cfg.path.parent if cfg.path is not None else Path.cwd()
+    options = dict(options or {})
+    run = COMMANDS[command](cfg, options, Path(base_dir))
+    return Job(command, cfg, options, Path(base_dir), run)
+
+
+def resolve(base_dir: Path, name) -> Path:
+    """A file option relative to the job's base directory."""
+    p = Path(name)
+    return p if p.is_absolute() else Path(base_dir) / p
+
+
+def _load_builtin_commands():
+    from . import commands  # noqa: F401  (registers the built-in commands)
