@@ -7,10 +7,30 @@ depend on the runner: the work is split into the same deterministic batches.
 
 from __future__ import annotations
 
-__all__ = ["SerialRunner", "ProcessRunner", "DaskRunner", "make_runner"]
+__all__ = ["Runner", "SerialRunner", "ProcessRunner", "DaskRunner", "make_runner"]
 
 
-class SerialRunner:
+class Runner:
+    """The runner protocol: ``map(fn, arg_tuples) -> list`` in order, ``close()``, and a
+    context manager that closes on exit (also on an interrupt)."""
+
+    workers = 1
+
+    def map(self, fn, arg_tuples):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def close(self):
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
+class SerialRunner(Runner):
     """Run every batch in this process."""
 
     def map(self, fn, arg_tuples):
@@ -26,13 +46,14 @@ def _single_thread_numba():
     numba.set_num_threads(1)
 
 
-class ProcessRunner:
+class ProcessRunner(Runner):
     """``workers`` local processes (spawned, one numba thread each)."""
 
     def __init__(self, workers: int):
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
+        self.workers = workers
         self.pool = ProcessPoolExecutor(
             workers, mp_context=mp.get_context("spawn"), initializer=_single_thread_numba
         )
@@ -44,7 +65,7 @@ class ProcessRunner:
         self.pool.shutdown()
 
 
-class DaskRunner:
+class DaskRunner(Runner):
     """A Dask cluster: ``"local"`` starts a ``LocalCluster`` of ``workers`` processes,
     anything else is a scheduler address such as ``tcp://host:8786`` (every worker must
     have patopt installed)."""
