@@ -98,6 +98,18 @@ class CyclicModel(BladedDiscModel):
     blade_mass_matrix, blade_stiffness_matrix : array_like, shape (n, n), optional
         ``Mb`` and ``Kb`` when the blade blocks are not the blade-DOF part of
         ``M0``/``K0`` (for example a blade spring to a disc DOF).
+    sector_gyroscopic : array_like, shape (n, n), optional
+        ``G0``: the sector's skew-symmetric gyroscopic (Coriolis) matrix per unit
+        rotation speed (for a lumped mass ``m`` with in-plane DOFs ``(x, y)``:
+        ``2 m [[0, -1], [1, 0]]``). Mass mistuning scales the blade's block ``Gb`` (the
+        rows and columns of the blade DOFs) like the blade mass:
+        ``G_j = G0 + ((1 + d_j)^-2 - 1) Gb``.
+    omega_rotation : float
+        Rotation speed ``Omega`` >= 0, rad/s (default 0: not rotating). When it is
+        non-zero the forced response is ``(K (1 + i eta) - w^2 M + i w Omega G)^-1 f``
+        (thesis eq. 5-6), solved exactly on the 2n complex poles of the state-space
+        problem (:mod:`patopt.models.gyroscopic`). ``omega_rotation = 0`` is exactly the
+        non-rotating model.
 
     Notes
     -----
@@ -116,6 +128,8 @@ class CyclicModel(BladedDiscModel):
     family: int = 0
     blade_mass_matrix: np.ndarray | None = None
     blade_stiffness_matrix: np.ndarray | None = None
+    sector_gyroscopic: np.ndarray | None = None
+    omega_rotation: float = 0.0
     _cache: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -157,6 +171,25 @@ class CyclicModel(BladedDiscModel):
             s(self, name, freeze(a))
         s(self, "blade_mass_matrix", freeze(mb))
         s(self, "blade_stiffness_matrix", freeze(kb))
+        s(
+            self,
+            "omega_rotation",
+            check_positive("omega_rotation", self.omega_rotation, allow_zero=True),
+        )
+        if self.sector_gyroscopic is not None:
+            g0 = _as_square("sector_gyroscopic", self.sector_gyroscopic, n)
+            scale = max(np.abs(g0).max(), 1e-300)
+            if np.abs(g0 + g0.T).max() > 1e-10 * scale:
+                raise ValueError(
+                    "sector_gyroscopic must be skew-symmetric (G0^T = -G0), got a matrix "
+                    f"with max |G0 + G0^T| = {np.abs(g0 + g0.T).max():.3g}"
+                )
+            s(self, "sector_gyroscopic", freeze(g0))
+        elif self.omega_rotation != 0:
+            raise ValueError(
+                f"omega_rotation = {self.omega_rotation:g} needs sector_gyroscopic (the "
+                "sector's Coriolis matrix per unit rotation speed); give it, or omega_rotation = 0"
+            )
         freqs = self._nodal_diameter_eigenvalues()
         if freqs.min() <= 0:
             raise ValueError(
@@ -164,6 +197,41 @@ class CyclicModel(BladedDiscModel):
                 "sector_coupling give a zero or negative eigenvalue (a rigid-body mode "
                 "or a non-positive stiffness)"
             )
+
+    # -- rotation (Coriolis) ---------------------------------------------------------
+    @property
+    def rotating(self) -> bool:
+        """True when Coriolis forces act: ``omega_rotation != 0`` and ``G0`` given."""
+        return self.omega_rotation != 0 and self.sector_gyroscopic is not None
+
+    @property
+    def blade_gyroscopic_matrix(self) -> np.ndarray | None:
+        """``Gb``: the blade DOFs' rows and columns of ``G0`` (scaled by mass mistuning)."""
+        if self.sector_gyroscopic is None:
+            return None
+        blade = self.blade_dofs
+        gb = np.zeros_like(self.sector_gyroscopic)
+        gb[np.ix_(blade, blade)] = self.sector_gyroscopic[np.ix_(blade, blade)]
+        return gb
+
+    def modal_system(self, deviations, engine_orders, blade_vectors=False):
+        """Pole-residue form of the forced response (:class:`patopt.modal.ModalSystem`).
+
+        Rotating (``omega_rotation != 0`` with ``sector_gyroscopic``): the 2n complex
+        poles in ``z = w`` of the gyroscopic system (:mod:`patopt.models.gyroscopic`);
+        otherwise the base class's real modes in ``z = w^2``.
+        """
+        if self.rotating:
+            from .gyroscopic import rotating_modal_system
+
+            return rotating_modal_system(self, deviations, engine_orders, blade_vectors)
+        return super().modal_system(deviations, engine_orders, blade_vectors=blade_vectors)
+
+    def symmetries(self) -> frozenset:
+        """Exact symmetries of the response: rotating, reflection (EO reversal) is lost."""
+        if self.rotating:
+            return frozenset({"rotation"})
+        return getattr(super(), "symmetries", lambda: frozenset({"rotation", "reflection"}))()
 
     # -- tuned cyclic analysis ------------------------------------------------------
     @property

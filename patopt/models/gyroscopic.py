@@ -1,0 +1,290 @@
+r"""Exact forced response of rotating cyclic models with Coriolis (gyroscopic) forces.
+
+In the rotating frame the mistuned forced response at frequency ``w`` is (thesis eq. 5-6)::
+
+    (K (1 + i eta) - w^2 M + i w Omega G) x = f
+
+with ``G`` skew-symmetric. The gyroscopic modes do not diagonalise ``K (1 + i eta)``
+together with ``M``, so nothing like the real modal sum of the non-rotating engine holds.
+It is exact on the 2n poles of the state-space form in ``z = w``: with ``M = L L^T``,
+``u = L^T x``, ``Kt = L^-1 K (1 + i eta) L^-T``, ``Gt = L^-1 G L^-T`` and ``y = w u / c``
+(``c`` a frequency scale for conditioning)::
+
+    S = [[0,     c I      ],      (S - w) [u; y] = [0; L^-1 f / c]
+         [Kt/c,  i Omega Gt]]
+
+so with ``S = V diag(p) W`` (``W = V^-1``)::
+
+    x(w) = sum_m  (L^-T V_u)[:, m] * (W[m, n:] L^-1 f / c) / (p_m - w)
+
+exactly, damping included (the eigenproblem is solved once per loss factor). The left
+vectors are the rows of the inverse of the right-vector matrix: separate left
+eigenvector solves mis-pair the (near) double roots of a tuned disc. All 2n poles are
+kept; the positive-frequency ones have positive imaginary parts (``eta > 0``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._validation import as_deviations, as_engine_orders
+from ..modal import ModalSystem
+
+__all__ = [
+    "assembled_gyroscopic",
+    "rotating_modal_system",
+    "state_space_modal_system",
+    "sector_frequencies",
+    "evaluate",
+]
+
+#: Patterns per batched complex eig (bounds memory: 64 x 192 x 192 complex is 38 MB).
+EIG_CHUNK = 64
+
+
+def assembled_gyroscopic(model, deviations) -> np.ndarray:
+    """Assembled mistuned gyroscopic matrix per unit rotation speed.
+
+    Parameters
+    ----------
+    model : CyclicModel
+        With ``sector_gyroscopic``.
+    deviations : ndarray, shape (B, N)
+
+    Returns
+    -------
+    ndarray, shape (B, N*n, N*n)
+        Block diagonal: ``G0 + u_j Gb`` on sector j, ``u_j = (1 + d_j)^-2 - 1`` for mass
+        mistuning (the blade's gyroscopic block scales with its mass), ``G0`` otherwise.
+    """
+    d = np.asarray(deviations, dtype=float)
+    nb, n = model.n_blades, model.n_sector_dofs
+    b = d.shape[0]
+    g = np.zeros((b, nb, n, nb, n))
+    idx = np.arange(nb)
+    g[:, idx, :, idx, :] = model.sector_gyroscopic
+    if model.mistuning == "mass":
+        u = (1.0 + d) ** -2 - 1.0
+        g[:, idx, :, idx, :] += u.T[:, :, None, None] * model.blade_gyroscopic_matrix
+    return g.reshape(b, nb * n, nb * n)
+
+
+def _mass_factor(mass: np.ndarray):
+    """``L^-1`` for ``M = L L^T`` as a scale vector (diagonal M) or a matrix stack."""
+    diag = np.diagonal(mass, axis1=1, axis2=2)
+    if np.count_nonzero(mass - diag[:, :, None] * np.eye(mass.shape[1])) == 0:
+        return 1.0 / np.sqrt(diag), None
+    return None, np.linalg.inv(np.linalg.cholesky(mass))
+
+
+def state_space_modal_system(
+    stiffness,
+    mass,
+    gyroscopic,
+    omega_rotation,
+    loss_factor,
+    force,
+    response_index,
+    band_modes=None,
+    n_response=1,
+    blade_index=None,
+) -> ModalSystem:
+    """Pole-residue form of ``(K (1 + i eta) - w^2 M + i w Omega G) x = f`` in ``z = w``.
+
+    Parameters
+    ----------
+    stiffness, mass, gyroscopic : ndarray, shape (B, n, n)
+        Real ``K`` (symmetric), ``M`` (symmetric positive definite), ``G`` (skew, per unit
+        rotation speed) of each pattern.
+    omega_rotation : float
+        ``Omega``, rad/s (0 is allowed: then the poles are ``+-sqrt(lambda (1 + i eta))``).
+    loss_factor : float
+        ``eta`` > 0.
+    force : ndarray, shape (n, E), complex
+        One force vector per engine order.
+    response_index : ndarray of int, shape (R,)
+        The DOFs whose response is returned (blade by blade).
+    band_modes : slice, optional
+        Indices into the sorted poles the default band targets; default all the
+        positive-frequency poles ``slice(n, 2n)``.
+    n_response : int
+        Response DOFs per blade.
+    blade_index : ndarray of int, optional
+        Mistuned blade DOFs: return right and left vectors there as well.
+
+    Returns
+    -------
+    ModalSystem
+        ``variable = "w"``, 2n poles sorted by real part (n negative, n positive).
+    """
+    k = np.asarray(stiffness, dtype=float)
+    b, n, _ = k.shape
+    scale, linv = _mass_factor(np.asarray(mass, dtype=float))
+    g = np.asarray(gyroscopic, dtype=float)
+    f = np.asarray(force, dtype=complex)
+    if scale is not None:
+        kt = k * (scale[:, :, None] * scale[:, None, :])
+        gt = g * (scale[:, :, None] * scale[:, None, :])
+    else:
+        lt = np.swapaxes(linv, 1, 2)
+        kt = linv @ k @ lt
+        gt = linv @ g @ lt
+    # frequency scale for conditioning: the rms of the undamped frequencies
+    c = np.sqrt(np.maximum(np.trace(kt, axis1=1, axis2=2) / n, 1e-300))  # (B,)
+    ci = c[:, None, None]
+    a = np.zeros((b, 2 * n, 2 * n), dtype=complex)
+    a[:, :n, n:] = ci * np.eye(n)
+    a[:, n:, :n] = kt * ((1.0 + 1j * loss_factor) / ci)
+    a[:, n:, n:] = (1j * omega_rotation) * gt
+    poles, right = np.linalg.eig(a)
+    left = np.linalg.inv(right)
+    order = np.argsort(poles.real, axis=1, kind="stable")
+    poles = np.take_along_axis(poles, order, axis=1)
+    right = np.take_along_axis(right, order[:, None, :], axis=2)
+    left = np.take_along_axis(left, order[:, :, None], axis=1)
+    ru = right[:, :n, :]  # (B, n, 2n): u-part of the right vectors
+    lw = left[:, :, n:] / ci  # (B, 2n, n): y-part of the left vectors, / c
+    if scale is not None:
+        x_right = scale[:, :, None] * ru
+        x_left = lw * scale[:, None, :]
+    else:
+        x_right = np.swapaxes(linv, 1, 2) @ ru
+        x_left = lw @ linv
+    if np.any(poles[:, n - 1].real >= 0) or np.any(poles[:, n].real <= 0):
+        raise ValueError(
+            "the rotating system has a pole on the imaginary axis (a rigid-body mode or an "
+            "unstable rotation speed): omega_rotation is too high for this model"
+        )
+    modal_force = x_left @ f  # (B, 2n, E)
+    ms = ModalSystem(
+        poles=poles,
+        response=x_right[:, np.asarray(response_index), :],
+        modal_force=modal_force,
+        variable="w",
+        band_modes=slice(n, 2 * n) if band_modes is None else band_modes,
+        loss_factor=float(loss_factor),
+        n_response=int(n_response),
+        blade_right=None if blade_index is None else x_right[:, blade_index, :],
+        blade_left=None if blade_index is None else x_left[:, :, blade_index],
+    )
+    return ms
+
+
+def _concat(parts):
+    first = parts[0]
+    if len(parts) == 1:
+        return first
+    cat = {}
+    for name in ("poles", "response", "modal_force", "blade_right", "blade_left"):
+        vals = [getattr(p, name) for p in parts]
+        cat[name] = None if vals[0] is None else np.concatenate(vals, axis=0)
+    return ModalSystem(
+        variable=first.variable,
+        band_modes=first.band_modes,
+        loss_factor=first.loss_factor,
+        n_response=first.n_response,
+        **cat,
+    )
+
+
+def rotating_modal_system(model, deviations, engine_orders, blade_vectors=False):
+    """:class:`ModalSystem` of a rotating :class:`~patopt.models.CyclicModel`.
+
+    Parameters
+    ----------
+    model : CyclicModel
+        With ``sector_gyroscopic`` and ``omega_rotation`` > 0.
+    deviations : array_like, shape (B, N)
+        Blade frequency deviations (fractions).
+    engine_orders : array_like of int, shape (E,)
+        Engine orders; the sign is the travelling direction (blade j forced by
+        ``exp(i 2 pi e j / N)``).
+    blade_vectors : bool
+        Also return right and left vectors at the mistuned blade DOFs.
+
+    Returns
+    -------
+    ModalSystem
+        ``variable = "w"``; 2 N n poles; ``band_modes`` the targeted family's N
+        positive-frequency poles.
+    """
+    d, _ = as_deviations(deviations, model.n_blades)
+    eos, _ = as_engine_orders(engine_orders)
+    nb, n = model.n_blades, model.n_sector_dofs
+    n_dof = nb * n
+    force = model._force(eos)
+    resp = (np.arange(nb)[:, None] * n + model.response_dofs[None, :]).ravel()
+    blade = (np.arange(nb)[:, None] * n + model.blade_dofs[None, :]).ravel()
+    fam = slice(n_dof + model.family * nb, n_dof + (model.family + 1) * nb)
+    parts = []
+    for i in range(0, len(d), EIG_CHUNK):
+        di = d[i : i + EIG_CHUNK]
+        k, m = model.matrices(di)
+        g = assembled_gyroscopic(model, di)
+        parts.append(
+            state_space_modal_system(
+                k,
+                m,
+                g,
+                model.omega_rotation,
+                model.loss_factor,
+                force,
+                resp,
+                band_modes=fam,
+                n_response=model.n_response,
+                blade_index=blade if blade_vectors else None,
+            )
+        )
+    return _concat(parts)
+
+
+def evaluate(ms: ModalSystem, frequencies) -> np.ndarray:
+    """Responses from the pole sum at given frequencies.
+
+    Parameters
+    ----------
+    ms : ModalSystem
+    frequencies : array_like, shape (F,)
+        Frequencies ``w`` (the model's unit).
+
+    Returns
+    -------
+    ndarray, shape (B, F, R, E), complex
+        ``x_r(z) = sum_m response[b, r, m] modal_force[b, m, e] / (poles[b, m] - z)``.
+    """
+    z = ms.to_variable(np.asarray(frequencies, dtype=float))
+    h = 1.0 / (ms.poles[:, None, :] - z[None, :, None])  # (B, F, m)
+    return np.einsum("brm,bfm,bme->bfre", ms.response, h, ms.modal_force, optimize=True)
+
+
+def sector_frequencies(model, nodal_diameter: int, omega_rotation: float | None = None):
+    """Undamped tuned frequencies of one travelling nodal diameter in the rotating frame.
+
+    Parameters
+    ----------
+    model : CyclicModel
+    nodal_diameter : int
+        Signed: ``n`` is the wave ``exp(i 2 pi n j / N)`` that engine order ``e = n``
+        excites; ``-n`` travels the other way.
+    omega_rotation : float, optional
+        Rotation speed (rad/s); default the model's.
+
+    Returns
+    -------
+    ndarray, shape (n_sector_dofs,)
+        Positive frequencies (rad/s), ascending: one per mode family.
+    """
+    omega = model.omega_rotation if omega_rotation is None else float(omega_rotation)
+    kn = model.sector_stiffness_at(nodal_diameter)
+    n = model.n_sector_dofs
+    g0 = np.zeros((n, n)) if model.sector_gyroscopic is None else model.sector_gyroscopic
+    linv = np.linalg.inv(np.linalg.cholesky(model.sector_mass))
+    kt = linv @ kn @ linv.T
+    gt = linv @ g0 @ linv.T
+    c = np.sqrt(np.trace(kt).real / n)
+    a = np.zeros((2 * n, 2 * n), dtype=complex)
+    a[:n, n:] = c * np.eye(n)
+    a[n:, :n] = kt / c
+    a[n:, n:] = 1j * omega * gt
+    w = np.linalg.eigvals(a)
+    return np.sort(w.real[w.real > 0])
