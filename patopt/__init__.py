@@ -16,6 +16,7 @@ import importlib
 #: and ``patopt --help`` stay fast and no layer imports a layer above it.
 _LAZY = {
     "BladedDiscModel": "patopt.models",
+    "CoriolisDisc": "patopt.models",
     "CyclicModel": "patopt.models",
     "FamilyModel": "patopt.models",
     "LumpedDisc": "patopt.models",
@@ -58,6 +59,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "BladedDiscModel",
+    "CoriolisDisc",
     "CyclicModel",
     "FamilyModel",
     "ForcedResponse",

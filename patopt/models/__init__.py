@@ -1,8 +1,9 @@
 """Bladed-disc models: cyclic sector matrices, the lumped disc, one mode family."""
 
 from .base import BladedDiscModel
+from .coriolis import CoriolisDisc
 from .cyclic import CyclicModel
 from .family import FamilyModel
 from .lumped import LumpedDisc
 
-__all__ = ["BladedDiscModel", "CyclicModel", "FamilyModel", "LumpedDisc"]
+__all__ = ["BladedDiscModel", "CoriolisDisc", "CyclicModel", "FamilyModel", "LumpedDisc"]
