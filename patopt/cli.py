@@ -97,6 +97,17 @@ def _pareto(args) -> int:
     return 0
 
 
+def _campbell(args) -> int:
+    job = _job("campbell", args, max_speed=args.max_speed, n_speeds=args.n_speeds)
+    res = job.execute(args.output)
+    print(f"tuned family at omega_rotation = {res['omega_rotation']:g} rad/s (rotating frame)")
+    print("ND  backward   forward   split %")
+    for r in res["at_model_speed"]:
+        b, f, s = r["backward"], r["forward"], r["split_percent"]
+        print(f"{r['nodal_diameter']:2d}  {b:9.3f}  {f:9.3f}  {s:7.3f}")
+    return 0
+
+
 def _command(sub, name, *, help, description, config_help, func, output=True):
     """A subcommand with its CONFIG argument (and ``--output DIR``)."""
     cmd = sub.add_parser(name, help=help, description=description)
@@ -219,6 +230,21 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         config_help="TOML config with [model], [excitation] and [mc]",
     )
+    cb = _command(
+        sub,
+        "campbell",
+        func=_campbell,
+        help="tuned forward/backward frequencies per nodal diameter against rotation speed",
+        description=(
+            'For a rotating cyclic model (sector_gyroscopic, e.g. type = "coriolis"): the '
+            "tuned backward (+ND) and forward (-ND) frequencies of every nodal diameter and "
+            "family from 0 to --max-speed; writes campbell.csv and campbell.png into [output] "
+            "directory."
+        ),
+        config_help="TOML config with a rotating [model] and [excitation]",
+    )
+    cb.add_argument("--max-speed", type=float, metavar="OMEGA", help="highest speed, rad/s")
+    cb.add_argument("--n-speeds", type=int, metavar="S", help="number of speeds (default 31)")
     for cmd in (pa, mc):
         cmd.add_argument(
             "--scheduler",

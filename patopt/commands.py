@@ -175,3 +175,6 @@ def _mc(cfg, options, base_dir):
         }
 
     return run
+
+
+from . import campbell  # noqa: E402, F401  (registers patopt campbell)

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 import scipy.optimize
-from conftest import three_dof_sector
+from conftest import ROOT, three_dof_sector
 
 import patopt
 from patopt.config import ConfigError, build_model
@@ -352,3 +352,36 @@ def test_tuned_forward_and_backward_responses():
     assert abs(peaks[0] - peaks[1]) > 0.005 * peaks[0]
     assert abs(peaks[0] - backward) < 0.002 * backward  # EO +2 excites the backward wave
     assert abs(peaks[1] - forward) < 0.002 * forward
+
+
+# -- product: config and the campbell command -------------------------------------------
+def test_campbell_job_writes_csv_and_plot(tmp_path):
+    import csv
+
+    from patopt.jobs import prepare
+
+    job = prepare("campbell", str(ROOT / "configs" / "coriolis24.toml"), options={"n_speeds": 3})
+    res = job.execute(tmp_path, progress=lambda f, m: None)
+    rows = list(csv.DictReader(open(tmp_path / "campbell.csv")))
+    assert (tmp_path / "campbell.png").stat().st_size > 1000
+    assert len(rows) == 3 * 13 * 4  # speeds x nodal diameters x families
+    still = [r for r in rows if float(r["omega_rotation"]) == 0.0]
+    assert all(float(r["split_percent"]) < 1e-9 for r in still)
+    two = {r["nodal_diameter"]: r for r in res["at_model_speed"]}[2]
+    assert two["split_percent"] > 5.0  # gamma = 0.062: the 2ND pair splits strongly
+    with pytest.raises(ConfigError, match="n_speeds"):
+        prepare("campbell", str(ROOT / "configs" / "coriolis24.toml"), options={"n_speeds": 1})
+    with pytest.raises(ConfigError, match="rotating cyclic model"):
+        prepare("campbell", str(ROOT / "configs" / "fan26.toml"))
+
+
+def test_cli_campbell_bad_config_exits_2(tmp_path):
+    import subprocess
+    import sys
+
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text('[model]\ntype = "coriolis"\ngamma = "x"\n[excitation]\nengine_orders = [2]\n')
+    out = subprocess.run(
+        [sys.executable, "-m", "patopt", "campbell", str(cfg)], capture_output=True, text=True
+    )
+    assert out.returncode == 2 and "[model] gamma" in out.stderr
