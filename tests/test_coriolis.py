@@ -385,3 +385,65 @@ def test_cli_campbell_bad_config_exits_2(tmp_path):
         [sys.executable, "-m", "patopt", "campbell", str(cfg)], capture_output=True, text=True
     )
     assert out.returncode == 2 and "[model] gamma" in out.stderr
+
+
+# -- through the engine (needs forced_response on model.modal_system) -------------------
+ENGINE_ON_MODAL = hasattr(patopt.models.BladedDiscModel, "modal_system")
+needs_engine = pytest.mark.skipif(
+    not ENGINE_ON_MODAL, reason="the engine does not call model.modal_system yet"
+)
+
+
+def _fine_grid_peaks(ms, lo, hi, points=8001):
+    """Blade peaks (B, R, E) of the exact pole sum on a uniform grid, parabola-refined."""
+    w = np.linspace(lo, hi, points)
+    out = []
+    for b in range(ms.n_patterns):
+        h = 1.0 / (ms.poles[b][None, :] - ms.to_variable(w)[:, None])
+        coef = ms.response[b][:, None, :] * ms.modal_force[b].T[None, :, :]
+        a2 = np.abs(h @ coef.reshape(-1, coef.shape[-1]).T) ** 2
+        i = np.clip(a2.argmax(axis=0), 1, points - 2)
+        c = np.arange(a2.shape[1])
+        y0, y1, y2 = a2[i - 1, c], a2[i, c], a2[i + 1, c]
+        t = 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2)
+        wv = w[i] + np.clip(t, -1, 1) * (w[1] - w[0])
+        hv = 1.0 / (ms.poles[b][None, :] - ms.to_variable(wv)[:, None])
+        best = np.maximum(a2.max(axis=0), np.abs(np.sum(hv * coef.reshape(len(c), -1), 1)) ** 2)
+        out.append(np.sqrt(best).reshape(coef.shape[0], coef.shape[1]))
+    return np.array(out)
+
+
+@needs_engine
+@pytest.mark.parametrize("gamma", [0.005, 0.062])
+def test_engine_peaks_agree_with_a_fine_grid(gamma):
+    model = CoriolisDisc(gamma=gamma)
+    d = np.vstack([np.zeros(N), np.random.default_rng(11).uniform(-0.05, 0.05, (3, N))])
+    res = patopt.forced_response(model, d, [2, -2, 5])
+    peaks = res.blade_peaks * res.tuned_peak[None, None, :]
+    ms = model.modal_system(d, [2, -2, 5])
+    lo, hi = res.band.min(), res.band.max()
+    grid = _fine_grid_peaks(ms, lo, hi)
+    assert grid.shape == peaks.shape
+    assert np.all(peaks >= grid * (1 - 1e-6))  # the engine never misses a grid peak
+    assert np.allclose(peaks, grid, rtol=1e-4)
+
+
+@needs_engine
+def test_tuned_forward_backward_through_the_engine():
+    still = patopt.forced_response(CoriolisDisc(omega_rotation=0.0), np.zeros(N), [2, -2])
+    assert np.allclose(still.tuned_peak[0], still.tuned_peak[1], rtol=1e-9)
+    assert np.allclose(still.tuned_peak_frequency[0], still.tuned_peak_frequency[1], rtol=1e-9)
+    spin_model = CoriolisDisc()
+    spin = patopt.forced_response(spin_model, np.zeros(N), [2, -2])
+    fb = spin.tuned_peak_frequency
+    assert abs(fb[0] - fb[1]) > 0.005 * fb[0]
+    assert abs(fb[0] - sector_frequencies(spin_model, 2)[0]) < 0.002 * fb[0]
+    assert np.allclose(spin.amplification, 1.0)
+
+
+@needs_engine
+def test_conformance_kit_on_the_rotating_disc():
+    testing = pytest.importorskip("patopt.testing")
+    if not hasattr(testing, "check_model"):
+        pytest.skip("patopt.testing.check_model is not on this branch")
+    testing.check_model(CoriolisDisc(gamma=0.062))

@@ -1,0 +1,86 @@
+"""Rotating (Coriolis) engine against the non-rotating one on the same 96-DOF model.
+
+The thesis' 24-sector, 4-DOF-per-sector disc (CoriolisDisc, gamma = 0.062): the
+non-rotating engine does one real symmetric 96 x 96 eigen-decomposition per pattern;
+the rotating one a complex 192 x 192 non-symmetric one (state space, damping included)
+and the inverse of its right-vector matrix. Prints evaluations per second back to back
+(the same random patterns, two engine orders) and where the rotating time goes.
+
+    PYTHONPATH=. python benchmarks/bench_coriolis.py [n_patterns]
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+import patopt
+from patopt.models.base import BladedDiscModel
+from patopt.models.gyroscopic import assembled_gyroscopic
+
+
+def best_of(fn, repeat=3):
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def breakdown(model, d):
+    """Seconds per pattern of the rotating ModalSystem's steps (one BLAS thread)."""
+    out = {}
+    t = time.perf_counter()
+    k, m = model.matrices(d)
+    g = assembled_gyroscopic(model, d)
+    out["assemble K, M, G"] = time.perf_counter() - t
+    n = k.shape[1]
+    t = time.perf_counter()
+    s = 1.0 / np.sqrt(np.diagonal(m, axis1=1, axis2=2))
+    a = np.zeros((len(d), 2 * n, 2 * n), dtype=complex)
+    a[:, :n, n:] = np.eye(n)
+    a[:, n:, :n] = k * (s[:, :, None] * s[:, None, :]) * (1 + 1j * model.loss_factor)
+    a[:, n:, n:] = 1j * model.omega_rotation * g * (s[:, :, None] * s[:, None, :])
+    out["state matrix"] = time.perf_counter() - t
+    t = time.perf_counter()
+    _, v = np.linalg.eig(a)
+    out["complex eig 192"] = time.perf_counter() - t
+    t = time.perf_counter()
+    np.linalg.inv(v)
+    out["inverse of V"] = time.perf_counter() - t
+    t = time.perf_counter()
+    np.linalg.eigh(k * (s[:, :, None] * s[:, None, :]))
+    out["(real eigh 96, for scale)"] = time.perf_counter() - t
+    return {key: val / len(d) for key, val in out.items()}
+
+
+def main(n_patterns=256):
+    rotating = patopt.CoriolisDisc(gamma=0.062)
+    still = patopt.CoriolisDisc(gamma=0.062, omega_rotation=0.0)
+    d = np.random.default_rng(2026).uniform(-0.05, 0.05, (n_patterns, 24))
+    eos = [2, 5]
+    engine_on_modal = hasattr(BladedDiscModel, "modal_system")
+    patopt.forced_response(rotating, d[:8], eos)  # compile / warm up
+    patopt.forced_response(still, d[:8], eos)
+    t_still = best_of(lambda: patopt.forced_response(still, d, eos))
+    t_rot = best_of(lambda: patopt.forced_response(rotating, d, eos))
+    print(f"CoriolisDisc, 96 DOFs, {n_patterns} patterns, EO {eos}, this machine:")
+    if not engine_on_modal:
+        print("  (the engine does not use model.modal_system yet: both runs are non-rotating)")
+    print(f"  non-rotating engine: {n_patterns / t_still:8.1f} evaluations/s")
+    print(f"  rotating engine:     {n_patterns / t_rot:8.1f} evaluations/s")
+    print(f"  ratio (non-rotating / rotating time): {t_rot / t_still:.1f}x")
+    with threadpool_limits(limits=1, user_api="blas"):
+        t_ms = best_of(lambda: rotating.modal_system(d, eos))
+        parts = breakdown(rotating, d[:64])
+    print(f"  rotating modal_system alone: {1e3 * t_ms / n_patterns:.2f} ms/pattern (1 thread)")
+    for key, val in parts.items():
+        print(f"    {key:28s} {1e3 * val:7.3f} ms/pattern")
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 256)
