@@ -23,6 +23,7 @@ Example
 
 from .base import AGGREGATES, STATISTICS, Objective, Score
 from .composite import Composite
+from .coriolis import CoriolisBoth
 from .design import BladeTypes, ToleranceRange
 from .response import Nominal, Permuted, Perturbed, Robustness
 
@@ -36,6 +37,7 @@ __all__ = [
     "BladeTypes",
     "ToleranceRange",
     "Composite",
+    "CoriolisBoth",
     "STATISTICS",
     "AGGREGATES",
 ]

@@ -447,3 +447,19 @@ def test_conformance_kit_on_the_rotating_disc():
     if not hasattr(testing, "check_model"):
         pytest.skip("patopt.testing.check_model is not on this branch")
     testing.check_model(CoriolisDisc(gamma=0.062))
+
+
+def test_objective_coriolis_both_reports_both_values_and_ratio():
+    from patopt.search.space import parse_objective
+
+    obj = parse_objective({"kind": "nominal", "coriolis": "both"})
+    d = np.random.default_rng(5).uniform(-0.05, 0.05, (2, N))
+    spin, still = CoriolisDisc(gamma=0.062), CoriolisDisc(gamma=0.062, omega_rotation=0.0)
+    score = obj.evaluate(spin, d, [2, 5])
+    plain = parse_objective({"kind": "nominal"})
+    assert np.array_equal(score.value, plain.evaluate(spin, d, [2, 5]).value)
+    without = score.components["nominal_without_coriolis"]
+    assert np.array_equal(without, plain.evaluate(still, d, [2, 5]).value)
+    assert np.allclose(score.components["coriolis_ratio"], score.value / without)
+    with pytest.raises(ConfigError, match=r"\[objective\] coriolis: must be 'both' or 'with'"):
+        parse_objective({"kind": "nominal", "coriolis": "yes"})

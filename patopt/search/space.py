@@ -171,12 +171,20 @@ def parse_objective(section, default_seed: int = 0, where: str = "[objective]"):
     """Build an objective from ``[objective]`` (``kind`` plus that kind's keys).
 
     Composite: ``components = [{kind = "perturbed", weight = 1.0, ...}, ...]`` and
-    ``mode = "sum" | "max"``.
+    ``mode = "sum" | "max"``. ``coriolis = "both"`` (top level only) also scores the
+    model without Coriolis forces (:class:`objectives.CoriolisBoth`).
     """
     if section is None:
         section = {"kind": "perturbed"}
     if not isinstance(section, dict):
         raise ConfigError(f"{where}: must be a table")
+    if where == "[objective]" and "coriolis" in section:
+        section = dict(section)
+        both = section.pop("coriolis")
+        if both not in ("both", "with"):
+            raise ConfigError(f"{where} coriolis: must be 'both' or 'with', got {both!r}")
+        inner = parse_objective(section, default_seed, where)
+        return obj_mod.CoriolisBoth(inner) if both == "both" else inner
     kind = section.get("kind", "perturbed")
     if kind not in OBJECTIVE_KINDS:
         raise ConfigError(f"{where} kind: got {kind!r}; allowed: {', '.join(OBJECTIVE_KINDS)}")
