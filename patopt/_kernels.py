@@ -12,20 +12,34 @@ import numpy as np
 
 
 @numba.njit(parallel=True, cache=True)
-def resolvent(lam, pts, eta):  # pragma: no cover - compiled
-    """``1 / (lambda_m (1 + i eta) - s_p)``, shape (B, m, P), complex64 (for sampling)."""
-    n_b, m = lam.shape
+def _resolvent_into(poles, pts, h):  # pragma: no cover - compiled
+    n_b, m = poles.shape
     p_n = pts.shape[1]
-    h = np.empty((n_b, m, p_n), np.complex64)
     for b in numba.prange(n_b):
         for i in range(m):
-            lr = lam[b, i]
-            li = lr * eta
+            lr = poles[b, i].real
+            li = poles[b, i].imag
             for p in range(p_n):
                 a = lr - pts[b, p]
                 inv = 1.0 / (a * a + li * li)
                 h[b, i, p] = complex(a * inv, -li * inv)
     return h
+
+
+def resolvent(poles, pts, dtype=np.complex64):
+    """``1 / (p_m - z_p)``, shape (B, m, P); single precision by default (for sampling).
+
+    Parameters
+    ----------
+    poles : ndarray, shape (B, m), complex128
+        Poles in the frequency variable z.
+    pts : ndarray, shape (B, P), float64
+        Real points z.
+    dtype : numpy dtype
+        ``complex64`` (seeding) or ``complex128`` (frequency-response curves).
+    """
+    h = np.empty((poles.shape[0], poles.shape[1], pts.shape[1]), dtype)
+    return _resolvent_into(poles, pts, h)
 
 
 @numba.njit(parallel=True, cache=True)
@@ -34,7 +48,7 @@ def modal_coefficients(resp, modal_force):  # pragma: no cover - compiled
 
     Parameters
     ----------
-    resp : ndarray, shape (B, R, m), float64
+    resp : ndarray, shape (B, R, m), float64 or complex128
     modal_force : ndarray, shape (B, m, E), complex128
 
     Returns
@@ -71,14 +85,14 @@ def abs2(x):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _modal_sum(coef, lam, eta, s):  # pragma: no cover - compiled
-    """|x|^2, Re(conj(x) x') and |x'|^2 + Re(conj(x) x'') of the modal sum at s."""
+def _modal_sum(coef, poles, s):  # pragma: no cover - compiled
+    """|x|^2, Re(conj(x) x') and |x'|^2 + Re(conj(x) x'') of the pole sum at real z = s."""
     x0 = 0j
     x1 = 0j
     x2 = 0j
     for k in range(coef.shape[0]):
-        a = lam[k] - s
-        b = lam[k] * eta
+        a = poles[k].real - s
+        b = poles[k].imag
         inv = 1.0 / (a * a + b * b)
         h = complex(a * inv, -b * inv)
         c1 = coef[k] * h
@@ -94,10 +108,13 @@ def _modal_sum(coef, lam, eta, s):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _newton(coef, lam, eta, s, lo, hi, tol, max_iter):  # pragma: no cover - compiled
-    """Maximise |x(s)|^2 from seed s by safeguarded Newton on 1/|x|^2."""
-    f, g, curv = _modal_sum(coef, lam, eta, s)
-    trust = eta * s
+def _newton(coef, poles, rel, s, lo, hi, tol, max_iter):  # pragma: no cover - compiled
+    """Maximise |x(s)|^2 from seed s by safeguarded Newton on 1/|x|^2.
+
+    ``rel * s`` is the half-power half-width near s (``eta`` for z = w^2).
+    """
+    f, g, curv = _modal_sum(coef, poles, s)
+    trust = rel * s
     for _ in range(max_iter):
         # phi = 1/|x|^2 is exactly quadratic in s near an isolated resonance:
         # phi'' > 0  <=>  4 g^2/f - curv > 0, and the Newton step is g / (4 g^2/f - curv).
@@ -108,20 +125,20 @@ def _newton(coef, lam, eta, s, lo, hi, tol, max_iter):  # pragma: no cover - com
             step = trust if g > 0 else -trust
         step = min(max(step, -trust), trust)
         s_new = min(max(s + step, lo), hi)
-        f_new, g_new, c_new = _modal_sum(coef, lam, eta, s_new)
+        f_new, g_new, c_new = _modal_sum(coef, poles, s_new)
         moved = abs(s_new - s)
         if f_new >= f:
             s, f, g, curv = s_new, f_new, g_new, c_new
         else:
             trust *= 0.5
-        if moved <= tol * eta * s:
+        if moved <= tol * rel * s:
             break
     return s, f
 
 
 @numba.njit(parallel=True, cache=True)
 def refine_peaks(
-    sampled, pts, coef, lam, eta, s_lo, s_hi, margin, tol, max_iter
+    sampled, pts, coef, poles, rel, s_lo, s_hi, margin, tol, max_iter
 ):  # pragma: no cover
     """Peak of every row from its sampled curve.
 
@@ -133,10 +150,10 @@ def refine_peaks(
         Sample points in ``s = w^2``, ascending per pattern.
     coef : ndarray, shape (B, R, m), complex128
         Modal coefficients.
-    lam : ndarray, shape (B, m)
-        Eigenvalues (undamped, squared natural frequencies).
-    eta : float
-        Loss factor.
+    poles : ndarray, shape (B, m), complex
+        Poles in the frequency variable z.
+    rel : float
+        Relative half-power half-width (``eta`` for z = w^2, ``eta / 2`` for z = w).
     s_lo, s_hi : ndarray, shape (B,)
         Band limits in s.
     margin : float
@@ -169,7 +186,7 @@ def refine_peaks(
                 continue
             if p < p_n - 1 and row[p + 1] > v:
                 continue
-            s, f = _newton(coef[b, r], lam[b], eta, pts[b, p], s_lo[b], s_hi[b], tol, max_iter)
+            s, f = _newton(coef[b, r], poles[b], rel, pts[b, p], s_lo[b], s_hi[b], tol, max_iter)
             if f > top_f:
                 top_f = f
                 top_s = s

@@ -85,6 +85,55 @@ class ModalSystem:
         """2 for ``z = w^2`` (a relative change of w by ``eps`` moves z by ``2 eps``), else 1."""
         return 2 if self.variable == "w2" else 1
 
+    @property
+    def relative_width(self) -> float:
+        """Half-power half-width relative to z: ``eta`` for z = w^2, ``eta / 2`` for z = w."""
+        return self.loss_factor if self.variable == "w2" else self.loss_factor / 2.0
+
+    @classmethod
+    def concatenate(cls, parts) -> ModalSystem:
+        """One system from batches of the same model (along the pattern axis)."""
+        first = parts[0]
+        if len(parts) == 1:
+            return first
+
+        def cat(name):
+            arrays = [getattr(p, name) for p in parts]
+            return None if arrays[0] is None else np.concatenate(arrays, axis=0)
+
+        return cls(
+            poles=cat("poles"),
+            response=cat("response"),
+            modal_force=cat("modal_force"),
+            variable=first.variable,
+            band_modes=first.band_modes,
+            loss_factor=first.loss_factor,
+            n_response=first.n_response,
+            blade_right=cat("blade_right"),
+            blade_left=cat("blade_left"),
+        )
+
+    def check(self) -> None:
+        """Raise ``ValueError`` if the arrays do not fit together (for new models)."""
+        b, m = self.poles.shape
+        if self.variable not in VARIABLES:
+            raise ValueError(f"variable must be one of {VARIABLES}, got {self.variable!r}")
+        if self.response.shape[0] != b or self.response.shape[2] != m:
+            raise ValueError(f"response must have shape ({b}, R, {m}), got {self.response.shape}")
+        if self.modal_force.shape[:2] != (b, m):
+            raise ValueError(
+                f"modal_force must have shape ({b}, {m}, E), got {self.modal_force.shape}"
+            )
+        if self.response.shape[1] % self.n_response:
+            raise ValueError("response rows must be n_blades * n_response")
+        if np.any(np.diff(self.poles.real, axis=1) < 0):
+            raise ValueError("poles must be sorted by real part within each pattern")
+        fam = range(m)[self.band_modes]
+        if len(fam) == 0:
+            raise ValueError("band_modes selects no mode")
+        if np.any(self.poles.real[:, list(fam)] <= 0) or np.any(self.poles.imag[:, list(fam)] <= 0):
+            raise ValueError("the targeted poles must have positive real and imaginary parts")
+
     def coefficients(self) -> np.ndarray:
         """``C[b, r*E + e, m] = response[b, r, m] * modal_force[b, m, e]``, complex."""
         c = self.response[:, :, None, :] * np.swapaxes(self.modal_force, 1, 2)[:, None, :, :]

@@ -2,11 +2,13 @@
 
 The method, for each pattern of a batch:
 
-1. one real eigen-decomposition of the undamped mistuned system (shared by all engine
-   orders). With structural damping ``K (1 + i eta)`` the modes are the undamped ones, so
-   the response of blade ``r`` is exactly the modal sum, with ``s = w^2``::
+1. the model's :class:`~patopt.modal.ModalSystem` (one eigen-decomposition shared by all
+   engine orders): poles ``p_m`` in a frequency variable ``z`` (``w^2`` for
+   non-rotating models, whose poles are ``lambda_m (1 + i eta)`` with the undamped
+   modes; ``w`` for rotating ones), so the response of blade ``r`` is exactly the pole
+   sum::
 
-       x_r(s) = sum_m  C[r, m] / (lambda_m (1 + i eta) - s),   C[r, m] = phi_m[r] * (phi_m^T f)
+       x_r(z) = sum_m  C[r, m] / (p_m - z),   C[r, m] = right_m[r] * (left_m . f)
 
 2. ``|x_r|^2`` is sampled, in single precision by one batched complex matrix product, at
    five points around every natural frequency of the band (``SAMPLE_OFFSETS``
@@ -32,6 +34,7 @@ import numpy as np
 
 from . import _kernels
 from ._validation import as_deviations, as_engine_orders
+from .modal import ModalSystem
 
 __all__ = ["ForcedResponse", "forced_response", "frequency_response"]
 
@@ -107,55 +110,55 @@ def _check_band(model, band) -> tuple[float, float] | None:
     return lo, hi
 
 
-def _band_and_seeds(model, lam: np.ndarray, band):
-    """Per-pattern band in s = w^2 and the sample points, shape (B, P)."""
-    eta = model.loss_factor
+def _band_and_seeds(ms: ModalSystem, band):
+    """Per-pattern band in z and the sample points, shape (B, P).
+
+    The default band spans the targeted poles' real parts, padded by ``BAND_PADDING``
+    relative half-widths but never past halfway (geometrically) to the neighbouring
+    poles; an explicit band samples around every pole with a positive real part.
+    """
+    eta = ms.loss_factor
+    rel = ms.relative_width
+    re = ms.poles.real
+    n_b, m = re.shape
     if band is None:
-        fam = model._family_modes()
-        lam_f = lam[:, fam]
-        pad = (1.0 + BAND_PADDING * eta) ** 2
+        fam = ms.band_modes
+        start, stop, _ = fam.indices(m)
+        lam_f = re[:, fam]
+        pad = (1.0 + BAND_PADDING * eta) ** ms.width_exponent
         s_lo = lam_f[:, 0] / pad
         s_hi = lam_f[:, -1] * pad
-        if fam.start > 0:
-            s_lo = np.maximum(s_lo, np.sqrt(lam[:, fam.start - 1] * lam_f[:, 0]))
-        if fam.stop < lam.shape[1]:
-            s_hi = np.minimum(s_hi, np.sqrt(lam[:, fam.stop] * lam_f[:, -1]))
+        if start > 0:
+            below = re[:, start - 1]
+            mid = np.sqrt(np.abs(below * lam_f[:, 0]))
+            s_lo = np.where(below > 0, np.maximum(s_lo, mid), s_lo)
+        if stop < m:
+            s_hi = np.minimum(s_hi, np.sqrt(re[:, stop] * lam_f[:, -1]))
     else:
-        lam_f = lam
-        s_lo = np.full(lam.shape[0], band[0] ** 2)
-        s_hi = np.full(lam.shape[0], band[1] ** 2)
-    near = lam_f[:, :, None] * (1.0 + eta * SAMPLE_OFFSETS)[None, None, :]
+        first = int((re <= 0).sum(axis=1).max())
+        lam_f = re[:, first:]
+        s_lo = np.full(n_b, float(ms.to_variable(band[0])))
+        s_hi = np.full(n_b, float(ms.to_variable(band[1])))
+    near = lam_f[:, :, None] * (1.0 + rel * SAMPLE_OFFSETS)[None, None, :]
     mid = np.sqrt(lam_f[:, 1:] * lam_f[:, :-1])
-    pts = np.concatenate([near.reshape(len(lam), -1), mid, s_lo[:, None], s_hi[:, None]], axis=1)
+    pts = np.concatenate([near.reshape(n_b, -1), mid, s_lo[:, None], s_hi[:, None]], axis=1)
     pts = np.sort(np.clip(pts, s_lo[:, None], s_hi[:, None]), axis=1)
     return s_lo, s_hi, pts
 
 
-def _modal_coefficients(model, modes, engine_orders):
+def _coefficients(ms: ModalSystem):
     """C[b, r*E + e, m]: response-DOF amplitude times modal force (double and single)."""
-    force = model._force(engine_orders)  # (n, E)
-    mt = np.swapaxes(modes, 1, 2)
-    modal_force = (mt @ force.real) + 1j * (mt @ force.imag)  # (B, m, E)
-    resp = np.ascontiguousarray(model._response(modes))  # (B, R, m)
-    coef, coef32 = _kernels.modal_coefficients(resp, np.ascontiguousarray(modal_force))
-    return coef, coef32, resp.shape[1], len(engine_orders)
+    return _kernels.modal_coefficients(ms.response, ms.modal_force)
 
 
-def _in_two_threads(fn, *arrays):
-    """``fn`` on the two halves (first axis) of ``arrays`` in two threads, concatenated.
-
-    LAPACK and BLAS release the GIL, so with BLAS limited to one thread per call the
-    two halves use both cores. Small batches run in this thread alone.
-    """
-    if len(arrays[0]) < 16:
-        return fn(*arrays)
-    half = len(arrays[0]) // 2
-    first = _pool().submit(fn, *(a[:half] for a in arrays))
-    second = fn(*(a[half:] for a in arrays))
-    first = first.result()
-    if isinstance(second, tuple):
-        return tuple(np.concatenate([a, b]) for a, b in zip(first, second))
-    return np.concatenate([first, second])
+def _modal_system(model, d, engine_orders) -> ModalSystem:
+    """The model's modal system, the batch split over two threads (see below)."""
+    if len(d) < 16:
+        return model.modal_system(d, engine_orders)
+    half = len(d) // 2
+    first = _pool().submit(model.modal_system, d[:half], engine_orders)
+    second = model.modal_system(d[half:], engine_orders)
+    return ModalSystem.concatenate([first.result(), second])
 
 
 def _pool():
@@ -167,25 +170,34 @@ def _pool():
 
 
 def _peaks_chunk(model, d, engine_orders, band):
-    lam, modes = _in_two_threads(model._eig, d)
-    eta = model.loss_factor
-    coef, coef32, n_r, n_e = _modal_coefficients(model, modes, engine_orders)
-    s_lo, s_hi, pts = _band_and_seeds(model, lam, band)
+    ms = _modal_system(model, d, engine_orders)
+    n_e = len(engine_orders)
+    coef, coef32 = _coefficients(ms)
+    s_lo, s_hi, pts = _band_and_seeds(ms, band)
     # 1. |x|^2 at the sorted sample points: one batched complex GEMM; single precision
     #    is plenty to choose seeds (the peaks themselves are computed in double)
-    x = coef32 @ _kernels.resolvent(lam, pts, eta)
+    x = coef32 @ _kernels.resolvent(ms.poles, pts)
     sampled = _kernels.abs2(x)
     # 2. Newton from every sampled local maximum within SEED_MARGIN of its row's best
     peak2, peak_s = _kernels.refine_peaks(
-        sampled, pts, coef, lam, eta, s_lo, s_hi, SEED_MARGIN, NEWTON_TOL, MAX_NEWTON
+        sampled,
+        pts,
+        coef,
+        ms.poles,
+        ms.relative_width,
+        s_lo,
+        s_hi,
+        SEED_MARGIN,
+        NEWTON_TOL,
+        MAX_NEWTON,
     )
     b = d.shape[0]
-    peak = np.sqrt(peak2).reshape(b, -1, model.n_response, n_e)
-    peak_s = peak_s.reshape(b, -1, model.n_response, n_e)
+    peak = np.sqrt(peak2).reshape(b, -1, ms.n_response, n_e)
+    peak_s = peak_s.reshape(b, -1, ms.n_response, n_e)
     k_dof = peak.argmax(axis=2)[:, :, None, :]
     peak = np.take_along_axis(peak, k_dof, axis=2)[:, :, 0, :]
-    peak_w = np.sqrt(np.take_along_axis(peak_s, k_dof, axis=2)[:, :, 0, :])
-    band_w = np.sqrt(np.stack([s_lo, s_hi], axis=1))
+    peak_w = ms.to_frequency(np.take_along_axis(peak_s, k_dof, axis=2)[:, :, 0, :])
+    band_w = ms.to_frequency(np.stack([s_lo, s_hi], axis=1))
     return peak, peak_w, band_w
 
 
@@ -317,9 +329,9 @@ def frequency_response(model, deviations, engine_order, frequencies) -> np.ndarr
     """
     d, _ = as_deviations(deviations, model.n_blades)
     eos, _ = as_engine_orders(engine_order)
-    lam, modes = model._eig(d[:1])
-    coef, _, _, _ = _modal_coefficients(model, modes, eos[:1])
-    s = np.asarray(frequencies, dtype=float) ** 2
-    h = 1.0 / (lam[0] * (1.0 + 1j * model.loss_factor) - s[:, None])  # (F, m)
-    x = np.abs(h @ coef[0].T)  # (F, R)
-    return x.reshape(len(s), -1, model.n_response).max(axis=2)
+    ms = model.modal_system(d[:1], eos[:1])
+    coef, _ = _coefficients(ms)
+    z = ms.to_variable(np.asarray(frequencies, dtype=float))
+    h = _kernels.resolvent(ms.poles, z[None, :], np.complex128)  # (1, m, F)
+    x = np.abs(coef[0] @ h[0]).T  # (F, R)
+    return x.reshape(len(z), -1, ms.n_response).max(axis=2)

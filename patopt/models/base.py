@@ -7,12 +7,18 @@ damped forced response exactly:
 
     x(w) = sum_m  r_m * (phi_m^T f) / (lambda_m * (1 + i*eta) - w^2)
 
-The engine (:func:`patopt.forced_response`) needs nothing else from a model.
+The public template method :meth:`BladedDiscModel.modal_system` turns these hooks into
+the engine's :class:`patopt.modal.ModalSystem` (poles ``lambda (1 + i eta)`` in
+``z = w^2``); a model whose modes are complex (a rotating one) overrides
+``modal_system`` itself. The engine (:func:`patopt.forced_response`) needs nothing else
+from a model.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from ..modal import ModalSystem
 
 MISTUNING_KINDS = ("mass", "stiffness")
 
@@ -63,7 +69,60 @@ class BladedDiscModel:
         """Indices, in ascending order of frequency, of the targeted family's N modes."""
         raise NotImplementedError
 
+    def _blade_rows(self) -> np.ndarray:
+        """Row indices of the mistuned blade DOFs in the modes (for sensitivities)."""
+        raise NotImplementedError
+
     # -- public ---------------------------------------------------------------------
+    def modal_system(self, deviations, engine_orders, blade_vectors: bool = False) -> ModalSystem:
+        """Pole-residue form of the mistuned system for a batch of patterns.
+
+        Parameters
+        ----------
+        deviations : ndarray, shape (B, N)
+            Blade frequency deviations (fractions), validated.
+        engine_orders : ndarray of int, shape (E,)
+            Engine orders, already reduced modulo N.
+        blade_vectors : bool
+            Also return the modal vectors at the mistuned blade DOFs.
+
+        Returns
+        -------
+        ModalSystem
+            ``z = w^2``; poles ``lambda (1 + i eta)`` of the undamped modes ``lambda``
+            (structural damping shares the undamped modes, so this is exact).
+        """
+        d = np.asarray(deviations, dtype=float)
+        lam, modes = self._eig(d)
+        force = self._force(np.asarray(engine_orders))
+        mt = np.swapaxes(modes, 1, 2)
+        modal_force = (mt @ force.real) + 1j * (mt @ force.imag)  # (B, m, E)
+        eta = self.loss_factor
+        right = left = None
+        if blade_vectors:
+            right = modes[:, self._blade_rows(), :]
+            left = np.swapaxes(right, 1, 2)
+        return ModalSystem(
+            poles=lam + 1j * (lam * eta),
+            response=np.ascontiguousarray(self._response(modes)),
+            modal_force=np.ascontiguousarray(modal_force),
+            variable="w2",
+            band_modes=self._family_modes(),
+            loss_factor=eta,
+            n_response=self.n_response,
+            blade_right=right,
+            blade_left=left,
+        )
+
+    def symmetries(self) -> frozenset:
+        """Exact symmetries of the forced response (the conformance kit checks them).
+
+        ``"rotation"``: rotating a pattern rotates the response; ``"reflection"``:
+        reflecting a pattern equals negating the engine order (true of a non-rotating
+        model whose sector coupling is symmetric).
+        """
+        return frozenset({"rotation", "reflection"})
+
     def tuned_family_frequencies(self) -> np.ndarray:
         """Tuned natural frequencies of the targeted family for nodal diameters 0..N//2.
 

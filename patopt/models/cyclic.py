@@ -315,3 +315,12 @@ class CyclicModel(BladedDiscModel):
 
     def _family_modes(self) -> slice:
         return slice(self.family * self.n_blades, (self.family + 1) * self.n_blades)
+
+    def _blade_rows(self) -> np.ndarray:
+        n = self.n_sector_dofs
+        return (np.arange(self.n_blades)[:, None] * n + self.blade_dofs[None, :]).ravel()
+
+    def symmetries(self) -> frozenset:
+        k1 = self.sector_coupling
+        symmetric = np.abs(k1 - k1.T).max() <= 1e-12 * max(np.abs(k1).max(), 1e-300)
+        return frozenset({"rotation", "reflection"} if symmetric else {"rotation"})
