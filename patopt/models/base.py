@@ -114,6 +114,26 @@ class BladedDiscModel:
             blade_left=left,
         )
 
+    def direct_response(self, deviations, engine_order: int, frequencies) -> np.ndarray:
+        """Blade responses by a dense direct solve, for checking the engine.
+
+        Independent of the eigen-decomposition: the dynamic stiffness is assembled and
+        solved at every frequency. Slow; used by :func:`patopt.testing.check_model`.
+
+        Parameters
+        ----------
+        deviations : array_like, shape (N,)
+        engine_order : int
+        frequencies : array_like, shape (F,)
+            Model frequency unit.
+
+        Returns
+        -------
+        ndarray, shape (F, N * n_response), complex
+            Response at every blade's response DOFs for force amplitude 1.
+        """
+        raise NotImplementedError(f"{type(self).__name__} has no dense direct solve")
+
     def symmetries(self) -> frozenset:
         """Exact symmetries of the forced response (the conformance kit checks them).
 

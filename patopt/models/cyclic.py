@@ -316,6 +316,17 @@ class CyclicModel(BladedDiscModel):
     def _family_modes(self) -> slice:
         return slice(self.family * self.n_blades, (self.family + 1) * self.n_blades)
 
+    def direct_response(self, deviations, engine_order, frequencies):
+        k, m = self.matrices(np.atleast_2d(np.asarray(deviations, dtype=float))[:1])
+        k, m = k[0], m[0]
+        f = self._force(np.array([int(engine_order) % self.n_blades]))[:, 0]
+        w = np.asarray(frequencies, dtype=float)
+        a = k[None] * (1 + 1j * self.loss_factor) - (w**2)[:, None, None] * m[None]
+        x = np.linalg.solve(a, np.broadcast_to(f, (len(w), len(f)))[..., None])[..., 0]
+        n = self.n_sector_dofs
+        idx = (np.arange(self.n_blades)[:, None] * n + self.response_dofs[None, :]).ravel()
+        return x[:, idx]
+
     def _blade_rows(self) -> np.ndarray:
         n = self.n_sector_dofs
         return (np.arange(self.n_blades)[:, None] * n + self.blade_dofs[None, :]).ravel()

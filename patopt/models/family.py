@@ -266,3 +266,29 @@ class FamilyModel(BladedDiscModel):
 
     def _family_modes(self) -> slice:
         return slice(0, self.n_blades)
+
+    def direct_response(self, deviations, engine_order, frequencies):
+        """Dense solve in the travelling-wave basis ``E[j, n] = e^{i 2 pi j n / N} / sqrt(N)``."""
+        n = self.n_blades
+        d = np.asarray(deviations, dtype=float).reshape(n)
+        nd = np.minimum(np.arange(n), n - np.arange(n))
+        w = self.tuned_frequencies[nd]
+        g = np.sqrt(self.participation[nd])
+        a = self.blade_amplitude[nd]
+        j = np.arange(n)
+        e = np.exp(2j * np.pi * np.outer(j, np.arange(n)) / n) / np.sqrt(n)
+        v = self.mistuning_values(d)
+        mix = (g[:, None] * e.conj().T) * v[None, :] @ (e * g[None, :])
+        if self.mistuning == "stiffness":
+            k = np.diag(w**2) + w[:, None] * mix * w[None, :]
+            m = np.eye(n, dtype=complex)
+        else:
+            k = np.diag(w**2).astype(complex)
+            m = np.eye(n) + mix
+        eo = int(engine_order) % n
+        f = np.zeros(n, complex)
+        f[eo] = np.sqrt(n) * a[eo]
+        freq = np.asarray(frequencies, dtype=float)
+        z = k[None] * (1 + 1j * self.loss_factor) - (freq**2)[:, None, None] * m[None]
+        q = np.linalg.solve(z, np.broadcast_to(f, (len(freq), n))[..., None])[..., 0]
+        return q @ (e * a[None, :]).T

@@ -105,6 +105,9 @@ class LumpedDisc(BladedDiscModel):
     def _blade_rows(self):
         return self.cyclic._blade_rows()
 
+    def direct_response(self, deviations, engine_order, frequencies):
+        return self.cyclic.direct_response(deviations, engine_order, frequencies)
+
     def _eig(self, deviations):
         return self.cyclic._eig(deviations)
 
