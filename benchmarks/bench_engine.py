@@ -38,6 +38,12 @@ def naive_peaks(model, d, eos, band, n_grid=2000):
     return np.array(out)
 
 
+def _timed(fn):
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--patterns", type=int, default=2000)
@@ -70,6 +76,26 @@ def main(argv=None):
             f"{name:12s} {args.patterns} patterns x {len(EOS)} EOs in {best:.3f} s: "
             f"{rates[name]:,.0f} evaluations/s"
         )
+
+    # the floor: the batched eigen-decompositions alone, split over two threads as the
+    # engine splits them (single-threaded BLAS, chunks of the engine's size)
+    from patopt import response as engine
+
+    def eig_only():
+        with engine._single_threaded_blas():
+            for i in range(0, len(d), engine.CHUNK):
+                c = d[i : i + engine.CHUNK]
+                half = len(c) // 2
+                f = engine._pool().submit(lumped._eig, c[:half])
+                lumped._eig(c[half:])
+                f.result()
+
+    eig_only()
+    t_eig = min(_timed(eig_only) for _ in range(3))
+    print(
+        f"eigen-decompositions alone (LumpedDisc): {evals / t_eig:,.0f} evaluations/s; "
+        f"engine / eig time: {evals / rates['LumpedDisc'] / t_eig:.2f}x (target <= 2)"
+    )
 
     nb = args.baseline_patterns
     res = patopt.forced_response(lumped, d[:nb], EOS)

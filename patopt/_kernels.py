@@ -44,7 +44,7 @@ def resolvent(poles, pts, dtype=np.complex64):
 
 @numba.njit(parallel=True, cache=True)
 def modal_coefficients(resp, modal_force):  # pragma: no cover - compiled
-    """``C[b, r*E + e, m] = resp[b, r, m] * modal_force[b, m, e]``, in double and single.
+    """``C[b, r*E + e, m] = resp[b, r, m] * modal_force[b, m, e]`` (for the Newton sums).
 
     Parameters
     ----------
@@ -54,34 +54,43 @@ def modal_coefficients(resp, modal_force):  # pragma: no cover - compiled
     Returns
     -------
     coef : ndarray, shape (B, R*E, m), complex128
-    coef32 : ndarray, shape (B, R*E, m), complex64
     """
     n_b, n_r, m = resp.shape
     n_e = modal_force.shape[2]
     coef = np.empty((n_b, n_r * n_e, m), np.complex128)
-    coef32 = np.empty((n_b, n_r * n_e, m), np.complex64)
     for b in numba.prange(n_b):
         for r in range(n_r):
             for e in range(n_e):
                 row = r * n_e + e
                 for k in range(m):
-                    v = resp[b, r, k] * modal_force[b, k, e]
-                    coef[b, row, k] = v
-                    coef32[b, row, k] = v
-    return coef, coef32
+                    coef[b, row, k] = resp[b, r, k] * modal_force[b, k, e]
+    return coef
 
 
 @numba.njit(parallel=True, cache=True)
-def abs2(x):  # pragma: no cover - compiled
-    """``|x|^2`` of a complex64 array of shape (B, R, P), as float32."""
-    n_b, n_r, p_n = x.shape
-    out = np.empty((n_b, n_r, p_n), np.float32)
+def weighted_resolvent(poles, modal_force, pts, first, count):  # pragma: no cover
+    """``G[b, k, e*P + p] = modal_force[b, first+k, e] / (poles[b, first+k] - pts[b, p])``.
+
+    The sampling operand for the targeted modes ``first .. first+count-1``, complex64,
+    shape (B, count, E*P): the sampled response is then ``response[:, :, modes] @ G``,
+    a real x complex product for real modes.
+    """
+    n_b = poles.shape[0]
+    n_e = modal_force.shape[2]
+    p_n = pts.shape[1]
+    g = np.empty((n_b, count, n_e * p_n), np.complex64)
     for b in numba.prange(n_b):
-        for r in range(n_r):
+        for k in range(count):
+            i = first + k
+            lr = poles[b, i].real
+            li = poles[b, i].imag
             for p in range(p_n):
-                v = x[b, r, p]
-                out[b, r, p] = v.real * v.real + v.imag * v.imag
-    return out
+                a = lr - pts[b, p]
+                inv = 1.0 / (a * a + li * li)
+                h = complex(a * inv, -li * inv)
+                for e in range(n_e):
+                    g[b, k, e * p_n + p] = modal_force[b, i, e] * h
+    return g
 
 
 @numba.njit(cache=True)
@@ -144,8 +153,9 @@ def refine_peaks(
 
     Parameters
     ----------
-    sampled : ndarray, shape (B, R, P), float32
-        ``|x|^2`` of row r of pattern b at the sorted points ``pts[b]``.
+    sampled : ndarray, shape (B, R, P), complex64
+        The sampled response ``x`` of row r of pattern b at the sorted points
+        ``pts[b]`` (``|x|^2`` is formed here, row by row).
     pts : ndarray, shape (B, P)
         Sample points in ``s = w^2``, ascending per pattern.
     coef : ndarray, shape (B, R, m), complex128
@@ -173,8 +183,14 @@ def refine_peaks(
     for job in numba.prange(n_b * n_r):
         b = job // n_r
         r = job % n_r
-        row = sampled[b, r]
-        best = row.max()
+        row = np.empty(p_n, np.float32)
+        best = np.float32(0.0)
+        for p in range(p_n):
+            v = sampled[b, r, p]
+            a2 = v.real * v.real + v.imag * v.imag
+            row[p] = a2
+            if a2 > best:
+                best = a2
         floor = (1.0 - margin) * best
         top_f = -1.0
         top_s = 0.0

@@ -146,11 +146,6 @@ def _band_and_seeds(ms: ModalSystem, band):
     return s_lo, s_hi, pts
 
 
-def _coefficients(ms: ModalSystem):
-    """C[b, r*E + e, m]: response-DOF amplitude times modal force (double and single)."""
-    return _kernels.modal_coefficients(ms.response, ms.modal_force)
-
-
 def _modal_system(model, d, engine_orders) -> ModalSystem:
     """The model's modal system, the batch split over two threads (see below)."""
     if len(d) < 16:
@@ -169,15 +164,38 @@ def _pool():
     return _RUNTIME["pool"]
 
 
+def _sampled_response(ms: ModalSystem, pts, band):
+    """The response at the sample points, complex64, shape (B, R*E, P).
+
+    Only the modes the samples surround enter (the targeted family for the default
+    band, every positive pole for an explicit one): the others add a smooth background
+    of relative size about ``eta * lambda / spacing``, which cannot move a seed out of
+    its peak's basin, and the Newton refinement sums every mode in double precision.
+    For real modes this is a real x complex product: half the work of a complex one.
+    """
+    n_b, r_n, m = ms.response.shape
+    n_e = ms.modal_force.shape[2]
+    if band is None:
+        first, stop, _ = ms.band_modes.indices(m)
+    else:
+        first, stop = int((ms.poles.real <= 0).sum(axis=1).max()), m
+    g = _kernels.weighted_resolvent(ms.poles, ms.modal_force, pts, first, stop - first)
+    resp = ms.response[:, :, first:stop]
+    if np.isrealobj(resp):
+        x = (resp.astype(np.float32) @ g.view(np.float32)).view(np.complex64)
+    else:
+        x = resp.astype(np.complex64) @ g
+    return x.reshape(n_b, r_n * n_e, pts.shape[1])
+
+
 def _peaks_chunk(model, d, engine_orders, band):
     ms = _modal_system(model, d, engine_orders)
     n_e = len(engine_orders)
-    coef, coef32 = _coefficients(ms)
+    coef = _kernels.modal_coefficients(ms.response, ms.modal_force)
     s_lo, s_hi, pts = _band_and_seeds(ms, band)
-    # 1. |x|^2 at the sorted sample points: one batched complex GEMM; single precision
-    #    is plenty to choose seeds (the peaks themselves are computed in double)
-    x = coef32 @ _kernels.resolvent(ms.poles, pts)
-    sampled = _kernels.abs2(x)
+    # 1. the response at the sorted sample points, in single precision: plenty to
+    #    choose seeds (the peaks themselves are computed in double)
+    sampled = _sampled_response(ms, pts, band)
     # 2. Newton from every sampled local maximum within SEED_MARGIN of its row's best
     peak2, peak_s = _kernels.refine_peaks(
         sampled,
@@ -330,7 +348,7 @@ def frequency_response(model, deviations, engine_order, frequencies) -> np.ndarr
     d, _ = as_deviations(deviations, model.n_blades)
     eos, _ = as_engine_orders(engine_order)
     ms = model.modal_system(d[:1], eos[:1])
-    coef, _ = _coefficients(ms)
+    coef = _kernels.modal_coefficients(ms.response, ms.modal_force)
     z = ms.to_variable(np.asarray(frequencies, dtype=float))
     h = _kernels.resolvent(ms.poles, z[None, :], np.complex128)  # (1, m, F)
     x = np.abs(coef[0] @ h[0]).T  # (F, R)
