@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from . import models as _models  # noqa: F401  (registers the model types)
+from .errors import ConfigError
 from .models.registry import MODEL_TYPES, model_schema
 
 if sys.version_info >= (3, 11):
@@ -31,10 +32,6 @@ __all__ = [
     "is_int",
     "section",
 ]
-
-
-class ConfigError(ValueError):
-    """A configuration file or value is invalid; the message names the key."""
 
 
 def is_number(value) -> bool:

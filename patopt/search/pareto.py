@@ -23,8 +23,6 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-import objectives as obj_mod
-
 from ..patterns import (
     Alternate,
     Damaged,
@@ -36,6 +34,7 @@ from ..patterns import (
     Random,
     count_blade_types,
 )
+from ..response import forced_response
 from ..runners import SerialRunner
 from ..stats.montecarlo import random_deviations
 
@@ -161,7 +160,7 @@ def design_deviations(x: dict, space: ParetoSpace, n_blades: int) -> np.ndarray:
 def score_batch(model, objective, deviations, engine_orders, band):
     """Robust value (B,), robust per EO (B, E) and nominal AF per EO (B, E) of a batch."""
     score = objective.evaluate(model, deviations, engine_orders, band)
-    nominal = obj_mod.Nominal().evaluate(model, deviations, engine_orders, band).per_eo
+    nominal = np.atleast_2d(forced_response(model, deviations, engine_orders, band).amplification)
     per_eo = score.per_eo if score.per_eo is not None else np.full_like(nominal, np.nan)
     return score.value, per_eo, nominal
 
@@ -255,7 +254,10 @@ def pareto_search(
     from pymoo.indicators.hv import HV
     from pymoo.optimize import minimize
 
-    objective = objective or obj_mod.Perturbed(n=100, range=0.005, seed=seed)
+    if objective is None:  # the thesis' robust objective; any Objective-like works
+        from objectives import Perturbed
+
+        objective = Perturbed(n=100, range=0.005, seed=seed)
     runner = runner or SerialRunner()
     eos = [int(e) for e in engine_orders]
     n = model.n_blades
