@@ -57,7 +57,7 @@ def _mc(args) -> int:
 
     from .mc import summary_markdown
 
-    job = _job("mc", args, scheduler=args.scheduler)
+    job = _job("mc", args, scheduler=args.scheduler, workers=args.workers)
     res = job.execute(args.output)
     print(summary_markdown(pd.DataFrame(res["summary"]), pd.DataFrame(res["reduction"])), end="")
     return 0
@@ -219,6 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         config_help="TOML config with [model], [excitation] and [mc]",
     )
+    mc.add_argument("--workers", type=int, metavar="K", help="evaluate in K local processes")
     for cmd in (pa, mc):
         cmd.add_argument(
             "--scheduler",

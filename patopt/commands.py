@@ -161,8 +161,9 @@ def _mc(cfg, options, base_dir):
     from .mc import parse_mc
 
     settings = parse_mc(cfg.raw)
-    if options.get("scheduler"):
-        settings = type(settings)(**{**settings.__dict__, "scheduler": options["scheduler"]})
+    for key in ("scheduler", "workers"):
+        if options.get(key) is not None:
+            settings = type(settings)(**{**settings.__dict__, key: options[key]})
 
     def run(job, out_dir, progress, cancel):
         from .mc import run_mc

@@ -18,9 +18,9 @@ import pandas as pd
 
 from .config import ConfigError, is_int, is_number, section
 from .io import write_text_atomic
-from .runners import DaskRunner
+from .runners import make_runner
 from .stats import DISTRIBUTIONS, exceedance, fit_all, moments, monte_carlo
-from .stats.montecarlo import DISTRIBUTION_KINDS, evaluate_batch
+from .stats.montecarlo import DISTRIBUTION_KINDS
 
 MC_KEYS = {
     "ranges": "list of fractions in (0, 1), e.g. [0.005, 0.01, 0.4]",
@@ -106,24 +106,9 @@ def parse_mc(raw: dict) -> McSettings:
     return McSettings(
         ranges=[float(r) for r in ranges],
         scheduler=compute.get("scheduler"),
-        workers=compute.get("workers", 2),
+        workers=compute.get("workers", 2 if compute.get("scheduler") else 1),
         **kwargs,
     )
-
-
-def dask_mapper(model, engine_orders, band, scheduler: str, workers: int):
-    """A ``map_batches`` that runs batches on a Dask cluster (see :class:`DaskRunner`).
-
-    Results come back in submission order, so the numbers equal a serial run's.
-    """
-    runner = DaskRunner(scheduler, workers)
-    eos = list(engine_orders)
-
-    def map_batches(batches):
-        return runner.map(evaluate_batch, [(model, b, eos, band) for b in batches])
-
-    map_batches.close = runner.close
-    return map_batches
 
 
 def summarise(result) -> pd.DataFrame:
@@ -345,11 +330,7 @@ def run_mc(cfg, settings: McSettings, out_dir: Path, log=None) -> dict:
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     out_dir.mkdir(parents=True, exist_ok=True)
     model = cfg.model
-    mapper = None
-    if settings.scheduler:
-        mapper = dask_mapper(
-            model, cfg.engine_orders, cfg.band, settings.scheduler, settings.workers
-        )
+    runner = make_runner(settings.workers, settings.scheduler)
     t0 = time.perf_counter()
 
     def progress(done, total):
@@ -371,12 +352,11 @@ def run_mc(cfg, settings: McSettings, out_dir: Path, log=None) -> dict:
             settings.distribution,
             cfg.band,
             settings.batch_size,
-            map_batches=mapper,
             progress=progress,
+            runner=runner,
         )
     finally:
-        if mapper is not None:
-            mapper.close()
+        runner.close()
     t_mc = time.perf_counter() - t0
     summary = summarise(result)
     red = reduction(summary)

@@ -214,15 +214,14 @@ def test_cli_mc_bad_config(tmp_path, capsys, extra, match):
     assert match in err and len(err.splitlines()) == 1
 
 
-def test_dask_local_cluster_gives_the_same_numbers():
-    pytest.importorskip("dask.distributed")
-    from patopt.mc import dask_mapper
+@pytest.mark.parametrize("kind", ["dask", "processes"])
+def test_runners_give_the_same_numbers(kind):
+    from patopt.runners import make_runner
 
+    if kind == "dask":
+        pytest.importorskip("dask.distributed")
     model = lumped(12, 0.05)
-    mapper = dask_mapper(model, [2, 3], None, "local", 2)
-    try:
-        dist = monte_carlo(model, [0.01, 0.3], [2, 3], 40, seed=8, batch_size=7, map_batches=mapper)
-    finally:
-        mapper.close()
+    with make_runner(2, "local" if kind == "dask" else None) as runner:
+        dist = monte_carlo(model, [0.01, 0.3], [2, 3], 40, seed=8, batch_size=7, runner=runner)
     local = monte_carlo(model, [0.01, 0.3], [2, 3], 40, seed=8)
     np.testing.assert_array_equal(dist.blade_af, local.blade_af)

@@ -91,6 +91,7 @@ def monte_carlo(
     batch_size: int = 500,
     map_batches=None,
     progress=None,
+    runner=None,
 ) -> MonteCarloResult:
     """Forced response of ``n_samples`` random discs per tolerance range.
 
@@ -113,6 +114,9 @@ def monte_carlo(
         order); how batches are run (serially by default, or on a Dask cluster).
     progress : callable, optional
         Called as ``progress(done_ranges, total_ranges)``.
+    runner : patopt.runners.Runner, optional
+        Where the batches run (serial, local processes, Dask); the batches are the same
+        whatever the runner, so the numbers are too. Used when ``map_batches`` is None.
 
     Returns
     -------
@@ -121,7 +125,12 @@ def monte_carlo(
     ranges = np.asarray(ranges, dtype=float)
     eos = np.asarray(engine_orders, dtype=int)
     unit = random_deviations(n_samples, model.n_blades, 1.0, seed, distribution)
-    if map_batches is None:
+    if map_batches is None and runner is not None:
+
+        def map_batches(batches):
+            return runner.map(evaluate_batch, [(model, b, eos, band) for b in batches])
+
+    elif map_batches is None:
 
         def map_batches(batches):
             return [evaluate_batch(model, b, eos, band) for b in batches]
