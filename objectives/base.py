@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import zlib
 from dataclasses import dataclass, field
 
@@ -46,7 +47,11 @@ def _statistic(af, statistic, q):
 
 
 class Objective:
-    """Base class. Subclasses implement ``_per_eo`` or override ``evaluate``."""
+    """Base class. Subclasses implement ``_per_eo`` or override ``evaluate``.
+
+    The built-in objectives are frozen dataclasses: immutable values like the models
+    and patterns, equal when their parameters are equal.
+    """
 
     name = "objective"
     aggregate = "max"
@@ -71,18 +76,18 @@ class Objective:
 
 
 class _Drawn(Objective):
-    """An objective with seeded draws (common random numbers)."""
+    """An objective with seeded draws (common random numbers).
+
+    Subclasses are frozen dataclasses with ``seed``, ``name``, ``stream`` and a
+    ``_cache`` dict (the draws, made once per blade count).
+    """
 
     def _rng(self):
         key = zlib.crc32(self.name.encode())
         return np.random.default_rng(np.random.SeedSequence([self.seed, key, self.stream]))
 
     def fresh(self, stream: int = 1):
-        new = object.__new__(type(self))
-        new.__dict__.update(self.__dict__)
-        new.stream = self.stream + stream
-        new._draws = None
-        return new
+        return dataclasses.replace(self, stream=self.stream + stream)
 
     def _statistic_of(self, af):
         return _statistic(af, self.statistic, self.q)
@@ -90,8 +95,13 @@ class _Drawn(Objective):
     def _check_stat(self):
         if self.statistic not in STATISTICS:
             raise ValueError(f"statistic must be one of {STATISTICS}, got {self.statistic!r}")
-        if not (isinstance(self.n, int) and self.n >= 1):
+        if not (isinstance(self.n, int) and not isinstance(self.n, bool) and self.n >= 1):
             raise ValueError(f"n (draws) must be an integer >= 1, got {self.n!r}")
         if not 0 < self.q <= 1:
             raise ValueError(f"q must be in (0, 1], got {self.q!r}")
         self._check()
+
+    def _cached(self, key, make):
+        if key not in self._cache:
+            self._cache[key] = make()
+        return self._cache[key]

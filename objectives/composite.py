@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .base import Objective, Score
@@ -9,6 +11,7 @@ from .base import Objective, Score
 __all__ = ["Composite"]
 
 
+@dataclass(frozen=True, init=False)
 class Composite(Objective):
     """Weighted sum (``mode="sum"``) or max (``"max"``) of component objectives.
 
@@ -18,13 +21,19 @@ class Composite(Objective):
     mode : {"sum", "max"}
     """
 
+    components: tuple
+    mode: str = "sum"
+    name: str = "composite"
+
     def __init__(self, components, mode="sum", name="composite"):
-        self.components = [(obj, float(w)) for obj, w in components]
-        if not self.components:
+        comps = tuple((obj, float(w)) for obj, w in components)
+        if not comps:
             raise ValueError("components must hold at least one (objective, weight)")
         if mode not in ("sum", "max"):
             raise ValueError(f"mode must be 'sum' or 'max', got {mode!r}")
-        self.mode, self.name = mode, name
+        object.__setattr__(self, "components", comps)
+        object.__setattr__(self, "mode", mode)
+        object.__setattr__(self, "name", name)
 
     def evaluate(self, model, deviations, engine_orders, band=None):
         scores = [

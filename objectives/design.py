@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from patopt.patterns import count_blade_types
@@ -11,11 +13,12 @@ from .base import Objective, Score
 __all__ = ["BladeTypes", "ToleranceRange"]
 
 
+@dataclass(frozen=True)
 class BladeTypes(Objective):
     """Number of distinct blade types at a manufacturing resolution (default 1e-4)."""
 
-    def __init__(self, resolution=1e-4, name="blade_types"):
-        self.resolution, self.name = resolution, name
+    resolution: float = 1e-4
+    name: str = "blade_types"
 
     def evaluate(self, model, deviations, engine_orders, band=None):
         d = np.atleast_2d(np.asarray(deviations, dtype=float))
@@ -23,11 +26,11 @@ class BladeTypes(Objective):
         return Score(v, None, {self.name: v})
 
 
+@dataclass(frozen=True)
 class ToleranceRange(Objective):
     """``max - min`` deviation of the pattern (wider is cheaper to make)."""
 
-    def __init__(self, name="tolerance_range"):
-        self.name = name
+    name: str = "tolerance_range"
 
     def evaluate(self, model, deviations, engine_orders, band=None):
         d = np.atleast_2d(np.asarray(deviations, dtype=float))

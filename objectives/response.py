@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from patopt.response import forced_response
@@ -11,17 +13,21 @@ from .base import Objective, Score, _aggregate, _Drawn
 __all__ = ["Nominal", "Perturbed", "Permuted", "Robustness"]
 
 
+@dataclass(frozen=True)
 class Nominal(Objective):
     """Amplification factor of the pattern itself."""
 
-    def __init__(self, name="nominal", aggregate="max"):
-        self.name, self.aggregate = name, aggregate
+    name: str = "nominal"
+    aggregate: str = "max"
+
+    def __post_init__(self):
         self._check()
 
     def _per_eo(self, model, d, eos, band):
         return np.atleast_2d(forced_response(model, d, eos, band=band).amplification)
 
 
+@dataclass(frozen=True)
 class Perturbed(_Drawn):
     """AF of the pattern plus ``n`` small random mistuning draws (thesis: ±0.5 %, 100).
 
@@ -37,23 +43,34 @@ class Perturbed(_Drawn):
         Quantile for ``statistic="quantile"``.
     seed : int
     name, aggregate : str
+    stream : int
+        Draw stream (``fresh()`` moves to the next one, for out-of-sample checks).
     """
 
-    def __init__(
-        self, n=100, range=0.005, statistic="max", q=0.99, seed=0, name="perturbed", aggregate="max"
-    ):
-        self.n, self.range, self.statistic, self.q = n, float(range), statistic, q
-        self.seed, self.name, self.aggregate, self.stream = seed, name, aggregate, 0
-        self._draws = None
+    n: int = 100
+    range: float = 0.005
+    statistic: str = "max"
+    q: float = 0.99
+    seed: int = 0
+    name: str = "perturbed"
+    aggregate: str = "max"
+    stream: int = 0
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        try:
+            object.__setattr__(self, "range", float(self.range))
+        except (TypeError, ValueError):
+            raise ValueError(f"range must be a number, got {self.range!r}") from None
         self._check_stat()
-        if self.range < 0:
-            raise ValueError(f"range must be >= 0, got {range}")
+        if not self.range >= 0:
+            raise ValueError(f"range must be >= 0, got {self.range}")
 
     def draws(self, n_blades):
         """The perturbations, shape (n, N), the same for every candidate."""
-        if self._draws is None or self._draws.shape[1] != n_blades:
-            self._draws = self._rng().uniform(-1.0, 1.0, (self.n, n_blades)) * self.range
-        return self._draws
+        return self._cached(
+            n_blades, lambda: self._rng().uniform(-1.0, 1.0, (self.n, n_blades)) * self.range
+        )
 
     def _per_eo(self, model, d, eos, band):
         delta = self.draws(d.shape[1])
@@ -62,21 +79,30 @@ class Perturbed(_Drawn):
         return self._statistic_of(af.reshape(d.shape[0], self.n, len(eos)))
 
 
+@dataclass(frozen=True)
 class Permuted(_Drawn):
     """AF of ``n`` random rearrangements of the same blades (thesis Table 6-15)."""
 
-    def __init__(self, n=100, statistic="max", q=0.99, seed=0, name="permuted", aggregate="max"):
-        self.n, self.statistic, self.q = n, statistic, q
-        self.seed, self.name, self.aggregate, self.stream = seed, name, aggregate, 0
-        self._draws = None
+    n: int = 100
+    statistic: str = "max"
+    q: float = 0.99
+    seed: int = 0
+    name: str = "permuted"
+    aggregate: str = "max"
+    stream: int = 0
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self):
         self._check_stat()
 
     def draws(self, n_blades):
         """The permutations, shape (n, N): slot j gets blade ``perm[j]``."""
-        if self._draws is None or self._draws.shape[1] != n_blades:
+
+        def make():
             rng = self._rng()
-            self._draws = np.array([rng.permutation(n_blades) for _ in range(self.n)])
-        return self._draws
+            return np.array([rng.permutation(n_blades) for _ in range(self.n)])
+
+        return self._cached(n_blades, make)
 
     def _per_eo(self, model, d, eos, band):
         perm = self.draws(d.shape[1])
@@ -85,13 +111,18 @@ class Permuted(_Drawn):
         return self._statistic_of(af.reshape(d.shape[0], self.n, len(eos)))
 
 
+@dataclass(frozen=True)
 class Robustness(Objective):
     """``robust / nominal - 1`` per engine order: the "% diff" of Tables 6-14/6-15."""
 
-    def __init__(self, base: Objective | None = None, name="robustness", aggregate="max"):
-        self.base = Perturbed() if base is None else base
-        self.nominal = Nominal()
-        self.name, self.aggregate = name, aggregate
+    base: Objective | None = None
+    name: str = "robustness"
+    aggregate: str = "max"
+    nominal: Objective = field(default_factory=Nominal, init=False, repr=False)
+
+    def __post_init__(self):
+        if self.base is None:
+            object.__setattr__(self, "base", Perturbed())
         self._check()
 
     def evaluate(self, model, deviations, engine_orders, band=None):

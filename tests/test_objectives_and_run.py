@@ -305,3 +305,18 @@ def test_cmaes_without_the_package_is_a_clear_error(tmp_path, capsys, monkeypatc
     cfg, _ = _write(tmp_path, "c", RUN.replace('sampler = "tpe"', 'sampler = "cmaes"'))
     assert main(["run", str(cfg)]) == 2
     assert "pip install 'patopt[cmaes]'" in capsys.readouterr().err
+
+
+def test_objectives_are_immutable_values():
+    import dataclasses
+
+    import objectives as obj
+
+    a, b = obj.Perturbed(n=7, range=0.01, seed=3), obj.Perturbed(n=7, range=0.01, seed=3)
+    assert a == b and hash(a) == hash(b)
+    assert a.fresh() != a and a.fresh().stream == 1
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        a.n = 8
+    assert obj.Robustness(a) == obj.Robustness(b)
+    assert obj.Composite([(a, 1.0)]) == obj.Composite([(b, 1)])
+    np.testing.assert_array_equal(a.draws(5), b.draws(5))
