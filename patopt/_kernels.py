@@ -80,6 +80,8 @@ def weighted_resolvent(poles, modal_force, pts, first, count):  # pragma: no cov
     p_n = pts.shape[1]
     g = np.empty((n_b, count, n_e * p_n), np.complex64)
     for b in numba.prange(n_b):
+        h_re = np.empty(p_n)
+        h_im = np.empty(p_n)
         for k in range(count):
             i = first + k
             lr = poles[b, i].real
@@ -87,9 +89,16 @@ def weighted_resolvent(poles, modal_force, pts, first, count):  # pragma: no cov
             for p in range(p_n):
                 a = lr - pts[b, p]
                 inv = 1.0 / (a * a + li * li)
-                h = complex(a * inv, -li * inv)
-                for e in range(n_e):
-                    g[b, k, e * p_n + p] = modal_force[b, i, e] * h
+                h_re[p] = a * inv
+                h_im[p] = -li * inv
+            for e in range(n_e):
+                mr = modal_force[b, i, e].real
+                mi = modal_force[b, i, e].imag
+                base = e * p_n
+                for p in range(p_n):
+                    g[b, k, base + p] = complex(
+                        mr * h_re[p] - mi * h_im[p], mr * h_im[p] + mi * h_re[p]
+                    )
     return g
 
 
