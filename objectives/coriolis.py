@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -11,6 +12,7 @@ from .base import Objective, Score
 __all__ = ["CoriolisBoth"]
 
 
+@dataclass(frozen=True)
 class CoriolisBoth(Objective):
     """Any objective on the rotating model and on the same model at rest.
 
@@ -24,18 +26,23 @@ class CoriolisBoth(Objective):
     inner : Objective
     """
 
-    def __init__(self, inner: Objective):
-        self.inner = inner
-        self.name = inner.name
-        self.aggregate = inner.aggregate
-        self._still = (None, None)
+    inner: Objective
+    _still: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    @property
+    def name(self) -> str:
+        return self.inner.name
+
+    @property
+    def aggregate(self) -> str:
+        return self.inner.aggregate
 
     def _at_rest(self, model):
-        if self._still[0] is not model:
+        if self._still.get("model") is not model:
             rotating = getattr(model, "rotating", False)
             still = dataclasses.replace(model, omega_rotation=0.0) if rotating else model
-            self._still = (model, still)
-        return self._still[1]
+            self._still.update(model=model, still=still)
+        return self._still["still"]
 
     def evaluate(self, model, deviations, engine_orders, band=None) -> Score:
         """Score a batch with and without Coriolis forces; ``deviations`` (N,) or (B, N)."""

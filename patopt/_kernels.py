@@ -12,15 +12,13 @@ import numpy as np
 
 
 @numba.njit(parallel=True, cache=True)
-def resolvent(lam, pts, eta):  # pragma: no cover - compiled
-    """``1 / (lambda_m (1 + i eta) - s_p)``, shape (B, m, P), complex64 (for sampling)."""
-    n_b, m = lam.shape
+def _resolvent_into(poles, pts, h):  # pragma: no cover - compiled
+    n_b, m = poles.shape
     p_n = pts.shape[1]
-    h = np.empty((n_b, m, p_n), np.complex64)
     for b in numba.prange(n_b):
         for i in range(m):
-            lr = lam[b, i]
-            li = lr * eta
+            lr = poles[b, i].real
+            li = poles[b, i].imag
             for p in range(p_n):
                 a = lr - pts[b, p]
                 inv = 1.0 / (a * a + li * li)
@@ -28,57 +26,91 @@ def resolvent(lam, pts, eta):  # pragma: no cover - compiled
     return h
 
 
-@numba.njit(parallel=True, cache=True)
-def modal_coefficients(resp, modal_force):  # pragma: no cover - compiled
-    """``C[b, r*E + e, m] = resp[b, r, m] * modal_force[b, m, e]``, in double and single.
+def resolvent(poles, pts, dtype=np.complex64):
+    """``1 / (p_m - z_p)``, shape (B, m, P); single precision by default (for sampling).
 
     Parameters
     ----------
-    resp : ndarray, shape (B, R, m), float64
+    poles : ndarray, shape (B, m), complex128
+        Poles in the frequency variable z.
+    pts : ndarray, shape (B, P), float64
+        Real points z.
+    dtype : numpy dtype
+        ``complex64`` (seeding) or ``complex128`` (frequency-response curves).
+    """
+    h = np.empty((poles.shape[0], poles.shape[1], pts.shape[1]), dtype)
+    return _resolvent_into(poles, pts, h)
+
+
+@numba.njit(parallel=True, cache=True)
+def modal_coefficients(resp, modal_force):  # pragma: no cover - compiled
+    """``C[b, r*E + e, m] = resp[b, r, m] * modal_force[b, m, e]`` (for the Newton sums).
+
+    Parameters
+    ----------
+    resp : ndarray, shape (B, R, m), float64 or complex128
     modal_force : ndarray, shape (B, m, E), complex128
 
     Returns
     -------
     coef : ndarray, shape (B, R*E, m), complex128
-    coef32 : ndarray, shape (B, R*E, m), complex64
     """
     n_b, n_r, m = resp.shape
     n_e = modal_force.shape[2]
     coef = np.empty((n_b, n_r * n_e, m), np.complex128)
-    coef32 = np.empty((n_b, n_r * n_e, m), np.complex64)
     for b in numba.prange(n_b):
         for r in range(n_r):
             for e in range(n_e):
                 row = r * n_e + e
                 for k in range(m):
-                    v = resp[b, r, k] * modal_force[b, k, e]
-                    coef[b, row, k] = v
-                    coef32[b, row, k] = v
-    return coef, coef32
+                    coef[b, row, k] = resp[b, r, k] * modal_force[b, k, e]
+    return coef
 
 
 @numba.njit(parallel=True, cache=True)
-def abs2(x):  # pragma: no cover - compiled
-    """``|x|^2`` of a complex64 array of shape (B, R, P), as float32."""
-    n_b, n_r, p_n = x.shape
-    out = np.empty((n_b, n_r, p_n), np.float32)
+def weighted_resolvent(poles, modal_force, pts, first, count):  # pragma: no cover
+    """``G[b, k, e*P + p] = modal_force[b, first+k, e] / (poles[b, first+k] - pts[b, p])``.
+
+    The sampling operand for the targeted modes ``first .. first+count-1``, complex64,
+    shape (B, count, E*P): the sampled response is then ``response[:, :, modes] @ G``,
+    a real x complex product for real modes.
+    """
+    n_b = poles.shape[0]
+    n_e = modal_force.shape[2]
+    p_n = pts.shape[1]
+    g = np.empty((n_b, count, n_e * p_n), np.complex64)
     for b in numba.prange(n_b):
-        for r in range(n_r):
+        h_re = np.empty(p_n)
+        h_im = np.empty(p_n)
+        for k in range(count):
+            i = first + k
+            lr = poles[b, i].real
+            li = poles[b, i].imag
             for p in range(p_n):
-                v = x[b, r, p]
-                out[b, r, p] = v.real * v.real + v.imag * v.imag
-    return out
+                a = lr - pts[b, p]
+                inv = 1.0 / (a * a + li * li)
+                h_re[p] = a * inv
+                h_im[p] = -li * inv
+            for e in range(n_e):
+                mr = modal_force[b, i, e].real
+                mi = modal_force[b, i, e].imag
+                base = e * p_n
+                for p in range(p_n):
+                    g[b, k, base + p] = complex(
+                        mr * h_re[p] - mi * h_im[p], mr * h_im[p] + mi * h_re[p]
+                    )
+    return g
 
 
 @numba.njit(cache=True)
-def _modal_sum(coef, lam, eta, s):  # pragma: no cover - compiled
-    """|x|^2, Re(conj(x) x') and |x'|^2 + Re(conj(x) x'') of the modal sum at s."""
+def _modal_sum(coef, poles, s):  # pragma: no cover - compiled
+    """|x|^2, Re(conj(x) x') and |x'|^2 + Re(conj(x) x'') of the pole sum at real z = s."""
     x0 = 0j
     x1 = 0j
     x2 = 0j
     for k in range(coef.shape[0]):
-        a = lam[k] - s
-        b = lam[k] * eta
+        a = poles[k].real - s
+        b = poles[k].imag
         inv = 1.0 / (a * a + b * b)
         h = complex(a * inv, -b * inv)
         c1 = coef[k] * h
@@ -94,10 +126,13 @@ def _modal_sum(coef, lam, eta, s):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _newton(coef, lam, eta, s, lo, hi, tol, max_iter):  # pragma: no cover - compiled
-    """Maximise |x(s)|^2 from seed s by safeguarded Newton on 1/|x|^2."""
-    f, g, curv = _modal_sum(coef, lam, eta, s)
-    trust = eta * s
+def _newton(coef, poles, rel, s, lo, hi, tol, max_iter):  # pragma: no cover - compiled
+    """Maximise |x(s)|^2 from seed s by safeguarded Newton on 1/|x|^2.
+
+    ``rel * s`` is the half-power half-width near s (``eta`` for z = w^2).
+    """
+    f, g, curv = _modal_sum(coef, poles, s)
+    trust = rel * s
     for _ in range(max_iter):
         # phi = 1/|x|^2 is exactly quadratic in s near an isolated resonance:
         # phi'' > 0  <=>  4 g^2/f - curv > 0, and the Newton step is g / (4 g^2/f - curv).
@@ -108,35 +143,36 @@ def _newton(coef, lam, eta, s, lo, hi, tol, max_iter):  # pragma: no cover - com
             step = trust if g > 0 else -trust
         step = min(max(step, -trust), trust)
         s_new = min(max(s + step, lo), hi)
-        f_new, g_new, c_new = _modal_sum(coef, lam, eta, s_new)
+        f_new, g_new, c_new = _modal_sum(coef, poles, s_new)
         moved = abs(s_new - s)
         if f_new >= f:
             s, f, g, curv = s_new, f_new, g_new, c_new
         else:
             trust *= 0.5
-        if moved <= tol * eta * s:
+        if moved <= tol * rel * s:
             break
     return s, f
 
 
 @numba.njit(parallel=True, cache=True)
 def refine_peaks(
-    sampled, pts, coef, lam, eta, s_lo, s_hi, margin, tol, max_iter
+    sampled, pts, coef, poles, rel, s_lo, s_hi, margin, tol, max_iter
 ):  # pragma: no cover
     """Peak of every row from its sampled curve.
 
     Parameters
     ----------
-    sampled : ndarray, shape (B, R, P), float32
-        ``|x|^2`` of row r of pattern b at the sorted points ``pts[b]``.
+    sampled : ndarray, shape (B, R, P), complex64
+        The sampled response ``x`` of row r of pattern b at the sorted points
+        ``pts[b]`` (``|x|^2`` is formed here, row by row).
     pts : ndarray, shape (B, P)
         Sample points in ``s = w^2``, ascending per pattern.
     coef : ndarray, shape (B, R, m), complex128
         Modal coefficients.
-    lam : ndarray, shape (B, m)
-        Eigenvalues (undamped, squared natural frequencies).
-    eta : float
-        Loss factor.
+    poles : ndarray, shape (B, m), complex
+        Poles in the frequency variable z.
+    rel : float
+        Relative half-power half-width (``eta`` for z = w^2, ``eta / 2`` for z = w).
     s_lo, s_hi : ndarray, shape (B,)
         Band limits in s.
     margin : float
@@ -156,8 +192,14 @@ def refine_peaks(
     for job in numba.prange(n_b * n_r):
         b = job // n_r
         r = job % n_r
-        row = sampled[b, r]
-        best = row.max()
+        row = np.empty(p_n, np.float32)
+        best = np.float32(0.0)
+        for p in range(p_n):
+            v = sampled[b, r, p]
+            a2 = v.real * v.real + v.imag * v.imag
+            row[p] = a2
+            if a2 > best:
+                best = a2
         floor = (1.0 - margin) * best
         top_f = -1.0
         top_s = 0.0
@@ -169,7 +211,7 @@ def refine_peaks(
                 continue
             if p < p_n - 1 and row[p + 1] > v:
                 continue
-            s, f = _newton(coef[b, r], lam[b], eta, pts[b, p], s_lo[b], s_hi[b], tol, max_iter)
+            s, f = _newton(coef[b, r], poles[b], rel, pts[b, p], s_lo[b], s_hi[b], tol, max_iter)
             if f > top_f:
                 top_f = f
                 top_s = s

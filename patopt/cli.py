@@ -57,7 +57,7 @@ def _mc(args) -> int:
 
     from .mc import summary_markdown
 
-    job = _job("mc", args, scheduler=args.scheduler)
+    job = _job("mc", args, scheduler=args.scheduler, workers=args.workers)
     res = job.execute(args.output)
     print(summary_markdown(pd.DataFrame(res["summary"]), pd.DataFrame(res["reduction"])), end="")
     return 0
@@ -245,6 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     cb.add_argument("--max-speed", type=float, metavar="OMEGA", help="highest speed, rad/s")
     cb.add_argument("--n-speeds", type=int, metavar="S", help="number of speeds (default 31)")
+    mc.add_argument("--workers", type=int, metavar="K", help="evaluate in K local processes")
     for cmd in (pa, mc):
         cmd.add_argument(
             "--scheduler",

@@ -186,7 +186,10 @@ def test_zero_rotation_is_exactly_the_non_rotating_model():
 
 def test_symmetries_lose_reflection_when_rotating():
     assert CoriolisDisc().symmetries() == frozenset({"rotation"})
-    assert "reflection" in CoriolisDisc(omega_rotation=0.0).symmetries()
+    assert CoriolisDisc(gamma=0.0).symmetries() == frozenset({"rotation"})
+    # at rest, reflection holds only without radial-tangential coupling (K1 symmetric)
+    assert "reflection" in CoriolisDisc(gamma=0.0, omega_rotation=0.0).symmetries()
+    assert "reflection" not in CoriolisDisc(gamma=0.005, omega_rotation=0.0).symmetries()
 
 
 def test_mass_mistuning_scales_the_blade_gyroscopic_block():

@@ -227,12 +227,6 @@ class CyclicModel(BladedDiscModel):
             return rotating_modal_system(self, deviations, engine_orders, blade_vectors)
         return super().modal_system(deviations, engine_orders, blade_vectors=blade_vectors)
 
-    def symmetries(self) -> frozenset:
-        """Exact symmetries of the response: rotating, reflection (EO reversal) is lost."""
-        if self.rotating:
-            return frozenset({"rotation"})
-        return getattr(super(), "symmetries", lambda: frozenset({"rotation", "reflection"}))()
-
     # -- tuned cyclic analysis ------------------------------------------------------
     @property
     def n_sector_dofs(self) -> int:
@@ -383,3 +377,32 @@ class CyclicModel(BladedDiscModel):
 
     def _family_modes(self) -> slice:
         return slice(self.family * self.n_blades, (self.family + 1) * self.n_blades)
+
+    def direct_response(self, deviations, engine_order, frequencies):
+        k, m = self.matrices(np.atleast_2d(np.asarray(deviations, dtype=float))[:1])
+        k, m = k[0], m[0]
+        f = self._force(np.array([int(engine_order) % self.n_blades]))[:, 0]
+        w = np.asarray(frequencies, dtype=float)
+        a = k[None] * (1 + 1j * self.loss_factor) - (w**2)[:, None, None] * m[None]
+        if self.rotating:  # thesis eq. 5-6: + i w Omega G
+            from .gyroscopic import assembled_gyroscopic
+
+            d = np.atleast_2d(np.asarray(deviations, dtype=float))[:1]
+            g = assembled_gyroscopic(self, d)[0]
+            a = a + (1j * self.omega_rotation * w)[:, None, None] * g[None]
+        x = np.linalg.solve(a, np.broadcast_to(f, (len(w), len(f)))[..., None])[..., 0]
+        n = self.n_sector_dofs
+        idx = (np.arange(self.n_blades)[:, None] * n + self.response_dofs[None, :]).ravel()
+        return x[:, idx]
+
+    def _blade_rows(self) -> np.ndarray:
+        n = self.n_sector_dofs
+        return (np.arange(self.n_blades)[:, None] * n + self.blade_dofs[None, :]).ravel()
+
+    def symmetries(self) -> frozenset:
+        """Exact symmetries: rotating (Coriolis), reflection (EO reversal) is lost."""
+        if self.rotating:
+            return frozenset({"rotation"})
+        k1 = self.sector_coupling
+        symmetric = np.abs(k1 - k1.T).max() <= 1e-12 * max(np.abs(k1).max(), 1e-300)
+        return frozenset({"rotation", "reflection"} if symmetric else {"rotation"})
