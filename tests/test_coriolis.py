@@ -446,10 +446,15 @@ def test_tuned_forward_backward_through_the_engine():
 
 @needs_engine
 def test_conformance_kit_on_the_rotating_disc():
-    testing = pytest.importorskip("patopt.testing")
-    if not hasattr(testing, "check_model"):
-        pytest.skip("patopt.testing.check_model is not on this branch")
-    testing.check_model(CoriolisDisc(gamma=0.062))
+    """The lead's kit; "dense" (a 3000-point dense-solve grid, ~40 s) is left to the
+    fine-grid test above and was run by hand (README: passed)."""
+    from patopt.testing import CHECKS, check_model
+
+    result = check_model(
+        CoriolisDisc(gamma=0.062), engine_orders=(2, -5), checks=[c for c in CHECKS if c != "dense"]
+    )
+    assert result["reversal"].startswith("not a symmetry")  # tagged: rotating
+    assert all(result[c] == "passed" for c in result if c != "reversal")
 
 
 def test_objective_coriolis_both_reports_both_values_and_ratio():
