@@ -74,6 +74,19 @@ def main(n_patterns=256):
     print(f"  non-rotating engine: {n_patterns / t_still:8.1f} evaluations/s")
     print(f"  rotating engine:     {n_patterns / t_rot:8.1f} evaluations/s")
     print(f"  ratio (non-rotating / rotating time): {t_rot / t_still:.1f}x")
+    from patopt import response
+
+    with response._single_threaded_blas():  # as in the engine: two threads, 1 BLAS each
+        t_modal = best_of(lambda: response._modal_system(rotating, d, np.array(eos)))
+        t_modal_still = best_of(lambda: response._modal_system(still, d, np.array(eos)))
+    print(
+        f"  rotating:     modal system {1e3 * t_modal / n_patterns:6.2f} ms/pattern, peak search "
+        f"{1e3 * (t_rot - t_modal) / n_patterns:6.2f} ms/pattern"
+    )
+    print(
+        f"  non-rotating: modal system {1e3 * t_modal_still / n_patterns:6.2f} ms/pattern, "
+        f"peak search {1e3 * (t_still - t_modal_still) / n_patterns:6.2f} ms/pattern"
+    )
     with threadpool_limits(limits=1, user_api="blas"):
         t_ms = best_of(lambda: rotating.modal_system(d, eos))
         parts = breakdown(rotating, d[:64])

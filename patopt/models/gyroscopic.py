@@ -170,23 +170,6 @@ def state_space_modal_system(
     return ms
 
 
-def _concat(parts):
-    first = parts[0]
-    if len(parts) == 1:
-        return first
-    cat = {}
-    for name in ("poles", "response", "modal_force", "blade_right", "blade_left"):
-        vals = [getattr(p, name) for p in parts]
-        cat[name] = None if vals[0] is None else np.concatenate(vals, axis=0)
-    return ModalSystem(
-        variable=first.variable,
-        band_modes=first.band_modes,
-        loss_factor=first.loss_factor,
-        n_response=first.n_response,
-        **cat,
-    )
-
-
 def rotating_modal_system(model, deviations, engine_orders, blade_vectors=False):
     """:class:`ModalSystem` of a rotating :class:`~patopt.models.CyclicModel`.
 
@@ -235,7 +218,7 @@ def rotating_modal_system(model, deviations, engine_orders, blade_vectors=False)
                 blade_index=blade if blade_vectors else None,
             )
         )
-    return _concat(parts)
+    return ModalSystem.concatenate(parts)
 
 
 def evaluate(ms: ModalSystem, frequencies) -> np.ndarray:
