@@ -58,6 +58,23 @@ def breakdown(model, d):
     return {key: val / len(d) for key, val in out.items()}
 
 
+def split_time(model, d, eos):
+    """Engine time in the modal system and in the peak search (the rest), separately."""
+    from patopt import response
+
+    eos_mod = np.asarray(eos) % model.n_blades
+    with response._single_threaded_blas():  # as in the engine: two threads, 1 BLAS each
+        t_modal = best_of(lambda: response._modal_system(model, d, eos_mod), 5)
+        ms = response._modal_system(model, d, eos_mod)
+    original = response._modal_system
+    response._modal_system = lambda *args: ms  # the engine on a precomputed system
+    try:
+        t_search = best_of(lambda: patopt.forced_response(model, d, eos), 5)
+    finally:
+        response._modal_system = original
+    return t_modal, t_search
+
+
 def main(n_patterns=256):
     rotating = patopt.CoriolisDisc(gamma=0.062)
     still = patopt.CoriolisDisc(gamma=0.062, omega_rotation=0.0)
@@ -66,27 +83,21 @@ def main(n_patterns=256):
     engine_on_modal = hasattr(BladedDiscModel, "modal_system")
     patopt.forced_response(rotating, d[:8], eos)  # compile / warm up
     patopt.forced_response(still, d[:8], eos)
-    t_still = best_of(lambda: patopt.forced_response(still, d, eos))
-    t_rot = best_of(lambda: patopt.forced_response(rotating, d, eos))
+    t_still = best_of(lambda: patopt.forced_response(still, d, eos), 5)
+    t_rot = best_of(lambda: patopt.forced_response(rotating, d, eos), 5)
     print(f"CoriolisDisc, 96 DOFs, {n_patterns} patterns, EO {eos}, this machine:")
     if not engine_on_modal:
         print("  (the engine does not use model.modal_system yet: both runs are non-rotating)")
     print(f"  non-rotating engine: {n_patterns / t_still:8.1f} evaluations/s")
     print(f"  rotating engine:     {n_patterns / t_rot:8.1f} evaluations/s")
     print(f"  ratio (non-rotating / rotating time): {t_rot / t_still:.1f}x")
-    from patopt import response
-
-    with response._single_threaded_blas():  # as in the engine: two threads, 1 BLAS each
-        t_modal = best_of(lambda: response._modal_system(rotating, d, np.array(eos)))
-        t_modal_still = best_of(lambda: response._modal_system(still, d, np.array(eos)))
-    print(
-        f"  rotating:     modal system {1e3 * t_modal / n_patterns:6.2f} ms/pattern, peak search "
-        f"{1e3 * (t_rot - t_modal) / n_patterns:6.2f} ms/pattern"
-    )
-    print(
-        f"  non-rotating: modal system {1e3 * t_modal_still / n_patterns:6.2f} ms/pattern, "
-        f"peak search {1e3 * (t_still - t_modal_still) / n_patterns:6.2f} ms/pattern"
-    )
+    for name, model, t_all in (("rotating", rotating, t_rot), ("non-rotating", still, t_still)):
+        t_modal, t_search = split_time(model, d, eos)
+        print(
+            f"  {name:13s} modal system {1e3 * t_modal / n_patterns:6.2f} ms/pattern, peak search "
+            f"{1e3 * t_search / n_patterns:6.2f} ms/pattern (engine total "
+            f"{1e3 * t_all / n_patterns:6.2f})"
+        )
     with threadpool_limits(limits=1, user_api="blas"):
         t_ms = best_of(lambda: rotating.modal_system(d, eos))
         parts = breakdown(rotating, d[:64])
