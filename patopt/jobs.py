@@ -23,6 +23,9 @@ Contract (used by the CLI and the service)
 - ``progress(fraction, message)``: ``fraction`` in [0, 1] or None when unknown.
 - ``cancel``: anything with ``is_set()`` (a ``threading.Event``); a cancelled job stops
   at the next safe point and returns its partial result with ``"complete": False``.
+- ``checkpoints``: a :class:`~patopt.checkpoints.CheckpointStore` owned by the caller
+  (JSON/NPZ, never pickle) where a job keeps what it has finished, so that a rerun with
+  the same store continues; default: ``<out_dir>/.checkpoints``.
 """
 
 from __future__ import annotations
@@ -84,8 +87,9 @@ class Job:
     options: dict = field(default_factory=dict)
     base_dir: Path = field(default_factory=Path.cwd)
     _run: object = field(default=None, repr=False)
+    checkpoints: object = field(default=None, repr=False)
 
-    def execute(self, out_dir=None, *, progress=None, cancel=None) -> dict:
+    def execute(self, out_dir=None, *, progress=None, cancel=None, checkpoints=None) -> dict:
         """Compute, write the output files into ``out_dir`` and return the result.
 
         Parameters
@@ -95,6 +99,8 @@ class Job:
         progress : callable(fraction, message), optional
             Default: lines on standard error.
         cancel : threading.Event-like, optional
+        checkpoints : CheckpointStore, optional
+            Where the job keeps finished work; default ``<out_dir>/.checkpoints``.
 
         Returns
         -------
@@ -102,6 +108,11 @@ class Job:
             The typed result, JSON-serialisable.
         """
         progress = progress or stderr_progress
+        self.checkpoints = checkpoints
+        if checkpoints is None and out_dir is not None:
+            from .checkpoints import CheckpointStore
+
+            self.checkpoints = CheckpointStore(Path(out_dir) / ".checkpoints")
         return self._run(self, out_dir, progress, cancel)
 
 
