@@ -20,6 +20,7 @@ LAYERS = [
             "patopt._validation",
             "patopt.errors",
             "patopt.modal",
+            "patopt.checkpoints",
             "patopt._kernels",
             "patopt.io",
             "patopt.runners",
