@@ -3,6 +3,7 @@
 from .base import BladedDiscModel
 from .cyclic import CyclicModel
 from .family import FamilyModel
+from .fan import FanDisc
 from .lumped import LumpedDisc
 
-__all__ = ["BladedDiscModel", "CyclicModel", "FamilyModel", "LumpedDisc"]
+__all__ = ["BladedDiscModel", "CyclicModel", "FamilyModel", "FanDisc", "LumpedDisc"]
