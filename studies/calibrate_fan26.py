@@ -54,12 +54,13 @@ CONFIG = Path(__file__).resolve().parents[1] / "configs" / "models" / "fan26.tom
 def fan_model(low, ratio, transition, exponent, disc_mass) -> patopt.FanDisc:
     """The fan for one parameter set (``high = ratio * low``)."""
     kd = disc_stiffness_curve(N_BLADES, low, ratio * low, transition, exponent)
+    kd = [float(f"{v:.6g}") for v in kd]  # as written to the model file
     return patopt.FanDisc(
         n_blades=N_BLADES,
         blade_mass=1.0,
-        disc_mass=disc_mass,
+        disc_mass=float(f"{disc_mass:.6g}"),
         blade_stiffness=1.0,
-        disc_stiffness=np.round(kd, 6),
+        disc_stiffness=kd,
         loss_factor=LOSS_FACTOR,
         mistuning="mass",
     )
@@ -164,7 +165,7 @@ def shipped_params() -> dict:
     """The parameters recorded in configs/models/fan26.toml's header comment."""
     for line in CONFIG.read_text().splitlines():
         if line.startswith("# parameters:"):
-            return {k: float(v) for k, v in (kv.split("=") for kv in line[13:].split(","))}
+            return {k.strip(): float(v) for k, v in (kv.split("=") for kv in line[13:].split(","))}
     raise SystemExit(f"{CONFIG}: no '# parameters:' line")
 
 
@@ -199,7 +200,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     if args.trials > 0:
-        params = search(args.trials, args.search_samples, args.seed)
+        best = search(args.trials, args.search_samples, args.seed)
+        params = {k: float(f"{v:.6g}") for k, v in best.items()}  # as written
     else:
         params = shipped_params()
     m = measure(fan_model(**params), args.samples)

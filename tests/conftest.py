@@ -63,3 +63,9 @@ def family(n=26, kind="mass"):
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+def shipped_config_text(name: str) -> str:
+    """A shipped config's text with its ``[model] file`` made absolute (to copy it elsewhere)."""
+    text = (ROOT / "configs" / name).read_text()
+    return text.replace('file = "models/', f'file = "{(ROOT / "configs").as_posix()}/models/')

@@ -6,7 +6,7 @@ import sqlite3  # noqa: F401  (the default storage)
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import ROOT
+from conftest import ROOT, shipped_config_text
 
 import objectives
 import patopt
@@ -261,7 +261,7 @@ def test_bad_run_configs(tmp_path, capsys, change, match):
 
 
 def test_study_writes_csv_and_markdown(tmp_path):
-    text = (ROOT / "configs" / "thesis_table6_14.toml").read_text()
+    text = shipped_config_text("thesis_table6_14.toml")
     text = text.replace("n = 100", "n = 5").replace(
         'directory = "results/thesis_table6_14"', f'directory = "{tmp_path / "st"}"'
     )

@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import ROOT, lumped
+from conftest import lumped, shipped_config_text
 
 import objectives
 from patopt.cli import main
@@ -126,7 +126,7 @@ def test_same_front_on_a_dask_local_cluster(small):
 
 
 def _config(tmp_path, extra=""):
-    text = (ROOT / "configs" / "pareto.toml").read_text()
+    text = shipped_config_text("pareto.toml")
     text = text.replace("pop_size = 40", "pop_size = 8").replace(
         "n_generations = 25", "n_generations = 2"
     )

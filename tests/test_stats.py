@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import scipy.stats as st
-from conftest import ROOT, lumped
+from conftest import ROOT, lumped, shipped_config_text
 
 import patopt
 from patopt.cli import main
@@ -152,10 +152,8 @@ distributions = ["gaussian", "gumbel_max", "weibull"]
 
 
 def _small_config(tmp_path, extra=""):
-    text = (
-        (ROOT / "configs" / "quickstart.toml")
-        .read_text()
-        .replace('directory = "results/quickstart"', f'directory = "{tmp_path / "out"}"')
+    text = shipped_config_text("quickstart.toml").replace(
+        'directory = "results/quickstart"', f'directory = "{tmp_path / "out"}"'
     )
     cfg = tmp_path / "mc.toml"
     cfg.write_text(text + SMALL_MC + extra)
@@ -206,9 +204,7 @@ def test_cli_mc_bad_config(tmp_path, capsys, extra, match):
     key = extra.split("=")[0].strip()
     lines = [ln for ln in text.splitlines() if not ln.startswith(key + " ")]
     cfg = tmp_path / "bad.toml"
-    cfg.write_text(
-        (ROOT / "configs" / "quickstart.toml").read_text() + "\n".join(lines) + "\n" + extra
-    )
+    cfg.write_text(shipped_config_text("quickstart.toml") + "\n".join(lines) + "\n" + extra)
     assert main(["mc", str(cfg)]) == 2
     err = capsys.readouterr().err.strip()
     assert match in err and len(err.splitlines()) == 1
