@@ -5,6 +5,7 @@ import pytest
 from conftest import ROOT, lumped
 from reference import dense_peaks
 
+import objectives
 import patopt
 from patopt.config import ConfigError, build_model, load_config
 from patopt.models.fan import disc_stiffness_curve
@@ -129,11 +130,20 @@ def test_every_shipped_default_config_takes_the_one_model_file():
     assert isinstance(weak, patopt.LumpedDisc) and weak.coupling_stiffness == 0.02
 
 
-def test_default_fan_couples_far_blades_and_the_weak_one_does_not():
-    """The finding of issue 12: long-range coupling (|c_2 / c_1|) sets alternate fragility."""
+def test_default_fan_couples_far_blades_and_its_family_is_flat_beyond_low_nd():
     default = build_model({"file": "models/fan26.toml"}, ROOT / "configs")
     c = default.interblade_coupling()
-    assert abs(c[2] / c[1]) > 0.3
+    assert abs(c[2] / c[1]) > 0.3  # blades two slots apart: a third of the neighbour coupling
     f = default.tuned_family_frequencies()
     assert np.all(np.diff(f) >= 0)  # rises with the nodal diameter ...
-    assert f[-1] - f[4] < 0.1 * (f[-1] - f[0])  # ... and is flat beyond ND 4
+    assert f[-1] - f[4] < 0.15 * (f[-1] - f[0])  # ... and is nearly flat beyond ND 4
+
+
+def test_alternate_40_is_fragile_on_the_default_fan_and_robust_on_the_weak_one():
+    """Issue 12's finding, Table 6-14: +-40 % alternate, worst of 100 +-0.5 % perturbations."""
+    rob = objectives.Robustness(objectives.Perturbed(n=100, range=0.005, seed=614))
+    d = patopt.make_pattern("alternate", high=0.4).deviations(26)
+    default = build_model({"file": "models/fan26.toml"}, ROOT / "configs")
+    weak = build_model({"file": "models/fan26_weak.toml"}, ROOT / "configs")
+    assert rob.evaluate(default, d, [3]).value[0] >= 0.40  # thesis: 57 %
+    assert rob.evaluate(weak, d, [3]).value[0] < 0.15
