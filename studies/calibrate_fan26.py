@@ -81,11 +81,12 @@ def measure(model, n_samples: int) -> dict:
     return {"max": mc.disc_max.max(axis=2), "pct": pct}
 
 
-def loss(m: dict) -> float:
+def loss(m: dict, other_eo_weight: float = 0.3) -> float:
     """Squared misfit to Table 6-1 plus penalties for the robustness targets."""
     thesis = np.array([[T.TABLE_6_1[e][r][0] for e in EOS] for r in range(len(T.RANGES))])
     err = m["max"] - thesis
-    value = np.mean(err[:, 0] ** 2) / 0.05**2 + 0.3 * np.mean(err[:, 1:] ** 2) / 0.05**2
+    value = np.mean(err[:, 0] ** 2) / 0.05**2
+    value += other_eo_weight * np.mean(err[:, 1:] ** 2) / 0.05**2
     value += 10.0 * max(0.0, np.abs(err[:, 0]).max() - 0.12) / 0.05
     if T.RANGES[int(np.argmax(m["max"][:, 0]))] > 0.02:
         value += 20.0
@@ -133,9 +134,12 @@ START = [  # hand-found starting points (enqueued first)
     {"low": 10.0, "ratio": 10.0, "transition": 3.0, "exponent": 4.0, "disc_mass": 0.1},
     {"low": 15.0, "ratio": 13.3, "transition": 2.0, "exponent": 4.0, "disc_mass": 0.1},
 ]
+#: the best of the default run (40 trials, seed 12), a start for runs with other weights
+FIRST_RUN = {"low": 16.3279, "ratio": 4.85101, "transition": 3.62819, "exponent": 3.78959,
+             "disc_mass": 0.377184}  # fmt: skip
 
 
-def search(n_trials: int, n_samples: int, seed: int) -> dict:
+def search(n_trials, n_samples, seed, other_eo_weight, refine=False) -> dict:
     """Seeded TPE search; returns the best parameters."""
     import optuna
 
@@ -149,13 +153,13 @@ def search(n_trials: int, n_samples: int, seed: int) -> dict:
             "exponent": trial.suggest_float("exponent", 2.0, 6.0),
             "disc_mass": trial.suggest_float("disc_mass", 0.05, 0.5, log=True),
         }
-        value = loss(measure(fan_model(**params), n_samples))
+        value = loss(measure(fan_model(**params), n_samples), other_eo_weight)
         print(f"  trial {trial.number:3d}: {value:9.3f}  {params}", flush=True)
         return value
 
     sampler = optuna.samplers.TPESampler(seed=seed, n_startup_trials=10)
     study = optuna.create_study(sampler=sampler)
-    for p in START:
+    for p in START + ([FIRST_RUN] if refine else []):
         study.enqueue_trial(p)
     study.optimize(objective, n_trials=n_trials)
     return study.best_params
@@ -196,17 +200,23 @@ def main(argv=None) -> int:
     ap.add_argument("--search-samples", type=int, default=300, help="random discs per range")
     ap.add_argument("--samples", type=int, default=1000, help="discs per range to confirm")
     ap.add_argument("--seed", type=int, default=12, help="sampler seed")
+    ap.add_argument("--refine", action="store_true", help="also start from the first run's best")
+    ap.add_argument(
+        "--other-eo-weight", type=float, default=0.3, help="weight of 6EO and 13EO in Table 6-1"
+    )
     ap.add_argument("--write", action="store_true", help="write configs/models/fan26.toml")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     if args.trials > 0:
-        best = search(args.trials, args.search_samples, args.seed)
+        best = search(
+            args.trials, args.search_samples, args.seed, args.other_eo_weight, args.refine
+        )
         params = {k: float(f"{v:.6g}") for k, v in best.items()}  # as written
     else:
         params = shipped_params()
     m = measure(fan_model(**params), args.samples)
     print(report(params, m))
-    print(f"loss {loss(m):.3f}; {time.perf_counter() - t0:.0f} s")
+    print(f"loss {loss(m, args.other_eo_weight):.3f}; {time.perf_counter() - t0:.0f} s")
     if args.write:
         write_config(params)
         print(f"wrote {CONFIG}")
