@@ -15,6 +15,14 @@ MODELS = {
     "family-mass": lambda: family(12, "mass"),
     "family-stiffness": lambda: family(12, "stiffness"),
     "family-from-cyclic": lambda: patopt.FamilyModel.from_cyclic(lumped(12, 0.05, "mass")),
+    "fan-mass": lambda: patopt.FanDisc(
+        n_blades=12,
+        blade_mass=1.0,
+        disc_mass=0.3,
+        blade_stiffness=1.0,
+        disc_stiffness=[4.0, 4.5, 8.0, 20.0, 30.0, 35.0, 36.0],
+        loss_factor=0.003,
+    ),
 }
 
 
