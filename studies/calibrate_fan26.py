@@ -19,8 +19,8 @@ Targets (issue 12, part A):
 The search uses ``--search-samples`` random discs per range (default 300); the winner is
 confirmed with 1,000 (the thesis' number) and printed as achieved against target::
 
-    PYTHONPATH=. python studies/calibrate_fan26.py               # about 5 min on 2 cores
-    PYTHONPATH=. python studies/calibrate_fan26.py --trials 0    # only confirm the shipped model
+    PYTHONPATH=. python studies/calibrate_fan26.py --write     # 10 min on 2 busy cores
+    PYTHONPATH=. python studies/calibrate_fan26.py --trials 0    # confirm the shipped model (1 min)
 """
 
 from __future__ import annotations

@@ -38,16 +38,22 @@ def dense_fan_matrices(n, md, kd, d, kind):
     return K, M
 
 
-def test_tuned_family_is_the_two_by_two_problem_per_nodal_diameter():
-    model = fan()
-    for n, k in enumerate(CURVE):
+@pytest.mark.parametrize("n", [7, 12])
+def test_tuned_family_is_the_two_by_two_problem_per_nodal_diameter(n):
+    curve = disc_stiffness_curve(n, 4.0, 40.0, 2.0, 4.0)
+    model = fan(n, curve)
+    for nd, k in enumerate(curve):
         lam = np.linalg.eigvals(np.linalg.solve(np.diag([1, 0.3]), [[1, -1], [-1, 1 + k]]))
-        assert model.tuned_family_frequencies()[n] == pytest.approx(np.sqrt(lam.real.min()))
-    # the assembled tuned disc has exactly these frequencies, doubled for 0 < n < N/2
-    K, M = dense_fan_matrices(12, 0.3, CURVE, np.zeros(12), "mass")
-    w = np.sqrt(np.sort(np.linalg.eigvals(np.linalg.solve(M, K)).real))[:12]
+        assert model.tuned_family_frequencies()[nd] == pytest.approx(np.sqrt(lam.real.min()))
+    # the assembled tuned disc has exactly these frequencies, doubled for 0 < nd < N/2
+    K, M = dense_fan_matrices(n, 0.3, curve, np.zeros(n), "mass")
+    w = np.sqrt(np.sort(np.linalg.eigvals(np.linalg.solve(M, K)).real))[:n]
     f = model.tuned_family_frequencies()
-    np.testing.assert_allclose(w, np.sort(np.concatenate([f, f[1:-1]])), rtol=1e-10)
+    pairs = f[1:-1] if n % 2 == 0 else f[1:]
+    np.testing.assert_allclose(w, np.sort(np.concatenate([f, pairs])), rtol=1e-10)
+    K2, _ = model.matrices(np.zeros(n))  # the model's own assembly (sector-major order)
+    order = np.concatenate([2 * np.arange(n), 2 * np.arange(n) + 1])
+    np.testing.assert_allclose(K2[0][np.ix_(order, order)], K, atol=1e-12)
 
 
 def test_a_ring_curve_is_the_lumped_disc():

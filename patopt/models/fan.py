@@ -22,7 +22,7 @@ from .base import MISTUNING_KINDS, BladedDiscModel, freeze
 from .cyclic import CyclicModel
 from .registry import register_model
 
-__all__ = ["FanDisc", "disc_stiffness_curve", "circulant_coupling"]
+__all__ = ["FanDisc", "disc_stiffness_curve"]
 
 
 def disc_stiffness_curve(n_blades, low, high, transition, exponent=4.0):
@@ -53,31 +53,8 @@ def disc_stiffness_curve(n_blades, low, high, transition, exponent=4.0):
     return low + (high - low) * r / (1.0 + r)
 
 
-def circulant_coupling(nd_values) -> np.ndarray:
-    """Slot-space coupling of a symmetric circulant from its values per nodal diameter.
-
-    Parameters
-    ----------
-    nd_values : array_like, shape (N//2 + 1,)
-        Eigenvalue of the circulant at nodal diameters 0..N//2 (``N`` is taken as even
-        when the last value is the N/2 one; pass ``n_blades`` via the length rule
-        ``N = 2 (len - 1)`` for even N or ``2 len - 1`` for odd N, see Notes).
-
-    Returns
-    -------
-    ndarray, shape (N,)
-        ``c[s]``, the stiffness between slots ``j`` and ``j + s``.
-
-    Notes
-    -----
-    ``c[s] = (1/N) sum_{n=0}^{N-1} k(min(n, N - n)) cos(2 pi n s / N)``. This helper is
-    for an even N; :class:`FanDisc` calls :func:`_circulant_row` with N itself.
-    """
-    k = np.asarray(nd_values, dtype=float)
-    return _circulant_row(k, 2 * (len(k) - 1))
-
-
 def _circulant_row(nd_values: np.ndarray, n_blades: int) -> np.ndarray:
+    """``c[s] = (1/N) sum_{n=0}^{N-1} k(min(n, N - n)) cos(2 pi n s / N)``, shape (N,)."""
     n = np.arange(n_blades)
     full = nd_values[np.minimum(n, n_blades - n)]
     return np.fft.ifft(full).real
