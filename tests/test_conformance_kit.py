@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from conftest import family, lumped, three_dof_sector
+from conftest import ROOT, family, lumped, three_dof_sector
 
 import patopt
 from patopt.modal import ModalSystem
@@ -19,6 +19,7 @@ MODELS = {
     "family-mass": lambda: family(12, "mass"),
     "family-stiffness": lambda: family(11, "stiffness"),
     "family-from-cyclic": lambda: patopt.FamilyModel.from_cyclic(lumped(12, 0.05, "mass")),
+    "fan-default": lambda: patopt.load_config(ROOT / "configs" / "fan26.toml").model,
 }
 
 

@@ -195,6 +195,18 @@ class FanDisc(BladedDiscModel):
         )
 
     # Everything numerical is the cyclic model's.
+    def modal_system(self, deviations, engine_orders, blade_vectors=False):
+        return self.cyclic.modal_system(deviations, engine_orders, blade_vectors)
+
+    def symmetries(self):
+        return self.cyclic.symmetries()
+
+    def _blade_rows(self):
+        return self.cyclic._blade_rows()
+
+    def direct_response(self, deviations, engine_order, frequencies):
+        return self.cyclic.direct_response(deviations, engine_order, frequencies)
+
     def _eig(self, deviations):
         return self.cyclic._eig(deviations)
 
