@@ -35,6 +35,10 @@ _LAZY = {
     "moments": "patopt.stats",
     "monte_carlo": "patopt.stats",
     "random_deviations": "patopt.stats",
+    # the module is "sensitivities": a submodule named like the function would replace
+    # the function on the package as soon as it is imported
+    "Sensitivity": "patopt.sensitivities",
+    "sensitivity": "patopt.sensitivities",
 }
 _SUBMODULES = ("patterns", "stats", "models", "testing", "runners", "jobs")
 
@@ -78,6 +82,8 @@ __all__ = [
     "stats",
     "forced_response",
     "frequency_response",
+    "Sensitivity",
+    "sensitivity",
     "whitehead_bound",
 ]
 

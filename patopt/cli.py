@@ -97,6 +97,35 @@ def _pareto(args) -> int:
     return 0
 
 
+def _sensitivity(args) -> int:
+    import numpy as np
+
+    res = _job("sensitivity", args, deviations=_abs(args.deviations)).execute(args.output)
+    for p in res["patterns"]:
+        for e, r in p["per_eo"].items():
+            g = np.asarray(r["gradient"])
+            tie = " (tied peak)" if r["tied"] else ""
+            print(
+                f"{p['name']} {e}EO: AF {r['amplification']:.4f} at slot {r['peak_blade']}{tie};"
+                f" dAF/dd max {g.max():+.2f}, min {g.min():+.2f} (per unit deviation)"
+            )
+    print(f"wrote {res['directory']}")
+    return 0
+
+
+def _tolerance(args) -> int:
+    res = _job(
+        "tolerance",
+        args,
+        target=args.target,
+        deviations=_abs(args.deviations),
+        max_range=args.max_range,
+        exceedance=args.exceedance,
+    ).execute(args.output)
+    print(res["summary"])
+    return 0
+
+
 def _command(sub, name, *, help, description, config_help, func, output=True):
     """A subcommand with its CONFIG argument (and ``--output DIR``)."""
     cmd = sub.add_parser(name, help=help, description=description)
@@ -226,6 +255,48 @@ def build_parser() -> argparse.ArgumentParser:
             help="evaluate on a Dask cluster: 'local' or e.g. tcp://host:8786 (needs pip "
             "install 'patopt[dask]'); the same numbers as a local run",
         )
+    sens = _command(
+        sub,
+        "sensitivity",
+        func=_sensitivity,
+        help="exact dAF/dd per slot of given patterns",
+        description=(
+            "Exact gradient of the amplification factor with respect to every blade's "
+            "deviation (one adjoint solve at the peak frequency), per engine order; writes "
+            "sensitivity.csv and sensitivity.png (dAF/dd per slot) into [output] "
+            "directory/sensitivity. A tied peak (tuned or periodic patterns) has no "
+            "gradient: the attained peak's is given and flagged."
+        ),
+        config_help="TOML config with [model] and [excitation]",
+    )
+    sens.add_argument(
+        "--deviations", metavar="FILE.csv", help="patterns (as for evaluate); default tuned"
+    )
+    tol = _command(
+        sub,
+        "tolerance",
+        func=_tolerance,
+        help="widest tolerance keeping a pattern's worst case under a target AF",
+        description=(
+            "For a pattern (--deviations, or a fully fixed [pattern]) the widest "
+            "manufacturing tolerance t whose worst case over |delta| <= t (searched, from "
+            "nested draws) stays under --target; without a pattern, every interval of "
+            "random-mistuning ranges whose AF exceeds the target with probability <= "
+            "--exceedance. Writes tolerance.json, tolerance.csv and tolerance.png."
+        ),
+        config_help="TOML config with [model], [excitation] (optional [pattern])",
+    )
+    tol.add_argument("--target", type=float, required=True, metavar="AF", help="target AF")
+    tol.add_argument("--deviations", metavar="FILE.csv", help="the pattern (first row)")
+    tol.add_argument(
+        "--max-range", type=float, metavar="T", help="largest tolerance searched (default 0.4)"
+    )
+    tol.add_argument(
+        "--exceedance",
+        type=float,
+        metavar="P",
+        help="random mistuning: allowed P(AF > target) (default 0.01)",
+    )
     return parser
 
 
