@@ -25,6 +25,7 @@ from .base import AGGREGATES, STATISTICS, Objective, Score
 from .composite import Composite
 from .design import BladeTypes, ToleranceRange
 from .response import Nominal, Permuted, Perturbed, Robustness
+from .worst_case import WorstCase
 
 __all__ = [
     "Score",
@@ -33,6 +34,7 @@ __all__ = [
     "Perturbed",
     "Permuted",
     "Robustness",
+    "WorstCase",
     "BladeTypes",
     "ToleranceRange",
     "Composite",

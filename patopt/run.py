@@ -244,7 +244,7 @@ def run_config(
 
 # -- patopt study ---------------------------------------------------------------------
 
-STUDY_KEYS = ("patterns", "n", "range", "seed", "permutations")
+STUDY_KEYS = ("patterns", "n", "range", "seed", "permutations", "worst_case", "starts", "budget")
 
 
 def parse_study(section, n_blades):
@@ -314,6 +314,19 @@ def study_config(cfg, out_dir: Path | None = None, log=None) -> pd.DataFrame:
         for k, e in enumerate(eos):
             cols[f"{e}EO permuted"] = permuted[:, k]
             cols[f"{e}EO permuted % diff"] = 100 * (permuted[:, k] / nominal[:, k] - 1)
+    if section.get("worst_case", True):
+        starts, budget = section.get("starts", 4), section.get("budget", 60)
+        if not (is_int(starts, 1) and is_int(budget, 0)):
+            raise ConfigError(
+                f"[study]: starts must be an integer >= 1 and budget >= 0; got "
+                f"starts={starts!r}, budget={budget!r}"
+            )
+        wc = obj_mod.WorstCase(range=rng_, starts=min(starts, n), budget=budget, n=n, seed=seed)
+        worst = wc.search(cfg.model, d, eos, cfg.band)
+        for k, e in enumerate(eos):
+            # the sampled worst is the "perturbed" column (same draws)
+            cols[f"{e}EO searched worst"] = worst.worst[:, k]
+            cols[f"{e}EO searched/sampled"] = worst.worst[:, k] / worst.sampled[:, k]
     table = pd.DataFrame(cols)
     out = Path(out_dir) if out_dir is not None else cfg.output_directory
     out.mkdir(parents=True, exist_ok=True)

@@ -25,6 +25,7 @@ OBJECTIVE_KINDS = (
     "blade_types",
     "tolerance_range",
     "composite",
+    "worst_case",
 )
 
 
@@ -164,6 +165,7 @@ _OBJ_KEYS = {
     "blade_types": {"resolution"},
     "tolerance_range": set(),
     "composite": {"components", "mode"},
+    "worst_case": {"n", "range", "starts", "budget", "seed", "aggregate"},
 }
 
 
@@ -199,6 +201,8 @@ def parse_objective(section, default_seed: int = 0, where: str = "[objective]"):
         "base": (lambda v: v in ("perturbed", "permuted"), "'perturbed' or 'permuted'"),
         "mode": (lambda v: v in ("sum", "max"), "'sum' or 'max'"),
         "weight": (lambda v: is_number(v), "a number"),
+        "starts": (lambda v: is_int(v, 1), "an integer >= 1"),
+        "budget": (lambda v: is_int(v, 0), "an integer >= 0"),
     }
     for key, (ok, what) in checks.items():
         if key in s and not ok(s[key]):
@@ -222,6 +226,18 @@ def parse_objective(section, default_seed: int = 0, where: str = "[objective]"):
         else:
             base = obj_mod.Permuted(n=s.get("n", 100), seed=seed, **inner)
         return obj_mod.Robustness(base, aggregate=s.get("aggregate", "max"))
+    if kind == "worst_case":
+        n, starts = s.get("n", 100), s.get("starts", 4)
+        if starts > n:
+            raise ConfigError(f"{where} starts: must be <= n ({n}), got {starts!r}")
+        return obj_mod.WorstCase(
+            range=s.get("range", 0.005),
+            starts=starts,
+            budget=s.get("budget", 60),
+            n=n,
+            seed=seed,
+            **common,
+        )
     if kind == "blade_types":
         return obj_mod.BladeTypes(resolution=s.get("resolution", 1e-4))
     if kind == "tolerance_range":
