@@ -176,4 +176,5 @@ def _mc(cfg, options, base_dir):
 
     return run
 
+
 from . import robust_jobs  # noqa: E402,F401  (sensitivity, tolerance)
