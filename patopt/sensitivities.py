@@ -46,7 +46,14 @@ import numpy as np
 
 from ._validation import as_deviations, as_engine_orders
 
-__all__ = ["Sensitivity", "sensitivity", "DynamicSystem", "dynamic_system", "TIE_RTOL"]
+__all__ = [
+    "Sensitivity",
+    "sensitivity",
+    "DynamicSystem",
+    "dynamic_system",
+    "peak_gradients",
+    "TIE_RTOL",
+]
 
 #: Two blade peaks within this relative distance of each other are tied.
 TIE_RTOL = 1e-6
@@ -71,8 +78,9 @@ class DynamicSystem:
     n_response : int
     loss_factor : float
     dstiffness, dmass : callable or None
-        ``f(a, x) -> ndarray (B, N)``: ``a^T (dK/dd_j) x`` (resp. ``dM/dd_j``) for every
-        blade j, for complex vectors ``a``, ``x`` of shape (B, n).
+        ``f(a, x, p) -> ndarray (T, N)``: ``a^T (dK/dd_j) x`` (resp. ``dM/dd_j``) for
+        every blade j, for complex vectors ``a``, ``x`` of shape (T, n) that belong to
+        the patterns ``p`` (int array, shape (T,), indices into the batch).
     """
 
     stiffness: np.ndarray
@@ -113,10 +121,10 @@ def _cyclic_system(model, d, eos) -> DynamicSystem:
     slope = _slope(cyc, d)  # (B, N)
 
     def block_form(mat):
-        def f(a, x):
+        def f(a, x, rows):
             ab = a.reshape(a.shape[0], nb, n)
             xb = x.reshape(x.shape[0], nb, n)
-            return slope * np.einsum("bjp,pq,bjq->bj", ab, mat, xb)
+            return slope[rows] * np.einsum("bjp,pq,bjq->bj", ab, mat, xb)
 
         return f
 
@@ -147,8 +155,8 @@ def _family_system(model, d, eos) -> DynamicSystem:
         m = eye + np.einsum("jm,bj,jn->bmn", p, values, p)
     slope = _slope(model, d)
 
-    def rank_one(a, x):
-        return slope * (a @ p.T) * (x @ p.T)
+    def rank_one(a, x, rows):
+        return slope[rows] * (a @ p.T) * (x @ p.T)
 
     resp = basis * model.blade_amplitude[nd][None, :]
     return DynamicSystem(
@@ -238,60 +246,87 @@ def _solve(z, rhs):
     return np.linalg.solve(z, rhs[..., None])[..., 0]
 
 
+def peak_gradients(sysm, pattern, blade, eo_index, frequency):
+    """Gradients of chosen blade peaks, each at its own peak frequency.
+
+    Parameters
+    ----------
+    sysm : DynamicSystem
+        The batch (B patterns).
+    pattern, blade, eo_index : ndarray of int, shape (T,)
+        Which pattern, blade and engine order (column of ``sysm.force``) each peak is.
+    frequency : ndarray, shape (T,)
+        The engine's peak frequency of each (refined here by Newton's method).
+
+    Returns
+    -------
+    gradient : ndarray, shape (T, N)
+        ``d|x_r|/dd_j`` at the peak (not yet divided by the tuned peak).
+    peak : ndarray, shape (T,)
+        ``|x_r|`` at the refined frequency.
+    frequency : ndarray, shape (T,)
+        The refined peak frequency.
+    dof_tied : ndarray of bool, shape (T,)
+        Two response DOFs of the blade attain the peak.
+    """
+    eta, nr = sysm.loss_factor, sysm.n_response
+    t = len(pattern)
+    n_b = sysm.response.shape[0] // nr
+    zk = sysm.stiffness[pattern] * (1.0 + 1j * eta)
+    mass = sysm.mass[pattern]
+    f = sysm.force[:, eo_index].T  # (T, n)
+    s = np.asarray(frequency, dtype=float) ** 2
+    rows = sysm.response.reshape(n_b, nr, -1)[blade]  # (T, nr, n)
+    z = zk - s[:, None, None] * mass
+    x = _solve(z, f)
+    xr_all = np.abs(np.einsum("brn,bn->br", rows, x))
+    r_sel = xr_all.argmax(axis=1)
+    dof_tied = np.zeros(t, dtype=bool)
+    if nr > 1:
+        srt = np.sort(xr_all, axis=1)
+        dof_tied = srt[:, -2] >= srt[:, -1] * (1.0 - TIE_RTOL)
+    row = rows[np.arange(t), r_sel]  # (T, n)
+    width = eta * s
+    for _ in range(PEAK_NEWTON):
+        x1 = _solve(z, np.einsum("bij,bj->bi", mass, x))
+        x2 = 2.0 * _solve(z, np.einsum("bij,bj->bi", mass, x1))
+        xr, xr1, xr2 = (np.einsum("bn,bn->b", row, v) for v in (x, x1, x2))
+        g1 = 2.0 * np.real(np.conj(xr) * xr1)
+        g2 = 2.0 * (np.abs(xr1) ** 2 + np.real(np.conj(xr) * xr2))
+        step = np.where(g2 < 0, -g1 / np.where(g2 < 0, g2, 1.0), 0.0)
+        step = np.where(np.abs(step) < 0.5 * width, step, 0.0)
+        s = s + step
+        z = zk - s[:, None, None] * mass
+        x = _solve(z, f)
+    a = _solve(z, row.astype(complex))  # Z symmetric: a^T dZ x = row Z^-1 dZ x
+    xr = np.einsum("bn,bn->b", row, x)
+    dz = np.zeros((t, n_b), dtype=complex)
+    if sysm.dstiffness is not None:
+        dz += (1.0 + 1j * eta) * sysm.dstiffness(a, x, pattern)
+    if sysm.dmass is not None:
+        dz -= s[:, None] * sysm.dmass(a, x, pattern)
+    grad = np.real(np.conj(xr)[:, None] * -dz) / np.abs(xr)[:, None]
+    return grad, np.abs(xr), np.sqrt(s), dof_tied
+
+
 def _gradients(model, d, eos, res):
     """Gradients for a (B, N) batch whose engine result ``res`` has (B, ., E) arrays."""
     sysm = dynamic_system(model, d, eos)
     b, n_b = d.shape
     n_e = len(eos)
-    eta = sysm.loss_factor
-    nr = sysm.n_response
     peaks = res.blade_peaks  # (B, N, E)
     kstar = peaks.argmax(axis=1)  # (B, E)
     af = np.take_along_axis(peaks, kstar[:, None, :], axis=1)[:, 0, :]
     w = np.take_along_axis(res.blade_peak_frequency, kstar[:, None, :], axis=1)[:, 0, :]
     second = np.sort(peaks, axis=1)[:, -2, :] if n_b > 1 else np.zeros_like(af)
     tied = second >= af * (1.0 - TIE_RTOL)
-    zk = sysm.stiffness * (1.0 + 1j * eta)
-    mass = sysm.mass
-    grad = np.empty((b, n_b, n_e))
-    w_out = np.empty((b, n_e))
-    for e in range(n_e):
-        f = np.broadcast_to(sysm.force[:, e], (b, sysm.force.shape[0]))
-        s = w[:, e] ** 2
-        rows = sysm.response.reshape(n_b, nr, -1)[kstar[:, e]]  # (B, nr, n)
-        z = zk - s[:, None, None] * mass
-        x = _solve(z, f)
-        xr_all = np.einsum("brn,bn->br", rows, x)
-        r_sel = np.abs(xr_all).argmax(axis=1)
-        if nr > 1:
-            srt = np.sort(np.abs(xr_all), axis=1)
-            tied[:, e] |= srt[:, -2] >= srt[:, -1] * (1.0 - TIE_RTOL)
-        row = rows[np.arange(b), r_sel]  # (B, n)
-        width = eta * s
-        for _ in range(PEAK_NEWTON):
-            x1 = _solve(z, np.einsum("bij,bj->bi", mass, x))
-            x2 = 2.0 * _solve(z, np.einsum("bij,bj->bi", mass, x1))
-            xr, xr1, xr2 = (np.einsum("bn,bn->b", row, v) for v in (x, x1, x2))
-            g1 = 2.0 * np.real(np.conj(xr) * xr1)
-            g2 = 2.0 * (np.abs(xr1) ** 2 + np.real(np.conj(xr) * xr2))
-            step = np.where(g2 < 0, -g1 / np.where(g2 < 0, g2, 1.0), 0.0)
-            step = np.where(np.abs(step) < 0.5 * width, step, 0.0)
-            s = s + step
-            z = zk - s[:, None, None] * mass
-            x = _solve(z, f)
-        a = _solve(z, row.astype(complex))  # Z symmetric: a^T dZ x = row Z^-1 dZ x
-        xr = np.einsum("bn,bn->b", row, x)
-        dz = np.zeros((b, n_b), dtype=complex)
-        if sysm.dstiffness is not None:
-            dz += (1.0 + 1j * eta) * sysm.dstiffness(a, x)
-        if sysm.dmass is not None:
-            dz -= s[:, None] * sysm.dmass(a, x)
-        dxr = -dz
-        grad[:, :, e] = np.real(np.conj(xr)[:, None] * dxr) / np.abs(xr)[:, None]
-        grad[:, :, e] /= res.tuned_peak[e]
-        w_out[:, e] = np.sqrt(s)
+    pat, eo = np.meshgrid(np.arange(b), np.arange(n_e), indexing="ij")
+    g, _, w_out, dof_tied = peak_gradients(sysm, pat.ravel(), kstar.ravel(), eo.ravel(), w.ravel())
+    grad = np.moveaxis(g.reshape(b, n_e, n_b), 1, 2) / res.tuned_peak[None, None, :]
+    w_out = w_out.reshape(b, n_e)
+    tied |= dof_tied.reshape(b, n_e)
     lo, hi = res.band[:, 0], res.band[:, 1]
-    tol = EDGE_TOL * eta * w_out
+    tol = EDGE_TOL * sysm.loss_factor * w_out
     edge = (w - lo[:, None] <= tol) | (hi[:, None] - w <= tol)
     return grad, af, kstar, w_out, tied, edge
 
