@@ -164,6 +164,11 @@ def run_config(
     resolution = raw.get("pattern", {}).get("resolution", 1e-4)
     out = Path(out_dir) if out_dir is not None else cfg.output_directory
     out.mkdir(parents=True, exist_ok=True)
+    if space.family == "free":  # all N deviations polished from a start pattern
+        from .search.polish import polish_config
+
+        best = polish_config(cfg, space, objective, out, log)
+        return {"best": best, "trials": pd.DataFrame(), "plots": [], "seconds": None}
     storage = search.storage or f"sqlite:///{(out / 'study.db').resolve()}"
     eos = [int(e) for e in cfg.engine_orders]
     log(

@@ -70,6 +70,10 @@ def parse_pattern(section, n_blades: int) -> PatternSpace:
     """
     if not isinstance(section, dict):
         raise ConfigError("[pattern]: missing section (needs family)")
+    if section.get("family") == "free":
+        from .polish import parse_free
+
+        return parse_free(section, n_blades)
     for key in section:
         if key not in ("family", "fixed", "search", "resolution"):
             raise ConfigError(
@@ -84,7 +88,7 @@ def parse_pattern(section, n_blades: int) -> PatternSpace:
         )
     family = section.get("family")
     if family not in FAMILIES:
-        raise ConfigError(f"[pattern] family: got {family!r}; allowed: {', '.join(FAMILIES)}")
+        raise ConfigError(f"[pattern] family: got {family!r}; allowed: {', '.join(FAMILIES)}, free")
     cls = FAMILIES[family]
     names = [f.name for f in fields(cls)]
     fixed = section.get("fixed", {})
