@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from patopt.response import forced_response
-from patopt.sensitivities import _gradients
+from patopt.sensitivities import dynamic_system, peak_gradients
 
 from .base import Objective, Score, _aggregate
 from .response import Perturbed
@@ -42,14 +42,20 @@ class WorstCaseResult:
     evaluations: np.ndarray
 
 
-def _value_and_gradient(model, x, eo, band):
-    res = forced_response(model, x, [eo], band=band)
-    grad, af, *_ = _gradients(model, x, np.array([eo]), res)
-    return af[:, 0], grad[:, :, 0]
+def _value_and_gradient(model, x, eo_index, eos, band):
+    """AF of row i at engine order ``eos[eo_index[i]]`` and its exact gradient."""
+    res = forced_response(model, x, eos, band=band)
+    rows = np.arange(len(x))
+    peaks = res.blade_peaks[rows, :, eo_index]  # (M, N)
+    blade = peaks.argmax(axis=1)
+    freq = res.blade_peak_frequency[rows, blade, eo_index]
+    sysm = dynamic_system(model, x, eos)
+    grad, *_ = peak_gradients(sysm, rows, blade, eo_index, freq)
+    return peaks[rows, blade], grad / res.tuned_peak[eo_index][:, None]
 
 
-def box_search(model, center, starts, eo, radius, budget, band=None):
-    """Maximise one engine order's AF over boxes by projected gradient ascent.
+def box_search(model, center, starts, engine_orders, radius, budget, band=None):
+    """Maximise every engine order's AF over boxes by projected gradient ascent.
 
     Each start takes sign-gradient steps ``delta += alpha * radius * sign(g)`` projected
     onto the box ``|delta| <= radius`` (g the exact AF gradient,
@@ -58,40 +64,43 @@ def box_search(model, center, starts, eo, radius, budget, band=None):
     scaled gradient for the same budget); a step that raises the AF is kept and
     ``alpha`` doubles (up to 2), otherwise it is rejected and ``alpha`` shrinks
     fourfold, until ``alpha < MIN_STEP`` or the budget is spent. The AF never decreases
-    from a start's value.
+    from a start's value. All patterns, engine orders and starts step together: one
+    forced response of the whole batch (every EO) per step.
 
     Parameters
     ----------
     model : bladed-disc model
     center : ndarray, shape (B, N)
         The patterns the boxes are centred on.
-    starts : ndarray, shape (B, S, N)
-        Start perturbations (inside the box).
-    eo : int
+    starts : ndarray, shape (B, E, S, N)
+        Start perturbations (inside the box) per pattern and engine order.
+    engine_orders : sequence of int, length E
     radius : float or ndarray, shape (B,)
         Half-width of each box (fractions).
     budget : int
-        Maximum forced responses per pattern (over its S starts), starts excluded.
+        Maximum forced responses per pattern and EO (over its S starts), starts excluded.
     band : (float, float), optional
 
     Returns
     -------
-    value : ndarray, shape (B,)
+    value : ndarray, shape (B, E)
         Largest AF reached.
-    delta : ndarray, shape (B, N)
+    delta : ndarray, shape (B, E, N)
         Its perturbation.
-    evaluations : ndarray of int, shape (B,)
+    evaluations : ndarray of int, shape (B, E)
     """
-    b, s, n = starts.shape
+    eos = [int(e) for e in engine_orders]
+    b, n_e, s, n = starts.shape
+    m = b * n_e * s
     rad = np.broadcast_to(np.asarray(radius, dtype=float), (b,))
-    rad_m = np.repeat(rad, s)
-    delta = np.clip(starts.reshape(b * s, n), -rad_m[:, None], rad_m[:, None])
-    base = np.repeat(center, s, axis=0)
-    f, g = _value_and_gradient(model, base + delta, eo, band)
-    alpha = np.full(b * s, INITIAL_STEP)
-    alpha[rad_m == 0] = 0.0
-    used = np.zeros(b, dtype=int)
-    owner = np.repeat(np.arange(b), s)
+    rad_m = np.repeat(rad, n_e * s)
+    eo_index = np.tile(np.repeat(np.arange(n_e), s), b)
+    owner = np.repeat(np.arange(b * n_e), s)  # (pattern, EO) of each start
+    delta = np.clip(starts.reshape(m, n), -rad_m[:, None], rad_m[:, None])
+    base = np.repeat(center, n_e * s, axis=0)
+    f, g = _value_and_gradient(model, base + delta, eo_index, eos, band)
+    alpha = np.where(rad_m > 0, INITIAL_STEP, 0.0)
+    used = np.zeros(b * n_e, dtype=int)
     while True:
         active = (alpha >= MIN_STEP) & (used[owner] + s <= budget)
         if not active.any():
@@ -99,19 +108,20 @@ def box_search(model, center, starts, eo, radius, budget, band=None):
         idx = np.flatnonzero(active)
         r = rad_m[idx, None]
         trial = np.clip(delta[idx] + alpha[idx, None] * r * np.sign(g[idx]), -r, r)
-        ft, gt = _value_and_gradient(model, base[idx] + trial, eo, band)
+        ft, gt = _value_and_gradient(model, base[idx] + trial, eo_index[idx], eos, band)
         np.add.at(used, owner[idx], 1)
         better = ft > f[idx]
         up, down = idx[better], idx[~better]
         delta[up], f[up], g[up] = trial[better], ft[better], gt[better]
         alpha[up] = np.minimum(2.0 * alpha[up], 2.0)
         alpha[down] *= 0.25
-    f = f.reshape(b, s)
+    f = f.reshape(b * n_e, s)
     best = f.argmax(axis=1)
+    rows = np.arange(b * n_e)
     return (
-        f[np.arange(b), best],
-        delta.reshape(b, s, n)[np.arange(b), best],
-        used,
+        f[rows, best].reshape(b, n_e),
+        delta.reshape(b * n_e, s, n)[rows, best].reshape(b, n_e, n),
+        used.reshape(b, n_e),
     )
 
 
@@ -188,14 +198,9 @@ class WorstCase(Objective):
         batch = (d[:, None, :] + delta[None]).reshape(-1, n_b)
         af = forced_response(model, batch, eos, band=band).amplification.reshape(b, self.n, -1)
         sampled = af.max(axis=1)
-        worst = np.empty((b, len(eos)))
-        pert = np.empty((b, len(eos), n_b))
-        used = np.zeros((b, len(eos)), dtype=int)
-        for k, e in enumerate(eos):
-            top = np.argsort(-af[:, :, k], axis=1, kind="stable")[:, : self.starts]
-            worst[:, k], pert[:, k], used[:, k] = box_search(
-                model, d, delta[top], e, self.range, self.budget, band
-            )
+        top = np.argsort(-af, axis=1, kind="stable")[:, : self.starts]  # (B, S, E)
+        starts = delta[np.moveaxis(top, 2, 1)]  # (B, E, S, N)
+        worst, pert, used = box_search(model, d, starts, eos, self.range, self.budget, band)
         return WorstCaseResult(np.maximum(worst, sampled), sampled, pert, used)
 
     def evaluate(self, model, deviations, engine_orders, band=None) -> Score:

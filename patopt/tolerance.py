@@ -65,12 +65,10 @@ def worst_over_ranges(
     af = forced_response(model, (d + draws).reshape(-1, nb), eos, band=band).amplification
     af = af.reshape(len(ts), n, len(eos))
     sampled = af.max(axis=1)
-    searched = np.empty_like(sampled)
     center = np.broadcast_to(d, (len(ts), nb))
-    for k, e in enumerate(eos):
-        top = np.argsort(-af[:, :, k], axis=1, kind="stable")[:, :starts]
-        start = np.take_along_axis(draws, top[:, :, None], axis=1)
-        searched[:, k], _, _ = box_search(model, center, start, e, ts, budget, band)
+    top = np.moveaxis(np.argsort(-af, axis=1, kind="stable")[:, :starts], 2, 1)  # (T, E, S)
+    start = draws[np.arange(len(ts))[:, None, None], top]  # (T, E, S, N)
+    searched, _, _ = box_search(model, center, start, eos, ts, budget, band)
     return sampled, np.maximum(searched, sampled)
 
 
