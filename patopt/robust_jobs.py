@@ -343,6 +343,7 @@ def _tolerance(cfg, options, base_dir):
         _plot_tolerance(out / "tolerance.png", res, label)
         result["summary"] = summary
         result["directory"] = str(out)
+        result["complete"] = not (cancel is not None and cancel.is_set())
         write_json_atomic(out / "tolerance.json", result)
         progress(1.0, f"wrote {out / 'tolerance.json'}, tolerance.csv and tolerance.png")
         return result
