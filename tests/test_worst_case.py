@@ -84,3 +84,45 @@ def test_study_reports_searched_and_sampled(tmp_path):
         assert (table[f"{e}EO searched worst"] >= table[f"{e}EO perturbed"] - 1e-12).all()
         ratio = table[f"{e}EO searched worst"] / table[f"{e}EO perturbed"]
         np.testing.assert_allclose(table[f"{e}EO searched/sampled"], ratio)
+
+
+def test_run_with_a_worst_case_objective(tmp_path):
+    import json
+
+    from patopt.cli import main
+
+    cfg = tmp_path / "wc.toml"
+    cfg.write_text(
+        """
+[model]
+type = "lumped"
+n_blades = 7
+blade_mass = 1.0
+disc_mass = 1.0
+blade_stiffness = 1.0
+disc_stiffness = 1.0
+coupling_stiffness = 0.05
+loss_factor = 0.003
+[excitation]
+engine_orders = [2]
+[pattern]
+family = "linear"
+[pattern.search]
+amplitude = [0.05, 0.3]
+[objective]
+kind = "worst_case"
+n = 4
+starts = 1
+budget = 4
+[search]
+sampler = "random"
+n_trials = 2
+seed = 3
+"""
+        + f'[output]\ndirectory = "{tmp_path / "out"}"\n'
+    )
+    assert main(["run", str(cfg)]) == 0
+    best = json.loads((tmp_path / "out" / "best.json").read_text())
+    comps = best["breakdown"]
+    assert comps["worst_case"]["2"] >= comps["sampled_worst"]["2"]
+    assert best["objective"] == comps["worst_case"]["2"]
