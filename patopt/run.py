@@ -303,6 +303,16 @@ def study_config(cfg, out_dir: Path | None = None, log=None) -> pd.DataFrame:
             f"[study]: n must be an integer >= 1, range in [0, 1), seed >= 0; got "
             f"n={n!r}, range={rng_!r}, seed={seed!r}"
         )
+    if not isinstance(section.get("worst_case", True), bool):
+        raise ConfigError(
+            f"[study] worst_case: must be true or false, got {section['worst_case']!r}"
+        )
+    starts, budget = section.get("starts", 4), section.get("budget", 60)
+    if not (is_int(starts, 1) and is_int(budget, 0)):
+        raise ConfigError(
+            f"[study]: starts must be an integer >= 1 and budget >= 0; got "
+            f"starts={starts!r}, budget={budget!r}"
+        )
     eos = [int(e) for e in cfg.engine_orders]
     names = [p[0] for p in pats]
     d = np.array([p[1] for p in pats])
@@ -320,12 +330,6 @@ def study_config(cfg, out_dir: Path | None = None, log=None) -> pd.DataFrame:
             cols[f"{e}EO permuted"] = permuted[:, k]
             cols[f"{e}EO permuted % diff"] = 100 * (permuted[:, k] / nominal[:, k] - 1)
     if section.get("worst_case", True):
-        starts, budget = section.get("starts", 4), section.get("budget", 60)
-        if not (is_int(starts, 1) and is_int(budget, 0)):
-            raise ConfigError(
-                f"[study]: starts must be an integer >= 1 and budget >= 0; got "
-                f"starts={starts!r}, budget={budget!r}"
-            )
         wc = obj_mod.WorstCase(range=rng_, starts=min(starts, n), budget=budget, n=n, seed=seed)
         worst = wc.search(cfg.model, d, eos, cfg.band)
         for k, e in enumerate(eos):

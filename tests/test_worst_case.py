@@ -84,6 +84,8 @@ def test_study_reports_searched_and_sampled(tmp_path):
         assert (table[f"{e}EO searched worst"] >= table[f"{e}EO perturbed"] - 1e-12).all()
         ratio = table[f"{e}EO searched worst"] / table[f"{e}EO perturbed"]
         np.testing.assert_allclose(table[f"{e}EO searched/sampled"], ratio)
+    cfg.write_text(text.replace("budget = 10", 'budget = 10\nworst_case = "yes"'))
+    assert main(["study", str(cfg)]) == 2
 
 
 def test_run_with_a_worst_case_objective(tmp_path):
