@@ -118,3 +118,24 @@ def test_cli_bad_input_one_line(tmp_path, capsys, args, pattern, match):
     assert main(["tolerance", _cfg(tmp_path, pattern), *args]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and match in err, err
+
+
+def test_cli_uses_the_family_best_from_a_run(tmp_path, capsys):
+    import json
+
+    text = CONFIG.format(out=tmp_path / "out") + (
+        '\n[pattern]\nfamily = "linear"\n[pattern.search]\namplitude = [0.05, 0.3]\n'
+    )
+    cfg = tmp_path / "best.toml"
+    cfg.write_text(text)
+    assert main(["tolerance", str(cfg), "--target", "1.5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "best.json" in err[0]
+    (tmp_path / "out").mkdir()
+    d = np.linspace(-0.2, 0.2, 7).tolist()
+    best = {"family": "linear", "deviations": d}
+    (tmp_path / "out" / "best.json").write_text(json.dumps(best))
+    args = ["tolerance", str(cfg), "--target", "1.5", "--max-range", "0.01"]
+    assert main(args) == 0
+    data = json.loads((tmp_path / "out" / "tolerance" / "tolerance.json").read_text())
+    assert data["deviations"] == pytest.approx(d) and "best linear" in data["pattern"]
