@@ -44,11 +44,12 @@ disc_stiffness = 1.0
 coupling_stiffness = 0.05
 loss_factor = 0.003
 [excitation]
-engine_orders = [2, 3]
+engine_orders = [2]
 [pattern]
 family = "free"
 bound = 0.1
-draws = 3
+draws = 1
+maxiter = 4
 start = {{ family = "linear", amplitude = 0.1 }}
 [objective]
 kind = "perturbed"

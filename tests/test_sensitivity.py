@@ -97,32 +97,20 @@ def test_public_name_is_the_function():
     assert callable(patopt.sensitivity) and patopt.Sensitivity is not None
 
 
-def test_cli_writes_csv_and_plot(tmp_path):
-    import os
-    import subprocess
-    import sys
-
+def test_cli_writes_csv_and_plot(tmp_path, capsys):
     import pandas as pd
     from conftest import ROOT
+
+    from patopt.cli import main
 
     pats = tmp_path / "p.csv"
     pats.write_text("ramp," + ",".join(f"{-0.02 + 0.04 * j / 25:.6f}" for j in range(26)) + "\n")
     out = tmp_path / "out"
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "patopt", "sensitivity", str(ROOT / "configs" / "fan26.toml")]
-    proc = subprocess.run(
-        cmd + ["--deviations", str(pats), "--output", str(out)],
-        capture_output=True,
-        text=True,
-        env=env,
-    )
-    assert proc.returncode == 0, proc.stderr
+    cmd = ["sensitivity", str(ROOT / "configs" / "fan26.toml")]
+    assert main(cmd + ["--deviations", str(pats), "--output", str(out)]) == 0
     table = pd.read_csv(out / "sensitivity.csv")
     assert len(table) == 26 * 3 and (out / "sensitivity.png").stat().st_size > 1000
-    bad = subprocess.run(
-        cmd + ["--deviations", str(tmp_path / "missing.csv")],
-        capture_output=True,
-        text=True,
-        env=env,
-    )
-    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+    assert "ramp 3EO: AF" in capsys.readouterr().out
+    assert main(cmd + ["--deviations", str(tmp_path / "missing.csv")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "does not exist" in err[0]

@@ -159,22 +159,25 @@ class FreeSpace:
         ``|d_j| <= bound``.
     draws : int
         Perturbations of a perturbed or worst-case objective used in the smooth max.
+    maxiter : int
+        L-BFGS-B iterations per sharpness.
     """
 
     start: object
     bound: float
     draws: int = 20
+    maxiter: int = 40
     family: str = "free"
     search: tuple = ()
     fixed: tuple = ()
 
 
 def parse_free(section, n_blades: int) -> FreeSpace:
-    """Validate ``[pattern] family = "free"`` (keys ``start``, ``bound``, ``draws``)."""
+    """Validate ``[pattern] family = "free"`` (``start``, ``bound``, ``draws``, ``maxiter``)."""
     from ..config import ConfigError, is_int, is_number
     from ..patterns import make_pattern
 
-    allowed = ("family", "start", "bound", "draws", "resolution")
+    allowed = ("family", "start", "bound", "draws", "maxiter", "resolution")
     for key in section:
         if key not in allowed:
             raise ConfigError(
@@ -198,7 +201,10 @@ def parse_free(section, n_blades: int) -> FreeSpace:
     draws = section.get("draws", 20)
     if not is_int(draws, 0):
         raise ConfigError(f"[pattern] draws: must be an integer >= 0, got {draws!r}")
-    return FreeSpace(pattern, float(bound), draws)
+    maxiter = section.get("maxiter", 40)
+    if not is_int(maxiter, 1):
+        raise ConfigError(f"[pattern] maxiter: must be an integer >= 1, got {maxiter!r}")
+    return FreeSpace(pattern, float(bound), draws, maxiter)
 
 
 def polish_config(cfg, space: FreeSpace, objective, out, log) -> dict:
@@ -225,7 +231,9 @@ def polish_config(cfg, space: FreeSpace, objective, out, log) -> dict:
         f"patopt run: free polish of {space.start.describe().split(':')[0]} within "
         f"+-{space.bound:g}, smooth max over {len(pert)} perturbation(s) x {len(eos)} EOs"
     )
-    res = polish_free(model, d0, eos, space.bound, perturbations=pert, band=cfg.band)
+    res = polish_free(
+        model, d0, eos, space.bound, perturbations=pert, maxiter=space.maxiter, band=cfg.band
+    )
     before = objective.evaluate(model, d0, eos, cfg.band)
     after = objective.evaluate(model, res.deviations, eos, cfg.band)
     fresh = objective.fresh().evaluate(model, res.deviations, eos, cfg.band)
