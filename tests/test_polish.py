@@ -73,3 +73,13 @@ def test_run_with_family_free(tmp_path, capsys):
     assert main(["run", str(cfg)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "[pattern] bound" in err[0]
+
+
+def test_polish_keeping_the_blade_types():
+    model = lumped(n=7, kc=0.05)
+    start = patopt.make_pattern("pseudo_linear", amplitude=0.1, levels=3).deviations(7)
+    res = polish_free(model, start, [2], 0.1, betas=(100.0,), maxiter=6, keep_types=True)
+    assert len(np.unique(res.deviations)) <= 3 and res.value <= res.start_value
+    # slots that shared a type still share one
+    for v in np.unique(start):
+        assert len(np.unique(res.deviations[start == v])) == 1

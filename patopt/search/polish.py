@@ -93,6 +93,7 @@ def polish_free(
     perturbations=None,
     betas=(50.0, 200.0, 1000.0),
     maxiter=40,
+    keep_types=False,
     band=None,
 ) -> PolishResult:
     """Polish a pattern with all N deviations free within ``|d_j| <= bound``.
@@ -112,6 +113,9 @@ def polish_free(
         Sharpness continuation of the smooth max (in 1/AF units).
     maxiter : int
         L-BFGS-B iterations per ``beta``.
+    keep_types : bool
+        Keep the start's blade types: slots with equal start deviations stay equal and
+        only the k type values move (the gradient of a type is the sum over its slots).
     band : (float, float), optional
 
     Returns
@@ -130,17 +134,28 @@ def polish_free(
     eos = [int(e) for e in engine_orders]
     fg, count = _objective(model, eos, pert, band)
     start_value, _ = fg(d0, None)
-    d = d0.copy()
+    if keep_types:  # variables: the distinct start values; slot j takes value types[j]
+        levels, types = np.unique(d0, return_inverse=True)
+    else:
+        levels, types = d0.copy(), np.arange(n)
+    k = len(levels)
+
+    def reduced(v, beta):
+        f, g = fg(v[types], beta)
+        return f, np.bincount(types, weights=g, minlength=k)
+
+    v = levels.copy()
     for beta in betas:
         opt = minimize(
-            lambda v, b=beta: fg(v, b),
-            d,
+            lambda x, b=beta: reduced(x, b),
+            v,
             jac=True,
             method="L-BFGS-B",
-            bounds=[(-bound, bound)] * n,
+            bounds=[(-bound, bound)] * k,
             options={"maxiter": maxiter},
         )
-        d = np.clip(opt.x, -bound, bound)
+        v = np.clip(opt.x, -bound, bound)
+    d = v[types]
     value, _ = fg(d, None)
     if value >= start_value:
         d, value = d0, start_value
@@ -161,23 +176,26 @@ class FreeSpace:
         Perturbations of a perturbed or worst-case objective used in the smooth max.
     maxiter : int
         L-BFGS-B iterations per sharpness.
+    keep_types : bool
+        Keep the start's blade types (only their k values move).
     """
 
     start: object
     bound: float
     draws: int = 20
     maxiter: int = 40
+    keep_types: bool = False
     family: str = "free"
     search: tuple = ()
     fixed: tuple = ()
 
 
 def parse_free(section, n_blades: int) -> FreeSpace:
-    """Validate ``[pattern] family = "free"`` (``start``, ``bound``, ``draws``, ``maxiter``)."""
+    """Validate ``[pattern] family = "free"`` (start, bound, draws, maxiter, keep_types)."""
     from ..config import ConfigError, is_int, is_number
     from ..patterns import make_pattern
 
-    allowed = ("family", "start", "bound", "draws", "maxiter", "resolution")
+    allowed = ("family", "start", "bound", "draws", "maxiter", "keep_types", "resolution")
     for key in section:
         if key not in allowed:
             raise ConfigError(
@@ -204,7 +222,10 @@ def parse_free(section, n_blades: int) -> FreeSpace:
     maxiter = section.get("maxiter", 40)
     if not is_int(maxiter, 1):
         raise ConfigError(f"[pattern] maxiter: must be an integer >= 1, got {maxiter!r}")
-    return FreeSpace(pattern, float(bound), draws, maxiter)
+    keep = section.get("keep_types", False)
+    if not isinstance(keep, bool):
+        raise ConfigError(f"[pattern] keep_types: must be true or false, got {keep!r}")
+    return FreeSpace(pattern, float(bound), draws, maxiter, keep)
 
 
 def polish_config(cfg, space: FreeSpace, objective, out, log) -> dict:
@@ -232,7 +253,14 @@ def polish_config(cfg, space: FreeSpace, objective, out, log) -> dict:
         f"+-{space.bound:g}, smooth max over {len(pert)} perturbation(s) x {len(eos)} EOs"
     )
     res = polish_free(
-        model, d0, eos, space.bound, perturbations=pert, maxiter=space.maxiter, band=cfg.band
+        model,
+        d0,
+        eos,
+        space.bound,
+        perturbations=pert,
+        maxiter=space.maxiter,
+        keep_types=space.keep_types,
+        band=cfg.band,
     )
     before = objective.evaluate(model, d0, eos, cfg.band)
     after = objective.evaluate(model, res.deviations, eos, cfg.band)
