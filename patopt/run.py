@@ -164,6 +164,11 @@ def run_config(
     resolution = raw.get("pattern", {}).get("resolution", 1e-4)
     out = Path(out_dir) if out_dir is not None else cfg.output_directory
     out.mkdir(parents=True, exist_ok=True)
+    if space.family == "free":  # all N deviations polished from a start pattern
+        from .search.polish import polish_config
+
+        best = polish_config(cfg, space, objective, out, log)
+        return {"best": best, "trials": pd.DataFrame(), "plots": [], "seconds": None}
     storage = search.storage or f"sqlite:///{(out / 'study.db').resolve()}"
     eos = [int(e) for e in cfg.engine_orders]
     log(
@@ -244,7 +249,7 @@ def run_config(
 
 # -- patopt study ---------------------------------------------------------------------
 
-STUDY_KEYS = ("patterns", "n", "range", "seed", "permutations")
+STUDY_KEYS = ("patterns", "n", "range", "seed", "permutations", "worst_case", "starts", "budget")
 
 
 def parse_study(section, n_blades):
@@ -298,6 +303,16 @@ def study_config(cfg, out_dir: Path | None = None, log=None) -> pd.DataFrame:
             f"[study]: n must be an integer >= 1, range in [0, 1), seed >= 0; got "
             f"n={n!r}, range={rng_!r}, seed={seed!r}"
         )
+    if not isinstance(section.get("worst_case", True), bool):
+        raise ConfigError(
+            f"[study] worst_case: must be true or false, got {section['worst_case']!r}"
+        )
+    starts, budget = section.get("starts", 4), section.get("budget", 60)
+    if not (is_int(starts, 1) and is_int(budget, 0)):
+        raise ConfigError(
+            f"[study]: starts must be an integer >= 1 and budget >= 0; got "
+            f"starts={starts!r}, budget={budget!r}"
+        )
     eos = [int(e) for e in cfg.engine_orders]
     names = [p[0] for p in pats]
     d = np.array([p[1] for p in pats])
@@ -314,6 +329,13 @@ def study_config(cfg, out_dir: Path | None = None, log=None) -> pd.DataFrame:
         for k, e in enumerate(eos):
             cols[f"{e}EO permuted"] = permuted[:, k]
             cols[f"{e}EO permuted % diff"] = 100 * (permuted[:, k] / nominal[:, k] - 1)
+    if section.get("worst_case", True):
+        wc = obj_mod.WorstCase(range=rng_, starts=min(starts, n), budget=budget, n=n, seed=seed)
+        worst = wc.search(cfg.model, d, eos, cfg.band)
+        for k, e in enumerate(eos):
+            # the sampled worst is the "perturbed" column (same draws)
+            cols[f"{e}EO searched worst"] = worst.worst[:, k]
+            cols[f"{e}EO searched/sampled"] = worst.worst[:, k] / worst.sampled[:, k]
     table = pd.DataFrame(cols)
     out = Path(out_dir) if out_dir is not None else cfg.output_directory
     out.mkdir(parents=True, exist_ok=True)
