@@ -29,14 +29,16 @@ LAYERS = [
     (1, "models", ["patopt.models"]),
     (2, "engine", ["patopt.response", "patopt.testing"]),
     (3, "patterns", ["patopt.patterns"]),
-    (4, "objectives and statistics", ["objectives", "patopt.stats", "patopt.sensitivity"]),
-    (5, "search", ["patopt.search", "patopt.sequencing"]),
+    (4, "objectives and statistics", ["objectives", "patopt.stats", "patopt.sensitivities"]),
+    (5, "search", ["patopt.search", "patopt.sequencing", "patopt.tolerance"]),
     (
         6,
         "settings and jobs",
         [
             "patopt.config",
             "patopt.search.space",
+            "patopt.search.polish",
+            "patopt.robust_jobs",
             "patopt.jobs",
             "patopt.commands",
             "patopt.run",
