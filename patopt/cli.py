@@ -97,6 +97,57 @@ def _pareto(args) -> int:
     return 0
 
 
+def _serve(args) -> int:
+    from .service import serve
+
+    return serve(
+        host=args.host,
+        port=args.port,
+        data=args.data,
+        database=args.database,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        token_file=args.token_file,
+        max_request_bytes=args.max_request_mb * 1_000_000,
+        configs=args.configs,
+    )
+
+
+def _add_serve(sub):
+    sv = sub.add_parser(
+        "serve",
+        help="the optimisation service: REST API, job queue and web page",
+        description=(
+            "Serve the REST API under /api/v1 (OpenAPI at /docs) and the web page at /: jobs "
+            "(any command with its config and files) are validated like the CLI, queued, run "
+            "by K worker processes and kept with their progress, result and files. Needs "
+            "pip install 'patopt[serve]'."
+        ),
+    )
+    sv.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    sv.add_argument("--port", type=int, default=8000, help="port (default 8000)")
+    sv.add_argument(
+        "--data", default="patopt-data", metavar="DIR", help="job files and the SQLite database"
+    )
+    sv.add_argument(
+        "--database",
+        metavar="URL",
+        help="a SQLAlchemy URL, e.g. postgresql://user:pw@host/db (default: SQLite in --data)",
+    )
+    sv.add_argument("--workers", type=int, default=2, metavar="K", help="worker processes")
+    sv.add_argument(
+        "--scheduler", metavar="ADDRESS", help="run jobs' evaluations on this Dask scheduler"
+    )
+    sv.add_argument(
+        "--token-file", metavar="F", help="require 'Authorization: Bearer <token in F>'"
+    )
+    sv.add_argument(
+        "--max-request-mb", type=int, default=20, metavar="MB", help="request size limit"
+    )
+    sv.add_argument("--configs", metavar="DIR", help="example configs offered by the web page")
+    sv.set_defaults(func=_serve)
+
+
 def _command(sub, name, *, help, description, config_help, func, output=True):
     """A subcommand with its CONFIG argument (and ``--output DIR``)."""
     cmd = sub.add_parser(name, help=help, description=description)
@@ -226,6 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
             help="evaluate on a Dask cluster: 'local' or e.g. tcp://host:8786 (needs pip "
             "install 'patopt[dask]'); the same numbers as a local run",
         )
+    _add_serve(sub)
     return parser
 
 

@@ -1,0 +1,443 @@
+"""The HTTP API (FastAPI) and the web page.
+
+Routes under ``/api/v1`` (see the README's "Running the service" for the table); the
+OpenAPI description is at ``/openapi.json`` and browsable at ``/docs``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import json
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from fastapi import FastAPI, Header, HTTPException, Query
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse, Response
+from fastapi.staticfiles import StaticFiles
+from pydantic import BaseModel, Field
+from sqlalchemy import delete, func, insert, select, update
+from sqlalchemy.exc import IntegrityError
+
+from patopt.config import ConfigError
+
+from .db import JOBS, STATUSES, new_id
+from .inputs import check_file_name, decode_files, job_options, parse_config_input, sanitize_config
+from .worker import job_paths
+
+STATIC = Path(__file__).parent / "static"
+
+
+@dataclass
+class Settings:
+    """What the app needs: the database engine, the data directory and the limits."""
+
+    engine: Any
+    data_dir: Path
+    token: str | None = None
+    max_request_bytes: int = 20_000_000
+    configs_dir: Path | None = None
+    workers: int = 0
+
+
+class SubmitRequest(BaseModel):
+    """A job: a command, its config (TOML text or a table) and its input files."""
+
+    command: str = Field(examples=["evaluate"])
+    config: str | dict[str, Any] = Field(description="TOML text or the same structure as JSON")
+    files: dict[str, str | dict[str, str]] = Field(
+        default_factory=dict,
+        description='name -> text, or name -> {"base64": "..."} for binary files (.npy)',
+    )
+    options: dict[str, Any] = Field(
+        default_factory=dict,
+        description="the CLI's flags by name (n_trials, workers, worst, ...); the file flags "
+        "map to the fixed keys deviations.csv, blades.csv, spares.csv",
+    )
+
+
+class _Limits:
+    """ASGI middleware: bearer token on the API and a size limit on every request body."""
+
+    def __init__(self, app, settings: Settings):
+        self.app, self.settings = app, settings
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        path = scope.get("path", "")
+        s = self.settings
+        if s.token is not None and (
+            path.startswith("/api/") or path in ("/openapi.json", "/docs", "/redoc")
+        ):
+            given = ""
+            for k, v in scope.get("headers", []):
+                if k == b"authorization":
+                    given = v.decode("latin-1")
+            scheme, _, token = given.partition(" ")
+            ok = scheme.lower() == "bearer" and hmac.compare_digest(
+                token.strip().encode(), s.token.encode()
+            )
+            if not ok:
+                resp = JSONResponse(
+                    {"detail": "missing or wrong bearer token (Authorization: Bearer ...)"},
+                    status_code=401,
+                    headers={"WWW-Authenticate": "Bearer"},
+                )
+                return await resp(scope, receive, send)
+        limit = s.max_request_bytes
+        too_big = JSONResponse(
+            {"detail": f"request body larger than the limit of {limit} bytes"}, status_code=413
+        )
+        for k, v in scope.get("headers", []):
+            if k == b"content-length" and v.isdigit() and int(v) > limit:
+                return await too_big(scope, receive, send)
+        if scope.get("method") not in ("POST", "PUT", "PATCH"):
+            return await self.app(scope, receive, send)
+        # read (at most limit + 1 bytes of) the body, then replay it to the app
+        chunks, size, more = [], 0, True
+        while more:
+            message = await receive()
+            if message["type"] == "http.disconnect":
+                return
+            body = message.get("body", b"")
+            size += len(body)
+            if size > limit:
+                return await too_big(scope, receive, send)
+            chunks.append(body)
+            more = message.get("more_body", False)
+        data = b"".join(chunks)
+        sent = False
+
+        async def replay():
+            nonlocal sent
+            if not sent:
+                sent = True
+                return {"type": "http.request", "body": data, "more_body": False}
+            return await receive()
+
+        return await self.app(scope, replay, send)
+
+
+def _progress(row) -> dict:
+    return {
+        "fraction": row.fraction,
+        "eta_seconds": row.eta_seconds,
+        "lines": json.loads(row.lines or "[]"),
+    }
+
+
+def _summary(row) -> dict:
+    return {
+        "id": row.id,
+        "command": row.command,
+        "status": row.status,
+        "progress": _progress(row),
+        "error": row.error,
+        "created_at": row.created_at,
+        "started_at": row.started_at,
+        "finished_at": row.finished_at,
+        "attempts": row.attempts,
+    }
+
+
+def _digest(body: SubmitRequest) -> str:
+    text = json.dumps(body.model_dump(), sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def create_app(settings: Settings) -> FastAPI:
+    """The FastAPI application over ``settings``' database and data directory."""
+    from patopt import __version__
+
+    app = FastAPI(
+        title="patopt service",
+        version=__version__,
+        description="Queue patopt commands (evaluate, run, study, pareto, mc, sequence, ...) "
+        "as jobs, follow their progress and fetch their results.",
+    )
+    engine = settings.engine
+    data_dir = Path(settings.data_dir)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(request, exc):
+        errs = exc.errors()
+        first = errs[0] if errs else {}
+        loc = ".".join(str(p) for p in first.get("loc", ()) if p != "body") or "body"
+        return JSONResponse({"detail": f"{loc}: {first.get('msg', 'invalid')}"}, 422)
+
+    def _row(job_id: str):
+        with engine.connect() as conn:
+            row = conn.execute(select(JOBS).where(JOBS.c.id == job_id)).first()
+        if row is None:
+            raise HTTPException(404, f"job {job_id!r} not found")
+        return row
+
+    def _fail(exc) -> HTTPException:
+        return HTTPException(422, str(exc).splitlines()[0] if str(exc) else repr(exc))
+
+    @app.post("/api/v1/jobs", status_code=201, tags=["jobs"], summary="Submit a job")
+    def submit(
+        body: SubmitRequest,
+        response: Response,
+        idempotency_key: str | None = Header(default=None, max_length=200),
+    ):
+        """Validate the job as the CLI would (422 with its one-line message), store its
+        files in its own directory and queue it. With an ``Idempotency-Key`` header, a
+        repeated request answers the first job's id."""
+        from patopt.jobs import _load_builtin_commands, prepare
+
+        digest = _digest(body)
+        if idempotency_key:
+            with engine.connect() as conn:
+                old = conn.execute(
+                    select(JOBS.c.id, JOBS.c.request_digest).where(
+                        JOBS.c.idempotency_key == idempotency_key
+                    )
+                ).first()
+            if old is not None:
+                if old.request_digest != digest:
+                    raise HTTPException(
+                        422, "Idempotency-Key: already used for a different request"
+                    )
+                return {"id": old.id}
+        _load_builtin_commands()
+        from patopt.jobs import COMMANDS
+
+        try:
+            if body.command not in COMMANDS:
+                raise ConfigError(
+                    f"command: got {body.command!r}; allowed: {', '.join(sorted(COMMANDS))}"
+                )
+            files = decode_files(body.files)
+            raw = sanitize_config(parse_config_input(body.config))
+            options = job_options(body.command, body.options, files)
+        except ConfigError as exc:
+            raise _fail(exc) from None
+        job_id = new_id()
+        in_dir, out_dir = job_paths(data_dir, job_id)
+        in_dir.mkdir(parents=True)
+        try:
+            for name, content in files.items():
+                (in_dir / name).write_bytes(content)
+            try:
+                prepare(body.command, raw, base_dir=in_dir, options=options)
+            except (ConfigError, ValueError) as exc:
+                raise HTTPException(
+                    422, str(exc).replace(str(in_dir) + "/", "").splitlines()[0]
+                ) from None
+            try:
+                with engine.begin() as conn:
+                    conn.execute(
+                        insert(JOBS).values(
+                            id=job_id,
+                            command=body.command,
+                            status="queued",
+                            config=json.dumps(raw, default=str),
+                            options=json.dumps(options),
+                            idempotency_key=idempotency_key or None,
+                            request_digest=digest,
+                            created_at=time.time(),
+                            lines="[]",
+                            cancel_requested=False,
+                            attempts=0,
+                        )
+                    )
+            except IntegrityError:
+                # the same Idempotency-Key raced with this request: answer the first job
+                with engine.connect() as conn:
+                    old = conn.execute(
+                        select(JOBS.c.id).where(JOBS.c.idempotency_key == idempotency_key)
+                    ).first()
+                if old is None:
+                    raise
+                shutil.rmtree(in_dir.parent, ignore_errors=True)
+                return {"id": old.id}
+        except BaseException:
+            shutil.rmtree(in_dir.parent, ignore_errors=True)
+            raise
+        return {"id": job_id}
+
+    @app.get("/api/v1/jobs", tags=["jobs"], summary="List jobs")
+    def list_jobs(
+        command: str | None = None,
+        status: str | None = Query(default=None, description=" | ".join(STATUSES)),
+        limit: int = Query(default=200, ge=1, le=10_000),
+    ):
+        if status is not None and status not in STATUSES:
+            raise HTTPException(422, f"status: got {status!r}; allowed: {', '.join(STATUSES)}")
+        q = select(JOBS).order_by(JOBS.c.created_at.desc()).limit(limit)
+        if command:
+            q = q.where(JOBS.c.command == command)
+        if status:
+            q = q.where(JOBS.c.status == status)
+        with engine.connect() as conn:
+            rows = conn.execute(q).all()
+            counts = dict(
+                conn.execute(select(JOBS.c.status, func.count()).group_by(JOBS.c.status)).all()
+            )
+        return {"jobs": [_summary(r) for r in rows], "counts": counts}
+
+    @app.get("/api/v1/jobs/{job_id}", tags=["jobs"], summary="A job with its result")
+    def get_job(job_id: str):
+        row = _row(job_id)
+        out = _summary(row)
+        out["options"] = json.loads(row.options or "{}")
+        out["result"] = json.loads(row.result) if row.result else None
+        return out
+
+    @app.get("/api/v1/jobs/{job_id}/progress", tags=["jobs"], summary="Status and progress")
+    def get_progress(job_id: str):
+        row = _row(job_id)
+        return {"id": row.id, "status": row.status, **_progress(row)}
+
+    def _files(job_id: str) -> list:
+        _, out_dir = job_paths(data_dir, job_id)
+        if not out_dir.is_dir():
+            return []
+        return [
+            {"name": p.relative_to(out_dir).as_posix(), "bytes": p.stat().st_size}
+            for p in sorted(out_dir.rglob("*"))
+            if p.is_file() and not p.name.endswith((".db", ".db-wal", ".db-shm", ".tmp"))
+        ]
+
+    @app.get("/api/v1/jobs/{job_id}/results", tags=["results"], summary="Result and files")
+    def get_results(job_id: str):
+        row = _row(job_id)
+        return {
+            "id": row.id,
+            "status": row.status,
+            "result": json.loads(row.result) if row.result else None,
+            "files": _files(job_id),
+        }
+
+    @app.get("/api/v1/jobs/{job_id}/files", tags=["results"], summary="The result files")
+    def list_files(job_id: str):
+        _row(job_id)
+        return {"files": _files(job_id)}
+
+    @app.get("/api/v1/jobs/{job_id}/files/{name:path}", tags=["results"], summary="A file")
+    def get_file(job_id: str, name: str):
+        _row(job_id)
+        parts = name.split("/")
+        try:
+            for part in parts:
+                check_file_name(part, "name")
+        except ConfigError as exc:
+            raise _fail(exc) from None
+        _, out_dir = job_paths(data_dir, job_id)
+        path = out_dir.joinpath(*parts)
+        if not path.is_file() or out_dir.resolve() not in path.resolve().parents:
+            raise HTTPException(404, f"job {job_id}: no result file {name!r}")
+        return FileResponse(path)
+
+    @app.post("/api/v1/jobs/{job_id}/cancel", tags=["jobs"], summary="Cancel a job")
+    def cancel(job_id: str):
+        """A queued job is cancelled at once; a running one stops at its next safe point
+        (or within a few seconds)."""
+        _row(job_id)
+        with engine.begin() as conn:
+            conn.execute(
+                update(JOBS)
+                .where(JOBS.c.id == job_id, JOBS.c.status == "queued")
+                .values(status="cancelled", finished_at=time.time(), cancel_requested=True)
+            )
+            conn.execute(
+                update(JOBS)
+                .where(JOBS.c.id == job_id, JOBS.c.status == "running")
+                .values(cancel_requested=True)
+            )
+        row = _row(job_id)
+        return {"id": job_id, "status": row.status, "cancel_requested": row.cancel_requested}
+
+    @app.delete("/api/v1/jobs/{job_id}", status_code=204, tags=["jobs"], summary="Delete a job")
+    def delete_job(job_id: str):
+        row = _row(job_id)
+        if row.status == "running":
+            raise HTTPException(409, f"job {job_id} is running; cancel it first")
+        with engine.begin() as conn:
+            conn.execute(delete(JOBS).where(JOBS.c.id == job_id, JOBS.c.status != "running"))
+        shutil.rmtree(job_paths(data_dir, job_id)[0].parent, ignore_errors=True)
+        return Response(status_code=204)
+
+    def _requeue(conn, job_id):
+        return conn.execute(
+            update(JOBS)
+            .where(JOBS.c.id == job_id, JOBS.c.status.in_(("interrupted", "cancelled")))
+            .values(
+                status="queued",
+                cancel_requested=False,
+                error=None,
+                fraction=None,
+                eta_seconds=None,
+                finished_at=None,
+                result=None,
+                worker=None,
+                lines="[]",
+            )
+        ).rowcount
+
+    @app.post("/api/v1/jobs/resubmit", tags=["jobs"], summary="Requeue all interrupted jobs")
+    def resubmit_all():
+        with engine.begin() as conn:
+            ids = [
+                r.id for r in conn.execute(select(JOBS.c.id).where(JOBS.c.status == "interrupted"))
+            ]
+            ids = [i for i in ids if _requeue(conn, i)]
+        return {"ids": ids}
+
+    @app.post("/api/v1/jobs/{job_id}/resubmit", tags=["jobs"], summary="Requeue a job")
+    def resubmit(job_id: str):
+        """An interrupted (or cancelled) job goes back to the queue with its config and
+        files."""
+        row = _row(job_id)
+        with engine.begin() as conn:
+            n = _requeue(conn, job_id)
+        if not n:
+            raise HTTPException(
+                409, f"job {job_id} is {row.status}; only interrupted or cancelled jobs resubmit"
+            )
+        return {"id": job_id, "status": "queued"}
+
+    @app.get("/api/v1/commands", tags=["server"], summary="The commands a job can run")
+    def commands():
+        from patopt.jobs import COMMANDS, _load_builtin_commands
+
+        from .inputs import FILE_OPTIONS
+
+        _load_builtin_commands()
+        return {"commands": sorted(COMMANDS), "file_keys": FILE_OPTIONS}
+
+    def _configs() -> list:
+        d = settings.configs_dir
+        return sorted(p.name for p in d.glob("*.toml")) if d and d.is_dir() else []
+
+    @app.get("/api/v1/configs", tags=["server"], summary="The server's example configs")
+    def configs():
+        return {"configs": _configs()}
+
+    @app.get("/api/v1/configs/{name}", tags=["server"], summary="One config's TOML text")
+    def config_text(name: str):
+        if name not in _configs():
+            raise HTTPException(404, f"no config {name!r}; have: {', '.join(_configs())}")
+        return PlainTextResponse((settings.configs_dir / name).read_text())
+
+    @app.get("/api/v1/health", tags=["server"], summary="Is the server up")
+    def health():
+        with engine.connect() as conn:
+            counts = dict(
+                conn.execute(select(JOBS.c.status, func.count()).group_by(JOBS.c.status)).all()
+            )
+        return {"status": "ok", "workers": settings.workers, "jobs": counts}
+
+    @app.get("/", include_in_schema=False)
+    def index():
+        return FileResponse(STATIC / "index.html")
+
+    app.mount("/static", StaticFiles(directory=STATIC), name="static")
+    app.add_middleware(_Limits, settings=settings)
+    return app
