@@ -96,18 +96,22 @@ def _check_strings(value, path):
     elif isinstance(value, list):
         for i, v in enumerate(value):
             _check_strings(v, (*path, i))
-    elif isinstance(value, str):
-        if (
-            "/" in value
-            or "\\" in value
-            or ".." in value
-            or value.startswith("~")
-            or (len(value) > 1 and value[1] == ":")
-        ):
-            raise ConfigError(
-                f"{_where(path)}: {value!r} names a file outside the job directory; upload "
-                "the file in files and name it by its key"
-            )
+    elif isinstance(value, str) and _outside(value):
+        raise ConfigError(f"{_where(path)}: {value!r} {_OUTSIDE}")
+
+
+_OUTSIDE = "names a file outside the job directory; upload the file in files and name it by its key"
+
+
+def _outside(value: str) -> bool:
+    """Whether a string could name a file outside the job directory."""
+    return (
+        "/" in value
+        or "\\" in value
+        or ".." in value
+        or value.startswith("~")
+        or (len(value) > 1 and value[1] == ":")
+    )
 
 
 def sanitize_config(raw: dict) -> dict:
@@ -143,8 +147,8 @@ def job_options(command: str, options, files: dict) -> dict:
             raise ConfigError(f"options.{key}: chosen by the server; remove this option")
         if not (value is None or isinstance(value, (bool, int, float, str))):
             raise ConfigError(f"options.{key}: must be a number, a string or a boolean")
-        if isinstance(value, str):
-            _check_strings(value, ("options", key))
+        if isinstance(value, str) and _outside(value):
+            raise ConfigError(f"options.{key}: {value!r} {_OUTSIDE}")
         out[key] = value
     for option, name in FILE_OPTIONS.get(command, {}).items():
         if name in files and option not in out:
