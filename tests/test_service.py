@@ -74,7 +74,14 @@ def _strip(command, result):
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
-    srv = Server(tmp_path_factory.mktemp("serve"), "--max-request-mb", "2", token=TOKEN)
+    srv = Server(
+        tmp_path_factory.mktemp("serve"),
+        "--max-request-mb",
+        "2",
+        "--configs",
+        str(ROOT / "configs"),
+        token=TOKEN,
+    )
     srv.start()
     yield srv
     srv.stop()
@@ -466,7 +473,9 @@ def test_postgresql(tmp_path):
     pytest.importorskip("psycopg2", reason="PostgreSQL needs psycopg2-binary")
     from sqlalchemy import create_engine, text
 
-    engine = create_engine(url)
+    from patopt.service.db import database_url
+
+    engine = create_engine(database_url(url, tmp_path))
     with engine.begin() as conn:
         conn.execute(text("DROP TABLE IF EXISTS patopt_jobs"))
     engine.dispose()
@@ -568,12 +577,12 @@ def test_browser_jobs_and_submit(server, client, submitted, tmp_path):
         page.goto(server.url + "/#submit")
         page.wait_for_selector("#sub-command option", state="attached")
         page.select_option("#sub-command", "evaluate")
-        bad = CONFIG.read_text().replace("loss_factor = 0.003", "loss_factor = 7")
+        bad = CONFIG.read_text().replace("loss_factor = 0.003", "loss_factor = -0.5")
         page.fill("#sub-config", bad)
         page.click("#sub-form button[type=submit]")
         page.wait_for_selector("#sub-error-line")
         line = page.inner_text("#sub-error-line")
-        assert line.startswith("loss_factor = 7") and "[model] loss_factor" in line
+        assert line.startswith("loss_factor = -0.5") and "[model] loss_factor" in line
         _shot(page, "service_submit.png", tmp_path)
         browser.close()
         assert not errors

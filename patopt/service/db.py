@@ -74,8 +74,13 @@ def database_url(database: str | None, data_dir) -> URL:
     """The SQLAlchemy URL: ``database`` if given, else SQLite ``jobs.db`` under ``data_dir``."""
     if database:
         url = make_url(database)
-        if url.drivername == "postgres":
-            url = url.set(drivername="postgresql")
+        if url.drivername in ("postgres", "postgresql"):
+            # a bare postgresql:// means psycopg (3) in SQLAlchemy 2.1; the serve extra
+            # installs psycopg2-binary, so use it unless psycopg is there
+            import importlib.util
+
+            if importlib.util.find_spec("psycopg") is None:
+                url = url.set(drivername="postgresql+psycopg2")
         return url
     return URL.create("sqlite", database=str(os.path.join(os.path.abspath(data_dir), "jobs.db")))
 

@@ -88,8 +88,11 @@ def read_token(token_file) -> str | None:
 
 
 def default_configs_dir() -> Path | None:
-    d = Path(__file__).resolve().parents[2] / "configs"
-    return d if d.is_dir() else None
+    """The checkout's ``configs/`` (or ``./configs``): the configs the web page offers."""
+    for d in (Path(__file__).resolve().parents[2] / "configs", Path.cwd() / "configs"):
+        if d.is_dir():
+            return d
+    return None
 
 
 def serve(

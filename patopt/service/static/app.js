@@ -5,7 +5,8 @@ const API = "/api/v1";
 const $ = (sel) => document.querySelector(sel);
 const esc = (s) => String(s ?? "").replace(/[&<>"']/g, (c) =>
   ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" }[c]));
-const fmt = (v, d = 4) => (typeof v === "number" ? v.toFixed(d) : (v ?? "-"));
+const fmt = (v, d = 4) =>
+  typeof v === "number" ? (Number.isInteger(v) ? String(v) : v.toFixed(d)) : (v ?? "-");
 let timers = [];
 
 // -- the API -----------------------------------------------------------------------------
@@ -166,10 +167,12 @@ async function renderResult(job, res, el) {
 
 function rowsTable(rows, maxRows = 60) {
   if (!rows || !rows.length) return "";
-  const cols = Object.keys(rows[0]).filter((c) => typeof rows[0][c] !== "object" || rows[0][c] === null);
-  return `<table><thead><tr>${cols.map((c) => `<th>${esc(c)}</th>`).join("")}</tr></thead><tbody>` +
+  // per-blade columns (d_0, d_1, ...) are in the downloads, not on the page
+  const cols = Object.keys(rows[0]).filter((c) =>
+    (typeof rows[0][c] !== "object" || rows[0][c] === null) && !/^d_\d+$/.test(c));
+  return `<div class="scroll"><table><thead><tr>${cols.map((c) => `<th>${esc(c)}</th>`).join("")}</tr></thead><tbody>` +
     rows.slice(0, maxRows).map((r) => `<tr>${cols.map((c) => `<td class="${typeof r[c] === "number" ? "num" : ""}">${esc(fmt(r[c]))}</td>`).join("")}</tr>`).join("") +
-    `</tbody></table>` + (rows.length > maxRows ? `<p>${rows.length - maxRows} more rows in the downloads</p>` : "");
+    `</tbody></table></div>` + (rows.length > maxRows ? `<p>${rows.length - maxRows} more rows in the downloads</p>` : "");
 }
 
 function summaryTable(command, r) {
