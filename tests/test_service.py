@@ -36,7 +36,13 @@ DEVIATIONS = DATA / "service_deviations.csv"
 TOKEN = "test-token-0123456789"
 COMMANDS = ["evaluate", "run", "study", "pareto", "mc"]
 #: keys of a result that name where it was computed, not what
-PLACE_KEYS = {"evaluate": ("config",), "run": ("storage",)}
+PLACE_KEYS = {
+    "evaluate": ("config",),
+    "run": ("storage",),
+    "sequence": ("config", "blades", "spares"),
+}
+#: a quick sequence config, offered as one of the server's configs
+SEQUENCE = DATA / "service_sequence.toml"
 
 
 def _has_sequence() -> bool:
@@ -47,11 +53,8 @@ def _has_sequence() -> bool:
 def _request(command):
     if command == "sequence":
         files = {"blades.csv": (ROOT / "configs" / "sequence_blades.csv").read_text()}
-        return {
-            "command": "sequence",
-            "config": (ROOT / "configs" / "sequence_example.toml").read_text(),
-            "files": files,
-        }
+        # a server config by name (the fixture's --configs holds it)
+        return {"command": "sequence", "server_config": SEQUENCE.name, "files": files}
     files = {"deviations.csv": DEVIATIONS.read_text()} if command == "evaluate" else {}
     return {"command": command, "config": CONFIG.read_text(), "files": files}
 
@@ -59,7 +62,7 @@ def _request(command):
 def _local(command, out):
     """The same job run here, the way the CLI runs it."""
     if command == "sequence":
-        cfg = ROOT / "configs" / "sequence_example.toml"
+        cfg = SEQUENCE
         options = {"blades": str(ROOT / "configs" / "sequence_blades.csv")}
     else:
         cfg = CONFIG
@@ -74,12 +77,15 @@ def _strip(command, result):
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
+    configs = tmp_path_factory.mktemp("configs") / "configs"
+    shutil.copytree(ROOT / "configs", configs)
+    shutil.copy(SEQUENCE, configs)
     srv = Server(
         tmp_path_factory.mktemp("serve"),
         "--max-request-mb",
         "2",
         "--configs",
-        str(ROOT / "configs"),
+        str(configs),
         token=TOKEN,
     )
     srv.start()
@@ -153,6 +159,26 @@ def test_evaluate_equals_cli_json(client, submitted, tmp_path):
     d = np.loadtxt(DEVIATIONS, delimiter=",", usecols=range(1, 13), ndmin=2)
     direct = patopt.forced_response(cfg.model, d, cfg.engine_orders).amplification
     assert pat["amplification"]["3"] == pytest.approx(direct[0, 1], rel=1e-12)
+
+
+def test_server_config_by_name(client, tmp_path):
+    r = client.post("/api/v1/jobs", json={"command": "evaluate", "server_config": "fan26.toml"})
+    assert r.status_code == 201, r.text
+    job = wait_for(client, r.json()["id"])
+    local = patopt.jobs.prepare("evaluate", str(ROOT / "configs" / "fan26.toml")).execute(
+        tmp_path, progress=lambda f, m: None
+    )
+    assert _strip("evaluate", job["result"]) == _strip("evaluate", clean(local))
+    for name, start in [("../fan26.toml", "server_config"), ("nope.toml", "server_config")]:
+        r = client.post("/api/v1/jobs", json={"command": "evaluate", "server_config": name})
+        assert r.status_code == 422 and r.json()["detail"].startswith(start)
+    both = {"command": "evaluate", "server_config": "fan26.toml", "config": "x = 1"}
+    r = client.post("/api/v1/jobs", json=both)
+    assert r.status_code == 422 and r.json()["detail"].startswith("config")
+    names = client.get("/api/v1/configs").json()["configs"]
+    assert "fan26.toml" in names
+    text = client.get("/api/v1/configs/fan26.toml").text
+    assert text == (ROOT / "configs" / "fan26.toml").read_text()
 
 
 def test_list_filters_and_statuses(client, submitted):
@@ -539,7 +565,7 @@ def test_browser_sequence(server, tmp_path):
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.goto(server.url + "/#sequence")
         page.wait_for_selector("#seq-config option", state="attached")
-        page.select_option("#seq-config", "sequence_example.toml")
+        page.select_option("#seq-config", SEQUENCE.name)
         page.set_input_files("#seq-blades", str(blades))
         page.click("#seq-form button[type=submit]")
         page.wait_for_selector("#seq-table tbody tr", timeout=240_000)

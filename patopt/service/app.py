@@ -26,7 +26,14 @@ from sqlalchemy.exc import IntegrityError
 from patopt.config import ConfigError
 
 from .db import JOBS, STATUSES, new_id
-from .inputs import check_file_name, decode_files, job_options, parse_config_input, sanitize_config
+from .inputs import (
+    check_file_name,
+    decode_files,
+    job_options,
+    parse_config_input,
+    sanitize_config,
+    server_config,
+)
 from .worker import job_paths
 
 STATIC = Path(__file__).parent / "static"
@@ -48,7 +55,14 @@ class SubmitRequest(BaseModel):
     """A job: a command, its config (TOML text or a table) and its input files."""
 
     command: str = Field(examples=["evaluate"])
-    config: str | dict[str, Any] = Field(description="TOML text or the same structure as JSON")
+    config: str | dict[str, Any] | None = Field(
+        default=None, description="TOML text or the same structure as JSON"
+    )
+    server_config: str | None = Field(
+        default=None,
+        description="instead of config: the name of one of the server's configs "
+        "(GET /api/v1/configs), e.g. sequence_example.toml",
+    )
     files: dict[str, str | dict[str, str]] = Field(
         default_factory=dict,
         description='name -> text, or name -> {"base64": "..."} for binary files (.npy)',
@@ -214,7 +228,14 @@ def create_app(settings: Settings) -> FastAPI:
                     f"command: got {body.command!r}; allowed: {', '.join(sorted(COMMANDS))}"
                 )
             files = decode_files(body.files)
-            raw = sanitize_config(parse_config_input(body.config))
+            if (body.config is None) == (body.server_config is None):
+                raise ConfigError("config: give either config or server_config")
+            if body.server_config is not None:
+                raw, extra = server_config(body.server_config, settings.configs_dir)
+                files = {**extra, **files}
+            else:
+                raw = parse_config_input(body.config)
+            raw = sanitize_config(raw)
             options = job_options(body.command, body.options, files)
         except ConfigError as exc:
             raise _fail(exc) from None

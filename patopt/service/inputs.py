@@ -160,3 +160,46 @@ def job_options(command: str, options, files: dict) -> dict:
                 f"({', '.join(sorted(files)) or 'none'})"
             )
     return out
+
+
+def server_config(name, configs_dir) -> tuple[dict, dict]:
+    """One of the server's own configs (``--configs``), made self-contained for a job.
+
+    Its ``[model] file`` is read into the model table, and every other value naming a file
+    next to it (a matrix, a vector) is copied into the job under its plain name.
+
+    Returns
+    -------
+    (dict, dict)
+        The parsed config and ``{name: bytes}`` files to store with the job.
+    """
+    from pathlib import Path
+
+    from patopt.config import _with_model_file, tomllib
+
+    check_file_name(name, "server_config")
+    root = Path(configs_dir).resolve() if configs_dir else None
+    path = root / name if root else None
+    if path is None or not path.is_file() or path.suffix != ".toml":
+        raise ConfigError(f"server_config: no config {name!r} on this server")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"server_config: {name!r} is not valid TOML: {exc}") from None
+    if isinstance(raw.get("model"), dict):
+        raw["model"] = _with_model_file(raw["model"], root)
+    files = {}
+
+    def inline(value):
+        if isinstance(value, dict):
+            return {k: inline(v) for k, v in value.items()}
+        if isinstance(value, list):
+            return [inline(v) for v in value]
+        if isinstance(value, str) and value.endswith((".npy", ".csv", ".toml", ".txt")):
+            p = (root / value).resolve()
+            if p.is_file() and root in p.parents:
+                files[p.name] = p.read_bytes()
+                return p.name
+        return value
+
+    return inline(raw), files

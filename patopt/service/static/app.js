@@ -216,7 +216,7 @@ function gain(base, best) {
 }
 
 function polarSVG(order, values, label) {
-  const n = order.length, size = 440, c = size / 2, R = 160;
+  const n = order.length, size = 520, c = size / 2, R = 165;
   const finite = values.filter((v) => typeof v === "number");
   const lo = Math.min(...finite), hi = Math.max(...finite);
   const rad = (v) => (typeof v === "number" && hi > lo ? R * (0.55 + 0.45 * (v - lo) / (hi - lo)) : R * 0.8);
@@ -294,9 +294,8 @@ async function sequenceSubmit(ev) {
     if (spares) files["spares.csv"] = await readFile(spares);
     const name = $("#seq-config").value;
     if (!name) throw new Error("no model config on the server");
-    const config = await api(`/configs/${encodeURIComponent(name)}`);
     const options = $("#seq-worst").checked ? { worst: true } : {};
-    const { id } = await api("/jobs", { method: "POST", json: { command: "sequence", config, files, options } });
+    const { id } = await api("/jobs", { method: "POST", json: { command: "sequence", server_config: name, files, options } });
     $("#seq-status").innerHTML = `<p>Job <a href="#job/${id}">${id.slice(0, 8)}</a> submitted.</p>`;
     showJob(id, $("#seq-result"));
   } catch (e) {
@@ -306,6 +305,7 @@ async function sequenceSubmit(ev) {
 }
 
 // -- Submit ------------------------------------------------------------------------------
+let loaded = null; // the server config last loaded into the editor: {name, text}
 // where in the TOML text a message "[section] key: ..." points (0-based line or -1)
 function locateKey(text, detail) {
   const m = /^\[([^\]]+)\](?:\s+([A-Za-z0-9_]+))?/.exec(detail || "");
@@ -342,8 +342,10 @@ async function submitJob(ev) {
   }
   const files = {};
   for (const f of $("#sub-files").files) files[f.name] = await readFile(f, /\.(npy|bin)$/i.test(f.name));
+  // a server config, unchanged, goes by name (it may name files next to it on the server)
+  const source = loaded && loaded.text === text ? { server_config: loaded.name } : { config: text };
   try {
-    const { id } = await api("/jobs", { method: "POST", json: { command: $("#sub-command").value, config: text, files, options } });
+    const { id } = await api("/jobs", { method: "POST", json: Object.assign({ command: $("#sub-command").value, files, options }, source) });
     location.hash = "#job/" + id;
   } catch (e) { showSubmitError(text, e.message); }
 }
@@ -379,6 +381,9 @@ $("#sub-config-file").addEventListener("change", async (ev) => {
   if (ev.target.files[0]) $("#sub-config").value = await readFile(ev.target.files[0]);
 });
 $("#sub-config-server").addEventListener("change", async (ev) => {
-  if (ev.target.value) $("#sub-config").value = await api(`/configs/${encodeURIComponent(ev.target.value)}`);
+  if (!ev.target.value) return;
+  const text = await api(`/configs/${encodeURIComponent(ev.target.value)}`);
+  $("#sub-config").value = text;
+  loaded = { name: ev.target.value, text };
 });
 init();
