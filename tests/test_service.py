@@ -434,7 +434,10 @@ def _complete_trials(storage_path):
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     url = f"sqlite:///{storage_path}"
-    study = optuna.load_study(study_name="patopt", storage=url)
+    try:
+        study = optuna.load_study(study_name="patopt", storage=url)
+    except KeyError:  # the file is there, the study not yet
+        return {}
     return {
         t.number: (t.params, t.value)
         for t in study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
@@ -612,3 +615,22 @@ def test_browser_jobs_and_submit(server, client, submitted, tmp_path):
         _shot(page, "service_submit.png", tmp_path)
         browser.close()
         assert not errors
+
+
+def test_multipart_form_submit(client, tmp_path):
+    """`curl -F command=evaluate -F config=@x.toml -F files=@deviations.csv`."""
+    r = client.post(
+        "/api/v1/jobs/form",
+        data={"command": "evaluate", "config": CONFIG.read_text()},
+        files={"files": ("deviations.csv", DEVIATIONS.read_bytes(), "text/csv")},
+    )
+    assert r.status_code == 201, r.text
+    job = wait_for(client, r.json()["id"])
+    expected = clean(_local("evaluate", tmp_path / "local"))
+    assert _strip("evaluate", job["result"]) == _strip("evaluate", expected)
+    bad = client.post(
+        "/api/v1/jobs/form",
+        data={"command": "evaluate", "config": CONFIG.read_text()},
+        files={"files": ("../deviations.csv", b"x", "text/csv")},
+    )
+    assert bad.status_code == 422 and isinstance(bad.json()["detail"], str)

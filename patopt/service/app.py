@@ -6,6 +6,7 @@ OpenAPI description is at ``/openapi.json`` and browsable at ``/docs``.
 
 from __future__ import annotations
 
+import base64
 import hashlib
 import hmac
 import json
@@ -15,7 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from fastapi import FastAPI, Header, HTTPException, Query
+from fastapi import FastAPI, File, Form, Header, HTTPException, Query, UploadFile
+from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse, Response
 from fastapi.staticfiles import StaticFiles
@@ -197,12 +199,48 @@ def create_app(settings: Settings) -> FastAPI:
     @app.post("/api/v1/jobs", status_code=201, tags=["jobs"], summary="Submit a job")
     def submit(
         body: SubmitRequest,
-        response: Response,
         idempotency_key: str | None = Header(default=None, max_length=200),
     ):
         """Validate the job as the CLI would (422 with its one-line message), store its
         files in its own directory and queue it. With an ``Idempotency-Key`` header, a
         repeated request answers the first job's id."""
+        return _submit(body, idempotency_key)
+
+    @app.post("/api/v1/jobs/form", status_code=201, tags=["jobs"], summary="Submit a form")
+    async def submit_form(
+        command: str = Form(),
+        config: str | None = Form(default=None),
+        server_config: str | None = Form(default=None),
+        options: str = Form(default="{}"),
+        files: list[UploadFile] = File(default_factory=list),  # noqa: B008
+        idempotency_key: str | None = Header(default=None, max_length=200),
+    ):
+        """The same as ``POST /jobs`` from a multipart form (``curl -F command=evaluate
+        -F config=@x.toml -F files=@deviations.csv``): files keep their file names, the
+        options are JSON text."""
+        try:
+            opts = json.loads(options)
+        except json.JSONDecodeError as exc:
+            raise HTTPException(422, f"options: not valid JSON: {exc}") from None
+        if not isinstance(opts, dict):
+            raise HTTPException(422, "options: must be a JSON object of option name -> value")
+        uploads = {}
+        for f in files:
+            content = await f.read()
+            try:
+                uploads[f.filename] = content.decode()
+            except UnicodeDecodeError:
+                uploads[f.filename] = {"base64": base64.b64encode(content).decode()}
+        body = SubmitRequest(
+            command=command,
+            config=config,
+            server_config=server_config,
+            files=uploads,
+            options=opts,
+        )
+        return await run_in_threadpool(_submit, body, idempotency_key)
+
+    def _submit(body: SubmitRequest, idempotency_key):
         from patopt.jobs import _load_builtin_commands, prepare
 
         digest = _digest(body)
