@@ -39,6 +39,7 @@ from .inputs import (
 from .worker import job_paths
 
 STATIC = Path(__file__).parent / "static"
+JSON = "application/json"
 
 
 @dataclass
@@ -346,13 +347,15 @@ def create_app(settings: Settings) -> FastAPI:
         row = _row(job_id)
         out = _summary(row)
         out["options"] = json.loads(row.options or "{}")
-        out["result"] = json.loads(row.result) if row.result else None
-        return out
+        # the stored result is already strict JSON text: splice it in, do not re-encode
+        head = json.dumps(out, allow_nan=False)[:-1]
+        return Response(f'{head}, "result": {row.result or "null"}}}', media_type=JSON)
 
     @app.get("/api/v1/jobs/{job_id}/progress", tags=["jobs"], summary="Status and progress")
     def get_progress(job_id: str):
         row = _row(job_id)
-        return {"id": row.id, "status": row.status, **_progress(row)}
+        body = {"id": row.id, "status": row.status, **_progress(row)}
+        return Response(json.dumps(body, allow_nan=False), media_type=JSON)
 
     def _files(job_id: str) -> list:
         _, out_dir = job_paths(data_dir, job_id)

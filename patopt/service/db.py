@@ -100,7 +100,8 @@ def make_engine(url):
             cur.close()
 
         return engine
-    return create_engine(url, pool_pre_ping=True, pool_size=10, max_overflow=20)
+    # no pre-ping (a round trip per request); recycle idle connections instead
+    return create_engine(url, pool_recycle=300, pool_size=10, max_overflow=20)
 
 
 def create_schema(engine):
