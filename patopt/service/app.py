@@ -422,7 +422,11 @@ def create_app(settings: Settings) -> FastAPI:
         if row.status == "running":
             raise HTTPException(409, f"job {job_id} is running; cancel it first")
         with engine.begin() as conn:
-            conn.execute(delete(JOBS).where(JOBS.c.id == job_id, JOBS.c.status != "running"))
+            n = conn.execute(
+                delete(JOBS).where(JOBS.c.id == job_id, JOBS.c.status != "running")
+            ).rowcount
+        if not n:  # a worker claimed it meanwhile
+            raise HTTPException(409, f"job {job_id} is running; cancel it first")
         shutil.rmtree(job_paths(data_dir, job_id)[0].parent, ignore_errors=True)
         return Response(status_code=204)
 
