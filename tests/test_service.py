@@ -541,10 +541,10 @@ def _browser():
     return sync_api.sync_playwright()
 
 
-def _shot(page, name, tmp_path):
-    page.screenshot(path=str(tmp_path / name), full_page=True)
+def _shot(page, name, tmp_path, full_page=True):
+    page.screenshot(path=str(tmp_path / name), full_page=full_page)
     if os.environ.get("PATOPT_SCREENSHOTS"):
-        page.screenshot(path=str(ROOT / "docs" / name), full_page=True)
+        page.screenshot(path=str(ROOT / "docs" / name), full_page=full_page)
 
 
 def _page(p, server):
@@ -584,7 +584,7 @@ def test_browser_sequence(server, tmp_path):
         _shot(page, "service_sequence.png", tmp_path)
         page.goto(server.url + "/#jobs")
         page.wait_for_selector("#jobs-body tr[data-id]")
-        _shot(page, "service_jobs.png", tmp_path)
+        _shot(page, "service_jobs.png", tmp_path, full_page=False)
         browser.close()
         assert not errors
 
