@@ -14,6 +14,7 @@ import io
 import json
 import os
 import shutil
+import signal
 import time
 from contextlib import redirect_stderr
 from pathlib import Path
@@ -398,7 +399,7 @@ def test_concurrent_submissions_and_polls(client, server):
     stop = time.time() + float(os.environ.get("PATOPT_LOAD_SECONDS", "3"))
     targets = list(ids.values())
 
-    def poll(k):
+    def poll(k):  # 16 pollers at up to 12.5/s each: ~200 polls a second
         with server.client() as c:
             n = 0
             while time.time() < stop:
@@ -408,10 +409,10 @@ def test_concurrent_submissions_and_polls(client, server):
                 if r.status_code != 200:
                     errors.append(r.status_code)
                 n += 1
-                time.sleep(max(0.0, 0.04 - (time.perf_counter() - t)))  # ~25/s per poller
+                time.sleep(max(0.0, 0.08 - (time.perf_counter() - t)))  # ~12.5/s per poller
 
-    with cf.ThreadPoolExecutor(8) as pool:
-        list(pool.map(poll, range(8)))
+    with cf.ThreadPoolExecutor(16) as pool:
+        list(pool.map(poll, range(16)))
     assert not errors
     lat = np.sort(lat)
     print(
@@ -434,9 +435,11 @@ def _complete_trials(storage_path):
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     url = f"sqlite:///{storage_path}"
+    from sqlalchemy.exc import SQLAlchemyError
+
     try:
         study = optuna.load_study(study_name="patopt", storage=url)
-    except KeyError:  # the file is there, the study not yet
+    except (KeyError, SQLAlchemyError):  # the file is there, the study (or table) not yet
         return {}
     return {
         t.number: (t.params, t.value)
@@ -471,9 +474,18 @@ def test_kill9_of_the_server_loses_no_trial(tmp_path):
     srv.start()
     try:
         with srv.client() as c:
+            # then kill -9 of the worker running it: the server requeues it again
+            killed = False
+            while (j := c.get(f"/api/v1/jobs/{run_id}").json())["status"] != "succeeded":
+                n_done = len(_complete_trials(db))
+                if j["status"] == "running" and j["worker"] and len(before) < n_done < 14:
+                    os.kill(int(j["worker"].rpartition(":")[2]), signal.SIGKILL)
+                    killed = True
+                    break
+                time.sleep(0.2)
             job = wait_for(c, run_id, timeout=300)
             assert job["status"] == "succeeded", job
-            assert job["attempts"] == 2
+            assert job["attempts"] == 2 + killed
             after = _complete_trials(db)
             assert len(after) == 16 == job["result"]["n_trials"]
             for number, (params, value) in before.items():

@@ -159,6 +159,7 @@ def _summary(row) -> dict:
         "started_at": row.started_at,
         "finished_at": row.finished_at,
         "attempts": row.attempts,
+        "worker": row.worker,
     }
 
 
