@@ -459,7 +459,9 @@ def test_kill9_of_the_server_loses_no_trial(tmp_path):
             queued_id = c.post("/api/v1/jobs", json=_request("evaluate")).json()["id"]
             db = srv.data / "jobs" / run_id / "out" / "study.db"
             t0 = time.time()
-            while not (db.exists() and len(_complete_trials(db)) >= 3):
+            # follow the progress through the API only: opening the study file while the
+            # worker creates it could race with its table creation
+            while (c.get(f"/api/v1/jobs/{run_id}/progress").json()["fraction"] or 0) < 3 / 16:
                 assert time.time() - t0 < 180, "the run job did not start"
                 time.sleep(0.3)
             assert c.get(f"/api/v1/jobs/{mc_id}").json()["status"] == "running"
@@ -477,7 +479,7 @@ def test_kill9_of_the_server_loses_no_trial(tmp_path):
             # then kill -9 of the worker running it: the server requeues it again
             killed = False
             while (j := c.get(f"/api/v1/jobs/{run_id}").json())["status"] != "succeeded":
-                n_done = len(_complete_trials(db))
+                n_done = round(16 * (j["progress"]["fraction"] or 0))
                 if j["status"] == "running" and j["worker"] and len(before) < n_done < 14:
                     os.kill(int(j["worker"].rpartition(":")[2]), signal.SIGKILL)
                     killed = True
@@ -485,6 +487,7 @@ def test_kill9_of_the_server_loses_no_trial(tmp_path):
                 time.sleep(0.2)
             job = wait_for(c, run_id, timeout=300)
             assert job["status"] == "succeeded", job
+            print(f"\nworker killed after the restart: {killed}")
             assert job["attempts"] == 2 + killed
             after = _complete_trials(db)
             assert len(after) == 16 == job["result"]["n_trials"]
