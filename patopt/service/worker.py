@@ -36,7 +36,8 @@ _ETA = re.compile(r"ETA\s+([0-9.]+)\s*s")
 class _Progress:
     """Collects a job's progress from its callback and from what it prints on stderr."""
 
-    def __init__(self):
+    def __init__(self, hide=()):
+        self.hide = hide  # (path, shown as) pairs: clients do not see the server's paths
         self.lock = threading.Lock()
         self.lines = collections.deque(maxlen=N_LINES)
         self.fraction = None
@@ -47,7 +48,10 @@ class _Progress:
     def __call__(self, fraction, message):
         with self.lock:
             if message:
-                for line in str(message).splitlines():
+                message = str(message)
+                for path, shown in self.hide:
+                    message = message.replace(path, shown)
+                for line in message.splitlines():
                     if line.strip():
                         self.lines.append(line.rstrip()[:300])
                         self._parse(line)
@@ -137,7 +141,7 @@ def run_job(engine, row, data_dir: Path, name: str, scheduler=None):
     if row["command"] != "run" and out_dir.exists():
         shutil.rmtree(out_dir)  # a fresh start (a resumed optuna run keeps its study)
     out_dir.mkdir(parents=True, exist_ok=True)
-    progress = _Progress()
+    progress = _Progress(hide=((str(out_dir), "out"), (str(in_dir), "in")))
     cancel = threading.Event()
     state = {"done": False}
     mine = (JOBS.c.id == job_id) & (JOBS.c.worker == name) & (JOBS.c.status == "running")
