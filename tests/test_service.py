@@ -649,3 +649,112 @@ def test_multipart_form_submit(client, tmp_path):
         files={"files": ("../deviations.csv", b"x", "text/csv")},
     )
     assert bad.status_code == 422 and isinstance(bad.json()["detail"], str)
+
+
+# -- the pieces, without a server ---------------------------------------------------------
+
+
+def test_claim_is_atomic(tmp_path):
+    """Eight threads, each with its own engine, claim 60 jobs: each job exactly once."""
+    from sqlalchemy import insert, select
+
+    from patopt.service import db
+
+    url = db.database_url(None, tmp_path)
+    engine = db.make_engine(url)
+    db.create_schema(engine)
+    ids = [db.new_id() for _ in range(60)]
+    with engine.begin() as conn:
+        for k, job_id in enumerate(ids):
+            conn.execute(
+                insert(db.JOBS).values(
+                    id=job_id, command="evaluate", status="queued", config="{}", options="{}",
+                    created_at=float(k), lines="[]", cancel_requested=False, attempts=0,
+                )
+            )  # fmt: skip
+    claimed = []
+
+    def claimer(w):
+        eng = db.make_engine(url)
+        mine = []
+        while (row := db.claim(eng, f"test:{w}")) is not None:
+            mine.append(row["id"])
+        eng.dispose()
+        return mine
+
+    with cf.ThreadPoolExecutor(8) as pool:
+        for mine in pool.map(claimer, range(8)):
+            claimed += mine
+    assert sorted(claimed) == sorted(ids)
+    with engine.connect() as conn:
+        rows = conn.execute(select(db.JOBS.c.status, db.JOBS.c.attempts)).all()
+    assert all(r.status == "running" and r.attempts == 1 for r in rows)
+    # other hosts' workers count as alive until silent for STALE_SECONDS
+    assert db.recover(engine) == []
+    with engine.begin() as conn:
+        conn.execute(
+            db.JOBS.update().where(db.JOBS.c.id == ids[0]).values(command="run")
+        )  # fmt: skip
+    changed = dict(db.recover(engine, now=time.time() + db.STALE_SECONDS + 1))
+    assert changed == {i: ("queued" if i == ids[0] else "interrupted") for i in ids}
+    # a worker on this host whose process is gone is dead at once
+    import socket
+    import subprocess
+    import sys
+
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    with engine.begin() as conn:
+        conn.execute(
+            db.JOBS.update().where(db.JOBS.c.id == ids[1]).values(
+                status="running", worker=f"{socket.gethostname()}:{gone.pid}",
+                heartbeat=time.time(),
+            )
+        )  # fmt: skip
+    assert db.recover(engine) == [(ids[1], "interrupted")]
+
+
+@pytest.mark.parametrize(
+    "name, ok",
+    [
+        ("deviations.csv", True),
+        ("m.npy", True),
+        ("a b.csv", True),
+        ("../x", False),
+        ("a/b", False),
+        ("a\\b", False),
+        ("..", False),
+        ("x..y", False),
+        (".", False),
+        ("", False),
+        ("~root", False),
+        ("x" * 201, False),
+    ],
+)
+def test_file_names(name, ok):
+    from patopt.config import ConfigError
+    from patopt.service.inputs import check_file_name
+
+    if ok:
+        assert check_file_name(name) == name
+    else:
+        with pytest.raises(ConfigError, match="^files: file name"):
+            check_file_name(name)
+
+
+def test_sanitize_config_names_the_key():
+    from patopt.config import ConfigError
+    from patopt.service.inputs import sanitize_config
+
+    raw = {"model": {"type": "lumped"}, "output": {"directory": "results/x"}}
+    assert sanitize_config(raw) == {"model": {"type": "lumped"}}  # the server decides
+    cases = [
+        ({"model": {"file": "../m.toml"}}, r"^\[model\] file: '\.\./m\.toml' names a file"),
+        ({"study": {"patterns": [{"base": "C:x.csv"}]}}, r"^\[study\] patterns\[0\]\.base: "),
+        ({"pattern": {"search": {"x": "/etc/p"}}}, r"^\[pattern\] search\.x: "),
+        ({"search": {"storage": "sqlite:///x"}}, r"^\[search\] storage: chosen by the server"),
+        ({"compute": {"scheduler": "local"}}, r"^\[compute\] scheduler: chosen by the server"),
+    ]
+    for raw, match in cases:
+        with pytest.raises(ConfigError, match=match):
+            sanitize_config(raw)
