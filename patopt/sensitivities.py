@@ -192,13 +192,15 @@ def dynamic_system(model, deviations, engine_orders) -> DynamicSystem:
     eos = np.asarray(engine_orders, dtype=int)
     if hasattr(model, "dynamic_system"):
         return model.dynamic_system(d, eos)
-    if isinstance(model, (CyclicModel, LumpedDisc)):
+    if isinstance(model, (CyclicModel, LumpedDisc)) or isinstance(
+        getattr(model, "cyclic", None), CyclicModel
+    ):  # LumpedDisc, FanDisc and other wrappers of a cyclic model
         return _cyclic_system(model, d, eos)
     if isinstance(model, FamilyModel):
         return _family_system(model, d, eos)
     raise ValueError(
         f"sensitivity: model type {type(model).__name__} has no dense dynamic matrices "
-        "(supported: LumpedDisc, CyclicModel, FamilyModel, or a model with a "
+        "(supported: LumpedDisc, FanDisc, CyclicModel, FamilyModel, or a model with a "
         "dynamic_system method)"
     )
 

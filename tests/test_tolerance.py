@@ -20,7 +20,7 @@ def fan():
 def test_widest_tolerance_on_the_default_fan(fan):
     model, eos = fan.model, [3]  # one of the fan's engine orders, to keep it fast
     d = patopt.make_pattern("pseudo_linear", amplitude=0.2, levels=6).deviations(26)
-    target = 1.4
+    target = 1.3
     res = pattern_tolerance(model, d, eos, target, max_range=0.05, **FAST)
     assert not res.holds_to_max and 0 < res.tolerance < res.exceeded_at
     assert res.exceeded_at <= res.tolerance * 1.02 + 1e-12

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import ROOT, lumped
+from conftest import lumped, shipped_config_text
 
 import objectives
 import patopt
@@ -68,7 +68,7 @@ def test_study_reports_searched_and_sampled(tmp_path):
 
     from patopt.cli import main
 
-    text = (ROOT / "configs" / "thesis_table6_14.toml").read_text()
+    text = shipped_config_text("thesis_table6_14.toml")
     start = text.index("[[study.patterns]]")
     text = text[:start] + (
         '[[study.patterns]]\nname = "linear"\nfamily = "linear"\n'
