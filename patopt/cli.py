@@ -21,11 +21,20 @@ def _job(command, args, **options):
     from .jobs import prepare
 
     options = {k: v for k, v in options.items() if v is not None}
-    return prepare(command, args.config, options=options)
+    job = prepare(command, args.config, options=options)
+    if getattr(args, "output", None) is not None:
+        from .io import check_output_directory
+
+        check_output_directory(args.output, "--output")
+    return job
 
 
 def _evaluate(args) -> int:
     job = _job("evaluate", args, deviations=_abs(args.deviations))
+    if args.json:
+        from .io import check_output_file
+
+        check_output_file(args.json, "--json")
     result = job.execute(None)
     import pandas as pd
 
@@ -101,6 +110,7 @@ def _command(sub, name, *, help, description, config_help, func, output=True):
     """A subcommand with its CONFIG argument (and ``--output DIR``)."""
     cmd = sub.add_parser(name, help=help, description=description)
     cmd.add_argument("config", help=config_help)
+    cmd.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=_DEBUG)
     if output:
         cmd.add_argument(
             "--output", metavar="DIR", help="output directory (default: from [output] directory)"
@@ -109,8 +119,18 @@ def _command(sub, name, *, help, description, config_help, func, output=True):
     return cmd
 
 
+_DEBUG = "on an internal error, print the Python traceback"
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors are one line too: ``patopt: error: ...`` and exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"patopt: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="patopt",
         description=(
             "Design intentional (large) mistuning patterns for bladed discs: exact "
@@ -120,6 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     parser.add_argument("--version", action="version", version=f"patopt {__version__}")
+    parser.add_argument("--debug", action="store_true", help=_DEBUG)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -229,18 +250,71 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(text) -> str:
+    return " ".join(str(text).split())
+
+
+def _user_error(exc) -> str | None:
+    """The one-line message of an error the user caused (a path, a storage, a scheduler,
+    the machine's memory), or None for an internal error."""
+    if isinstance(exc, OSError):
+        what = exc.strerror or _one_line(exc) or type(exc).__name__
+        names = [n for n in (exc.filename, exc.filename2) if n]
+        return f"{what}: {', '.join(repr(str(n)) for n in names)}" if names else what
+    if isinstance(exc, MemoryError):
+        return f"out of memory ({_one_line(exc) or 'MemoryError'}); use a smaller problem"
+    sa = sys.modules.get("sqlalchemy.exc")
+    if sa is not None and isinstance(exc, (sa.ArgumentError, sa.DBAPIError)):
+        orig = getattr(exc, "orig", None)
+        return f"storage: {_one_line(orig if orig is not None else exc).split(' (Back')[0]}"
+    if type(exc).__module__.startswith("distributed") or "CommClosedError" in type(exc).__name__:
+        return f"scheduler: {type(exc).__name__}: {_one_line(exc)}"
+    return None
+
+
+def _exit_code(exc: SystemExit) -> int:
+    code = exc.code
+    if code is None:
+        return 0
+    return code if isinstance(code, int) else 2
+
+
 def main(argv=None) -> int:
-    """Entry point of the ``patopt`` console script."""
+    """Entry point of the ``patopt`` console script.
+
+    Exit codes: 0 done, 2 bad input (config, files, paths, storage, scheduler: one line
+    ``patopt: error: ...``), 1 an internal error (a short message; the traceback with
+    ``--debug``), 130 interrupted.
+    """
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or a usage error (one line)
+        return _exit_code(exc)
+    debug = getattr(args, "debug", False)
     try:
         return args.func(args)
     except ValueError as exc:  # includes ConfigError: bad input, one clear line
-        print(f"patopt: error: {exc}", file=sys.stderr)
+        print(f"patopt: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("patopt: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # noqa: BLE001 - the last line of defence
+        message = _user_error(exc)
+        if debug:
+            import traceback
+
+            traceback.print_exc()
+        if message is not None:
+            print(f"patopt: error: {message}", file=sys.stderr)
+            return 2
+        print(
+            f"patopt: internal error: {type(exc).__name__}: {_one_line(exc)}"
+            + ("" if debug else " (rerun with --debug for the traceback)"),
+            file=sys.stderr,
+        )
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

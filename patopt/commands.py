@@ -6,7 +6,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ConfigError
 from .jobs import register_command, resolve
 
 
@@ -19,6 +18,63 @@ def _out(job, out_dir, default_sub=None) -> Path:
 
 def _log(progress):
     return lambda message: progress(None, message)
+
+
+def _check_out(job, out_dir, default_sub=None) -> Path:
+    """The output directory, checked writable before any computing."""
+    from .io import check_output_directory
+
+    where = "output directory" if out_dir is not None else "[output] directory"
+    return check_output_directory(_out(job, out_dir, default_sub), where)
+
+
+#: Patterns per engine call (the engine's chunk; see patopt.response.CHUNK).
+_ENGINE_CHUNK = 512
+
+
+def _guard(model, n_patterns: int, n_eo: int, name: str, results: int = 0) -> None:
+    """Estimate, before any computing, the memory ``n_patterns`` evaluations at once need.
+
+    ``results`` adds the bytes of what the command keeps (e.g. every Monte-Carlo AF).
+    """
+    from ._validation import check_memory
+
+    n = int(model.n_blades)
+    hook = getattr(model, "_bytes_per_pattern", None)
+    per = hook() if hook is not None else 6 * 8 * n**2
+    n_patterns = int(n_patterns)
+    need = (
+        min(n_patterns, _ENGINE_CHUNK) * per  # the dense modal problem of one chunk
+        + n_patterns * n * (8 + 2 * 8 * n_eo)  # deviations, blade peaks and frequencies
+        + int(results)
+    )
+    check_memory(name, need, f"evaluating {n_patterns:,} patterns of {n} blades at once")
+
+
+def _draws(objective) -> int:
+    """Patterns one candidate costs an objective (its random draws; 1 for nominal)."""
+    n = getattr(objective, "n", None)
+    if n is None:
+        base = getattr(objective, "base", None)
+        n = getattr(base, "n", 1)
+    parts = getattr(objective, "components", None) or getattr(objective, "objectives", None)
+    if parts:
+        n = max([n] + [_draws(o[0] if isinstance(o, tuple) else o) for o in parts])
+    return int(n) + 1
+
+
+def _scheduler(cfg, options):
+    """The Dask scheduler a command uses (the option wins), probed before any work."""
+    from .runners import check_scheduler
+
+    if options.get("scheduler"):
+        check_scheduler(options["scheduler"], "--scheduler")
+        return options["scheduler"]
+    compute = cfg.raw.get("compute") or {}
+    if compute.get("scheduler"):
+        check_scheduler(compute["scheduler"], "[compute] scheduler")
+        return compute["scheduler"]
+    return None
 
 
 # -- evaluate -------------------------------------------------------------------------
@@ -60,16 +116,24 @@ def _evaluate(cfg, options, base_dir):
     from .io import read_patterns
 
     model = cfg.model
+    from ._validation import as_deviations
+
     if options.get("deviations"):
         names, d = read_patterns(resolve(base_dir, options["deviations"]), model.n_blades)
     else:
         names, d = ["tuned"], np.zeros((1, model.n_blades))
+    as_deviations(d, model.n_blades)  # finite, in (-1, MAX_DEVIATION]: fails before any work
+    _guard(model, len(d), len(cfg.engine_orders), "--deviations")
 
     def run(job, out_dir, progress, cancel):
+        from ._validation import check_finite_result
         from .io import write_json_atomic
         from .response import forced_response
 
+        if out_dir is not None:
+            _check_out(job, out_dir)
         res = forced_response(model, d, cfg.engine_orders, band=cfg.band)
+        check_finite_result("response", res.blade_peaks, names)
         result = evaluate_result(cfg, names, d, res)
         if out_dir is not None:
             out = Path(out_dir)
@@ -90,14 +154,13 @@ def _run(cfg, options, base_dir):
 
     search = parse_search(cfg.raw.get("search"))
     parse_pattern(cfg.raw.get("pattern"), cfg.model.n_blades)
-    parse_objective(cfg.raw.get("objective"), default_seed=search.seed)
-    for key in ("workers", "n_trials"):
-        v = options.get(key)
-        if v is not None and (not isinstance(v, int) or isinstance(v, bool) or v < 1):
-            raise ConfigError(f"--{key.replace('_', '-')}: must be an integer >= 1, got {v!r}")
+    objective = parse_objective(cfg.raw.get("objective"), default_seed=search.seed)
+    _guard(cfg.model, _draws(objective), len(cfg.engine_orders), "[objective] n")
 
     def run(job, out_dir, progress, cancel):
         from .run import run_config
+
+        _check_out(job, out_dir)
 
         res = run_config(
             cfg,
@@ -118,10 +181,14 @@ def _run(cfg, options, base_dir):
 def _study(cfg, options, base_dir):
     from .run import parse_study
 
-    parse_study(cfg.raw.get("study"), cfg.model.n_blades)
+    patterns = parse_study(cfg.raw.get("study"), cfg.model.n_blades)
+    n = cfg.raw["study"].get("n", 100)
+    _guard(cfg.model, len(patterns) * (n + 1), len(cfg.engine_orders), "[study] n")
 
     def run(job, out_dir, progress, cancel):
         from .run import study_config
+
+        _check_out(job, out_dir)
 
         table = study_config(cfg, out_dir=out_dir, log=_log(progress))
         return {"patterns": table.to_dict("records")}
@@ -135,11 +202,18 @@ def _study(cfg, options, base_dir):
 @register_command("pareto")
 def _pareto(cfg, options, base_dir):
     from .pareto_run import parse_pareto
+    from .search.space import parse_objective
 
-    parse_pareto(cfg.raw, cfg.model.n_blades)
+    kw = parse_pareto(cfg.raw, cfg.model.n_blades)
+    objective = parse_objective(cfg.raw.get("objective"), default_seed=kw["seed"])
+    _scheduler(cfg, options)
+    pop = kw.get("pop_size", 40)
+    _guard(cfg.model, pop * _draws(objective), len(cfg.engine_orders), "[pareto] pop_size")
 
     def run(job, out_dir, progress, cancel):
         from .pareto_run import run_pareto
+
+        _check_out(job, out_dir)
 
         res = run_pareto(
             cfg,
@@ -161,13 +235,22 @@ def _mc(cfg, options, base_dir):
     from .mc import parse_mc
 
     settings = parse_mc(cfg.raw)
+    _scheduler(cfg, options)
     if options.get("scheduler"):
         settings = type(settings)(**{**settings.__dict__, "scheduler": options["scheduler"]})
+    n_values = len(settings.ranges) * len(cfg.engine_orders) * settings.n_samples
+    _guard(
+        cfg.model,
+        min(settings.batch_size, settings.n_samples),
+        len(cfg.engine_orders),
+        "[mc] n_samples",
+        results=4 * 8 * n_values * (cfg.model.n_blades + 3),  # AFs, tables and their copies
+    )
 
     def run(job, out_dir, progress, cancel):
         from .mc import run_mc
 
-        out = _out(job, out_dir, "mc")
+        out = _check_out(job, out_dir, "mc")
         res = run_mc(cfg, settings, out, log=_log(progress))
         return {
             "summary": res["summary"].to_dict("records"),

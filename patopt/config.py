@@ -14,6 +14,7 @@ import numpy as np
 
 from . import models as _models  # noqa: F401  (registers the model types)
 from .models.registry import MODEL_TYPES, model_schema
+from .settings import Rule, setting
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -33,8 +34,41 @@ __all__ = [
 ]
 
 
+def show(value, limit: int = 60) -> str:
+    """A short ``repr`` of a config value for messages (long lists are cut)."""
+    import reprlib
+
+    r = reprlib.Repr()
+    r.maxlist = r.maxtuple = 6
+    r.maxstring = r.maxother = limit
+    r.maxlevel = 3
+    return r.repr(value)
+
+
 class ConfigError(ValueError):
-    """A configuration file or value is invalid; the message names the key."""
+    """A configuration file or value is invalid; the one-line message names the key.
+
+    Either ``ConfigError(message)`` or ``ConfigError(section, key, value, allowed,
+    problem=None)``, which formats ``[section] key: got VALUE; allowed: ALLOWED`` (with
+    ``problem`` first when given, e.g. ``unknown key``) and keeps the parts as
+    attributes ``section``, ``key`` (also ``field``), ``value`` and ``allowed``.
+    """
+
+    def __init__(self, *args, problem: str | None = None):
+        self.section = self.key = self.value = self.allowed = None
+        if len(args) == 4:
+            section, key, value, allowed = args
+            self.section, self.key, self.value, self.allowed = section, key, value, allowed
+            where = f"[{section}]" if section else ""
+            if key:
+                where = f"{where} {key}" if where else str(key)
+            what = f"{problem}, got {show(value)}" if problem else f"got {show(value)}"
+            args = (f"{where}: {what}; allowed: {allowed}",)
+        super().__init__(*args)
+
+    @property
+    def field(self):
+        return self.key
 
 
 def is_number(value) -> bool:
@@ -243,32 +277,35 @@ def _with_model_file(section: dict, base: Path | None) -> dict:
 
 
 def _parse_excitation(section) -> tuple[list, tuple | None]:
-    if not isinstance(section, dict):
-        raise ConfigError("[excitation]: must be a table")
-    for key in section:
-        if key not in ("engine_orders", "band"):
-            raise ConfigError(f"[excitation] {key}: unknown key; allowed: engine_orders, band")
-    if "engine_orders" not in section:
-        raise ConfigError("[excitation] engine_orders: missing (a non-empty list of integers)")
-    eos = section["engine_orders"]
-    if not isinstance(eos, list) or not all(
-        isinstance(e, int) and not isinstance(e, bool) for e in eos
-    ):
-        raise ConfigError(f"[excitation] engine_orders: must be a list of integers, got {eos!r}")
-    if not eos:
-        raise ConfigError("[excitation] engine_orders: must hold at least one engine order, got []")
-    band = section.get("band")
-    if band is not None:
-        if (
-            not isinstance(band, list)
-            or len(band) != 2
-            or not all(isinstance(b, (int, float)) and not isinstance(b, bool) for b in band)
-        ):
-            raise ConfigError(f"[excitation] band: must be two numbers [low, high], got {band!r}")
-        if not (0 < band[0] < band[1]):
-            raise ConfigError(f"[excitation] band: must satisfy 0 < low < high, got {band!r}")
-        band = (float(band[0]), float(band[1]))
-    return eos, band
+    from .settings import parse_section
+
+    ex = parse_section(ExcitationSettings, section, "excitation", required="needs engine_orders")
+    band = None if ex.band is None else (float(ex.band[0]), float(ex.band[1]))
+    return list(ex.engine_orders), band
+
+
+def _positive_band(value, context):
+    return None if value[0] > 0 else "low must be > 0"
+
+
+@dataclass(frozen=True)
+class ExcitationSettings:
+    """``[excitation]``: engine orders (any integers; e and e mod N excite alike) and band."""
+
+    engine_orders: list = setting(
+        kind="list",
+        nonempty=True,
+        unique=True,
+        items=Rule("int"),
+        allowed="a non-empty list of distinct integers (negative = other direction)",
+    )
+    band: list | None = setting(
+        None,
+        kind="pair",
+        optional=True,
+        check=_positive_band,
+        allowed="[low, high], two finite numbers with 0 < low < high (model frequency unit)",
+    )
 
 
 def parse_config(raw: dict, base: Path | None = None, sections=SECTIONS, path=None) -> Config:
@@ -290,15 +327,12 @@ def parse_config(raw: dict, base: Path | None = None, sections=SECTIONS, path=No
         raise ConfigError("[model]: missing section")
     if "excitation" not in raw:
         raise ConfigError("[excitation]: missing section")
+    from .settings import parse_compute, parse_output
+
     model = build_model(raw["model"], base)
     eos, band = _parse_excitation(raw["excitation"])
-    out = raw.get("output", {})
-    if not isinstance(out, dict):
-        raise ConfigError("[output]: must be a table")
-    out_dir = out.get("directory", "results")
-    if not isinstance(out_dir, str) or not out_dir:
-        raise ConfigError(f"[output] directory: must be a non-empty string, got {out_dir!r}")
-    directory = Path(out_dir)
+    directory = Path(parse_output(raw).directory)
+    parse_compute(raw)
     if band is not None:
         from .response import _check_band
 
@@ -339,7 +373,16 @@ def load_config(path, sections=SECTIONS) -> Config:
     if not path.exists():
         raise ConfigError(f"config file {str(path)!r} does not exist")
     try:
-        raw = tomllib.loads(path.read_text())
+        text = path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise ConfigError(f"config file {str(path)!r}: cannot read it: {reason}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"config file {str(path)!r}: not UTF-8 text (byte {exc.start}); a config is TOML"
+        ) from None
+    try:
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+        raise ConfigError(f"config file {path}: not valid TOML: {exc}") from None
     return parse_config(raw, base=path.parent, sections=sections, path=path)

@@ -9,7 +9,14 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["read_patterns", "write_json_atomic", "write_text_atomic"]
+__all__ = [
+    "read_patterns",
+    "write_json_atomic",
+    "write_text_atomic",
+    "output_directory_problem",
+    "check_output_directory",
+    "check_output_file",
+]
 
 
 def read_patterns(path, n_blades: int) -> tuple[list[str], np.ndarray]:
@@ -33,8 +40,18 @@ def read_patterns(path, n_blades: int) -> tuple[list[str], np.ndarray]:
     path = Path(path)
     if not path.exists():
         raise ValueError(f"deviations file {str(path)!r} does not exist")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ValueError(
+            f"deviations file {str(path)!r}: cannot read it: {exc.strerror or exc}"
+        ) from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"deviations file {str(path)!r}: not UTF-8 text (byte {exc.start}); expected CSV"
+        ) from None
     names, rows = [], []
-    for lineno, line in enumerate(path.read_text().splitlines(), start=1):
+    for lineno, line in enumerate(text.splitlines(), start=1):
         text = line.strip()
         if not text or text.startswith("#"):
             continue
@@ -44,17 +61,19 @@ def read_patterns(path, n_blades: int) -> tuple[list[str], np.ndarray]:
             name, fields = fields[0], fields[1:]
         if len(fields) != n_blades:
             raise ValueError(
-                f"{path}:{lineno}: expected {n_blades} deviations (one per blade), "
-                f"got {len(fields)} fields"
+                f"deviations file {path}:{lineno}: expected {n_blades} deviations (one per "
+                f"blade), got {len(fields)} fields"
             )
         try:
             values = [float(f) for f in fields]
         except ValueError:
-            raise ValueError(f"{path}:{lineno}: deviations must be numbers, got {text!r}") from None
+            raise ValueError(
+                f"deviations file {path}:{lineno}: deviations must be numbers, got {text[:80]!r}"
+            ) from None
         names.append(name or f"pattern_{len(rows)}")
         rows.append(values)
     if not rows:
-        raise ValueError(f"{path}: holds no pattern")
+        raise ValueError(f"deviations file {path}: holds no pattern")
     return names, np.array(rows)
 
 
@@ -85,4 +104,50 @@ def write_json_atomic(path, data) -> None:
             return str(o)
         raise TypeError(f"cannot serialise {type(o).__name__}")
 
-    write_text_atomic(path, json.dumps(data, indent=2, default=default) + "\n")
+    try:
+        text = json.dumps(data, indent=2, default=default, allow_nan=False)
+    except ValueError:  # NaN or inf: not JSON, and never a result
+        raise ValueError(f"{path}: refusing to write a NaN or infinite number as JSON") from None
+    write_text_atomic(path, text + "\n")
+
+
+def output_directory_problem(path) -> str | None:
+    """None if ``path`` is (or can be created as) a writable directory, else why not.
+
+    Nothing is created: the nearest existing ancestor must be a directory in which a
+    probe file can be created (and is removed at once).
+    """
+    path = Path(path)
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        return f"{str(probe)!r} is a file, not a directory"
+    try:
+        fd, tmp = tempfile.mkstemp(dir=probe, prefix=".patopt-probe-", suffix=".tmp")
+    except OSError as exc:
+        return f"cannot write in {str(probe)!r}: {exc.strerror or exc}"
+    os.close(fd)
+    os.unlink(tmp)
+    return None
+
+
+def check_output_directory(path, where: str) -> Path:
+    """Raise ``ValueError`` naming ``where`` if results cannot be written to ``path``."""
+    problem = output_directory_problem(path)
+    if problem is not None:
+        raise ValueError(f"{where}: got {str(path)!r}; {problem}; allowed: a writable directory")
+    return Path(path)
+
+
+def check_output_file(path, where: str) -> Path:
+    """Raise ``ValueError`` naming ``where`` if the file ``path`` cannot be written."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{where}: got {str(path)!r}, a directory; allowed: a file name")
+    problem = output_directory_problem(path.parent)
+    if problem is not None:
+        raise ValueError(f"{where}: got {str(path)!r}; {problem}; allowed: a writable file")
+    return path

@@ -128,8 +128,36 @@ def prepare(command: str, config, *, base_dir=None, options=None) -> Job:
     if base_dir is None:
         base_dir = cfg.path.parent if cfg.path is not None else Path.cwd()
     options = dict(options or {})
+    check_options(options)
     run = COMMANDS[command](cfg, options, Path(base_dir))
     return Job(command, cfg, options, Path(base_dir), run)
+
+
+def _option_rules():
+    from .settings import Rule
+
+    return {
+        "workers": Rule("int", ge=1),
+        "n_trials": Rule("int", ge=1),
+        "scheduler": Rule(
+            "str",
+            nonempty=True,
+            allowed="'local' or a Dask scheduler address such as tcp://host:8786",
+        ),
+        "deviations": Rule("str", nonempty=True, allowed="a CSV file name"),
+    }
+
+
+def check_options(options: dict) -> None:
+    """Validate the shared options (named like the CLI flags in messages: ``--n-trials``).
+
+    Options that a command adds for itself are left to its preparer.
+    """
+    from .settings import check_value
+
+    for key, rule in _option_rules().items():
+        if options.get(key) is not None:
+            check_value(None, "--" + key.replace("_", "-"), options[key], rule)
 
 
 def resolve(base_dir: Path, name) -> Path:

@@ -10,33 +10,63 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from .config import ConfigError, is_int, is_number, section
 from .io import write_text_atomic
 from .runners import DaskRunner
+from .settings import ComputeSettings, Rule, parse_compute, parse_section, setting
 from .stats import DISTRIBUTIONS, exceedance, fit_all, moments, monte_carlo
 from .stats.montecarlo import DISTRIBUTION_KINDS, evaluate_batch
 
-MC_KEYS = {
-    "ranges": "list of fractions in (0, 1), e.g. [0.005, 0.01, 0.4]",
-    "n_samples": "integer >= 10",
-    "seed": "integer >= 0",
-    "distribution": '"uniform" or "normal"',
-    "batch_size": "integer >= 1",
-    "confidence": "number in (0, 1)",
-    "alpha": "number in (0, 1)",
-    "exceedance": "list of AF levels > 0",
-    "fit": "true or false",
-    "distributions": f"list from {', '.join(DISTRIBUTIONS)}",
-    "sample_sizes": "list of integers >= 10",
-    "fit_blades": "true or false",
-}
-COMPUTE_KEYS = {"scheduler": '"local" or a Dask scheduler address', "workers": "integer >= 1"}
+
+@dataclass(frozen=True)
+class McSection:
+    """``[mc]`` as written in the config; each field's rule is its validation."""
+
+    ranges: list = setting(
+        kind="list",
+        nonempty=True,
+        unique=True,
+        items=Rule("float", gt=0.0, lt=1.0),
+        allowed="a non-empty list of distinct fractions in (0, 1), e.g. [0.005, 0.01, 0.4]",
+    )
+    n_samples: int = setting(kind="int", ge=10)
+    seed: int = setting(kind="int", ge=0)
+    distribution: str = setting("uniform", choices=tuple(DISTRIBUTION_KINDS))
+    batch_size: int = setting(500, kind="int", ge=1)
+    confidence: float = setting(0.95, kind="float", gt=0.0, lt=1.0)
+    alpha: float = setting(0.01, kind="float", gt=0.0, lt=1.0)
+    exceedance: list = setting(
+        [1.5, 2.0],
+        kind="list",
+        unique=True,
+        items=Rule("float", gt=0.0),
+        allowed="a list of distinct AF levels > 0",
+    )
+    fit: bool = setting(True, kind="bool")
+    distributions: list = setting(
+        list(DISTRIBUTIONS),
+        kind="list",
+        nonempty=True,
+        unique=True,
+        items=Rule(choices=tuple(DISTRIBUTIONS)),
+        allowed=f"a non-empty list of distinct names from {', '.join(DISTRIBUTIONS)}",
+    )
+    sample_sizes: list = setting(
+        [1000, 6500, 13000],
+        kind="list",
+        items=Rule("int", ge=10),
+        allowed="a list of integers >= 10",
+    )
+    fit_blades: bool = setting(False, kind="bool")
+
+
+MC_KEYS = {f.name: f.metadata["rule"].describe() for f in fields(McSection)}
+COMPUTE_KEYS = {f.name: f.metadata["rule"].describe() for f in fields(ComputeSettings)}
 
 
 @dataclass(frozen=True)
@@ -59,55 +89,14 @@ class McSettings:
 
 def parse_mc(raw: dict) -> McSettings:
     """Validate the ``[mc]`` and ``[compute]`` sections."""
-    mc = section(raw, "mc", MC_KEYS, missing="needs ranges, n_samples, seed")
-
-    def bad(key, value):
-        return ConfigError(f"[mc] {key}: must be a {MC_KEYS[key]}, got {value!r}")
-
-    for key in ("ranges", "n_samples", "seed"):
-        if key not in mc:
-            raise ConfigError(f"[mc] {key}: missing ({MC_KEYS[key]})")
-    ranges = mc["ranges"]
-    if (
-        not isinstance(ranges, list)
-        or not ranges
-        or not all(is_number(r) and 0 < r < 1 for r in ranges)
-    ):
-        raise bad("ranges", ranges)
-    checks = {
-        "n_samples": lambda v: is_int(v) and v >= 10,
-        "seed": lambda v: is_int(v) and v >= 0,
-        "distribution": lambda v: v in DISTRIBUTION_KINDS,
-        "batch_size": lambda v: is_int(v) and v >= 1,
-        "confidence": lambda v: is_number(v) and 0 < v < 1,
-        "alpha": lambda v: is_number(v) and 0 < v < 1,
-        "exceedance": lambda v: isinstance(v, list) and all(is_number(x) and x > 0 for x in v),
-        "fit": lambda v: isinstance(v, bool),
-        "distributions": lambda v: isinstance(v, list) and v and all(x in DISTRIBUTIONS for x in v),
-        "sample_sizes": lambda v: isinstance(v, list) and all(is_int(x, 10) for x in v),
-        "fit_blades": lambda v: isinstance(v, bool),
-    }
-    kwargs = {}
-    for key, ok in checks.items():
-        if key in mc:
-            if not ok(mc[key]):
-                raise bad(key, mc[key])
-            kwargs[key] = tuple(mc[key]) if isinstance(mc[key], list) else mc[key]
-    compute = section(raw, "compute", COMPUTE_KEYS)
-    if "scheduler" in compute and not (
-        isinstance(compute["scheduler"], str) and compute["scheduler"]
-    ):
-        raise ConfigError(
-            f"[compute] scheduler: must be a {COMPUTE_KEYS['scheduler']}, "
-            f"got {compute['scheduler']!r}"
-        )
-    if "workers" in compute and not (is_int(compute["workers"]) and compute["workers"] >= 1):
-        raise ConfigError(f"[compute] workers: must be an integer >= 1, got {compute['workers']!r}")
+    mc = parse_section(McSection, raw.get("mc"), "mc", required="needs ranges, n_samples, seed")
+    compute = parse_compute(raw)
+    given = {k: v for k, v in raw["mc"].items() if k != "ranges"}
     return McSettings(
-        ranges=[float(r) for r in ranges],
-        scheduler=compute.get("scheduler"),
-        workers=compute.get("workers", 2),
-        **kwargs,
+        ranges=[float(r) for r in mc.ranges],
+        scheduler=compute.scheduler,
+        workers=compute.workers,
+        **{k: tuple(v) if isinstance(v, list) else v for k, v in given.items()},
     )
 
 

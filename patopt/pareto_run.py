@@ -8,6 +8,7 @@ generation), ``evaluations.csv`` (every distinct design) and ``pareto.png`` into
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,7 @@ from .io import write_text_atomic
 from .runners import make_runner
 from .search.pareto import PARETO_FAMILIES, ParetoSpace, pareto_search, random_reference
 from .search.space import parse_objective
+from .settings import Rule, parse_section, setting
 
 PARETO_KEYS = {
     "families": f"a non-empty list from {', '.join(PARETO_FAMILIES)}",
@@ -48,8 +50,75 @@ def _pair(v, ints=False, low=None):
     return ok and v[0] <= v[1] and (low is None or v[0] >= low)
 
 
+def _amplitude_check(v, ctx):
+    unit = Rule("float", ge=0.0, lt=1.0)
+    if isinstance(v, dict):
+        ch = v.get("choices")
+        ok = set(v) == {"choices"} and isinstance(ch, list) and ch
+        return None if ok and all(unit.problem(c) is None for c in ch) else ""
+    return Rule("pair", ge=0.0, lt=1.0).problem(v)
+
+
+def _n(ctx):
+    return ctx["n_blades"]
+
+
+_INT = Rule("int")
+
+
+@dataclass(frozen=True)
+class ParetoSection:
+    """``[pareto]`` as written; each field's rule is its validation (N-dependent bounds
+    take ``context = {"n_blades": N}``)."""
+
+    families: list = setting(
+        None,
+        kind="list",
+        nonempty=True,
+        unique=True,
+        items=Rule(choices=PARETO_FAMILIES),
+        optional=True,
+        allowed=f"a non-empty list of distinct names from {', '.join(PARETO_FAMILIES)}",
+    )
+    blade_types: list = setting(None, kind="pair", items=_INT, ge=1, le=_n, optional=True)
+    amplitude: object = setting(
+        None,
+        check=_amplitude_check,
+        optional=True,
+        allowed="[low, high] fractions in [0, 1) with low <= high, or {choices = [...]}",
+    )
+    harmonic: list = setting(None, kind="pair", items=_INT, ge=1, le=_n, optional=True)
+    phase: list = setting(None, kind="pair", optional=True, allowed="[low, high] radians")
+    n_damaged: list = setting(None, kind="pair", items=_INT, ge=1, le=_n, optional=True)
+    damaged_base: float = setting(None, kind="float", ge=0.0, lt=1.0, optional=True)
+    pop_size: int = setting(None, kind="int", ge=4, le=100_000, optional=True)
+    n_generations: int = setting(None, kind="int", ge=1, le=1_000_000, optional=True)
+    seed: int = setting(None, kind="int", ge=0, optional=True)
+    maximize_tolerance_range: bool = setting(None, kind="bool", optional=True)
+    max_nominal_af: float = setting(None, kind="float", gt=0.0, optional=True)
+    min_tolerance_range: float = setting(None, kind="float", ge=0.0, optional=True)
+    hv_reference: list = setting(
+        None,
+        kind="list",
+        items=Rule("float"),
+        optional=True,
+        check=lambda v, c: None if len(v) in (2, 3) else "",
+        allowed="a list of 2 (or 3) finite numbers, one per objective",
+    )
+    random_reference_samples: int = setting(None, kind="int", ge=1, le=1_000_000, optional=True)
+    workers: int = setting(None, kind="int", ge=1, optional=True)
+    chunks: int = setting(None, kind="int", ge=1, optional=True)
+
+
 def parse_pareto(raw: dict, n_blades: int) -> dict:
     """Validate ``[pareto]``; returns keyword arguments for the search."""
+    parse_section(
+        ParetoSection,
+        raw.get("pareto"),
+        "pareto",
+        {"n_blades": n_blades},
+        required="needs pop_size, n_generations, seed",
+    )
     sec = section(raw, "pareto", PARETO_KEYS, missing="needs pop_size, n_generations, seed")
 
     def bad(key):

@@ -13,7 +13,7 @@ from __future__ import annotations
 import itertools
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -22,54 +22,54 @@ import pandas as pd
 import objectives as obj_mod
 
 from .config import ConfigError, is_int, is_number
-from .config import section as config_section
 from .io import write_json_atomic, write_text_atomic
-from .patterns import make_pattern
+from .patterns import FAMILIES, make_pattern
 from .response import forced_response, frequency_response
 from .search.optuna_run import SAMPLERS, run_study
-from .search.space import parse_objective, parse_pattern
+from .search.space import check_deviations, check_pattern_params, parse_objective, parse_pattern
+from .settings import Rule, check_value, parse_section, setting
+from .storage import sqlite_url
 
-SEARCH_KEYS = {
-    "sampler": f"one of {', '.join(SAMPLERS)}",
-    "n_trials": "an integer >= 1 (total finished trials; a rerun adds the missing ones)",
-    "timeout": "a number of seconds > 0",
-    "seed": "an integer >= 0",
-    "storage": "an optuna storage URL (sqlite:///..., postgresql+psycopg2://...)",
-    "study_name": "a non-empty string",
-    "workers": "an integer >= 1",
-    "grid_points": "an integer >= 2",
-}
+
+def _storage_check(value, context):
+    from .storage import storage_problem
+
+    return storage_problem(value)
 
 
 @dataclass(frozen=True)
 class SearchSettings:
-    sampler: str = "tpe"
-    n_trials: int = 100
-    timeout: float | None = None
-    seed: int = 0
-    storage: str | None = None
-    study_name: str = "patopt"
-    workers: int = 1
-    grid_points: int = 5
+    """``[search]`` (``patopt run``); each field's rule is its validation."""
+
+    sampler: str = setting("tpe", choices=SAMPLERS)
+    n_trials: int = setting(
+        100,
+        kind="int",
+        ge=1,
+        allowed="an integer >= 1 (total finished trials; a rerun adds the missing ones)",
+    )
+    timeout: float | None = setting(None, kind="float", gt=0, optional=True)
+    seed: int = setting(0, kind="int", ge=0)
+    storage: str | None = setting(
+        None,
+        kind="str",
+        optional=True,
+        check=_storage_check,
+        allowed="an optuna storage URL such as sqlite:////abs/path/study.db (its directory "
+        "must exist) or postgresql+psycopg2://user@host/db",
+    )
+    study_name: str = setting("patopt", kind="str", nonempty=True)
+    workers: int = setting(1, kind="int", ge=1)
+    grid_points: int = setting(5, kind="int", ge=2)
+
+
+#: The ``[search]`` keys and what each allows.
+SEARCH_KEYS = {f.name: f.metadata["rule"].describe() for f in fields(SearchSettings)}
 
 
 def parse_search(section) -> SearchSettings:
     """Validate ``[search]``."""
-    section = config_section({"search": section}, "search", SEARCH_KEYS)
-    checks = {
-        "sampler": lambda v: v in SAMPLERS,
-        "n_trials": lambda v: is_int(v, 1),
-        "timeout": lambda v: is_number(v) and v > 0,
-        "seed": lambda v: is_int(v, 0),
-        "storage": lambda v: isinstance(v, str) and "://" in v,
-        "study_name": lambda v: isinstance(v, str) and bool(v),
-        "workers": lambda v: is_int(v, 1),
-        "grid_points": lambda v: is_int(v, 2),
-    }
-    for key, ok in checks.items():
-        if key in section and not ok(section[key]):
-            raise ConfigError(f"[search] {key}: must be {SEARCH_KEYS[key]}, got {section[key]!r}")
-    return SearchSettings(**section)
+    return parse_section(SearchSettings, section, "search")
 
 
 def _plots_run(out: Path, model, eos, band, trials: pd.DataFrame, best_d: np.ndarray) -> list:
@@ -164,7 +164,7 @@ def run_config(
     resolution = raw.get("pattern", {}).get("resolution", 1e-4)
     out = Path(out_dir) if out_dir is not None else cfg.output_directory
     out.mkdir(parents=True, exist_ok=True)
-    storage = search.storage or f"sqlite:///{(out / 'study.db').resolve()}"
+    storage = search.storage or sqlite_url(out / "study.db")
     eos = [int(e) for e in cfg.engine_orders]
     log(
         f"patopt run: family {space.family}, objective {objective.name}, sampler "
@@ -244,30 +244,64 @@ def run_config(
 
 # -- patopt study ---------------------------------------------------------------------
 
-STUDY_KEYS = ("patterns", "n", "range", "seed", "permutations")
+#: Most random draws of ``[study] n``.
+MAX_STUDY_DRAWS = 10**6
+
+
+@dataclass(frozen=True)
+class StudySettings:
+    """``[study]`` (``patopt study``)."""
+
+    patterns: list = setting(
+        kind="list",
+        nonempty=True,
+        items=Rule("table"),
+        allowed="a non-empty list of tables [[study.patterns]] with a family",
+    )
+    n: int = setting(100, kind="int", ge=1, le=MAX_STUDY_DRAWS)
+    range: float = setting(0.005, kind="float", ge=0.0, lt=1.0)
+    seed: int = setting(0, kind="int", ge=0)
+    permutations: bool = setting(True, kind="bool")
+
+
+STUDY_KEYS = tuple(f.name for f in fields(StudySettings))
 
 
 def parse_study(section, n_blades):
     """Validate ``[study]``: ``patterns`` (tables with ``family``, optional ``name``,
-    parameters and a ``sweep`` table of lists expanded as a cartesian product)."""
-    section = config_section({"study": section}, "study", STUDY_KEYS, missing="needs patterns")
-    pats = section.get("patterns")
-    if not isinstance(pats, list) or not pats:
-        raise ConfigError("[study] patterns: must be a non-empty list of tables [[study.patterns]]")
+    parameters and a ``sweep`` table of lists expanded as a cartesian product), ``n``,
+    ``range``, ``seed`` and ``permutations``. Returns ``[(label, deviations), ...]``."""
+    settings = parse_section(StudySettings, section, "study", required="needs patterns")
     out = []
-    for i, p in enumerate(pats):
-        where = f"[study] patterns[{i}]"
-        if not isinstance(p, dict) or "family" not in p:
-            raise ConfigError(f"{where}: must be a table with a family")
+    for i, p in enumerate(settings.patterns):
+        where = f"patterns[{i}]"
+        family = p.get("family")
+        if family is None:
+            raise ConfigError("study", where, p, "a table with a family", problem="no family")
+        check_value("study", f"{where}.family", family, Rule(choices=tuple(FAMILIES)))
         p = dict(p)
-        family = p.pop("family")
+        p.pop("family")
         name = p.pop("name", None)
+        if name is not None:
+            check_value("study", f"{where}.name", name, Rule("str", nonempty=True))
         sweep = p.pop("sweep", {})
-        if not isinstance(sweep, dict) or not all(
-            isinstance(v, list) and v for v in sweep.values()
-        ):
-            raise ConfigError(f"{where} sweep: must be a table of non-empty lists")
+        check_value(
+            "study",
+            f"{where}.sweep",
+            sweep,
+            Rule(
+                "table",
+                check=lambda v, c: (
+                    None if all(isinstance(x, list) and x for x in v.values()) else ""
+                ),
+                allowed="a table of non-empty lists",
+            ),
+        )
         keys = list(sweep)
+        check_pattern_params(family, p, n_blades, "study", prefix=f"{where}.")
+        for key in keys:
+            for v in sweep[key]:
+                check_pattern_params(family, {key: v}, n_blades, "study", f"{where}.sweep.")
         for combo in itertools.product(*[sweep[k] for k in keys]) if keys else [()]:
             params = {**p, **dict(zip(keys, combo))}
             label = name or family
@@ -280,7 +314,8 @@ def parse_study(section, n_blades):
                 pattern = make_pattern(family, **params)
                 d = pattern.deviations(n_blades)
             except (TypeError, ValueError) as exc:
-                raise ConfigError(f"{where}: {exc}") from None
+                raise ConfigError(f"[study] {where}: {exc}") from None
+            check_deviations(d, f"study] {where}", label)
             out.append((label, d))
     return out
 

@@ -7,7 +7,18 @@ depend on the runner: the work is split into the same deterministic batches.
 
 from __future__ import annotations
 
-__all__ = ["Runner", "SerialRunner", "ProcessRunner", "DaskRunner", "make_runner"]
+__all__ = [
+    "Runner",
+    "SerialRunner",
+    "ProcessRunner",
+    "DaskRunner",
+    "make_runner",
+    "check_scheduler",
+    "CONNECT_TIMEOUT",
+]
+
+#: Seconds to wait for a Dask scheduler before giving up (Dask's default is 30).
+CONNECT_TIMEOUT = 5.0
 
 
 class Runner:
@@ -83,7 +94,15 @@ class DaskRunner(Runner):
             )
             self.client = Client(self.cluster)
         else:
-            self.cluster, self.client = None, Client(scheduler)
+            try:
+                client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+            except (OSError, TimeoutError) as exc:
+                raise ValueError(
+                    f"scheduler: cannot reach the Dask scheduler {scheduler!r} within "
+                    f"{CONNECT_TIMEOUT:g} s ({type(exc).__name__}); allowed: 'local' or the "
+                    "address of a running scheduler"
+                ) from None
+            self.cluster, self.client = None, client
 
     def map(self, fn, arg_tuples):
         if not arg_tuples:
@@ -104,3 +123,41 @@ def make_runner(workers: int = 1, scheduler: str | None = None):
     if workers > 1:
         return ProcessRunner(workers)
     return SerialRunner()
+
+
+def check_scheduler(address, where: str = "scheduler") -> None:
+    """Raise ``ValueError`` if a Dask scheduler cannot be used, before any work starts.
+
+    ``"local"`` needs the dask extra; a ``tcp://host:port`` (or ``tls://``, or a bare
+    ``host:port``) address must accept a connection within :data:`CONNECT_TIMEOUT`
+    seconds (a quick socket probe, so an unreachable scheduler fails at once).
+    """
+    import importlib.util
+    import socket
+
+    allowed = "allowed: 'local' or a reachable Dask scheduler address such as tcp://host:8786"
+    if not isinstance(address, str) or not address.strip():
+        raise ValueError(f"{where}: got {address!r}; {allowed}")
+    if importlib.util.find_spec("distributed") is None:
+        raise ValueError(
+            f"{where}: got {address!r}, but Dask is not installed: pip install 'patopt[dask]'"
+        )
+    if address == "local":
+        return
+    scheme, sep, rest = address.partition("://")
+    if not sep:
+        scheme, rest = "tcp", address
+    if scheme not in ("tcp", "tls"):
+        return  # other transports (ucx, inproc, ...): Dask checks them when connecting
+    host, colon, port = rest.rstrip("/").rpartition(":")
+    host = host.strip("[]")
+    if not colon or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"{where}: got {address!r}, not host:port; {allowed}")
+    try:
+        with socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT):
+            pass
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise ValueError(
+            f"{where}: cannot reach the Dask scheduler at {address!r} ({reason}); {allowed}"
+        ) from None

@@ -7,7 +7,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from .._validation import check_choice, check_int, check_positive
+from .._validation import (
+    MAX_MAGNITUDE,
+    check_choice,
+    check_int,
+    check_loss_factor,
+    check_memory,
+    reduced_engine_orders,
+)
 from .base import MISTUNING_KINDS, BladedDiscModel, freeze
 from .registry import register_model
 
@@ -25,13 +32,43 @@ def _as_square(name: str, value, n: int | None = None) -> np.ndarray:
         raise ValueError(f"{name} must have shape ({n}, {n}) like sector_mass, got {a.shape}")
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{name} must hold finite numbers")
+    if a.size and np.abs(a).max() > MAX_MAGNITUDE:
+        raise ValueError(
+            f"{name} must hold numbers of magnitude <= {MAX_MAGNITUDE:g} (rescale the units), "
+            f"got {np.abs(a).max():g}"
+        )
     return a
+
+
+#: Dense (N n) x (N n) float64 matrices alive at once per pattern in the engine (the
+#: tuned stiffness, the scaled system, its eigenvectors, LAPACK workspace, the modes).
+DENSE_COPIES = 6
+
+
+def dense_bytes(n_dofs: int) -> int:
+    """Bytes of the dense matrices one pattern of an ``n_dofs``-DOF model needs (exact ints)."""
+    return DENSE_COPIES * 8 * int(n_dofs) ** 2
 
 
 def _check_symmetric(name: str, a: np.ndarray) -> None:
     scale = max(np.abs(a).max(), 1e-300)
     if np.abs(a - a.T).max() > 1e-10 * scale:
         raise ValueError(f"{name} must be symmetric")
+
+
+def _check_blade_block(name: str, block: np.ndarray, whole: np.ndarray) -> None:
+    """A given blade block is the blade's share: ``0 <= Mb <= M0`` (positive semi-definite
+    ``Mb`` and ``M0 - Mb``, the disc's share), and likewise for the stiffness."""
+    scale = max(np.abs(whole).max(), 1e-300)
+    tol = -1e-10 * scale
+    if np.linalg.eigvalsh(block).min() < tol:
+        raise ValueError(f"{name} must be positive semi-definite (the blade's own block)")
+    if np.linalg.eigvalsh(whole - block).min() < tol:
+        sector = "sector_mass" if "mass" in name else "sector_stiffness"
+        raise ValueError(
+            f"{name} must not exceed {sector}: {sector} - {name} must be positive "
+            "semi-definite (the disc's share of the sector)"
+        )
 
 
 def _as_dofs(name: str, value, n_dof: int) -> np.ndarray:
@@ -130,7 +167,7 @@ class CyclicModel(BladedDiscModel):
         _check_symmetric("sector_stiffness", k0)
         if np.linalg.eigvalsh(m0).min() <= 0:
             raise ValueError("sector_mass must be positive definite (all masses > 0)")
-        s(self, "loss_factor", check_positive("loss_factor", self.loss_factor))
+        s(self, "loss_factor", check_loss_factor(self.loss_factor))
         check_choice("mistuning", self.mistuning, MISTUNING_KINDS)
         s(self, "family", check_int("family", self.family, minimum=0))
         if self.family >= n:
@@ -153,6 +190,28 @@ class CyclicModel(BladedDiscModel):
         )
         _check_symmetric("blade_mass_matrix", mb)
         _check_symmetric("blade_stiffness_matrix", kb)
+        for name, given, block, whole in (
+            ("blade_mass_matrix", self.blade_mass_matrix, mb, m0),
+            ("blade_stiffness_matrix", self.blade_stiffness_matrix, kb, k0),
+        ):
+            if given is not None:
+                _check_blade_block(name, block, whole)
+        if self.mistuning == "mass" and not np.any(mb):
+            raise ValueError(
+                "blade_mass_matrix must not be all zero with mistuning = 'mass' (mass "
+                "mistuning scales the blade mass; give the blade's mass block)"
+            )
+        if self.mistuning == "stiffness" and not np.any(kb):
+            raise ValueError(
+                "blade_stiffness_matrix must not be all zero with mistuning = 'stiffness' "
+                "(stiffness mistuning scales the blade stiffness; give the blade's block)"
+            )
+        check_memory(
+            "n_blades",
+            dense_bytes(n_blades * n),
+            f"one pattern of {n_blades} blades x {n} DOFs (dense {n_blades * n} x "
+            f"{n_blades * n} matrices)",
+        )
         for name, a in (("sector_mass", m0), ("sector_stiffness", k0), ("sector_coupling", k1)):
             s(self, name, freeze(a))
         s(self, "blade_mass_matrix", freeze(mb))
@@ -296,11 +355,17 @@ class CyclicModel(BladedDiscModel):
             )
         return lam, modes
 
+    def _bytes_per_pattern(self) -> int:
+        """Estimated engine memory per pattern, bytes."""
+        return dense_bytes(self.n_blades * self.n_sector_dofs)
+
     def _force(self, engine_orders):
         nb, n = self.n_blades, self.n_sector_dofs
         j = np.arange(nb)
         f = np.zeros((nb, n, len(engine_orders)), dtype=complex)
-        phase = np.exp(2j * np.pi * np.outer(j, engine_orders) / nb)
+        # e * j mod N in exact integers: the phase is exact for any engine order
+        e = reduced_engine_orders(engine_orders, nb)
+        phase = np.exp(2j * np.pi * (np.outer(j, e) % nb) / nb)
         f[:, self.force_dofs, :] = phase[:, None, :]
         return f.reshape(nb * n, -1)
 

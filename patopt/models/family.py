@@ -6,7 +6,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validation import check_choice, check_int, check_positive
+from .._validation import (
+    MAX_MAGNITUDE,
+    check_choice,
+    check_int,
+    check_loss_factor,
+    check_memory,
+    reduced_engine_orders,
+)
 from .base import MISTUNING_KINDS, BladedDiscModel, freeze, real_fourier_basis
 from .cyclic import CyclicModel
 from .registry import register_model
@@ -14,10 +21,15 @@ from .registry import register_model
 
 def _per_nodal_diameter(name: str, value, n_blades: int, *, upper: float | None = None):
     try:
-        a = np.array(value, dtype=float).ravel()
+        a = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} must be a list of numbers") from exc
     want = n_blades // 2 + 1
+    if a.ndim != 1:
+        raise ValueError(
+            f"{name} must be a flat list of {want} values (nodal diameters 0..{n_blades // 2}), "
+            f"got an array of shape {a.shape}"
+        )
     if a.size != want:
         raise ValueError(
             f"{name} must have {want} values (nodal diameters 0..{n_blades // 2} for "
@@ -27,6 +39,12 @@ def _per_nodal_diameter(name: str, value, n_blades: int, *, upper: float | None 
         raise ValueError(f"{name} must be finite and > 0, got {a.tolist()}")
     if upper is not None and np.any(a > upper * (1 + 1e-12)):
         raise ValueError(f"{name} must be <= {upper}, got {a.tolist()}")
+    limit = MAX_MAGNITUDE**0.5  # frequencies are squared
+    if np.any(a > limit) or np.any(a < 1.0 / limit):
+        raise ValueError(
+            f"{name} must be in [{1 / limit:g}, {limit:g}] (rescale the unit), got "
+            f"{a.min():g} to {a.max():g}"
+        )
     return freeze(a)
 
 
@@ -126,12 +144,13 @@ class FamilyModel(BladedDiscModel):
         s = object.__setattr__
         n = check_int("n_blades", self.n_blades, minimum=3)
         s(self, "n_blades", n)
+        check_memory("n_blades", 6 * 8 * n**2, f"one pattern of {n} blades (dense {n} x {n})")
         s(
             self,
             "tuned_frequencies",
             _per_nodal_diameter("tuned_frequencies", self.tuned_frequencies, n),
         )
-        s(self, "loss_factor", check_positive("loss_factor", self.loss_factor))
+        s(self, "loss_factor", check_loss_factor(self.loss_factor))
         check_choice("mistuning", self.mistuning, MISTUNING_KINDS)
         p = np.ones(n // 2 + 1) if self.participation is None else self.participation
         s(self, "participation", _per_nodal_diameter("participation", p, n, upper=1.0))
@@ -256,9 +275,15 @@ class FamilyModel(BladedDiscModel):
             modes = psi / self._ops["w"][None, :, None] / np.sqrt(mu)[:, None, :]
         return lam, modes
 
+    def _bytes_per_pattern(self) -> int:
+        """Estimated engine memory per pattern, bytes."""
+        return 6 * 8 * self.n_blades**2
+
     def _force(self, engine_orders):
-        j = np.arange(self.n_blades)
-        phase = np.exp(2j * np.pi * np.outer(j, engine_orders) / self.n_blades)
+        nb = self.n_blades
+        j = np.arange(nb)
+        e = reduced_engine_orders(engine_orders, nb)  # exact: e * j mod N in integers
+        phase = np.exp(2j * np.pi * (np.outer(j, e) % nb) / nb)
         return self._ops["amp"][:, None] * (self._ops["basis"].T @ phase)
 
     def _response(self, modes):

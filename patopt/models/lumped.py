@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validation import check_choice, check_int, check_positive
+from .._validation import check_choice, check_int, check_loss_factor, check_magnitude
 from .base import MISTUNING_KINDS, BladedDiscModel
 from .cyclic import CyclicModel
 from .registry import register_model
@@ -63,13 +63,13 @@ class LumpedDisc(BladedDiscModel):
         s = object.__setattr__
         s(self, "n_blades", check_int("n_blades", self.n_blades, minimum=3))
         for name in ("blade_mass", "disc_mass", "blade_stiffness", "disc_stiffness"):
-            s(self, name, check_positive(name, getattr(self, name)))
+            s(self, name, check_magnitude(name, getattr(self, name)))
         s(
             self,
             "coupling_stiffness",
-            check_positive("coupling_stiffness", self.coupling_stiffness, allow_zero=True),
+            check_magnitude("coupling_stiffness", self.coupling_stiffness, allow_zero=True),
         )
-        s(self, "loss_factor", check_positive("loss_factor", self.loss_factor))
+        s(self, "loss_factor", check_loss_factor(self.loss_factor))
         check_choice("mistuning", self.mistuning, MISTUNING_KINDS)
         family = check_int("family", self.family, minimum=0)
         if family > 1:
@@ -101,6 +101,9 @@ class LumpedDisc(BladedDiscModel):
 
     def _force(self, engine_orders):
         return self.cyclic._force(engine_orders)
+
+    def _bytes_per_pattern(self) -> int:
+        return self.cyclic._bytes_per_pattern()
 
     def _response(self, modes):
         return self.cyclic._response(modes)

@@ -12,10 +12,20 @@ import numpy as np
 
 import objectives as obj_mod
 
-from ..config import ConfigError, is_int, is_number
+from .._validation import MAX_DEVIATION
+from ..config import ConfigError
 from ..patterns import FAMILIES, Parameter, make_pattern
+from ..settings import Rule, check_value
 
-__all__ = ["PatternSpace", "parse_pattern", "parse_objective", "OBJECTIVE_KINDS"]
+__all__ = [
+    "PatternSpace",
+    "parse_pattern",
+    "parse_objective",
+    "check_pattern_params",
+    "check_deviations",
+    "PATTERN_RULES",
+    "OBJECTIVE_KINDS",
+]
 
 OBJECTIVE_KINDS = (
     "nominal",
@@ -60,40 +70,131 @@ class PatternSpace:
         return out
 
 
+def _n(ctx):
+    return ctx["n_blades"]
+
+
+def _last(ctx):
+    return ctx["n_blades"] - 1
+
+
+def _dev_rule():
+    return Rule("float", gt=-1.0, le=MAX_DEVIATION)
+
+
+def _permutation(value, ctx):
+    return None if sorted(value) == list(range(ctx["n_blades"])) else "not a permutation"
+
+
+#: What each pattern parameter may be (by name, shared by the families); bounds that
+#: depend on the disc take ``context = {"n_blades": N}``.
+PATTERN_RULES = {
+    "amplitude": Rule("float", ge=0.0, lt=1.0),
+    "high": Rule("float", ge=0.0, lt=1.0),
+    "low": Rule("float", ge=0.0, lt=1.0, optional=True),
+    "harmonic": Rule("int", ge=0, le=_n),
+    "phase": Rule("float"),
+    "period": Rule("int", ge=1, le=_n),
+    "block": Rule("list", nonempty=True, items=_dev_rule(), optional=True),
+    "deviation": _dev_rule(),
+    "n_damaged": Rule("int", ge=1, le=_n),
+    "base": Rule("float", ge=0.0, lt=1.0),
+    "seed": Rule("int", ge=0),
+    "positions": Rule(
+        "list", nonempty=True, unique=True, items=Rule("int", ge=0, le=_last), optional=True
+    ),
+    "first_position": Rule("int", ge=0, le=_last),
+    "values": Rule("list", items=_dev_rule(), check=lambda v, c: _length(v, c)),
+    "blades": Rule("list", items=_dev_rule(), check=lambda v, c: _length(v, c)),
+    "order": Rule(
+        "list",
+        items=Rule("int", ge=0, le=_last),
+        check=_permutation,
+        optional=True,
+        allowed="a permutation of the slots 0..N-1",
+    ),
+    "levels": Rule("int", ge=1, le=_n),
+    "error": Rule(choices=("l2", "max")),
+}
+
+
+def _length(value, ctx):
+    n = ctx["n_blades"]
+    return None if len(value) == n else f"{len(value)} values, not one per blade ({n})"
+
+
+def check_pattern_params(family: str, params: dict, n_blades: int, section: str, prefix=""):
+    """Check every parameter value of a pattern of ``family`` against its rule.
+
+    Raises
+    ------
+    ConfigError
+        ``[section] prefix+key: got VALUE; allowed: ...`` for an unknown parameter or a
+        value out of its range.
+    """
+    cls = FAMILIES[family]
+    names = [f.name for f in fields(cls)]
+    ctx = {"n_blades": n_blades}
+    for key, value in params.items():
+        if key not in names:
+            raise ConfigError(
+                section,
+                prefix + key,
+                value,
+                f"parameters of {family!r}: {', '.join(names)}",
+                problem="unknown parameter",
+            )
+        rule = PATTERN_RULES.get(key)
+        if rule is not None:
+            check_value(section, prefix + key, value, rule, ctx)
+
+
+def check_deviations(d, section: str, what: str) -> None:
+    """The deviations of a built pattern are finite and in (-1, MAX_DEVIATION]."""
+    d = np.asarray(d, dtype=float)
+    if d.size == 0 or not np.all(np.isfinite(d)) or d.min() <= -1 or d.max() > MAX_DEVIATION:
+        lo, hi = (float(np.nanmin(d)), float(np.nanmax(d))) if d.size else (None, None)
+        raise ConfigError(
+            f"[{section}]: {what} gives deviations from {lo} to {hi}; allowed: finite "
+            f"fractions in (-1, {MAX_DEVIATION:g}]"
+        )
+
+
 def parse_pattern(section, n_blades: int) -> PatternSpace:
     """Validate ``[pattern]``: ``family``, optional ``fixed`` and ``search`` tables.
 
     ``search`` maps a parameter to ``[low, high]`` (a float or int range by the family's
     definition) or to ``{choices = [...]}``; without ``search`` the family's default
-    ranges are searched for every parameter that is not fixed.
+    ranges are searched for every parameter that is not fixed. Every fixed value, both
+    ends of every range and every choice must be allowed for the parameter
+    (:data:`PATTERN_RULES`), and the patterns at both ends of the space must be valid
+    deviations, so a bad value fails here and never inside a trial.
     """
-    if not isinstance(section, dict):
+    if section is None:
         raise ConfigError("[pattern]: missing section (needs family)")
+    if not isinstance(section, dict):
+        raise ConfigError("pattern", None, section, "a table with family, fixed, search")
     for key in section:
         if key not in ("family", "fixed", "search", "resolution"):
             raise ConfigError(
-                f"[pattern] {key}: unknown key; allowed: family, fixed, search, resolution"
+                "pattern",
+                key,
+                section[key],
+                "keys family, fixed, search, resolution",
+                problem="unknown key",
             )
-    if "resolution" in section and not (
-        is_number(section["resolution"]) and section["resolution"] > 0
-    ):
-        raise ConfigError(
-            f"[pattern] resolution: must be a number > 0 (a fraction), got "
-            f"{section['resolution']!r}"
-        )
+    if "resolution" in section:
+        check_value("pattern", "resolution", section["resolution"], Rule("float", gt=0.0, lt=1.0))
     family = section.get("family")
-    if family not in FAMILIES:
-        raise ConfigError(f"[pattern] family: got {family!r}; allowed: {', '.join(FAMILIES)}")
+    if not isinstance(family, str) or family not in FAMILIES:
+        raise ConfigError("pattern", "family", family, ", ".join(FAMILIES))
     cls = FAMILIES[family]
     names = [f.name for f in fields(cls)]
+    ctx = {"n_blades": n_blades}
     fixed = section.get("fixed", {})
     if not isinstance(fixed, dict):
-        raise ConfigError("[pattern] fixed: must be a table of parameter values")
-    for key in fixed:
-        if key not in names:
-            raise ConfigError(
-                f"[pattern.fixed] {key}: not a parameter of {family!r}; allowed: {', '.join(names)}"
-            )
+        raise ConfigError("pattern", "fixed", fixed, "a table of parameter values")
+    check_pattern_params(family, fixed, n_blades, "pattern.fixed")
     search_raw = section.get("search")
     if search_raw is None:
         search = {k: v for k, v in cls.SPACE.items() if k not in fixed}
@@ -101,60 +202,89 @@ def parse_pattern(section, n_blades: int) -> PatternSpace:
             search["harmonic"] = Parameter(1, n_blades // 2, "int")
         if "first_position" in search:
             search["first_position"] = Parameter(0, n_blades - 1, "int")
+        if "period" in search:
+            search["period"] = Parameter(2, min(13, n_blades), "int")
+        if "n_damaged" in search:
+            search["n_damaged"] = Parameter(1, min(3, n_blades), "int")
+        if "levels" in search:
+            search["levels"] = Parameter(1, min(8, n_blades), "int")
     else:
         if not isinstance(search_raw, dict):
-            raise ConfigError("[pattern] search: must be a table of parameter ranges")
+            raise ConfigError("pattern", "search", search_raw, "a table of parameter ranges")
         search = {}
         for key, value in search_raw.items():
-            where = f"[pattern.search] {key}"
+            where = "pattern.search"
             if key not in names:
                 raise ConfigError(
-                    f"{where}: not a parameter of {family!r}; allowed: {', '.join(names)}"
+                    where,
+                    key,
+                    value,
+                    f"parameters of {family!r}: {', '.join(names)}",
+                    problem="unknown parameter",
                 )
             if key in fixed:
-                raise ConfigError(f"{where}: is also fixed; give it in one place")
+                raise ConfigError(
+                    where,
+                    key,
+                    value,
+                    "a parameter either fixed or searched",
+                    problem="also fixed",
+                )
             default = cls.SPACE.get(key, Parameter())
+            rule = PATTERN_RULES.get(key, Rule("any"))
             if isinstance(value, dict):
                 choices = value.get("choices")
                 if set(value) != {"choices"} or not isinstance(choices, list) or not choices:
-                    raise ConfigError(
-                        f"{where}: must be [low, high] or {{choices = [...]}}, got {value!r}"
-                    )
+                    raise ConfigError(where, key, value, "[low, high] or {choices = [v1, v2, ...]}")
+                for c in choices:
+                    if rule.problem(c, ctx) is not None:
+                        raise ConfigError(
+                            where,
+                            key,
+                            value,
+                            "choices each " + rule.describe(ctx),
+                            problem=f"choice {c!r} not allowed",
+                        )
                 search[key] = Parameter(kind="choice", choices=tuple(choices))
                 continue
-            if not (
-                isinstance(value, list) and len(value) == 2 and all(is_number(v) for v in value)
-            ):
-                raise ConfigError(
-                    f"{where}: must be [low, high] or {{choices = [...]}}, got {value!r}"
-                )
-            lo, hi = value
-            if lo > hi:
-                raise ConfigError(f"{where}: low must be <= high, got {value!r}")
             kind = default.kind if default.kind in ("int", "float") else "float"
-            if kind == "int" and not all(isinstance(v, int) for v in value):
+            if rule.kind == "int":
+                kind = "int"
+            pair = Rule("pair", items=Rule(kind), allowed=None)
+            if pair.problem(value, ctx) is not None:
                 raise ConfigError(
-                    f"{where}: must be integers for an integer parameter, got {value!r}"
+                    where,
+                    key,
+                    value,
+                    f"[low, high] with low <= high, both {rule.describe(ctx)}, or "
+                    "{choices = [...]}",
                 )
-            if key in ("amplitude", "high", "low", "range", "deviation") and lo < 0:
-                raise ConfigError(f"{where}: must be >= 0 (a deviation range), got {value!r}")
-            if key == "levels" and lo < 1:
-                raise ConfigError(f"{where}: k (blade types) must be >= 1, got {value!r}")
+            for v in value:
+                if rule.problem(v, ctx) is not None:
+                    raise ConfigError(where, key, value, f"[low, high], both {rule.describe(ctx)}")
+            lo, hi = value
             search[key] = Parameter(lo, hi, kind)
-    if "levels" in fixed and not (isinstance(fixed["levels"], int) and fixed["levels"] >= 1):
-        raise ConfigError(
-            f"[pattern.fixed] levels: k (blade types) must be an integer >= 1, "
-            f"got {fixed['levels']!r}"
-        )
     space = PatternSpace(family, dict(fixed), search)
-    # build one point now so a bad fixed value fails before any work
-    probe = {k: (p.choices[0] if p.kind == "choice" else p.low) for k, p in search.items()}
-    try:
-        space.build(probe).deviations(n_blades)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"[pattern]: {exc}") from None
+    # build the corners of the space now, so a bad value fails before any work
+    for end in (0, 1):
+        probe = {
+            k: (
+                p.choices[end * (len(p.choices) - 1)]
+                if p.kind == "choice"
+                else (p.low, p.high)[end]
+            )
+            for k, p in search.items()
+        }
+        try:
+            d = space.build(probe).deviations(n_blades)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"[pattern]: {family} {probe}: {exc}") from None
+        check_deviations(d, "pattern", f"{family} with {probe}")
     return space
 
+
+#: Most random draws an objective may take per candidate.
+MAX_DRAWS = 10**6
 
 _OBJ_KEYS = {
     "nominal": {"aggregate"},
@@ -188,21 +318,23 @@ def parse_objective(section, default_seed: int = 0, where: str = "[objective]"):
                 f"{', '.join(sorted(allowed))}"
             )
     s = dict(section)
-    checks = {
-        "n": (lambda v: is_int(v, 1), "an integer >= 1"),
-        "range": (lambda v: is_number(v) and 0 <= v < 1, "a number in [0, 1)"),
-        "statistic": (lambda v: v in obj_mod.STATISTICS, f"one of {obj_mod.STATISTICS}"),
-        "q": (lambda v: is_number(v) and 0 < v <= 1, "a number in (0, 1]"),
-        "seed": (lambda v: is_int(v, 0), "an integer >= 0"),
-        "aggregate": (lambda v: v in obj_mod.AGGREGATES, f"one of {obj_mod.AGGREGATES}"),
-        "resolution": (lambda v: is_number(v) and v > 0, "a number > 0"),
-        "base": (lambda v: v in ("perturbed", "permuted"), "'perturbed' or 'permuted'"),
-        "mode": (lambda v: v in ("sum", "max"), "'sum' or 'max'"),
-        "weight": (lambda v: is_number(v), "a number"),
+    rules = {
+        "n": Rule("int", ge=1, le=MAX_DRAWS),
+        "range": Rule("float", ge=0.0, lt=1.0),
+        "statistic": Rule(choices=tuple(obj_mod.STATISTICS)),
+        "q": Rule("float", gt=0.0, le=1.0),
+        "seed": Rule("int", ge=0),
+        "aggregate": Rule(choices=tuple(obj_mod.AGGREGATES)),
+        "resolution": Rule("float", gt=0.0, lt=1.0),
+        "base": Rule(choices=("perturbed", "permuted")),
+        "mode": Rule(choices=("sum", "max")),
+        "weight": Rule("float"),
     }
-    for key, (ok, what) in checks.items():
-        if key in s and not ok(s[key]):
-            raise ConfigError(f"{where} {key}: must be {what}, got {s[key]!r}")
+    section_name = where.strip("[]").split("]")[0]
+    prefix = where[len(section_name) + 2 :].strip()
+    for key, rule in rules.items():
+        if key in s:
+            check_value(section_name, (prefix + " " + key).strip(), s[key], rule)
     seed = s.get("seed", default_seed)
     common = {k: s[k] for k in ("statistic", "q", "aggregate") if k in s}
     if kind == "nominal":
