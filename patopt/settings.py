@@ -213,7 +213,7 @@ class Rule:
             or (b["le"] is not None and not v <= b["le"])
             or (b["lt"] is not None and not v < b["lt"])
         ):
-            return "out of range"
+            return ""
         if self.check is not None and self.kind in ("int", "float"):
             return self.check(v, context)
         return None

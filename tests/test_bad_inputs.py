@@ -792,8 +792,17 @@ def deadline():
     signal.signal(signal.SIGALRM, old)
 
 
+@pytest.fixture(scope="module")
+def parser():
+    """One argument parser for the whole table (building it costs more than most cases)."""
+    import patopt.cli
+
+    return patopt.cli.build_parser()
+
+
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
-def test_bad_input(case, tmp_path, capsys, deadline):
+def test_bad_input(case, tmp_path, capsys, deadline, parser, monkeypatch):
+    monkeypatch.setattr("patopt.cli.build_parser", lambda: parser)
     rc, captured, before, out = run_case(case, tmp_path, capsys)
     err = captured.err
     lines = err.strip().splitlines()

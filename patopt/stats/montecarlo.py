@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._validation import as_engine_orders
 from ..response import forced_response
 
 __all__ = ["MonteCarloResult", "random_deviations", "monte_carlo", "evaluate_batch"]
@@ -119,7 +120,7 @@ def monte_carlo(
     MonteCarloResult
     """
     ranges = np.asarray(ranges, dtype=float)
-    eos = np.asarray(engine_orders, dtype=int)
+    eos, _ = as_engine_orders(list(np.ravel(np.asarray(engine_orders, dtype=object))))
     unit = random_deviations(n_samples, model.n_blades, 1.0, seed, distribution)
     if map_batches is None:
 
