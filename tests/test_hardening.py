@@ -151,7 +151,8 @@ def test_extreme_but_allowed_loss_factors_still_give_tuned_af_one():
 def test_config_error_carries_its_parts():
     exc = ConfigError("mc", "n_samples", 5, "an integer >= 10")
     assert str(exc) == "[mc] n_samples: got 5; allowed: an integer >= 10"
-    assert (exc.section, exc.key, exc.value, exc.allowed) == ("mc", "n_samples", 5, "an integer >= 10")
+    parts = (exc.section, exc.key, exc.value, exc.allowed)
+    assert parts == ("mc", "n_samples", 5, "an integer >= 10")
     assert isinstance(exc, ValueError) and exc.field == "n_samples"
     assert str(ConfigError("plain message")) == "plain message"
 
@@ -159,14 +160,13 @@ def test_config_error_carries_its_parts():
 def test_settings_rules_describe_themselves():
     from dataclasses import dataclass
 
-    from patopt.settings import parse_section, setting
+    from patopt.settings import Rule, parse_section, setting
 
     @dataclass(frozen=True)
     class Demo:
         n: int = setting(3, kind="int", ge=1, le=10)
         flag: bool = setting(True, kind="bool")
-        xs: list = setting([0.1], kind="list", unique=True, items=__import__(
-            "patopt.settings", fromlist=["Rule"]).Rule("float", gt=0, lt=1))
+        xs: list = setting([0.1], kind="list", unique=True, items=Rule("float", gt=0, lt=1))
 
     assert parse_section(Demo, {"n": 4}, "demo") == Demo(n=4)
     with pytest.raises(ConfigError, match=r"\[demo\] n: got 0; allowed: an integer in \[1, 10\]"):
@@ -436,9 +436,7 @@ def test_forced_response_inputs(deviations, engine_order):
     assert np.all(np.isfinite(af)) and np.all(af > 0)
     orders = [engine_order] if isinstance(engine_order, int) else engine_order
     ref = patopt.forced_response(MODEL, deviations, [e % 7 for e in orders])
-    np.testing.assert_allclose(
-        np.ravel(res.amplification), np.ravel(ref.amplification), rtol=1e-10
-    )
+    np.testing.assert_allclose(np.ravel(res.amplification), np.ravel(ref.amplification), rtol=1e-10)
 
 
 def test_float_engine_order_is_rejected():
