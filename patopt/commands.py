@@ -63,6 +63,65 @@ def _draws(objective) -> int:
     return int(n) + 1
 
 
+def _perturbation_range(objective) -> float:
+    r = getattr(objective, "range", None)
+    if r is None:
+        r = getattr(getattr(objective, "base", None), "range", 0.0)
+    parts = getattr(objective, "components", None) or getattr(objective, "objectives", None)
+    for o in parts or ():
+        r = max(r, _perturbation_range(o[0] if isinstance(o, tuple) else o))
+    return float(r or 0.0)
+
+
+def _check_perturbation(space, objective, n_blades) -> None:
+    """A pattern plus its largest perturbation must stay a deviation > -1 (else trial 1
+    would fail): checked at the corners of the space, where the extremes are."""
+    from .config import ConfigError
+
+    r = _perturbation_range(objective)
+    if r <= 0:
+        return
+    lowest = 0.0
+    for end in (0, 1):
+        probe = {
+            k: (
+                p.choices[end * (len(p.choices) - 1)]
+                if p.kind == "choice"
+                else (p.low, p.high)[end]
+            )
+            for k, p in space.search.items()
+        }
+        lowest = min(lowest, float(np.min(space.build(probe).deviations(n_blades))))
+    if lowest - r <= -1.0:
+        raise ConfigError(
+            "objective",
+            "range",
+            r,
+            f"< {1 + lowest:.4g}: the patterns reach {lowest:.4g} and a perturbation of "
+            "-range must keep every deviation above -1",
+        )
+
+
+def _check_normal_draws(settings, n_blades) -> None:
+    """Normal Monte-Carlo draws are unbounded: every range must keep the (seeded, so
+    known in advance) draws above -1."""
+    from .config import ConfigError
+    from .stats.montecarlo import random_deviations
+
+    if settings.distribution != "normal":
+        return
+    low = float(random_deviations(settings.n_samples, n_blades, 1.0, settings.seed, "normal").min())
+    for r in settings.ranges:
+        if r * low <= -1.0:
+            raise ConfigError(
+                "mc",
+                "ranges",
+                r,
+                f"ranges < {-1 / low:.4g} with distribution = 'normal' and seed "
+                f"{settings.seed} (its lowest draw is {low:.3g} x range, a deviation <= -1)",
+            )
+
+
 def _scheduler(cfg, options):
     """The Dask scheduler a command uses (the option wins), probed before any work."""
     from .runners import check_scheduler
@@ -153,9 +212,10 @@ def _run(cfg, options, base_dir):
     from .search.space import parse_objective, parse_pattern
 
     search = parse_search(cfg.raw.get("search"))
-    parse_pattern(cfg.raw.get("pattern"), cfg.model.n_blades)
+    space = parse_pattern(cfg.raw.get("pattern"), cfg.model.n_blades)
     objective = parse_objective(cfg.raw.get("objective"), default_seed=search.seed)
     _guard(cfg.model, _draws(objective), len(cfg.engine_orders), "[objective] n")
+    _check_perturbation(space, objective, cfg.model.n_blades)
 
     def run(job, out_dir, progress, cancel):
         from .run import run_config
@@ -236,6 +296,7 @@ def _mc(cfg, options, base_dir):
 
     settings = parse_mc(cfg.raw)
     _scheduler(cfg, options)
+    _check_normal_draws(settings, cfg.model.n_blades)
     if options.get("scheduler"):
         settings = type(settings)(**{**settings.__dict__, "scheduler": options["scheduler"]})
     n_values = len(settings.ranges) * len(cfg.engine_orders) * settings.n_samples

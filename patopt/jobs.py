@@ -44,7 +44,9 @@ def read_config(config, base_dir=None) -> Config:
         base = Path(base_dir) if base_dir is not None else Path.cwd()
         return parse_config(config, base=base, sections=SECTIONS)
     if isinstance(config, Path) or (
-        isinstance(config, str) and "\n" not in config and config.endswith(".toml")
+        isinstance(config, str)
+        and "\n" not in config
+        and (config.endswith(".toml") or "=" not in config)  # a path, not TOML text
     ):
         cfg = load_config(config)
         if base_dir is not None:

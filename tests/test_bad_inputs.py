@@ -401,6 +401,7 @@ for v in [[0, 8], [1.5, 3], [2, 100], [8, 2], ["a", "b"], {"choices": [0, 2]}]:
 add("run", (f"{PAT}.search.nope", [0, 1]), "nope")
 add("run", (f"{PAT}.search", [1, 2]), "search")
 add("run", {f"{PAT}.fixed.levels": 3}, "levels", id="run-fixed-and-searched")
+add("run", {f"{PAT}.search.amplitude": [0.1, 0.99], "objective.range": 0.2}, "range")
 
 
 def pat(family, fixed=None, search=None):
@@ -557,6 +558,12 @@ for key, values in {
 }.items():
     for v in values:
         add("mc", (f"mc.{key}", v), key)
+add(
+    "mc",
+    {"mc.distribution": "normal", "mc.ranges": [0.01, 0.9], "mc.n_samples": 2000},
+    "ranges",
+    id="mc-normal-0.9",
+)
 add("mc", ("mc", DEL), "mc")
 add("mc", ("mc", [1]), "mc")
 

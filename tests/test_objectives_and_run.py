@@ -221,17 +221,17 @@ def test_run_with_two_workers(tmp_path):
 
 BAD = [
     ('[pattern]\nfamily = "spiral"', "[pattern] family: got 'spiral'"),
-    ("[pattern.search]\nperiod = [2, 4]", "[pattern.search] period: not a parameter"),
-    ("[pattern.search]\namplitude = [0.3, 0.1]", "low must be <= high"),
-    ("[pattern.search]\namplitude = [-0.1, 0.1]", "must be >= 0"),
-    ("[pattern.search]\nlevels = [0, 3]", "k (blade types) must be >= 1"),
-    ('[pattern.search]\nlevels = "3"', "[pattern.search] levels: must be [low, high]"),
-    ('[search]\nn_trials = "many"', "[search] n_trials: must be an integer"),
-    ("[pattern]\nresolution = 0", "[pattern] resolution: must be a number > 0"),
-    ('[search]\nsampler = "bayes"', "[search] sampler: must be one of"),
+    ("[pattern.search]\nperiod = [2, 4]", "[pattern.search] period: unknown parameter"),
+    ("[pattern.search]\namplitude = [0.3, 0.1]", "low <= high"),
+    ("[pattern.search]\namplitude = [-0.1, 0.1]", "both a finite number in [0, 1)"),
+    ("[pattern.search]\nlevels = [0, 3]", "[pattern.search] levels: got [0, 3]"),
+    ('[pattern.search]\nlevels = "3"', "[pattern.search] levels: got '3'; allowed: [low, high]"),
+    ('[search]\nn_trials = "many"', "[search] n_trials: got 'many'; allowed: an integer >= 1"),
+    ("[pattern]\nresolution = 0", "[pattern] resolution: got 0; allowed: a finite number in (0, 1)"),
+    ('[search]\nsampler = "bayes"', "[search] sampler: got 'bayes'; allowed: one of"),
     ("[search]\ncolour = 2", "[search] colour: unknown key"),
     ('[objective]\nkind = "best"', "[objective] kind: got 'best'"),
-    ("[objective]\nrange = -0.01", "[objective] range: must be a number in [0, 1)"),
+    ("[objective]\nrange = -0.01", "[objective] range: got -0.01; allowed: a finite number in [0, 1)"),
     ("[excitation]\nengine_orders = []", "[excitation] engine_orders"),
 ]
 
