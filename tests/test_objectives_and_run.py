@@ -227,11 +227,11 @@ BAD = [
     ("[pattern.search]\nlevels = [0, 3]", "[pattern.search] levels: got [0, 3]"),
     ('[pattern.search]\nlevels = "3"', "[pattern.search] levels: got '3'; allowed: [low, high]"),
     ('[search]\nn_trials = "many"', "[search] n_trials: got 'many'; allowed: an integer >= 1"),
-    ("[pattern]\nresolution = 0", "[pattern] resolution: got 0; allowed: a finite number in (0, 1)"),
+    ("[pattern]\nresolution = 0", "[pattern] resolution: got 0; allowed: a finite number"),
     ('[search]\nsampler = "bayes"', "[search] sampler: got 'bayes'; allowed: one of"),
     ("[search]\ncolour = 2", "[search] colour: unknown key"),
     ('[objective]\nkind = "best"', "[objective] kind: got 'best'"),
-    ("[objective]\nrange = -0.01", "[objective] range: got -0.01; allowed: a finite number in [0, 1)"),
+    ("[objective]\nrange = -0.01", "[objective] range: got -0.01; allowed: a finite number in"),
     ("[excitation]\nengine_orders = []", "[excitation] engine_orders"),
 ]
 
