@@ -295,6 +295,10 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except ValueError as exc:  # includes ConfigError: bad input, one clear line
+        if debug:
+            import traceback
+
+            traceback.print_exc()
         print(f"patopt: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -296,7 +296,6 @@ def _mc(cfg, options, base_dir):
 
     settings = parse_mc(cfg.raw)
     _scheduler(cfg, options)
-    _check_normal_draws(settings, cfg.model.n_blades)
     if options.get("scheduler"):
         settings = type(settings)(**{**settings.__dict__, "scheduler": options["scheduler"]})
     n_values = len(settings.ranges) * len(cfg.engine_orders) * settings.n_samples
@@ -307,6 +306,7 @@ def _mc(cfg, options, base_dir):
         "[mc] n_samples",
         results=4 * 8 * n_values * (cfg.model.n_blades + 3),  # AFs, tables and their copies
     )
+    _check_normal_draws(settings, cfg.model.n_blades)
 
     def run(job, out_dir, progress, cancel):
         from .mc import run_mc

@@ -14,7 +14,7 @@ import numpy as np
 
 from . import models as _models  # noqa: F401  (registers the model types)
 from .models.registry import MODEL_TYPES, model_schema
-from .settings import Rule, setting
+from .settings import Rule, parse_compute, parse_output, parse_section, setting
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -45,6 +45,12 @@ def show(value, limit: int = 60) -> str:
     return r.repr(value)
 
 
+def label(name) -> str:
+    """A key or section name for a one-line message (quoted if it is not plain text)."""
+    text = str(name)
+    return text if text.isprintable() and text.strip() == text and text else repr(text)
+
+
 class ConfigError(ValueError):
     """A configuration file or value is invalid; the one-line message names the key.
 
@@ -59,9 +65,9 @@ class ConfigError(ValueError):
         if len(args) == 4:
             section, key, value, allowed = args
             self.section, self.key, self.value, self.allowed = section, key, value, allowed
-            where = f"[{section}]" if section else ""
+            where = f"[{label(section)}]" if section else ""
             if key:
-                where = f"{where} {key}" if where else str(key)
+                where = f"{where} {label(key)}" if where else label(key)
             what = f"{problem}, got {show(value)}" if problem else f"got {show(value)}"
             args = (f"{where}: {what}; allowed: {allowed}",)
         super().__init__(*args)
@@ -105,7 +111,7 @@ def section(raw: dict, name: str, allowed, missing: str | None = None) -> dict:
     allowed = list(allowed)
     for key in value:
         if key not in allowed:
-            raise ConfigError(f"[{name}] {key}: unknown key; allowed: {', '.join(allowed)}")
+            raise ConfigError(f"[{name}] {label(key)}: unknown key; allowed: {', '.join(allowed)}")
     return value
 
 
@@ -231,7 +237,8 @@ def build_model(section: dict, base: Path | None = None):
         if key not in keys:
             allowed = ", ".join(keys)
             raise ConfigError(
-                f"[model] {key}: unknown key for type {kind!r}; allowed: type, file, {allowed}"
+                f"[model] {label(key)}: unknown key for type {kind!r}; allowed: type, file, "
+                f"{allowed}"
             )
         kwargs[key] = _check_value(f"[model] {key}", value, keys[key], base)
     for key in schema.required:
@@ -277,8 +284,6 @@ def _with_model_file(section: dict, base: Path | None) -> dict:
 
 
 def _parse_excitation(section) -> tuple[list, tuple | None]:
-    from .settings import parse_section
-
     ex = parse_section(ExcitationSettings, section, "excitation", required="needs engine_orders")
     band = None if ex.band is None else (float(ex.band[0]), float(ex.band[1]))
     return list(ex.engine_orders), band
@@ -322,13 +327,11 @@ def parse_config(raw: dict, base: Path | None = None, sections=SECTIONS, path=No
     """
     for key in raw:
         if key not in sections:
-            raise ConfigError(f"[{key}]: unknown section; allowed: {', '.join(sections)}")
+            raise ConfigError(f"[{label(key)}]: unknown section; allowed: {', '.join(sections)}")
     if "model" not in raw:
         raise ConfigError("[model]: missing section")
     if "excitation" not in raw:
         raise ConfigError("[excitation]: missing section")
-    from .settings import parse_compute, parse_output
-
     model = build_model(raw["model"], base)
     eos, band = _parse_excitation(raw["excitation"])
     directory = Path(parse_output(raw).directory)

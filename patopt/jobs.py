@@ -131,7 +131,12 @@ def prepare(command: str, config, *, base_dir=None, options=None) -> Job:
         base_dir = cfg.path.parent if cfg.path is not None else Path.cwd()
     options = dict(options or {})
     check_options(options)
-    run = COMMANDS[command](cfg, options, Path(base_dir))
+    try:
+        run = COMMANDS[command](cfg, options, Path(base_dir))
+    except ConfigError:
+        raise
+    except ValueError as exc:  # a model, file or resource check: still a config error
+        raise ConfigError(str(exc)) from None
     return Job(command, cfg, options, Path(base_dir), run)
 
 
@@ -146,7 +151,6 @@ def _option_rules():
             nonempty=True,
             allowed="'local' or a Dask scheduler address such as tcp://host:8786",
         ),
-        "deviations": Rule("str", nonempty=True, allowed="a CSV file name"),
     }
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -28,6 +29,8 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parent.parent
+#: More examples for a deeper local search: PATOPT_EXAMPLES=3000 pytest tests/test_hardening.py
+EXAMPLES = int(os.environ.get("PATOPT_EXAMPLES", "150"))
 BIG_ORDERS = [10**15, 2**63 - 1, 2**63, 2**64 + 3, 2**70 + 11, -(2**65) - 1, -3]
 
 
@@ -369,7 +372,7 @@ def mutated_configs(draw):
 
 
 @settings(
-    max_examples=150,
+    max_examples=EXAMPLES,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
@@ -383,13 +386,11 @@ def test_prepare_raises_only_config_errors(tmp_path_factory, case):
         doc["output"]["directory"] = str(tmp_path_factory.mktemp("out"))
     try:
         prepare(cmd, doc, base_dir=ROOT / "configs")
-    except ConfigError:
-        pass
-    except ValueError as exc:  # from a model or pattern: must still be one clear line
-        assert "\n" not in str(exc) and str(exc)
+    except ConfigError as exc:
+        assert str(exc) and "\n" not in str(exc)
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=EXAMPLES, deadline=None)
 @given(
     st.dictionaries(
         st.sampled_from(["model", "excitation", "output", "compute", "mc", "x"]),
@@ -411,7 +412,7 @@ def test_parse_config_of_random_documents(doc):
 MODEL = lumped(7, 0.05)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=max(EXAMPLES // 2, 10), deadline=None)
 @given(
     st.one_of(
         st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64), max_size=9),

@@ -13,7 +13,7 @@ import numpy as np
 import objectives as obj_mod
 
 from .._validation import MAX_DEVIATION
-from ..config import ConfigError
+from ..config import ConfigError, label
 from ..patterns import FAMILIES, Parameter, make_pattern
 from ..settings import Rule, check_value
 
@@ -314,7 +314,7 @@ def parse_objective(section, default_seed: int = 0, where: str = "[objective]"):
     for key in section:
         if key not in allowed:
             raise ConfigError(
-                f"{where} {key}: unknown key for kind {kind!r}; allowed: "
+                f"{where} {label(key)}: unknown key for kind {kind!r}; allowed: "
                 f"{', '.join(sorted(allowed))}"
             )
     s = dict(section)
