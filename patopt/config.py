@@ -205,7 +205,7 @@ def _check_value(where: str, value, kind: str, base: Path | None):
         "table": lambda v: isinstance(v, dict),
     }[kind](value)
     if not ok:
-        raise ConfigError(f"{where}: must be {_type_name(kind)}, got {value!r}")
+        raise ConfigError(f"{where}: must be {_type_name(kind)}, got {show(value)}")
     if kind in (_MATRIX, _FLOATS):
         return read_matrix(value, base, where)
     return value

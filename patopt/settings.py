@@ -91,11 +91,12 @@ class Rule:
         lo_v, lo_open = (lo[1], True) if lo[1] is not None else (lo[0], False)
         hi_v, hi_open = (hi[1], True) if hi[1] is not None else (hi[0], False)
         if lo_v is not None and hi_v is not None:
-            return f" in {'(' if lo_open else '['}{lo_v:g}, {hi_v:g}{')' if hi_open else ']'}"
+            lo_b, hi_b = "(" if lo_open else "[", ")" if hi_open else "]"
+            return f" in {lo_b}{_num(lo_v)}, {_num(hi_v)}{hi_b}"
         if lo_v is not None:
-            return f" {'>' if lo_open else '>='} {lo_v:g}"
+            return f" {'>' if lo_open else '>='} {_num(lo_v)}"
         if hi_v is not None:
-            return f" {'<' if hi_open else '<='} {hi_v:g}"
+            return f" {'<' if hi_open else '<='} {_num(hi_v)}"
         return ""
 
     def describe(self, context=None) -> str:
@@ -217,6 +218,13 @@ class Rule:
         if self.check is not None and self.kind in ("int", "float"):
             return self.check(v, context)
         return None
+
+
+def _num(v) -> str:
+    """A bound for a message: integers exactly (1,000,000), floats briefly (0.005)."""
+    if isinstance(v, Integral):
+        return f"{v:,}" if abs(v) >= 10_000 else str(v)
+    return f"{v:g}"
 
 
 def _plural(text: str) -> str:

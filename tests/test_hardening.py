@@ -335,6 +335,22 @@ BASE_DOCS = {
         ("mc", "fan26.toml"),
     ]
 }
+_FAMILY = tomllib.loads((ROOT / "configs" / "family26.toml").read_text())["model"]
+_CYCLIC = {
+    "type": "cyclic",
+    "n_blades": 7,
+    "sector_mass": [[1.0, 0.0], [0.0, 1.0]],
+    "sector_stiffness": [[1.0, -1.0], [-1.0, 2.1]],
+    "sector_coupling": [[0.0, 0.0], [0.0, -0.05]],
+    "blade_dofs": [0],
+    "force_dofs": [0],
+    "response_dofs": [0],
+    "loss_factor": 0.003,
+}
+for _cmd, _model in [("evaluate", _FAMILY), ("mc", _CYCLIC)]:
+    _doc = copy.deepcopy(BASE_DOCS[_cmd])
+    _doc["model"] = copy.deepcopy(_model)
+    BASE_DOCS[f"{_cmd}/{_model['type']}"] = _doc
 KEYS = sorted(
     {
         (section, key)
@@ -381,6 +397,7 @@ def test_prepare_raises_only_config_errors(tmp_path_factory, case):
     from patopt.jobs import prepare
 
     cmd, doc = case
+    cmd = cmd.split("/")[0]
     doc.setdefault("output", {})
     if isinstance(doc["output"], dict) and "directory" not in doc["output"]:
         doc["output"]["directory"] = str(tmp_path_factory.mktemp("out"))
