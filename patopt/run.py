@@ -246,6 +246,8 @@ def run_config(
 
 #: Most random draws of ``[study] n``.
 MAX_STUDY_DRAWS = 10**6
+#: Most patterns one ``[[study.patterns]]`` sweep may expand to.
+MAX_STUDY_PATTERNS = 100_000
 
 
 @dataclass(frozen=True)
@@ -298,6 +300,14 @@ def parse_study(section, n_blades):
             ),
         )
         keys = list(sweep)
+        combos = int(np.prod([len(sweep[k]) for k in keys], dtype=object)) if keys else 1
+        if combos > MAX_STUDY_PATTERNS:
+            raise ConfigError(
+                "study",
+                f"{where}.sweep",
+                sweep,
+                f"at most {MAX_STUDY_PATTERNS:,} combinations (this sweep gives {combos:,})",
+            )
         check_pattern_params(family, p, n_blades, "study", prefix=f"{where}.")
         for key in keys:
             for v in sweep[key]:

@@ -537,6 +537,7 @@ for p, key in [
     ({"family": "explicit", "values": [0.1] * 3}, "values"),
     ({"family": "harmonic", "name": 5}, "name"),
     ({"family": "pseudo_linear", "levels": 0}, "levels"),
+    ({"family": "harmonic", "sweep": {"amplitude": [0.1] * 400, "phase": [0.0] * 400}}, "sweep"),
 ]:
     add("study", (f"{ST}.patterns", [p]), key, id=f"study-pattern-{key}={_short(p)}")
 
