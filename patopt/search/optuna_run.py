@@ -94,7 +94,7 @@ def _completed(study):
 
 
 class _Progress:
-    def __init__(self, total, start_count, out=sys.stderr, every=1.0):
+    def __init__(self, total, start_count, out=None, every=1.0):  # None: sys.stderr now
         self.total, self.start, self.out, self.every = total, start_count, out, every
         self.t0 = time.perf_counter()
         self.last = 0.0
@@ -112,7 +112,9 @@ class _Progress:
         except ValueError:
             best = "-"
         print(
-            f"  trials {done}/{self.total}, best {best}, ETA {eta:.0f} s", file=self.out, flush=True
+            f"  trials {done}/{self.total}, best {best}, ETA {eta:.0f} s",
+            file=self.out or sys.stderr,
+            flush=True,
         )
 
 
