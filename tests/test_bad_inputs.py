@@ -790,11 +790,13 @@ class _Timeout(Exception):
 def deadline():
     """Fail (not hang) a case that runs away; a generous limit, not a timing assertion."""
 
+    limit = int(os.environ.get("PATOPT_CASE_LIMIT", "60"))
+
     def on_alarm(signum, frame):
-        raise _Timeout("the command ran for more than 60 s")
+        raise _Timeout(f"the command ran for more than {limit} s")
 
     old = signal.signal(signal.SIGALRM, on_alarm)
-    signal.alarm(int(os.environ.get("PATOPT_CASE_LIMIT", "60")))
+    signal.alarm(limit)
     yield
     signal.alarm(0)
     signal.signal(signal.SIGALRM, old)
