@@ -13,8 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from . import models as _models  # noqa: F401  (registers the model types)
-from .errors import ConfigError
+from .errors import ConfigError, label, show
 from .models.registry import MODEL_TYPES, model_schema
+from .settings import Rule, parse_compute, parse_output, parse_section, setting
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -32,6 +33,8 @@ __all__ = [
     "is_int",
     "section",
 ]
+
+
 
 
 def is_number(value) -> bool:
@@ -68,7 +71,7 @@ def section(raw: dict, name: str, allowed, missing: str | None = None) -> dict:
     allowed = list(allowed)
     for key in value:
         if key not in allowed:
-            raise ConfigError(f"[{name}] {key}: unknown key; allowed: {', '.join(allowed)}")
+            raise ConfigError(f"[{name}] {label(key)}: unknown key; allowed: {', '.join(allowed)}")
     return value
 
 
@@ -162,7 +165,7 @@ def _check_value(where: str, value, kind: str, base: Path | None):
         "table": lambda v: isinstance(v, dict),
     }[kind](value)
     if not ok:
-        raise ConfigError(f"{where}: must be {_type_name(kind)}, got {value!r}")
+        raise ConfigError(f"{where}: must be {_type_name(kind)}, got {show(value)}")
     if kind in (_MATRIX, _FLOATS):
         return read_matrix(value, base, where)
     return value
@@ -194,7 +197,8 @@ def build_model(section: dict, base: Path | None = None):
         if key not in keys:
             allowed = ", ".join(keys)
             raise ConfigError(
-                f"[model] {key}: unknown key for type {kind!r}; allowed: type, file, {allowed}"
+                f"[model] {label(key)}: unknown key for type {kind!r}; allowed: type, file, "
+                f"{allowed}"
             )
         kwargs[key] = _check_value(f"[model] {key}", value, keys[key], base)
     for key in schema.required:
@@ -240,32 +244,33 @@ def _with_model_file(section: dict, base: Path | None) -> dict:
 
 
 def _parse_excitation(section) -> tuple[list, tuple | None]:
-    if not isinstance(section, dict):
-        raise ConfigError("[excitation]: must be a table")
-    for key in section:
-        if key not in ("engine_orders", "band"):
-            raise ConfigError(f"[excitation] {key}: unknown key; allowed: engine_orders, band")
-    if "engine_orders" not in section:
-        raise ConfigError("[excitation] engine_orders: missing (a non-empty list of integers)")
-    eos = section["engine_orders"]
-    if not isinstance(eos, list) or not all(
-        isinstance(e, int) and not isinstance(e, bool) for e in eos
-    ):
-        raise ConfigError(f"[excitation] engine_orders: must be a list of integers, got {eos!r}")
-    if not eos:
-        raise ConfigError("[excitation] engine_orders: must hold at least one engine order, got []")
-    band = section.get("band")
-    if band is not None:
-        if (
-            not isinstance(band, list)
-            or len(band) != 2
-            or not all(isinstance(b, (int, float)) and not isinstance(b, bool) for b in band)
-        ):
-            raise ConfigError(f"[excitation] band: must be two numbers [low, high], got {band!r}")
-        if not (0 < band[0] < band[1]):
-            raise ConfigError(f"[excitation] band: must satisfy 0 < low < high, got {band!r}")
-        band = (float(band[0]), float(band[1]))
-    return eos, band
+    ex = parse_section(ExcitationSettings, section, "excitation", required="needs engine_orders")
+    band = None if ex.band is None else (float(ex.band[0]), float(ex.band[1]))
+    return list(ex.engine_orders), band
+
+
+def _positive_band(value, context):
+    return None if value[0] > 0 else "low must be > 0"
+
+
+@dataclass(frozen=True)
+class ExcitationSettings:
+    """``[excitation]``: engine orders (any integers; e and e mod N excite alike) and band."""
+
+    engine_orders: list = setting(
+        kind="list",
+        nonempty=True,
+        unique=True,
+        items=Rule("int"),
+        allowed="a non-empty list of distinct integers (negative = other direction)",
+    )
+    band: list | None = setting(
+        None,
+        kind="pair",
+        optional=True,
+        check=_positive_band,
+        allowed="[low, high], two finite numbers with 0 < low < high (model frequency unit)",
+    )
 
 
 def parse_config(raw: dict, base: Path | None = None, sections=SECTIONS, path=None) -> Config:
@@ -282,20 +287,15 @@ def parse_config(raw: dict, base: Path | None = None, sections=SECTIONS, path=No
     """
     for key in raw:
         if key not in sections:
-            raise ConfigError(f"[{key}]: unknown section; allowed: {', '.join(sections)}")
+            raise ConfigError(f"[{label(key)}]: unknown section; allowed: {', '.join(sections)}")
     if "model" not in raw:
         raise ConfigError("[model]: missing section")
     if "excitation" not in raw:
         raise ConfigError("[excitation]: missing section")
     model = build_model(raw["model"], base)
     eos, band = _parse_excitation(raw["excitation"])
-    out = raw.get("output", {})
-    if not isinstance(out, dict):
-        raise ConfigError("[output]: must be a table")
-    out_dir = out.get("directory", "results")
-    if not isinstance(out_dir, str) or not out_dir:
-        raise ConfigError(f"[output] directory: must be a non-empty string, got {out_dir!r}")
-    directory = Path(out_dir)
+    directory = Path(parse_output(raw).directory)
+    parse_compute(raw)
     if band is not None:
         from .response import _check_band
 
@@ -336,7 +336,16 @@ def load_config(path, sections=SECTIONS) -> Config:
     if not path.exists():
         raise ConfigError(f"config file {str(path)!r} does not exist")
     try:
-        raw = tomllib.loads(path.read_text())
+        text = path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise ConfigError(f"config file {str(path)!r}: cannot read it: {reason}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"config file {str(path)!r}: not UTF-8 text (byte {exc.start}); a config is TOML"
+        ) from None
+    try:
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+        raise ConfigError(f"config file {path}: not valid TOML: {exc}") from None
     return parse_config(raw, base=path.parent, sections=sections, path=path)

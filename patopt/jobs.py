@@ -47,7 +47,9 @@ def read_config(config, base_dir=None) -> Config:
         base = Path(base_dir) if base_dir is not None else Path.cwd()
         return parse_config(config, base=base, sections=SECTIONS)
     if isinstance(config, Path) or (
-        isinstance(config, str) and "\n" not in config and config.endswith(".toml")
+        isinstance(config, str)
+        and "\n" not in config
+        and (config.endswith(".toml") or "=" not in config)  # a path, not TOML text
     ):
         cfg = load_config(config)
         if base_dir is not None:
@@ -139,8 +141,40 @@ def prepare(command: str, config, *, base_dir=None, options=None) -> Job:
     if base_dir is None:
         base_dir = cfg.path.parent if cfg.path is not None else Path.cwd()
     options = dict(options or {})
-    run = COMMANDS[command](cfg, options, Path(base_dir))
+    check_options(options)
+    try:
+        run = COMMANDS[command](cfg, options, Path(base_dir))
+    except ConfigError:
+        raise
+    except ValueError as exc:  # a model, file or resource check: still a config error
+        raise ConfigError(str(exc)) from None
     return Job(command, cfg, options, Path(base_dir), run)
+
+
+def _option_rules():
+    from .settings import Rule
+
+    return {
+        "workers": Rule("int", ge=1),
+        "n_trials": Rule("int", ge=1),
+        "scheduler": Rule(
+            "str",
+            nonempty=True,
+            allowed="'local' or a Dask scheduler address such as tcp://host:8786",
+        ),
+    }
+
+
+def check_options(options: dict) -> None:
+    """Validate the shared options (named like the CLI flags in messages: ``--n-trials``).
+
+    Options that a command adds for itself are left to its preparer.
+    """
+    from .settings import check_value
+
+    for key, rule in _option_rules().items():
+        if options.get(key) is not None:
+            check_value(None, "--" + key.replace("_", "-"), options[key], rule)
 
 
 def resolve(base_dir: Path, name) -> Path:

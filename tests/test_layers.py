@@ -21,6 +21,7 @@ LAYERS = [
             "patopt.errors",
             "patopt.modal",
             "patopt.checkpoints",
+            "patopt.storage",
             "patopt._kernels",
             "patopt.io",
             "patopt.runners",
@@ -36,6 +37,7 @@ LAYERS = [
         "settings and jobs",
         [
             "patopt.config",
+            "patopt.settings",
             "patopt.search.space",
             "patopt.search.polish",
             "patopt.robust_jobs",
