@@ -305,6 +305,14 @@ def forced_response(model, deviations, engine_order, band=None) -> ForcedRespons
     tuned, tuned_w = _tuned_reference(model, tuple(int(e) for e in eos), band)
     peaks, peak_w, band_w = _peaks(model, d, eos, band)
     blade_peaks = peaks / tuned[None, None, :]
+    bad = ~np.isfinite(blade_peaks).all(axis=(1, 2))
+    if bad.any():
+        idx = np.flatnonzero(bad)
+        raise ValueError(
+            f"deviations: the response of pattern {', '.join(map(str, idx[:5]))}"
+            f"{' ...' if len(idx) > 5 else ''} is not finite (the mistuned system is "
+            "singular or overflows); use smaller deviations"
+        )
     k = blade_peaks.argmax(axis=1)
     amp = np.take_along_axis(blade_peaks, k[:, None, :], axis=1)[:, 0, :]
     amp_w = np.take_along_axis(peak_w, k[:, None, :], axis=1)[:, 0, :]

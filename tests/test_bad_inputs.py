@@ -749,6 +749,11 @@ def dumps(doc: dict) -> str:
 
 def base_config(command: str, out: Path) -> dict:
     doc = tomllib.loads((ROOT / "configs" / BASES[command]).read_text())
+    if "file" in doc.get("model", {}):
+        # the table mutates the lumped keys: inline the lumped fan of the same size (the
+        # default FanDisc has its own table, tests/test_fan.py)
+        model = tomllib.loads((ROOT / "configs" / "models" / "fan26_weak.toml").read_text())
+        doc["model"] = {**model, **{k: v for k, v in doc["model"].items() if k != "file"}}
     if command == "study":
         doc["study"]["patterns"] = doc["study"]["patterns"][:1]
         doc["study"]["patterns"][0]["sweep"] = {"high": [0.05]}

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import family, lumped, three_dof_sector
+from conftest import family, lumped, shipped_config_text, three_dof_sector
 
 import patopt
 from patopt.cli import main
@@ -53,7 +53,7 @@ def test_large_engine_orders_equal_their_residue(make):
 
 def test_negative_engine_order_keeps_its_label_in_json(tmp_path, capsys):
     cfg = tmp_path / "c.toml"
-    text = (ROOT / "configs" / "fan26.toml").read_text()
+    text = shipped_config_text("fan26.toml")
     cfg.write_text(text.replace("engine_orders = [3, 6, 13]", f"engine_orders = [-3, {2**70}]"))
     out = tmp_path / "r.json"
     assert main(["evaluate", str(cfg), "--json", str(out)]) == 0
@@ -326,7 +326,7 @@ values = st.recursive(
     max_leaves=12,
 )
 BASE_DOCS = {
-    cmd: tomllib.loads((ROOT / "configs" / name).read_text())
+    cmd: tomllib.loads(shipped_config_text(name))
     for cmd, name in [
         ("evaluate", "fan26.toml"),
         ("run", "quickstart.toml"),
