@@ -26,6 +26,7 @@ from .composite import Composite
 from .coriolis import CoriolisBoth
 from .design import BladeTypes, ToleranceRange
 from .response import Nominal, Permuted, Perturbed, Robustness
+from .worst_case import WorstCase
 
 __all__ = [
     "Score",
@@ -34,6 +35,7 @@ __all__ = [
     "Perturbed",
     "Permuted",
     "Robustness",
+    "WorstCase",
     "BladeTypes",
     "ToleranceRange",
     "Composite",

@@ -19,6 +19,7 @@ _LAZY = {
     "CoriolisDisc": "patopt.models",
     "CyclicModel": "patopt.models",
     "FamilyModel": "patopt.models",
+    "FanDisc": "patopt.models",
     "LumpedDisc": "patopt.models",
     "ModalSystem": "patopt.modal",
     "load_config": "patopt.config",
@@ -36,6 +37,10 @@ _LAZY = {
     "moments": "patopt.stats",
     "monte_carlo": "patopt.stats",
     "random_deviations": "patopt.stats",
+    # the module is "sensitivities": a submodule named like the function would replace
+    # the function on the package as soon as it is imported
+    "Sensitivity": "patopt.sensitivities",
+    "sensitivity": "patopt.sensitivities",
 }
 _SUBMODULES = ("patterns", "stats", "models", "testing", "runners", "jobs")
 
@@ -62,6 +67,7 @@ __all__ = [
     "CoriolisDisc",
     "CyclicModel",
     "FamilyModel",
+    "FanDisc",
     "ForcedResponse",
     "LumpedDisc",
     "MonteCarloResult",
@@ -80,6 +86,8 @@ __all__ = [
     "stats",
     "forced_response",
     "frequency_response",
+    "Sensitivity",
+    "sensitivity",
     "whitehead_bound",
 ]
 

@@ -21,11 +21,20 @@ def _job(command, args, **options):
     from .jobs import prepare
 
     options = {k: v for k, v in options.items() if v is not None}
-    return prepare(command, args.config, options=options)
+    job = prepare(command, args.config, options=options)
+    if getattr(args, "output", None) is not None:
+        from .io import check_output_directory
+
+        check_output_directory(args.output, "--output")
+    return job
 
 
 def _evaluate(args) -> int:
     job = _job("evaluate", args, deviations=_abs(args.deviations))
+    if args.json:
+        from .io import check_output_file
+
+        check_output_file(args.json, "--json")
     result = job.execute(None)
     import pandas as pd
 
@@ -108,10 +117,91 @@ def _campbell(args) -> int:
     return 0
 
 
+def _sensitivity(args) -> int:
+    import numpy as np
+
+    res = _job("sensitivity", args, deviations=_abs(args.deviations)).execute(args.output)
+    for p in res["patterns"]:
+        for e, r in p["per_eo"].items():
+            g = np.asarray(r["gradient"])
+            tie = " (tied peak)" if r["tied"] else ""
+            print(
+                f"{p['name']} {e}EO: AF {r['amplification']:.4f} at slot {r['peak_blade']}{tie};"
+                f" dAF/dd max {g.max():+.2f}, min {g.min():+.2f} (per unit deviation)"
+            )
+    print(f"wrote {res['directory']}")
+    return 0
+
+
+def _tolerance(args) -> int:
+    res = _job(
+        "tolerance",
+        args,
+        target=args.target,
+        deviations=_abs(args.deviations),
+        max_range=args.max_range,
+        exceedance=args.exceedance,
+    ).execute(args.output)
+    print(res["summary"])
+    return 0
+
+
+def _serve(args) -> int:
+    from .service import serve
+
+    return serve(
+        host=args.host,
+        port=args.port,
+        data=args.data,
+        database=args.database,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        token_file=args.token_file,
+        max_request_bytes=args.max_request_mb * 1_000_000,
+        configs=args.configs,
+    )
+
+
+def _add_serve(sub):
+    sv = sub.add_parser(
+        "serve",
+        help="the optimisation service: REST API, job queue and web page",
+        description=(
+            "Serve the REST API under /api/v1 (OpenAPI at /docs) and the web page at /: jobs "
+            "(any command with its config and files) are validated like the CLI, queued, run "
+            "by K worker processes and kept with their progress, result and files. Needs "
+            "pip install 'patopt[serve]'."
+        ),
+    )
+    sv.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    sv.add_argument("--port", type=int, default=8000, help="port (default 8000)")
+    sv.add_argument(
+        "--data", default="patopt-data", metavar="DIR", help="job files and the SQLite database"
+    )
+    sv.add_argument(
+        "--database",
+        metavar="URL",
+        help="a SQLAlchemy URL, e.g. postgresql://user:pw@host/db (default: SQLite in --data)",
+    )
+    sv.add_argument("--workers", type=int, default=2, metavar="K", help="worker processes")
+    sv.add_argument(
+        "--scheduler", metavar="ADDRESS", help="run jobs' evaluations on this Dask scheduler"
+    )
+    sv.add_argument(
+        "--token-file", metavar="F", help="require 'Authorization: Bearer <token in F>'"
+    )
+    sv.add_argument(
+        "--max-request-mb", type=int, default=20, metavar="MB", help="request size limit"
+    )
+    sv.add_argument("--configs", metavar="DIR", help="example configs offered by the web page")
+    sv.set_defaults(func=_serve)
+
+
 def _command(sub, name, *, help, description, config_help, func, output=True):
     """A subcommand with its CONFIG argument (and ``--output DIR``)."""
     cmd = sub.add_parser(name, help=help, description=description)
     cmd.add_argument("config", help=config_help)
+    cmd.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=_DEBUG)
     if output:
         cmd.add_argument(
             "--output", metavar="DIR", help="output directory (default: from [output] directory)"
@@ -120,8 +210,18 @@ def _command(sub, name, *, help, description, config_help, func, output=True):
     return cmd
 
 
+_DEBUG = "on an internal error, print the Python traceback"
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors are one line too: ``patopt: error: ...`` and exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"patopt: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="patopt",
         description=(
             "Design intentional (large) mistuning patterns for bladed discs: exact "
@@ -131,6 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     parser.add_argument("--version", action="version", version=f"patopt {__version__}")
+    parser.add_argument("--debug", action="store_true", help=_DEBUG)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -253,21 +354,121 @@ def build_parser() -> argparse.ArgumentParser:
             help="evaluate on a Dask cluster: 'local' or e.g. tcp://host:8786 (needs pip "
             "install 'patopt[dask]'); the same numbers as a local run",
         )
+    sens = _command(
+        sub,
+        "sensitivity",
+        func=_sensitivity,
+        help="exact dAF/dd per slot of given patterns",
+        description=(
+            "Exact gradient of the amplification factor with respect to every blade's "
+            "deviation (one adjoint solve at the peak frequency), per engine order; writes "
+            "sensitivity.csv and sensitivity.png (dAF/dd per slot) into [output] "
+            "directory/sensitivity. A tied peak (tuned or periodic patterns) has no "
+            "gradient: the attained peak's is given and flagged."
+        ),
+        config_help="TOML config with [model] and [excitation]",
+    )
+    sens.add_argument(
+        "--deviations", metavar="FILE.csv", help="patterns (as for evaluate); default tuned"
+    )
+    tol = _command(
+        sub,
+        "tolerance",
+        func=_tolerance,
+        help="widest tolerance keeping a pattern's worst case under a target AF",
+        description=(
+            "For a pattern (--deviations, or a fully fixed [pattern]) the widest "
+            "manufacturing tolerance t whose worst case over |delta| <= t (searched, from "
+            "nested draws) stays under --target; without a pattern, every interval of "
+            "random-mistuning ranges whose AF exceeds the target with probability <= "
+            "--exceedance. Writes tolerance.json, tolerance.csv and tolerance.png."
+        ),
+        config_help="TOML config with [model], [excitation] (optional [pattern])",
+    )
+    tol.add_argument("--target", type=float, required=True, metavar="AF", help="target AF")
+    tol.add_argument("--deviations", metavar="FILE.csv", help="the pattern (first row)")
+    tol.add_argument(
+        "--max-range", type=float, metavar="T", help="largest tolerance searched (default 0.4)"
+    )
+    tol.add_argument(
+        "--exceedance",
+        type=float,
+        metavar="P",
+        help="random mistuning: allowed P(AF > target) (default 0.01)",
+    )
+    _add_serve(sub)
     return parser
 
 
+def _one_line(text) -> str:
+    return " ".join(str(text).split())
+
+
+def _user_error(exc) -> str | None:
+    """The one-line message of an error the user caused (a path, a storage, a scheduler,
+    the machine's memory), or None for an internal error."""
+    if isinstance(exc, OSError):
+        what = exc.strerror or _one_line(exc) or type(exc).__name__
+        names = [n for n in (exc.filename, exc.filename2) if n]
+        return f"{what}: {', '.join(repr(str(n)) for n in names)}" if names else what
+    if isinstance(exc, MemoryError):
+        return f"out of memory ({_one_line(exc) or 'MemoryError'}); use a smaller problem"
+    sa = sys.modules.get("sqlalchemy.exc")
+    if sa is not None and isinstance(exc, (sa.ArgumentError, sa.DBAPIError)):
+        orig = getattr(exc, "orig", None)
+        return f"storage: {_one_line(orig if orig is not None else exc).split(' (Back')[0]}"
+    if type(exc).__module__.startswith("distributed") or "CommClosedError" in type(exc).__name__:
+        return f"scheduler: {type(exc).__name__}: {_one_line(exc)}"
+    return None
+
+
+def _exit_code(exc: SystemExit) -> int:
+    code = exc.code
+    if code is None:
+        return 0
+    return code if isinstance(code, int) else 2
+
+
 def main(argv=None) -> int:
-    """Entry point of the ``patopt`` console script."""
+    """Entry point of the ``patopt`` console script.
+
+    Exit codes: 0 done, 2 bad input (config, files, paths, storage, scheduler: one line
+    ``patopt: error: ...``), 1 an internal error (a short message; the traceback with
+    ``--debug``), 130 interrupted.
+    """
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or a usage error (one line)
+        return _exit_code(exc)
+    debug = getattr(args, "debug", False)
     try:
         return args.func(args)
     except ValueError as exc:  # includes ConfigError: bad input, one clear line
-        print(f"patopt: error: {exc}", file=sys.stderr)
+        if debug:
+            import traceback
+
+            traceback.print_exc()
+        print(f"patopt: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("patopt: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # noqa: BLE001 - the last line of defence
+        message = _user_error(exc)
+        if debug:
+            import traceback
+
+            traceback.print_exc()
+        if message is not None:
+            print(f"patopt: error: {message}", file=sys.stderr)
+            return 2
+        print(
+            f"patopt: internal error: {type(exc).__name__}: {_one_line(exc)}"
+            + ("" if debug else " (rerun with --debug for the traceback)"),
+            file=sys.stderr,
+        )
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

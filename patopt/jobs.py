@@ -23,6 +23,9 @@ Contract (used by the CLI and the service)
 - ``progress(fraction, message)``: ``fraction`` in [0, 1] or None when unknown.
 - ``cancel``: anything with ``is_set()`` (a ``threading.Event``); a cancelled job stops
   at the next safe point and returns its partial result with ``"complete": False``.
+- ``checkpoints``: a :class:`~patopt.checkpoints.CheckpointStore` owned by the caller
+  (JSON/NPZ, never pickle) where a job keeps what it has finished, so that a rerun with
+  the same store continues; default: ``<out_dir>/.checkpoints``.
 """
 
 from __future__ import annotations
@@ -44,7 +47,9 @@ def read_config(config, base_dir=None) -> Config:
         base = Path(base_dir) if base_dir is not None else Path.cwd()
         return parse_config(config, base=base, sections=SECTIONS)
     if isinstance(config, Path) or (
-        isinstance(config, str) and "\n" not in config and config.endswith(".toml")
+        isinstance(config, str)
+        and "\n" not in config
+        and (config.endswith(".toml") or "=" not in config)  # a path, not TOML text
     ):
         cfg = load_config(config)
         if base_dir is not None:
@@ -84,8 +89,9 @@ class Job:
     options: dict = field(default_factory=dict)
     base_dir: Path = field(default_factory=Path.cwd)
     _run: object = field(default=None, repr=False)
+    checkpoints: object = field(default=None, repr=False)
 
-    def execute(self, out_dir=None, *, progress=None, cancel=None) -> dict:
+    def execute(self, out_dir=None, *, progress=None, cancel=None, checkpoints=None) -> dict:
         """Compute, write the output files into ``out_dir`` and return the result.
 
         Parameters
@@ -95,6 +101,8 @@ class Job:
         progress : callable(fraction, message), optional
             Default: lines on standard error.
         cancel : threading.Event-like, optional
+        checkpoints : CheckpointStore, optional
+            Where the job keeps finished work; default ``<out_dir>/.checkpoints``.
 
         Returns
         -------
@@ -102,6 +110,11 @@ class Job:
             The typed result, JSON-serialisable.
         """
         progress = progress or stderr_progress
+        self.checkpoints = checkpoints
+        if checkpoints is None and out_dir is not None:
+            from .checkpoints import CheckpointStore
+
+            self.checkpoints = CheckpointStore(Path(out_dir) / ".checkpoints")
         return self._run(self, out_dir, progress, cancel)
 
 
@@ -128,8 +141,40 @@ def prepare(command: str, config, *, base_dir=None, options=None) -> Job:
     if base_dir is None:
         base_dir = cfg.path.parent if cfg.path is not None else Path.cwd()
     options = dict(options or {})
-    run = COMMANDS[command](cfg, options, Path(base_dir))
+    check_options(options)
+    try:
+        run = COMMANDS[command](cfg, options, Path(base_dir))
+    except ConfigError:
+        raise
+    except ValueError as exc:  # a model, file or resource check: still a config error
+        raise ConfigError(str(exc)) from None
     return Job(command, cfg, options, Path(base_dir), run)
+
+
+def _option_rules():
+    from .settings import Rule
+
+    return {
+        "workers": Rule("int", ge=1),
+        "n_trials": Rule("int", ge=1),
+        "scheduler": Rule(
+            "str",
+            nonempty=True,
+            allowed="'local' or a Dask scheduler address such as tcp://host:8786",
+        ),
+    }
+
+
+def check_options(options: dict) -> None:
+    """Validate the shared options (named like the CLI flags in messages: ``--n-trials``).
+
+    Options that a command adds for itself are left to its preparer.
+    """
+    from .settings import check_value
+
+    for key, rule in _option_rules().items():
+        if options.get(key) is not None:
+            check_value(None, "--" + key.replace("_", "-"), options[key], rule)
 
 
 def resolve(base_dir: Path, name) -> Path:

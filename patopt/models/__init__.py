@@ -4,6 +4,14 @@ from .base import BladedDiscModel
 from .coriolis import CoriolisDisc
 from .cyclic import CyclicModel
 from .family import FamilyModel
+from .fan import FanDisc
 from .lumped import LumpedDisc
 
-__all__ = ["BladedDiscModel", "CoriolisDisc", "CyclicModel", "FamilyModel", "LumpedDisc"]
+__all__ = [
+    "BladedDiscModel",
+    "CoriolisDisc",
+    "CyclicModel",
+    "FamilyModel",
+    "FanDisc",
+    "LumpedDisc",
+]

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validation import check_positive
+from .._validation import MAX_MAGNITUDE, check_magnitude
 from .cyclic import CyclicModel
 from .registry import register_model
 
@@ -131,13 +131,15 @@ class CoriolisDisc(CyclicModel):
             "ground_stiffness",
             "stiffness_ratio",
         ):
-            s(self, name, check_positive(name, getattr(self, name)))
+            s(self, name, check_magnitude(name, getattr(self, name)))
         for name in ("disc_disc_cross", "blade_disc_cross", "gamma"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(f"{name} must be a number, got {value!r}")
             if not math.isfinite(value):
                 raise ValueError(f"{name} must be finite, got {value!r}")
+            if abs(value) > MAX_MAGNITUDE:
+                raise ValueError(f"{name} must have magnitude <= {MAX_MAGNITUDE:g}, got {value!r}")
             s(self, name, float(value))
         q = self.stiffness_ratio
         kdd = np.array(
