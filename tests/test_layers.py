@@ -41,6 +41,7 @@ LAYERS = [
             "patopt.search.space",
             "patopt.search.polish",
             "patopt.robust_jobs",
+            "patopt.campbell",
             "patopt.jobs",
             "patopt.commands",
             "patopt.run",
