@@ -17,11 +17,29 @@ def _abs(path):
     return None if path is None else str(Path(path).resolve())
 
 
+#: The cancel event main() passes to every job (set by its SIGINT handler).
+_CANCEL = {"event": None}
+
+
 def _job(command, args, **options):
+    from .interrupt import Interrupted
     from .jobs import prepare
 
+    if getattr(args, "new", False):
+        options["new"] = True
     options = {k: v for k, v in options.items() if v is not None}
-    return prepare(command, args.config, options=options)
+    job = prepare(command, args.config, options=options)
+    execute = job.execute
+
+    def execute_cancellable(out_dir=None, **kw):
+        kw.setdefault("cancel", _CANCEL["event"])
+        result = execute(out_dir, **kw)
+        if result.get("complete") is False:  # stopped by Ctrl-C: say what was saved
+            raise Interrupted(result.get("saved", "nothing"), result)
+        return result
+
+    job.execute = execute_cancellable
+    return job
 
 
 def _evaluate(args) -> int:
@@ -219,6 +237,13 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         config_help="TOML config with [model], [excitation] and [mc]",
     )
+    for cmd in (run, pa, mc):
+        cmd.add_argument(
+            "--new",
+            action="store_true",
+            help="start again instead of resuming the stored study or checkpoint (needed "
+            "when the model, objective or pattern space changed since it was made)",
+        )
     for cmd in (pa, mc):
         cmd.add_argument(
             "--scheduler",
@@ -233,14 +258,32 @@ def main(argv=None) -> int:
     """Entry point of the ``patopt`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except ValueError as exc:  # includes ConfigError: bad input, one clear line
-        print(f"patopt: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("patopt: interrupted", file=sys.stderr)
-        return 130
+    from .interrupt import Interrupted, SigintCancel
+
+    # Ctrl-C sets the event (jobs stop at their next safe point and save what finished);
+    # a second Ctrl-C raises KeyboardInterrupt.
+    with SigintCancel() as cancel:
+        _CANCEL["event"] = cancel
+        try:
+            return args.func(args)
+        except Interrupted as exc:
+            print(f"patopt: interrupted: saved {exc}", file=sys.stderr)
+            return 130
+        except ValueError as exc:  # includes ConfigError: bad input, one clear line
+            print(f"patopt: error: {exc}", file=sys.stderr)
+            return 2
+        except BaseException as exc:  # noqa: BLE001
+            # a second Ctrl-C may surface as another error from inside numba or optuna
+            if isinstance(exc, KeyboardInterrupt) or cancel.is_set():
+                print(
+                    "patopt: interrupted: finished trials, generations and ranges are kept "
+                    "(study storage or checkpoint); rerun the same command to continue",
+                    file=sys.stderr,
+                )
+                return 130
+            raise
+        finally:
+            _CANCEL["event"] = None
 
 
 if __name__ == "__main__":  # pragma: no cover

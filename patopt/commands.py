@@ -105,8 +105,10 @@ def _run(cfg, options, base_dir):
             workers=options.get("workers"),
             n_trials=options.get("n_trials"),
             log=_log(progress),
+            cancel=cancel,
+            new=bool(options.get("new")),
         )
-        return res["best"]
+        return {**(res["best"] or {}), "complete": res["complete"], "saved": res["saved"]}
 
     return run
 
@@ -123,8 +125,10 @@ def _study(cfg, options, base_dir):
     def run(job, out_dir, progress, cancel):
         from .run import study_config
 
-        table = study_config(cfg, out_dir=out_dir, log=_log(progress))
-        return {"patterns": table.to_dict("records")}
+        table = study_config(cfg, out_dir=out_dir, log=_log(progress), cancel=cancel)
+        if table is None:
+            return {"complete": False, "saved": "nothing (study writes its tables at the end)"}
+        return {"patterns": table.to_dict("records"), "complete": True}
 
     return run
 
@@ -147,8 +151,14 @@ def _pareto(cfg, options, base_dir):
             workers=options.get("workers"),
             scheduler=options.get("scheduler"),
             log=_log(progress),
+            cancel=cancel,
+            new=bool(options.get("new")),
         )
-        return {"front": res["front"].to_dict("records")}
+        return {
+            "front": res["front"].to_dict("records"),
+            "complete": res["complete"],
+            "saved": res["saved"],
+        }
 
     return run
 
@@ -168,10 +178,14 @@ def _mc(cfg, options, base_dir):
         from .mc import run_mc
 
         out = _out(job, out_dir, "mc")
-        res = run_mc(cfg, settings, out, log=_log(progress))
+        res = run_mc(
+            cfg, settings, out, log=_log(progress), cancel=cancel, new=bool(options.get("new"))
+        )
         return {
             "summary": res["summary"].to_dict("records"),
             "reduction": res["reduction"].to_dict("records"),
+            "complete": res["complete"],
+            "saved": res["saved"],
         }
 
     return run

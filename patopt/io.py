@@ -4,12 +4,22 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
+import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["read_patterns", "write_json_atomic", "write_text_atomic"]
+__all__ = [
+    "read_patterns",
+    "write_json_atomic",
+    "write_text_atomic",
+    "write_bytes_atomic",
+    "file_lock",
+    "remove_stale_temporaries",
+]
 
 
 def read_patterns(path, n_blades: int) -> tuple[list[str], np.ndarray]:
@@ -60,12 +70,25 @@ def read_patterns(path, n_blades: int) -> tuple[list[str], np.ndarray]:
 
 def write_text_atomic(path, text: str) -> None:
     """Write ``text`` to ``path`` via a temporary file and an atomic rename."""
+    write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def _tmp_prefix(path: Path) -> str:
+    # the writer's pid in the name lets a later run remove what a killed one left
+    return f".{path.name}.pid{os.getpid()}."
+
+
+def write_bytes_atomic(path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same folder, flushed to
+    disk, and an atomic rename: readers see the old file or the new one, never a part."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_tmp_prefix(path), suffix=".tmp")
     try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -86,3 +109,58 @@ def write_json_atomic(path, data) -> None:
         raise TypeError(f"cannot serialise {type(o).__name__}")
 
     write_text_atomic(path, json.dumps(data, indent=2, default=default) + "\n")
+
+
+@contextmanager
+def file_lock(path):
+    """An exclusive advisory lock (``fcntl.flock``) on ``path``, held for the block.
+
+    Serialises processes on one machine (study creation, trial claims, output commits).
+    """
+    import fcntl
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            os.close(fd)
+
+
+_TMP = re.compile(r"^\..+\.pid(\d+)\.[^.]+\.tmp$")
+
+
+def remove_stale_temporaries(folder, max_age_s: float = 600.0) -> list[str]:
+    """Delete ``.*.tmp`` files a killed writer left in ``folder``.
+
+    A temporary file whose writer (the pid in its name) is no longer running is
+    removed; one without a pid only once it is older than ``max_age_s`` seconds.
+    Files of live writers are never touched.
+
+    Returns
+    -------
+    list of str
+        The names removed.
+    """
+    from .interrupt import pid_alive
+
+    folder = Path(folder)
+    removed = []
+    if not folder.is_dir():
+        return removed
+    now = time.time()
+    for p in folder.glob(".*.tmp"):
+        m = _TMP.match(p.name)
+        try:
+            stale = (not pid_alive(int(m.group(1)))) if m else now - p.stat().st_mtime > max_age_s
+            if stale:
+                p.unlink()
+                removed.append(p.name)
+        except OSError:
+            continue
+    return removed

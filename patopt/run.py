@@ -23,10 +23,10 @@ import objectives as obj_mod
 
 from .config import ConfigError, is_int, is_number
 from .config import section as config_section
-from .io import write_json_atomic, write_text_atomic
+from .outputs import OutputSet, config_hash, fingerprint, recover
 from .patterns import make_pattern
 from .response import forced_response, frequency_response
-from .search.optuna_run import SAMPLERS, run_study
+from .search.optuna_run import SAMPLERS, make_storage, run_study, trial_result
 from .search.space import parse_objective, parse_pattern
 
 SEARCH_KEYS = {
@@ -72,7 +72,7 @@ def parse_search(section) -> SearchSettings:
     return SearchSettings(**section)
 
 
-def _plots_run(out: Path, model, eos, band, trials: pd.DataFrame, best_d: np.ndarray) -> list:
+def _plots_run(outset, model, eos, band, trials: pd.DataFrame, best_d: np.ndarray) -> list:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -87,7 +87,7 @@ def _plots_run(out: Path, model, eos, band, trials: pd.DataFrame, best_d: np.nda
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / "history.png", dpi=120)
+    fig.savefig(outset.path("history.png"), dpi=120)
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(6.5, 3.5))
@@ -97,7 +97,7 @@ def _plots_run(out: Path, model, eos, band, trials: pd.DataFrame, best_d: np.nda
     ax.set_ylabel("frequency deviation (%)")
     ax.set_title("Best pattern by slot")
     fig.tight_layout()
-    fig.savefig(out / "best_pattern.png", dpi=120)
+    fig.savefig(outset.path("best_pattern.png"), dpi=120)
     plt.close(fig)
 
     res = forced_response(model, best_d, eos, band=band)
@@ -118,7 +118,7 @@ def _plots_run(out: Path, model, eos, band, trials: pd.DataFrame, best_d: np.nda
     axes[0, 0].set_ylabel("max blade amplitude / tuned peak")
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "envelope.png", dpi=120)
+    fig.savefig(outset.path("envelope.png"), dpi=120)
     plt.close(fig)
     return ["history.png", "best_pattern.png", "envelope.png"]
 
@@ -129,11 +129,12 @@ def trials_table(study) -> pd.DataFrame:
 
     rows = []
     for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)):
+        rec = trial_result(t)
         row = {"trial": t.number, "value": t.value}
         row.update({f"param_{k}": v for k, v in t.params.items()})
-        row["blade_types"] = t.user_attrs.get("blade_types")
-        row["tolerance_range"] = t.user_attrs.get("tolerance_range")
-        for name, val in t.user_attrs.get("components", {}).items():
+        row["blade_types"] = rec.get("blade_types")
+        row["tolerance_range"] = rec.get("tolerance_range")
+        for name, val in (rec.get("components") or {}).items():
             if isinstance(val, dict):
                 row.update({f"{name}_{e}EO": v for e, v in val.items()})
             else:
@@ -143,14 +144,92 @@ def trials_table(study) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def run_fingerprint(cfg, space_section, objective) -> dict:
+    """What a study's trials depend on: model, excitation, pattern space and objective."""
+    return fingerprint(
+        {
+            "[model]": cfg.model,
+            "[excitation]": {"engine_orders": list(cfg.engine_orders), "band": cfg.band},
+            "[pattern]": space_section,
+            "[objective]": objective,
+        }
+    )
+
+
+def _best_result(cfg, study, objective, space, search, storage_desc, n_done) -> dict:
+    model = cfg.model
+    eos = [int(e) for e in cfg.engine_orders]
+    best = study.best_trial
+    rec = trial_result(best)
+    best_d = np.array(rec["deviations"])
+    nominal = obj_mod.Nominal().evaluate(model, best_d, eos, cfg.band).per_eo[0]
+    fresh = objective.fresh().evaluate(model, best_d, eos, cfg.band)
+    oos = {
+        "objective": float(fresh.value[0]),
+        "in_sample": float(best.value),
+        "change_pct": 100 * (float(fresh.value[0]) / float(best.value) - 1),
+    }
+    if fresh.per_eo is not None:
+        oos["per_eo"] = {str(e): float(v) for e, v in zip(eos, fresh.per_eo[0])}
+    params = {**space.fixed, **best.params}
+    return {
+        "family": space.family,
+        "params": params,
+        "description": space.build(best.params).describe(),
+        "deviations": best_d.tolist(),
+        "blade_types": rec["blade_types"],
+        "tolerance_range": rec["tolerance_range"],
+        "objective": float(best.value),
+        "objective_kind": cfg.raw.get("objective", {}).get("kind", "perturbed"),
+        "breakdown": rec["components"],
+        "nominal_amplification": {str(e): float(v) for e, v in zip(eos, nominal)},
+        "out_of_sample": oos,
+        "engine_orders": eos,
+        "trial": best.number,
+        "n_trials": int(n_done),
+        "study_name": search.study_name,
+        "storage": storage_desc,
+        "seed": search.seed,
+    }
+
+
 def run_config(
     cfg,
     out_dir: Path | None = None,
     workers: int | None = None,
     n_trials: int | None = None,
     log=None,
+    cancel=None,
+    new: bool = False,
 ) -> dict:
-    """Run the optimisation a config describes and write its outputs."""
+    """Run the optimisation a config describes and write its outputs.
+
+    Parameters
+    ----------
+    cfg : patopt.config.Config
+    out_dir : path, optional
+    workers, n_trials : int, optional
+        Override ``[search]``.
+    log : callable(str), optional
+    cancel : threading.Event-like, optional
+        When set, the workers finish their current trials and the finished ones are
+        written (``trials.csv``, ``best.json``; no plots), with ``complete: false`` in
+        ``run.manifest.json``.
+    new : bool
+        Start the study again (delete the stored one of the same name) instead of
+        resuming it; without it, resuming a study made with a different model,
+        excitation, pattern space or objective is a ConfigError naming them.
+
+    Returns
+    -------
+    dict
+        ``best`` (the best.json content, or None when no trial finished), ``trials``
+        (DataFrame), ``plots``, ``seconds``, ``complete`` (bool) and ``saved`` (a line
+        saying what was written).
+    """
+    from .config import ConfigError
+    from .search.optuna_run import make_sampler, open_study
+
     log = log or (lambda m: print(m, file=sys.stderr, flush=True))
     raw = cfg.raw
     model = cfg.model
@@ -164,22 +243,24 @@ def run_config(
     resolution = raw.get("pattern", {}).get("resolution", 1e-4)
     out = Path(out_dir) if out_dir is not None else cfg.output_directory
     out.mkdir(parents=True, exist_ok=True)
-    storage = search.storage or f"sqlite:///{(out / 'study.db').resolve()}"
+    recover(out, "run")
+    store, storage_desc, lock = make_storage(search.storage, out)
     eos = [int(e) for e in cfg.engine_orders]
+    fp = run_fingerprint(cfg, raw.get("pattern"), objective)
     log(
         f"patopt run: family {space.family}, objective {objective.name}, sampler "
-        f"{search.sampler}, {search.n_trials} trials, storage {storage}"
+        f"{search.sampler}, {search.n_trials} trials, storage {storage_desc}"
     )
     t0 = time.perf_counter()
-    study = None
     try:
-        study = run_study(
+        study, status = run_study(
             space=space,
             objective=objective,
             model=model,
             engine_orders=eos,
             band=cfg.band,
-            storage=storage,
+            storage=search.storage,
+            out_dir=out,
             study_name=search.study_name,
             sampler_name=search.sampler,
             seed=search.seed,
@@ -188,58 +269,70 @@ def run_config(
             workers=search.workers,
             grid_points=search.grid_points,
             resolution=resolution,
+            cancel=cancel,
+            fingerprint=fp,
+            new=new,
         )
-    finally:
+    except ConfigError:
+        raise
+    except BaseException:
         # an interruption loses nothing: finished trials are in the storage, and the
-        # tables are written from what is there
-        if study is None:
-            from .search.optuna_run import make_sampler, open_study
-
-            study = open_study(
-                storage, search.study_name, make_sampler(search.sampler, search.seed, space)
-            )
-        trials = trials_table(study)
-        if len(trials):
-            write_text_atomic(out / "trials.csv", trials.to_csv(index=False))
+        # table is written from what is there
+        try:
+            sampler = make_sampler(search.sampler, search.seed, space, search.grid_points)
+            study = open_study(store, search.study_name, sampler, lock)
+            _write_run_set(cfg, out, study, objective, space, search, storage_desc, False)
+        except BaseException:  # noqa: BLE001 - the original error matters more
+            pass
+        raise
     elapsed = time.perf_counter() - t0
-    best = study.best_trial
-    best_d = np.array(best.user_attrs["deviations"])
-    nominal = obj_mod.Nominal().evaluate(model, best_d, eos, cfg.band).per_eo[0]
-    fresh = objective.fresh().evaluate(model, best_d, eos, cfg.band)
-    oos = {
-        "objective": float(fresh.value[0]),
-        "in_sample": float(best.value),
-        "change_pct": 100 * (float(fresh.value[0]) / float(best.value) - 1),
-    }
-    if fresh.per_eo is not None:
-        oos["per_eo"] = {str(e): float(v) for e, v in zip(eos, fresh.per_eo[0])}
-    params = {**space.fixed, **best.params}
-    result = {
-        "family": space.family,
-        "params": params,
-        "description": space.build(best.params).describe(),
-        "deviations": best_d.tolist(),
-        "blade_types": best.user_attrs["blade_types"],
-        "tolerance_range": best.user_attrs["tolerance_range"],
-        "objective": float(best.value),
-        "objective_kind": raw.get("objective", {}).get("kind", "perturbed"),
-        "breakdown": best.user_attrs["components"],
-        "nominal_amplification": {str(e): float(v) for e, v in zip(eos, nominal)},
-        "out_of_sample": oos,
-        "engine_orders": eos,
-        "trial": best.number,
-        "n_trials": int(len(trials)),
-        "study_name": search.study_name,
-        "storage": storage,
-        "seed": search.seed,
-    }
-    write_json_atomic(out / "best.json", result)
-    plots = _plots_run(out, model, eos, cfg.band, trials, best_d)
-    log(
-        f"{len(trials)} trials in the study ({elapsed:.1f} s this run); best {best.value:.4f} "
-        f"(trial {best.number}), out-of-sample {oos['objective']:.4f}; wrote {out}"
-    )
-    return {"best": result, "trials": trials, "plots": plots, "seconds": elapsed}
+    complete = status != "cancelled"
+    res = _write_run_set(cfg, out, study, objective, space, search, storage_desc, complete)
+    best = res["best"]
+    if best is not None and complete:
+        log(
+            f"{len(res['trials'])} trials in the study ({elapsed:.1f} s this run); best "
+            f"{best['objective']:.4f} (trial {best['trial']}), out-of-sample "
+            f"{best['out_of_sample']['objective']:.4f}; wrote {out}"
+        )
+    return {**res, "seconds": elapsed}
+
+
+def _write_run_set(cfg, out, study, objective, space, search, storage_desc, complete) -> dict:
+    """trials.csv, best.json (and the plots when complete), then run.manifest.json."""
+    eos = [int(e) for e in cfg.engine_orders]
+    trials = trials_table(study)
+    n_done = len(trials)
+    where = f"{n_done}/{search.n_trials} trials finished, kept in {storage_desc}"
+    if n_done == 0:
+        saved = f"no trial finished ({where}); rerun the same command to continue"
+        return {"best": None, "trials": trials, "plots": [], "complete": False, "saved": saved}
+    best = _best_result(cfg, study, objective, space, search, storage_desc, n_done)
+    outset = OutputSet(out, "run")
+    try:
+        outset.text("trials.csv", trials.to_csv(index=False))
+        outset.json("best.json", best)
+        plots = []
+        if complete:
+            plots = _plots_run(
+                outset, cfg.model, eos, cfg.band, trials, np.array(best["deviations"])
+            )
+        outset.commit(
+            complete=complete,
+            config_hash=config_hash(cfg),
+            seed=search.seed,
+            study_name=search.study_name,
+            storage=storage_desc,
+            n_trials=n_done,
+            n_trials_wanted=search.n_trials,
+        )
+    except BaseException:
+        outset.discard()
+        raise
+    saved = f"{where}; wrote trials.csv and best.json"
+    if not complete:
+        saved += " (run.manifest.json: complete false); rerun the same command to continue"
+    return {"best": best, "trials": trials, "plots": plots, "complete": complete, "saved": saved}
 
 
 # -- patopt study ---------------------------------------------------------------------
@@ -285,8 +378,17 @@ def parse_study(section, n_blades):
     return out
 
 
-def study_config(cfg, out_dir: Path | None = None, log=None) -> pd.DataFrame:
-    """Evaluate the config's named patterns: nominal, perturbed, % diff, permuted per EO."""
+def study_config(cfg, out_dir: Path | None = None, log=None, cancel=None) -> pd.DataFrame | None:
+    """Evaluate the config's named patterns: nominal, perturbed, % diff, permuted per EO.
+
+    Writes ``study.csv``, ``study.md`` and ``study.manifest.json`` as one set. When
+    ``cancel`` is set before the tables are complete, nothing is written and None is
+    returned (the old set, if any, stays).
+    """
+
+    def cancelled():
+        return cancel is not None and cancel.is_set()
+
     log = log or (lambda m: print(m, file=sys.stderr, flush=True))
     section = cfg.raw.get("study")
     pats = parse_study(section, cfg.model.n_blades)
@@ -303,7 +405,11 @@ def study_config(cfg, out_dir: Path | None = None, log=None) -> pd.DataFrame:
     d = np.array([p[1] for p in pats])
     t0 = time.perf_counter()
     nominal = obj_mod.Nominal().evaluate(cfg.model, d, eos, cfg.band).per_eo
+    if cancelled():
+        return None
     perturbed = obj_mod.Perturbed(n=n, range=rng_, seed=seed).evaluate(cfg.model, d, eos, cfg.band)
+    if cancelled():
+        return None
     cols = {"pattern": names}
     for k, e in enumerate(eos):
         cols[f"{e}EO perturbed"] = perturbed.per_eo[:, k]
@@ -311,20 +417,25 @@ def study_config(cfg, out_dir: Path | None = None, log=None) -> pd.DataFrame:
         cols[f"{e}EO % diff"] = 100 * (perturbed.per_eo[:, k] / nominal[:, k] - 1)
     if section.get("permutations", True):
         permuted = obj_mod.Permuted(n=n, seed=seed).evaluate(cfg.model, d, eos, cfg.band).per_eo
+        if cancelled():
+            return None
         for k, e in enumerate(eos):
             cols[f"{e}EO permuted"] = permuted[:, k]
             cols[f"{e}EO permuted % diff"] = 100 * (permuted[:, k] / nominal[:, k] - 1)
     table = pd.DataFrame(cols)
     out = Path(out_dir) if out_dir is not None else cfg.output_directory
     out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(out / "study.csv", table.to_csv(index=False))
+    recover(out, "study")
+    outset = OutputSet(out, "study")
+    outset.text("study.csv", table.to_csv(index=False))
     md = ["| " + " | ".join(table.columns) + " |", "|---" * len(table.columns) + "|"]
     for _, row in table.iterrows():
         cells = [row["pattern"]] + [
             f"{v:.1f}%" if "diff" in c else f"{v:.3f}" for c, v in row.items() if c != "pattern"
         ]
         md.append("| " + " | ".join(cells) + " |")
-    write_text_atomic(out / "study.md", "\n".join(md) + "\n")
+    outset.text("study.md", "\n".join(md) + "\n")
+    outset.commit(complete=True, config_hash=config_hash(cfg), seed=seed)
     log(
         f"{len(names)} patterns x {len(eos)} EOs, {n} draws each: {time.perf_counter() - t0:.1f} s;"
         f" wrote {out / 'study.csv'} and study.md"
