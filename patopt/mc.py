@@ -8,19 +8,23 @@ min and every blade's AF), ``moments.csv``, ``fits.csv``, ``sample_size.csv``,
 
 from __future__ import annotations
 
+import io
+import json
+import shutil
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from .config import ConfigError, is_int, is_number, section
-from .io import write_text_atomic
+from .io import write_bytes_atomic, write_json_atomic
+from .outputs import OutputSet, changed_parts, config_hash, fingerprint, recover
 from .runners import DaskRunner
 from .stats import DISTRIBUTIONS, exceedance, fit_all, moments, monte_carlo
-from .stats.montecarlo import DISTRIBUTION_KINDS, evaluate_batch
+from .stats.montecarlo import DISTRIBUTION_KINDS, MonteCarloResult, evaluate_batch
 
 MC_KEYS = {
     "ranges": "list of fractions in (0, 1), e.g. [0.005, 0.01, 0.4]",
@@ -276,7 +280,7 @@ def _statistics(result, s: McSettings):
     )
 
 
-def _plots(result, best_fits, out: Path) -> list[str]:
+def _plots(result, best_fits, outset) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -306,7 +310,7 @@ def _plots(result, best_fits, out: Path) -> list[str]:
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(f"Random mistuning, {result.blade_af.shape[2]} discs per range")
     fig.tight_layout()
-    fig.savefig(out / "af_vs_range.png", dpi=120)
+    fig.savefig(outset.path("af_vs_range.png"), dpi=120)
     plt.close(fig)
     written.append("af_vs_range.png")
 
@@ -334,54 +338,171 @@ def _plots(result, best_fits, out: Path) -> list[str]:
                 ax.legend(fontsize=7)
         fig.tight_layout()
         name = "histograms_max.png" if kind == "hist" else "cdf_max.png"
-        fig.savefig(out / name, dpi=110)
+        fig.savefig(outset.path(name), dpi=110)
         plt.close(fig)
         written.append(name)
     return written
 
 
-def run_mc(cfg, settings: McSettings, out_dir: Path, log=None) -> dict:
-    """Run the study and write every output; returns the tables."""
+class _Cancelled(Exception):
+    pass
+
+
+def mc_fingerprint(cfg, s: McSettings) -> dict:
+    """What one range's numbers depend on: model, excitation and the draws."""
+    return fingerprint(
+        {
+            "[model]": cfg.model,
+            "[excitation]": {"engine_orders": list(cfg.engine_orders), "band": cfg.band},
+            "[mc] n_samples": s.n_samples,
+            "[mc] seed": s.seed,
+            "[mc] distribution": s.distribution,
+        }
+    )
+
+
+def _checkpoint(folder: Path, fp: dict, new: bool) -> None:
+    """Open (or start) the per-range checkpoint folder; a different config is an error."""
+    if new:
+        shutil.rmtree(folder, ignore_errors=True)
+    meta = folder / "meta.json"
+    if meta.exists():
+        diff = changed_parts(json.loads(meta.read_text()), fp)
+        if diff:
+            raise ConfigError(
+                f"[mc]: the unfinished run in {folder} was made with a different "
+                f"{', '.join(diff)}; rerun with --new to start again"
+            )
+    else:
+        folder.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(meta, fp)
+
+
+def _range_file(folder: Path, r: float) -> Path:
+    return folder / f"range_{float(r)!r}.npz"
+
+
+def _save_range(path: Path, r: float, blade_af: np.ndarray) -> None:
+    buf = io.BytesIO()
+    np.savez(buf, range=np.float64(r), blade_af=blade_af)
+    write_bytes_atomic(path, buf.getvalue())
+
+
+def _load_range(path: Path, shape) -> np.ndarray | None:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            af = z["blade_af"]
+    except (OSError, ValueError, KeyError):
+        return None
+    return af if af.shape == tuple(shape) else None
+
+
+def run_mc(cfg, settings: McSettings, out_dir: Path, log=None, cancel=None, new=False) -> dict:
+    """Run the study and write every output; returns the tables.
+
+    Each finished range is kept in ``out_dir/mc.checkpoint`` (NPZ), so an interrupted
+    run (``cancel`` set, or a kill) loses no finished range and a rerun computes only
+    the missing ones; the checkpoint is removed once the set is complete. An
+    interrupted run writes the tables of the finished ranges, marked
+    ``complete: false`` in ``mc.manifest.json``.
+
+    Returns
+    -------
+    dict
+        The tables, ``plots``, ``seconds``, ``complete`` and ``saved`` (one line).
+    """
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    recover(out_dir, "mc")
     model = cfg.model
+    eos = list(cfg.engine_orders)
+    ckpt = out_dir / "mc.checkpoint"
+    _checkpoint(ckpt, mc_fingerprint(cfg, settings), new)
+
+    def cancelled():
+        return cancel is not None and cancel.is_set()
+
     mapper = None
     if settings.scheduler:
-        mapper = dask_mapper(
-            model, cfg.engine_orders, cfg.band, settings.scheduler, settings.workers
-        )
+        mapper = dask_mapper(model, eos, cfg.band, settings.scheduler, settings.workers)
+
+    def map_batches(batches):
+        if cancelled():
+            raise _Cancelled
+        if mapper is not None:
+            return mapper(batches)
+        out = []
+        for b in batches:  # serially: stop between batches
+            if cancelled():
+                raise _Cancelled
+            out.append(evaluate_batch(model, b, eos, cfg.band))
+        return out
+
     t0 = time.perf_counter()
-
-    def progress(done, total):
-        el = time.perf_counter() - t0
-        eta = el / done * (total - done)
-        log(f"  range {done}/{total} done, {el:.1f} s elapsed, ETA {eta:.1f} s")
-
     log(
         f"Monte Carlo: {settings.n_samples} discs x {len(settings.ranges)} ranges x "
-        f"{len(cfg.engine_orders)} EOs on {type(model).__name__} (N = {model.n_blades})"
+        f"{len(eos)} EOs on {type(model).__name__} (N = {model.n_blades})"
     )
+    shape = (len(eos), settings.n_samples, model.n_blades)
+    done: dict = {}
+    computed = 0
     try:
-        result = monte_carlo(
-            model,
-            settings.ranges,
-            cfg.engine_orders,
-            settings.n_samples,
-            settings.seed,
-            settings.distribution,
-            cfg.band,
-            settings.batch_size,
-            map_batches=mapper,
-            progress=progress,
-        )
+        for i, r in enumerate(settings.ranges):
+            path = _range_file(ckpt, r)
+            af = _load_range(path, shape) if path.exists() else None
+            if af is None:
+                if cancelled():
+                    break
+                try:
+                    res = monte_carlo(
+                        model,
+                        [r],
+                        eos,
+                        settings.n_samples,
+                        settings.seed,
+                        settings.distribution,
+                        cfg.band,
+                        settings.batch_size,
+                        map_batches=map_batches,
+                    )
+                except _Cancelled:
+                    break
+                af = res.blade_af[0]
+                _save_range(path, r, af)
+                computed += 1
+            done[i] = af
+            el = time.perf_counter() - t0
+            n_left = len(settings.ranges) - i - 1
+            eta = el / max(computed, 1) * n_left if computed else 0.0
+            log(f"  range {i + 1}/{len(settings.ranges)} done, {el:.1f} s elapsed, ETA {eta:.1f} s")
     finally:
         if mapper is not None:
             mapper.close()
     t_mc = time.perf_counter() - t0
+    finished = sorted(done)
+    complete = len(finished) == len(settings.ranges)
+    if not finished:
+        saved = "no range finished (nothing written); rerun the same command to start again"
+        empty = pd.DataFrame()
+        return {
+            "summary": empty,
+            "reduction": empty,
+            "complete": False,
+            "saved": saved,
+            "seconds": t_mc,
+        }
+    result = MonteCarloResult(
+        ranges=np.array([settings.ranges[i] for i in finished]),
+        engine_orders=np.asarray(eos, dtype=int),
+        blade_af=np.stack([done[i] for i in finished]),
+    )
     summary = summarise(result)
     red = reduction(summary)
     t1 = time.perf_counter()
-    mom, fits, sizes, exc, best = _statistics(result, settings)
+    # an interrupted run writes its finished ranges quickly: no fits, no plots
+    stat_settings = settings if complete else replace(settings, fit=False)
+    mom, fits, sizes, exc, best = _statistics(result, stat_settings)
     t_stats = time.perf_counter() - t1
 
     n, nb = settings.n_samples, model.n_blades
@@ -397,23 +518,43 @@ def run_mc(cfg, settings: McSettings, out_dir: Path, log=None) -> dict:
     )
     blades = pd.DataFrame(result.blade_af.reshape(-1, nb), columns=[f"b_{j}" for j in range(nb)])
     samples = pd.concat([samples, blades], axis=1)
-    for name, table in (
-        ("summary.csv", summary),
-        ("samples.csv", samples),
-        ("moments.csv", mom),
-        ("fits.csv", fits),
-        ("sample_size.csv", sizes),
-        ("exceedance.csv", exc),
-    ):
-        write_text_atomic(out_dir / name, table.to_csv(index=False))
-    write_text_atomic(out_dir / "summary.md", summary_markdown(summary, red))
-    plots = _plots(result, best, out_dir)
-    rate = n * len(settings.ranges) * len(cfg.engine_orders) / t_mc
-    log(
-        f"forced response {t_mc:.1f} s ({rate:,.0f} pattern x EO evaluations/s), "
-        f"statistics {t_stats:.1f} s; wrote {out_dir}"
-    )
+    outset = OutputSet(out_dir, "mc")
+    try:
+        tables = [("summary.csv", summary), ("samples.csv", samples), ("moments.csv", mom)]
+        if complete:
+            tables += [("fits.csv", fits), ("sample_size.csv", sizes), ("exceedance.csv", exc)]
+        for name, table in tables:
+            outset.text(name, table.to_csv(index=False))
+        outset.text("summary.md", summary_markdown(summary, red))
+        plots = _plots(result, best, outset) if complete else []
+        outset.commit(
+            complete=complete,
+            config_hash=config_hash(cfg),
+            seed=settings.seed,
+            ranges_finished=[float(r) for r in result.ranges],
+            ranges_wanted=[float(r) for r in settings.ranges],
+        )
+    except BaseException:
+        outset.discard()
+        raise
+    if complete:
+        shutil.rmtree(ckpt, ignore_errors=True)
+        rate = n * computed * len(eos) / t_mc
+        log(
+            f"forced response {t_mc:.1f} s ({rate:,.0f} pattern x EO evaluations/s), "
+            f"statistics {t_stats:.1f} s; wrote {out_dir}"
+        )
+        saved = f"all {len(finished)} ranges; wrote {out_dir}"
+    else:
+        saved = (
+            f"{len(finished)}/{len(settings.ranges)} ranges finished (kept in {ckpt}); wrote "
+            f"their summary, samples and moments to {out_dir} (mc.manifest.json: complete "
+            "false); rerun the same "
+            "command to compute the rest"
+        )
     return {
+        "complete": complete,
+        "saved": saved,
         "result": result,
         "summary": summary,
         "reduction": red,

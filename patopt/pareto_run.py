@@ -7,13 +7,15 @@ generation), ``evaluations.csv`` (every distinct design) and ``pareto.png`` into
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from .config import ConfigError, is_int, is_number, section
-from .io import write_text_atomic
+from .io import write_json_atomic
+from .outputs import OutputSet, changed_parts, config_hash, fingerprint, recover
 from .runners import make_runner
 from .search.pareto import PARETO_FAMILIES, ParetoSpace, pareto_search, random_reference
 from .search.space import parse_objective
@@ -134,7 +136,7 @@ def parse_pareto(raw: dict, n_blades: int) -> dict:
     }
 
 
-def _plot(front, out: Path, reference):
+def _plot(front, outset, reference):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -171,8 +173,46 @@ def _plot(front, out: Path, reference):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "pareto.png", dpi=120)
+    fig.savefig(outset.path("pareto.png"), dpi=120)
     plt.close(fig)
+
+
+def pareto_fingerprint(cfg, objective) -> dict:
+    """What a Pareto search's generations depend on (not ``n_generations``, ``workers``,
+    ``chunks`` or ``random_reference_samples``: a longer run of the same search
+    continues a shorter one)."""
+    sec = dict(cfg.raw.get("pareto") or {})
+    for k in ("n_generations", "workers", "chunks", "random_reference_samples"):
+        sec.pop(k, None)
+    return fingerprint(
+        {
+            "[model]": cfg.model,
+            "[excitation]": {"engine_orders": list(cfg.engine_orders), "band": cfg.band},
+            "[objective]": objective,
+            "[pareto]": sec,
+        }
+    )
+
+
+CHECKPOINT = "pareto.checkpoint.json"
+
+
+def _read_checkpoint(path: Path, fp: dict, new: bool) -> list | None:
+    """The evaluation records of an unfinished run, or None; a different config is an
+    error naming the parts that changed."""
+    if new or not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    diff = changed_parts(data.get("fingerprint"), fp)
+    if diff:
+        raise ConfigError(
+            f"[pareto]: the unfinished run in {path} was made with a different "
+            f"{', '.join(diff)}; rerun with --new to start again"
+        )
+    return data.get("rows") or None
 
 
 def run_pareto(
@@ -181,8 +221,24 @@ def run_pareto(
     workers: int | None = None,
     scheduler: str | None = None,
     log=None,
+    cancel=None,
+    new: bool = False,
 ) -> dict:
-    """Run the Pareto study of a config and write its outputs."""
+    """Run the Pareto study of a config and write its outputs.
+
+    After every generation the evaluations so far go to ``pareto.checkpoint.json``
+    (JSON); a rerun of an unfinished search replays it from there (see
+    :func:`patopt.pareto_search`, ``resume``) and continues from the last finished
+    generation. When ``cancel`` is set, the search stops before the next generation and
+    the tables of the finished generations are written (no plot, no random reference),
+    marked ``complete: false`` in ``pareto.manifest.json``; the checkpoint is removed
+    once the set is complete.
+
+    Returns
+    -------
+    dict
+        ``front``, ``history``, ``seconds``, ``complete`` and ``saved`` (one line).
+    """
     log = log or (lambda m: print(m, file=sys.stderr, flush=True))
     kw = parse_pareto(cfg.raw, cfg.model.n_blades)
     objective = parse_objective(cfg.raw.get("objective"), default_seed=kw["seed"])
@@ -193,32 +249,92 @@ def run_pareto(
     n_ref = kw.pop("random_reference_samples")
     out = Path(out_dir) if out_dir is not None else cfg.output_directory
     out.mkdir(parents=True, exist_ok=True)
+    recover(out, "pareto")
+    fp = pareto_fingerprint(cfg, objective)
+    ckpt = out / CHECKPOINT
+    resume = _read_checkpoint(ckpt, fp, new)
+    n_gen = kw.get("n_generations", 30)
+    state = {"generation": 0}
+
+    def on_generation(gen, rows):
+        state["generation"] = gen
+        write_json_atomic(ckpt, {"fingerprint": fp, "generation": gen, "rows": rows})
+
     runner = make_runner(n_workers, scheduler)
     log(
         f"patopt pareto: families {', '.join(kw['space'].families)}, population "
-        f"{kw.get('pop_size', 40)}, {kw.get('n_generations', 30)} generations, objective "
+        f"{kw.get('pop_size', 40)}, {n_gen} generations, objective "
         f"{objective.name}, runner {type(runner).__name__}"
+        + (f"; resuming from {len(resume)} evaluations in {ckpt.name}" if resume else "")
     )
     try:
         res = pareto_search(
-            cfg.model, cfg.engine_orders, objective=objective, band=cfg.band, runner=runner, **kw
+            cfg.model,
+            cfg.engine_orders,
+            objective=objective,
+            band=cfg.band,
+            runner=runner,
+            cancel=cancel,
+            resume=resume,
+            on_generation=on_generation,
+            **kw,
         )
     finally:
         runner.close()
+    gen = state["generation"]
+    if not len(res.front) and not res.complete:
+        saved = "no generation finished (nothing written); rerun the same command to start again"
+        return {
+            "front": res.front,
+            "history": res.history,
+            "seconds": res.seconds,
+            "complete": False,
+            "saved": saved,
+        }
     front = res.front.copy()
-    front["random_reference"] = random_reference(
-        cfg.model,
-        cfg.engine_orders,
-        front["tolerance_range"],
-        n_ref,
-        kw["seed"],
-        cfg.band,
-        getattr(objective, "range", 0.0),
-    )
-    write_text_atomic(out / "pareto.csv", front.to_csv(index=False))
-    write_text_atomic(out / "history.csv", res.history.to_csv(index=False))
-    write_text_atomic(out / "evaluations.csv", res.evaluations.to_csv(index=False))
-    _plot(front, out, front["random_reference"].to_numpy())
+    if res.complete:
+        front["random_reference"] = random_reference(
+            cfg.model,
+            cfg.engine_orders,
+            front["tolerance_range"],
+            n_ref,
+            kw["seed"],
+            cfg.band,
+            getattr(objective, "range", 0.0),
+        )
+    else:
+        front["random_reference"] = np.nan
+    outset = OutputSet(out, "pareto")
+    try:
+        outset.text("pareto.csv", front.to_csv(index=False))
+        outset.text("history.csv", res.history.to_csv(index=False))
+        outset.text("evaluations.csv", res.evaluations.to_csv(index=False))
+        if res.complete:
+            _plot(front, outset, front["random_reference"].to_numpy())
+        outset.commit(
+            complete=res.complete,
+            config_hash=config_hash(cfg),
+            seed=kw["seed"],
+            generations_finished=gen,
+            generations_wanted=n_gen,
+        )
+    except BaseException:
+        outset.discard()
+        raise
+    if not res.complete:
+        saved = (
+            f"{gen}/{n_gen} generations finished (checkpoint {ckpt}); wrote their "
+            f"pareto.csv, history.csv and evaluations.csv (pareto.manifest.json: complete "
+            "false); rerun the same command to resume"
+        )
+        return {
+            "front": front,
+            "history": res.history,
+            "seconds": res.seconds,
+            "complete": False,
+            "saved": saved,
+        }
+    ckpt.unlink(missing_ok=True)
     n_eval = int(res.history["evaluations"].iloc[-1]) if len(res.history) else 0
     designs = len(res.evaluations)
     per_s = designs * getattr(objective, "n", 1) * len(cfg.engine_orders) / res.seconds
@@ -227,7 +343,13 @@ def run_pareto(
         f"{designs / res.seconds:.1f} designs/s, {per_s:,.0f} pattern x EO evaluations/s; "
         f"front of {len(front)}; wrote {out}"
     )
-    return {"front": front, "history": res.history, "seconds": res.seconds}
+    return {
+        "front": front,
+        "history": res.history,
+        "seconds": res.seconds,
+        "complete": True,
+        "saved": f"all {gen} generations; wrote {out}",
+    }
 
 
 def front_table(front) -> str:

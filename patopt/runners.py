@@ -43,6 +43,9 @@ class SerialRunner(Runner):
 def _single_thread_numba():
     import numba
 
+    from .interrupt import ignore_sigint
+
+    ignore_sigint()  # Ctrl-C reaches the whole process group: the parent decides
     numba.set_num_threads(1)
 
 

@@ -195,12 +195,15 @@ class ParetoResult:
     evaluations : pandas.DataFrame
         Every distinct design evaluated (same columns as ``front`` plus ``feasible``).
     seconds : float
+    complete : bool
+        False when the search was cancelled: the result holds the finished generations.
     """
 
     front: pd.DataFrame
     history: pd.DataFrame
     evaluations: pd.DataFrame
     seconds: float
+    complete: bool = True
 
 
 def pareto_search(
@@ -221,6 +224,9 @@ def pareto_search(
     chunks=4,
     resolution=1e-4,
     progress=True,
+    cancel=None,
+    resume=None,
+    on_generation=None,
 ):
     """NSGA-II over a mixed pattern space; see the module docstring.
 
@@ -243,6 +249,17 @@ def pareto_search(
     chunks : int
         Chunks per generation given to the runner (fixed, so results do not depend on
         the runner).
+    cancel : threading.Event-like, optional
+        When set, the search stops before its next generation and returns what the
+        finished generations found (``complete=False``).
+    resume : list of dict, optional
+        The evaluation records of an earlier run of the same search (``rows`` given to
+        ``on_generation``): the search replays from the start with the same seed,
+        taking these designs' scores instead of computing them, so it continues
+        exactly where that run stopped and gives the numbers of an uninterrupted run.
+    on_generation : callable(generation, rows), optional
+        Called after every finished generation with every evaluation record so far
+        (plain JSON-able dicts): the checkpoint hook.
 
     Returns
     -------
@@ -263,8 +280,17 @@ def pareto_search(
     constraints = [c for c in (max_nominal_af, min_tolerance_range) if c is not None]
     cache: dict = {}
     rows: list = []
+    replay = {}
+    for rec in resume or ():
+        d = np.array([rec[f"d_{b}"] for b in range(n)], dtype=float)
+        replay[np.round(d, 12).tobytes()] = rec
+
+    class _Cancelled(Exception):
+        pass
 
     def evaluate(designs):
+        if cancel is not None and cancel.is_set():
+            raise _Cancelled
         devs = [design_deviations(x, space, n) for x in designs]
         keys = [np.round(d, 12).tobytes() for d in devs]
         todo = [i for i, k in enumerate(keys) if k not in cache]
@@ -272,16 +298,18 @@ def pareto_search(
         for i in todo:
             uniq.setdefault(keys[i], i)
         idx = list(uniq.values())
-        if idx:
-            batch = np.array([devs[i] for i in idx])
-            parts = np.array_split(np.arange(len(idx)), min(chunks, len(idx)))
+        fresh = [i for i in idx if keys[i] not in replay]
+        if fresh:
+            batch = np.array([devs[i] for i in fresh])
+            parts = np.array_split(np.arange(len(fresh)), min(chunks, len(fresh)))
             out = runner.map(score_batch, [(model, objective, batch[p], eos, band) for p in parts])
             value = np.concatenate([o[0] for o in out])
             per_eo = np.concatenate([o[1] for o in out])
             nominal = np.concatenate([o[2] for o in out])
-            for j, i in enumerate(idx):
+            computed = {}
+            for j, i in enumerate(fresh):
                 d = devs[i]
-                rec = {
+                computed[i] = {
                     **design_params(designs[i]),
                     "blade_types": count_blade_types(d, resolution),
                     "objective": float(value[j]),
@@ -291,8 +319,10 @@ def pareto_search(
                     **{f"nominal_{e}EO": float(nominal[j, k]) for k, e in enumerate(eos)},
                     **{f"d_{b}": float(d[b]) for b in range(n)},
                 }
-                cache[keys[i]] = rec
-                rows.append(rec)
+        for i in idx:  # in the order of a run from scratch, replayed or computed
+            rec = replay[keys[i]] if keys[i] not in cache and keys[i] in replay else computed[i]
+            cache[keys[i]] = rec
+            rows.append(rec)
         return [cache[k] for k in keys]
 
     def objectives_of(recs):
@@ -357,6 +387,8 @@ def pareto_search(
                     "min_blade_types": float(F[:, 1].min()) if len(F) else np.nan,
                 }
             )
+            if on_generation is not None:
+                on_generation(algorithm.n_gen, rows)
             if progress:
                 el = time.perf_counter() - t0
                 eta = el / algorithm.n_gen * (n_generations - algorithm.n_gen)
@@ -369,14 +401,26 @@ def pareto_search(
                 )
 
     algorithm = MixedVariableGA(pop_size=pop_size, survival=RankAndCrowdingSurvival())
-    minimize(
-        _Problem(),
-        algorithm,
-        ("n_gen", n_generations),
-        seed=seed,
-        callback=_Progress(),
-        verbose=False,
-    )
+    complete = True
+    try:
+        minimize(
+            _Problem(),
+            algorithm,
+            ("n_gen", n_generations),
+            seed=seed,
+            callback=_Progress(),
+            verbose=False,
+        )
+    except _Cancelled:
+        complete = False
+    if not rows:
+        return ParetoResult(
+            front=pd.DataFrame(),
+            history=pd.DataFrame(history),
+            evaluations=pd.DataFrame(),
+            seconds=time.perf_counter() - t0,
+            complete=complete,
+        )
     evals = pd.DataFrame(rows)
     evals["feasible"] = [feasible(r) for r in rows]
     ok = evals[evals["feasible"]].reset_index(drop=True)
@@ -390,6 +434,7 @@ def pareto_search(
         history=pd.DataFrame(history),
         evaluations=evals,
         seconds=time.perf_counter() - t0,
+        complete=complete,
     )
 
 
