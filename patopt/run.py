@@ -247,6 +247,9 @@ def run_config(
     store, storage_desc, lock = make_storage(search.storage, out)
     eos = [int(e) for e in cfg.engine_orders]
     fp = run_fingerprint(cfg, raw.get("pattern"), objective)
+    # a study made with another config is an error before anything is printed or run
+    sampler = make_sampler(search.sampler, search.seed, space, search.grid_points)
+    open_study(store, search.study_name, sampler, lock, fp, new)
     log(
         f"patopt run: family {space.family}, objective {objective.name}, sampler "
         f"{search.sampler}, {search.n_trials} trials, storage {storage_desc}"
@@ -271,7 +274,6 @@ def run_config(
             resolution=resolution,
             cancel=cancel,
             fingerprint=fp,
-            new=new,
         )
     except ConfigError:
         raise
@@ -279,7 +281,6 @@ def run_config(
         # an interruption loses nothing: finished trials are in the storage, and the
         # table is written from what is there
         try:
-            sampler = make_sampler(search.sampler, search.seed, space, search.grid_points)
             study = open_study(store, search.study_name, sampler, lock)
             _write_run_set(cfg, out, study, objective, space, search, storage_desc, False)
         except BaseException:  # noqa: BLE001 - the original error matters more

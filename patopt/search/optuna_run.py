@@ -130,10 +130,41 @@ def make_storage(storage, out_dir=None):
 
 def _journal(path: Path):
     from optuna.storages import JournalStorage
-    from optuna.storages.journal import JournalFileBackend, JournalFileOpenLock
+    from optuna.storages.journal import JournalFileBackend
+
+    try:
+        from optuna.storages.journal._file import BaseJournalFileLock
+    except ImportError:  # pragma: no cover - the backend only calls acquire/release
+        BaseJournalFileLock = object
+
+    class FlockLock(BaseJournalFileLock):
+        """``fcntl.flock`` on ``<journal>.flock``: the kernel releases it when its holder
+        dies, so a killed writer never leaves a lock behind (optuna's own file locks
+        wait out a grace period)."""
+
+        def __init__(self, lock_path):
+            self.lock_path, self.fd = lock_path, None
+
+        def acquire(self) -> bool:
+            import fcntl
+
+            self.fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+            fcntl.flock(self.fd, fcntl.LOCK_EX)
+            return True
+
+        def release(self) -> None:
+            import fcntl
+
+            fd, self.fd = self.fd, None
+            if fd is not None:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_UN)
+                finally:
+                    os.close(fd)
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    return JournalStorage(JournalFileBackend(str(path), lock_obj=JournalFileOpenLock(str(path))))
+    lock = FlockLock(str(path) + ".flock")
+    return JournalStorage(JournalFileBackend(str(path), lock_obj=lock))
 
 
 def _rdb(url: str):
