@@ -18,6 +18,7 @@ the way out, so a clean exit leaves no RUNNING trial.
 
 from __future__ import annotations
 
+import json
 import multiprocessing as mp
 import os
 import socket
@@ -38,6 +39,7 @@ __all__ = [
     "trial_result",
     "fail_stale_trials",
     "fail_own_running",
+    "sync_journal",
 ]
 
 SAMPLERS = ("tpe", "random", "grid", "cmaes")
@@ -133,9 +135,9 @@ def _journal(path: Path):
     from optuna.storages.journal import JournalFileBackend
 
     try:
-        from optuna.storages.journal._file import BaseJournalFileLock
-    except ImportError:  # pragma: no cover - the backend only calls acquire/release
-        BaseJournalFileLock = object
+        from optuna.storages.journal._file import BaseJournalFileLock, get_lock_file
+    except ImportError:  # pragma: no cover - optuna moved its private helpers
+        return JournalStorage(JournalFileBackend(str(path)))
 
     class FlockLock(BaseJournalFileLock):
         """``fcntl.flock`` on ``<journal>.flock``: the kernel releases it when its holder
@@ -162,9 +164,33 @@ def _journal(path: Path):
                 finally:
                     os.close(fd)
 
+    class Backend(JournalFileBackend):
+        """Appends without an fsync per record (optuna's backend syncs every write,
+        about 8 per trial): a killed process loses nothing, since its writes are
+        already in the kernel's cache; :func:`sync_journal` flushes the file to disk
+        when a run ends. Only a crash of the machine itself can lose the last records
+        (a torn last line is skipped when the journal is read)."""
+
+        def append_logs(self, logs):
+            text = "\n".join(json.dumps(log, separators=(",", ":")) for log in logs) + "\n"
+            with get_lock_file(self._lock):
+                with open(self._file_path, "ab") as f:
+                    f.write(text.encode("utf-8"))
+
     path.parent.mkdir(parents=True, exist_ok=True)
     lock = FlockLock(str(path) + ".flock")
-    return JournalStorage(JournalFileBackend(str(path), lock_obj=lock))
+    return JournalStorage(Backend(str(path), lock_obj=lock))
+
+
+def sync_journal(storage) -> None:
+    """Flush a journal file storage to disk (no-op for other storages)."""
+    path = getattr(getattr(storage, "_backend", None), "_file_path", None)
+    if path and os.path.exists(path):
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
 
 
 def _rdb(url: str):
@@ -416,6 +442,7 @@ def _work(study, func, n_total, timeout, cancel, lock, progress=None, stop_if=No
                 return "done"
     finally:
         fail_own_running(study)
+        sync_journal(study._storage)
 
 
 def _worker_init(event):
