@@ -255,18 +255,21 @@ def test_stale_trials_only_when_their_lease_expired(tmp_path):
         {"host": host, "pid": alive.pid, "time": now},  # running on this host: kept
         {"host": "elsewhere", "pid": 1, "time": now},  # another host, recent: kept
         {"host": "elsewhere", "pid": 1, "time": now - 7 * 3600},  # another host, expired
+        None,  # claimed but never leased: its process died in between (we hold the lock)
     ]
     try:
         for lease in leases:
             t = study.ask()
             t.suggest_float("x", 0.0, 1.0)
-            t.set_user_attr("lease", lease)
-        assert fail_stale_trials(study) == [0, 3]
+            if lease is not None:
+                t.set_user_attr("lease", lease)
+        assert fail_stale_trials(study) == [0, 3, 4]
         trials = study.get_trials()
-        assert [t.state.name for t in trials[:4]] == ["FAIL", "RUNNING", "RUNNING", "FAIL"]
-        retries = trials[4:]  # the stale trials' parameters are queued again
-        assert [t.state.name for t in retries] == ["WAITING", "WAITING"]
-        assert [t.user_attrs["retry_of"] for t in retries] == [0, 3]
+        states = [t.state.name for t in trials[:5]]
+        assert states == ["FAIL", "RUNNING", "RUNNING", "FAIL", "FAIL"]
+        retries = trials[5:]  # the stale trials' parameters are queued again
+        assert [t.state.name for t in retries] == ["WAITING"] * 3
+        assert [t.user_attrs["retry_of"] for t in retries] == [0, 3, 4]
         assert retries[0].system_attrs["fixed_params"] == trials[0].params
         assert fail_stale_trials(study) == []  # a live worker's trial is never touched
     finally:

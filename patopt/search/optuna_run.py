@@ -312,13 +312,24 @@ def _lease() -> dict:
     return {"host": socket.gethostname(), "pid": os.getpid(), "time": time.time()}
 
 
-def _is_stale(trial, now: float, host: str) -> bool:
+def _unleased_after(storage) -> float:
+    """How long a RUNNING trial without a lease may be live: 0 s when every writer of
+    the storage takes our lock to claim and lease (a journal or SQLite file), so such a
+    trial's creator died between the two; otherwise :data:`UNLEASED_SECONDS`."""
+    inner = getattr(storage, "_backend", storage)
+    if type(inner).__name__ == "JournalStorage" or type(storage).__name__ == "JournalStorage":
+        return 0.0
+    url = str(getattr(inner, "url", ""))
+    return 0.0 if url.startswith("sqlite") else UNLEASED_SECONDS
+
+
+def _is_stale(trial, now: float, host: str, unleased_after: float = UNLEASED_SECONDS) -> bool:
     from ..interrupt import pid_alive
 
     lease = trial.user_attrs.get("lease")
     if not isinstance(lease, dict):
         start = trial.datetime_start.timestamp() if trial.datetime_start else now
-        return now - start > UNLEASED_SECONDS
+        return now - start >= unleased_after
     if lease.get("host") == host:
         return not pid_alive(lease.get("pid", -1))
     return now - float(lease.get("time", now)) > LEASE_SECONDS
@@ -327,15 +338,18 @@ def _is_stale(trial, now: float, host: str) -> bool:
 def fail_stale_trials(study, trials=None) -> list[int]:
     """Fail every RUNNING trial whose lease has expired and queue its parameters again.
 
-    Call under the study's lock. Returns the numbers of the trials failed.
+    Call under the study's lock (trials are claimed and leased under it, so a RUNNING
+    trial without a lease on a journal or SQLite file was left by a process that died
+    between the two). Returns the numbers of the trials failed.
     """
     from optuna.trial import TrialState
 
     now, host = time.time(), socket.gethostname()
+    unleased = _unleased_after(study._storage)
     trials = trials if trials is not None else study.get_trials(deepcopy=False)
     failed = []
     for t in trials:
-        if t.state != TrialState.RUNNING or not _is_stale(t, now, host):
+        if t.state != TrialState.RUNNING or not _is_stale(t, now, host, unleased):
             continue
         try:
             study._storage.set_trial_state_values(t._trial_id, TrialState.FAIL)
