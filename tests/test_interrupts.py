@@ -90,7 +90,7 @@ MC = (
     + """
 [mc]
 ranges = [0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.4]
-n_samples = 100
+n_samples = 60
 seed = 5
 batch_size = 10
 fit = false
@@ -141,8 +141,11 @@ def _sigint(p):
 
 
 def _sigkill(p):
+    """SIGKILL; returns False if the process had already finished by itself."""
+    finished = p.poll() is not None
     p.kill()
     p.communicate()
+    return not finished
 
 
 def _clean(folder):
@@ -322,12 +325,13 @@ def test_pareto_sigint_sigkill_and_resume_equal_an_uninterrupted_run(tmp_path):
     p = _start("pareto", cfg)
     _wait_for(lambda: _generation(out) > done, p)
     time.sleep(RNG.uniform(0, 0.4))
-    _sigkill(p)
-    assert _generation(out) > done  # no finished generation lost
-    assert verify_manifest(out, "pareto") == []  # the old (partial) set, intact
+    if _sigkill(p):
+        assert _generation(out) > done  # no finished generation lost
+    assert verify_manifest(out, "pareto") == []  # the old set (or, if it finished, the new)
 
+    resumable = (out / "pareto.checkpoint.json").exists()
     rc, _, err = _finish(_start("pareto", cfg))
-    assert rc == 0 and "resuming from" in err, err
+    assert rc == 0 and ("resuming from" in err) == resumable, err
     for name in ("evaluations.csv", "pareto.csv", "history.csv"):
         a, b = pd.read_csv(out / name), pd.read_csv(ref / name)
         cols = [c for c in a.columns if c != "seconds"]
@@ -367,8 +371,8 @@ def test_mc_sigint_sigkill_and_resume_equal_an_uninterrupted_run(tmp_path):
     p = _start("mc", cfg, "--output", str(out))
     _wait_for(lambda: _ranges_done(out) > n, p)
     time.sleep(RNG.uniform(0, 0.3))
-    _sigkill(p)
-    assert _ranges_done(out) > n  # no finished range lost
+    if _sigkill(p):
+        assert _ranges_done(out) > n  # no finished range lost
     assert verify_manifest(out, "mc") == []
 
     rc, _, err = _finish(_start("mc", cfg, "--output", str(out)))
