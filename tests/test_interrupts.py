@@ -111,6 +111,7 @@ def _start(*args):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        start_new_session=True,  # its own process group, as a terminal gives a command
     )
 
 
@@ -131,7 +132,7 @@ def _wait_for(pred, proc, timeout=90):
 
 
 def _sigint(p):
-    p.send_signal(signal.SIGINT)
+    os.killpg(p.pid, signal.SIGINT)  # like Ctrl-C: the whole group, workers included
     rc, _, err = _finish(p)
     lines = [ln for ln in err.splitlines() if ln.startswith("patopt:")]
     assert rc == 130, err
@@ -182,14 +183,14 @@ def test_run_sigint_sigkill_and_resume(tmp_path):
     out = tmp_path / "run"
     cfg = _config(tmp_path, "run", RUN, out)
 
-    # SIGINT at a random moment once trials are finishing
-    p = _start("run", cfg)
+    # Ctrl-C at a random moment once trials are finishing, with two worker processes
+    p = _start("run", cfg, "--workers", "2")
     _wait_for(lambda: _states(out)["COMPLETE"] >= 2, p)
     time.sleep(RNG.uniform(0, 0.5))
     before = _values(out)
     line = _sigint(p)
     states = _states(out)
-    assert states["RUNNING"] == 0  # the interrupted trial finished (or was failed)
+    assert states["RUNNING"] == 0  # the workers' trials finished (or were failed)
     first = _values(out)
     assert before.items() <= first.items()  # nothing finished was lost or changed
     assert f"{len(first)}/2000 trials finished" in line
