@@ -223,6 +223,44 @@ def test_run_sigint_sigkill_and_resume(tmp_path):
     _clean(out)
 
 
+def test_a_second_ctrl_c_stops_at_once_and_leaves_no_running_trial(tmp_path):
+    out = tmp_path / "twice"
+    p = _start("run", _config(tmp_path, "twice", RUN, out))
+    _wait_for(lambda: _states(out)["COMPLETE"] >= 2, p)
+    time.sleep(RNG.uniform(0, 0.3))
+    os.killpg(p.pid, signal.SIGINT)
+    time.sleep(0.002)
+    os.killpg(p.pid, signal.SIGINT)  # raises KeyboardInterrupt wherever the run is
+    rc, _, err = _finish(p)
+    lines = [ln for ln in err.splitlines() if ln.startswith("patopt:")]
+    assert rc == 130 and len(lines) == 1 and lines[0].startswith("patopt: interrupted")
+    assert "Traceback" not in err, err
+    assert _states(out)["RUNNING"] == 0
+
+
+class _CancelAfter:
+    """A cancel event (the jobs contract: ``is_set()``) set after ``n`` checks."""
+
+    def __init__(self, n):
+        self.n = n
+
+    def is_set(self):
+        self.n -= 1
+        return self.n < 0
+
+
+def test_a_cancelled_run_job_returns_its_partial_result(tmp_path):
+    from patopt.jobs import prepare
+
+    out = tmp_path / "job"
+    job = prepare("run", _config(tmp_path, "job", RUN, out))
+    res = job.execute(out, cancel=_CancelAfter(4), progress=lambda f, m: None)
+    assert res["complete"] is False and "trials finished" in res["saved"]
+    done = _states(out)
+    assert done["RUNNING"] == 0 and res["n_trials"] == done["COMPLETE"] >= 1
+    assert read_manifest(out, "run")["complete"] is False
+
+
 @pytest.mark.parametrize("storage", ["journal", "sqlite"])
 def test_two_runs_on_one_fresh_store_give_exactly_n_trials(tmp_path, storage):
     from sqlalchemy.engine import URL
@@ -384,17 +422,6 @@ def test_mc_sigint_sigkill_and_resume_equal_an_uninterrupted_run(tmp_path):
     assert man["complete"] is True and verify_manifest(out, "mc") == []
     assert not (out / "mc.checkpoint").exists()
     _clean(out)
-
-
-class _CancelAfter:
-    """A cancel event that becomes set after ``n`` checks."""
-
-    def __init__(self, n):
-        self.n = n
-
-    def is_set(self):
-        self.n -= 1
-        return self.n < 0
 
 
 def test_resuming_a_checkpoint_of_another_config_exits_2(tmp_path, capsys):

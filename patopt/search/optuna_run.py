@@ -438,8 +438,8 @@ def _work(study, func, n_total, timeout, cancel, lock, progress=None, stop_if=No
                 if done + running < n_total:
                     trial = study.ask()
                     trial.set_user_attr("lease", _lease())
-            if trial is None:
-                if cancel is not None:
+            if trial is None:  # the others' trials fill the total: wait for them
+                if hasattr(cancel, "wait"):
                     cancel.wait(0.2)
                 else:
                     time.sleep(0.2)
@@ -455,8 +455,14 @@ def _work(study, func, n_total, timeout, cancel, lock, progress=None, stop_if=No
             if getattr(study, "_stop_flag", False):  # the grid sampler has run its grid
                 return "done"
     finally:
-        fail_own_running(study)
-        sync_journal(study._storage)
+        # on every way out (a second Ctrl-C included): fail our unfinished trial, and
+        # one claimed but not yet leased when the interrupt came
+        try:
+            fail_own_running(study)
+            with file_lock(lock):
+                fail_stale_trials(study)
+        finally:
+            sync_journal(study._storage)
 
 
 def _worker_init(event):
