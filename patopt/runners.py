@@ -81,9 +81,12 @@ class DaskRunner(Runner):
                 "a Dask scheduler needs the dask extra: pip install 'patopt[dask]'"
             ) from None
         if scheduler == "local":
-            self.cluster = LocalCluster(
-                n_workers=workers, threads_per_worker=1, dashboard_address=None, processes=True
-            )
+            from .interrupt import sigint_ignored
+
+            with sigint_ignored():  # workers ignore Ctrl-C: the parent stops them
+                self.cluster = LocalCluster(
+                    n_workers=workers, threads_per_worker=1, dashboard_address=None, processes=True
+                )
             self.client = Client(self.cluster)
         else:
             self.cluster, self.client = None, Client(scheduler)
