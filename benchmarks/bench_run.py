@@ -12,9 +12,10 @@ perturbations at 3, 6 and 13EO, TPE) twice in the same process, side by side:
   lease, one ``result`` attribute per trial.
 
 Both use the same sampler seed, objective and model; the engine work per trial is the
-same, so the ratio is what the storage and the bookkeeping cost. The two runs are
-repeated in alternating order (``--repeats``) and the best of each is compared, which
-keeps a busy machine from favouring one of them.
+same, so the ratio is what the storage and the bookkeeping cost. After each repeat the
+engine alone scores the same patterns (no storage, no sampler): run time minus that is
+the overhead. The two runs are repeated in alternating order (``--repeats``) and the
+best of each is compared, which keeps a busy machine from favouring one of them.
 
     python benchmarks/bench_run.py                # 200 trials, 2 repeats
     python benchmarks/bench_run.py --trials 50 --repeats 1
@@ -133,17 +134,9 @@ def main(argv=None):
     space = parse_pattern(cfg.raw.get("pattern"), model.n_blades)
     objective = parse_objective(cfg.raw.get("objective"), default_seed=search.seed)
     eos = [int(e) for e in cfg.engine_orders]
-    d0 = space.build(
-        {k: p.low for k, p in space.search.items() if p.kind != "choice"}
-        | {k: p.choices[0] for k, p in space.search.items() if p.kind == "choice"}
-    ).deviations(model.n_blades)
-    objective.evaluate(model, d0, eos, cfg.band)  # compile the kernels first
-    t = time.perf_counter()
-    for _ in range(5):
-        objective.evaluate(model, d0, eos, cfg.band)
-    engine = (time.perf_counter() - t) / 5
+    objective.evaluate(model, np.zeros(model.n_blades), eos, cfg.band)  # compile first
 
-    times = {"old": [], "new": []}
+    times = {"old": [], "new": [], "engine": []}
     values = {}
     with tempfile.TemporaryDirectory() as tmp:
         for rep in range(args.repeats):
@@ -175,11 +168,19 @@ def main(argv=None):
                     f"({args.trials / times[kind][-1]:.1f} trials/s)",
                     flush=True,
                 )
+            # the engine alone on the same patterns: what no storage can remove
+            devs = [np.array(t.user_attrs["result"]["deviations"]) for t in study.trials]
+            t = time.perf_counter()
+            for d in devs:
+                objective.evaluate(model, d, eos, cfg.band)
+            times["engine"].append(time.perf_counter() - t)
+            print(f"  repeat {rep + 1}: engine alone {times['engine'][-1]:.2f} s", flush=True)
     same = np.allclose(values["old"], values["new"], rtol=0, atol=0)
-    old, new = min(times["old"]), min(times["new"])
+    old, new, engine = min(times["old"]), min(times["new"]), min(times["engine"])
     print(
         f"patopt run, {args.trials} trials of {Path(args.config).name} "
-        f"(engine alone {1e3 * engine:.1f} ms/trial, {args.trials * engine:.1f} s):"
+        f"(the engine alone on the same patterns: {engine:.2f} s, "
+        f"{1e3 * engine / args.trials:.0f} ms/trial):"
     )
     print(
         f"  old (SQLite, optimize, 4 attributes/trial): {old:.2f} s, "
@@ -190,6 +191,10 @@ def main(argv=None):
         f"{args.trials / new:.1f} trials/s"
     )
     print(f"  ratio old/new: {old / new:.2f}x (target >= 1.7x); same trial values: {same}")
+    print(
+        f"  storage and sampler overhead: old {old - engine:.1f} s, new {new - engine:.1f} s "
+        "(run time minus the engine alone)"
+    )
 
 
 if __name__ == "__main__":
