@@ -125,6 +125,7 @@ def main(argv=None):
 
     from patopt.config import load_config
     from patopt.run import parse_search
+    from patopt.search.optuna_run import trial_result
     from patopt.search.space import parse_objective, parse_pattern
 
     numba.set_num_threads(1)
@@ -169,7 +170,7 @@ def main(argv=None):
                     flush=True,
                 )
             # the engine alone on the same patterns: what no storage can remove
-            devs = [np.array(t.user_attrs["result"]["deviations"]) for t in study.trials]
+            devs = [np.array(trial_result(t)["deviations"]) for t in study.trials]
             t = time.perf_counter()
             for d in devs:
                 objective.evaluate(model, d, eos, cfg.band)
