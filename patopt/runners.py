@@ -54,6 +54,9 @@ class SerialRunner(Runner):
 def _single_thread_numba():
     import numba
 
+    from .interrupt import ignore_sigint
+
+    ignore_sigint()  # Ctrl-C reaches the whole process group: the parent decides
     numba.set_num_threads(1)
 
 
@@ -89,9 +92,12 @@ class DaskRunner(Runner):
                 "a Dask scheduler needs the dask extra: pip install 'patopt[dask]'"
             ) from None
         if scheduler == "local":
-            self.cluster = LocalCluster(
-                n_workers=workers, threads_per_worker=1, dashboard_address=None, processes=True
-            )
+            from .interrupt import sigint_ignored
+
+            with sigint_ignored():  # workers ignore Ctrl-C: the parent stops them
+                self.cluster = LocalCluster(
+                    n_workers=workers, threads_per_worker=1, dashboard_address=None, processes=True
+                )
             self.client = Client(self.cluster)
         else:
             try:
