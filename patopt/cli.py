@@ -17,15 +17,32 @@ def _abs(path):
     return None if path is None else str(Path(path).resolve())
 
 
+#: The cancel event main() passes to every job (set by its SIGINT handler).
+_CANCEL = {"event": None}
+
+
 def _job(command, args, **options):
+    from .interrupt import Interrupted
     from .jobs import prepare
 
+    if getattr(args, "new", False):
+        options["new"] = True
     options = {k: v for k, v in options.items() if v is not None}
     job = prepare(command, args.config, options=options)
     if getattr(args, "output", None) is not None:
         from .io import check_output_directory
 
         check_output_directory(args.output, "--output")
+    execute = job.execute
+
+    def execute_cancellable(out_dir=None, **kw):
+        kw.setdefault("cancel", _CANCEL["event"])
+        result = execute(out_dir, **kw)
+        if result.get("complete") is False:  # stopped by Ctrl-C: say what was saved
+            raise Interrupted(result.get("saved", "nothing"), result)
+        return result
+
+    job.execute = execute_cancellable
     return job
 
 
@@ -347,6 +364,13 @@ def build_parser() -> argparse.ArgumentParser:
     cb.add_argument("--max-speed", type=float, metavar="OMEGA", help="highest speed, rad/s")
     cb.add_argument("--n-speeds", type=int, metavar="S", help="number of speeds (default 31)")
     mc.add_argument("--workers", type=int, metavar="K", help="evaluate in K local processes")
+    for cmd in (run, pa, mc):
+        cmd.add_argument(
+            "--new",
+            action="store_true",
+            help="start again instead of resuming the stored study or checkpoint (needed "
+            "when the model, objective or pattern space changed since it was made)",
+        )
     for cmd in (pa, mc):
         cmd.add_argument(
             "--scheduler",
@@ -442,33 +466,51 @@ def main(argv=None) -> int:
     except SystemExit as exc:  # --help, --version, or a usage error (one line)
         return _exit_code(exc)
     debug = getattr(args, "debug", False)
-    try:
-        return args.func(args)
-    except ValueError as exc:  # includes ConfigError: bad input, one clear line
-        if debug:
-            import traceback
+    from .interrupt import Interrupted, SigintCancel
 
-            traceback.print_exc()
-        print(f"patopt: error: {_one_line(exc)}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("patopt: interrupted", file=sys.stderr)
-        return 130
-    except Exception as exc:  # noqa: BLE001 - the last line of defence
-        message = _user_error(exc)
-        if debug:
-            import traceback
+    # Ctrl-C sets the event (jobs stop at their next safe point and save what finished);
+    # a second Ctrl-C raises KeyboardInterrupt.
+    with SigintCancel() as cancel:
+        _CANCEL["event"] = cancel
+        try:
+            return args.func(args)
+        except Interrupted as exc:
+            print(f"patopt: interrupted: saved {exc}", file=sys.stderr)
+            return 130
+        except ValueError as exc:  # includes ConfigError: bad input, one clear line
+            if debug:
+                import traceback
 
-            traceback.print_exc()
-        if message is not None:
-            print(f"patopt: error: {message}", file=sys.stderr)
+                traceback.print_exc()
+            print(f"patopt: error: {_one_line(exc)}", file=sys.stderr)
             return 2
-        print(
-            f"patopt: internal error: {type(exc).__name__}: {_one_line(exc)}"
-            + ("" if debug else " (rerun with --debug for the traceback)"),
-            file=sys.stderr,
-        )
-        return 1
+        except BaseException as exc:  # noqa: BLE001 - the last line of defence
+            # a second Ctrl-C may surface as another error from inside numba or optuna
+            if isinstance(exc, KeyboardInterrupt) or cancel.is_set():
+                print(
+                    "patopt: interrupted: finished trials, generations and ranges are kept "
+                    "(study storage or checkpoint); rerun the same command to continue",
+                    file=sys.stderr,
+                )
+                return 130
+            if isinstance(exc, (SystemExit, GeneratorExit)):
+                raise
+            message = _user_error(exc)
+            if debug:
+                import traceback
+
+                traceback.print_exc()
+            if message is not None:
+                print(f"patopt: error: {message}", file=sys.stderr)
+                return 2
+            print(
+                f"patopt: internal error: {type(exc).__name__}: {_one_line(exc)}"
+                + ("" if debug else " (rerun with --debug for the traceback)"),
+                file=sys.stderr,
+            )
+            return 1
+        finally:
+            _CANCEL["event"] = None
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -22,6 +22,8 @@ LAYERS = [
             "patopt.modal",
             "patopt.checkpoints",
             "patopt.storage",
+            "patopt.interrupt",
+            "patopt.outputs",
             "patopt._kernels",
             "patopt.io",
             "patopt.runners",
