@@ -97,9 +97,12 @@ def _plot(rows, model, engine_orders, path: Path) -> None:
             ax.plot(speeds, [r["forward"] for r in sel], "--", color=colour, lw=1.0)
     lo, hi = ax.get_ylim()
     for e in engine_orders:
+        if e == 0:
+            continue
         ax.plot(speeds, abs(e) * speeds, ":", color="0.4", lw=0.8)
-        if abs(e) * speeds[-1] < hi:
-            ax.annotate(f"{abs(e)}EO", (speeds[-1], abs(e) * speeds[-1]), fontsize=7)
+        x = min(hi / abs(e), speeds[-1])  # where the line leaves the plot
+        if lo <= abs(e) * x <= hi:
+            ax.annotate(f"{abs(e)}EO", (x, abs(e) * x), fontsize=7, ha="right", va="top")
     if model.omega_rotation > 0:
         ax.axvline(model.omega_rotation, color="k", lw=0.6)
     ax.set_ylim(lo, hi)
