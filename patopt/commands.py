@@ -79,8 +79,8 @@ def _check_perturbation(space, objective, n_blades) -> None:
     from .config import ConfigError
 
     r = _perturbation_range(objective)
-    if r <= 0:
-        return
+    if r <= 0 or not isinstance(getattr(space, "search", None), dict):
+        return  # nothing drawn, or a free-form polish (bounded by its own [pattern] bound)
     lowest = 0.0
     for end in (0, 1):
         probe = {
