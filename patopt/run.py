@@ -246,7 +246,14 @@ def run_config(
         from .search.polish import polish_config
 
         best = polish_config(cfg, space, objective, out, log)
-        return {"best": best, "trials": pd.DataFrame(), "plots": [], "seconds": None}
+        return {
+            "best": best,
+            "trials": pd.DataFrame(),
+            "plots": [],
+            "seconds": None,
+            "complete": True,
+            "saved": f"the polished pattern in {out / 'best.json'}",
+        }
     recover(out, "run")
     store, storage_desc, lock = make_storage(search.storage, out)
     eos = [int(e) for e in cfg.engine_orders]
