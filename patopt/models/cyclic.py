@@ -8,6 +8,7 @@ import numpy as np
 import scipy.linalg
 
 from .._validation import check_choice, check_int, check_positive
+from . import _fastpath
 from .base import MISTUNING_KINDS, BladedDiscModel, freeze
 from .registry import register_model
 
@@ -50,7 +51,14 @@ def _as_dofs(name: str, value, n_dof: int) -> np.ndarray:
 
 
 @register_model(
-    "cyclic", kinds={"blade_dofs": "ints", "force_dofs": "ints", "response_dofs": "ints"}
+    "cyclic",
+    kinds={
+        "blade_dofs": "ints",
+        "force_dofs": "ints",
+        "response_dofs": "ints",
+        "low_dofs": "ints",
+        "high_dofs": "ints",
+    },
 )
 @dataclass(frozen=True, kw_only=True, eq=False)
 class CyclicModel(BladedDiscModel):
@@ -107,7 +115,7 @@ class CyclicModel(BladedDiscModel):
     n_blades: int
     sector_mass: np.ndarray
     sector_stiffness: np.ndarray
-    sector_coupling: np.ndarray
+    sector_coupling: np.ndarray | None = None
     blade_dofs: np.ndarray
     force_dofs: np.ndarray
     response_dofs: np.ndarray
@@ -116,20 +124,39 @@ class CyclicModel(BladedDiscModel):
     family: int = 0
     blade_mass_matrix: np.ndarray | None = None
     blade_stiffness_matrix: np.ndarray | None = None
+    sector_mass_coupling: np.ndarray | None = None
+    low_dofs: np.ndarray | None = None
+    high_dofs: np.ndarray | None = None
+    fast_path: bool = True
     _cache: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
         s = object.__setattr__
         n_blades = check_int("n_blades", self.n_blades, minimum=3)
         s(self, "n_blades", n_blades)
+        if not isinstance(self.fast_path, (bool, np.bool_)):
+            raise ValueError(f"fast_path must be true or false, got {self.fast_path!r}")
+        if self.low_dofs is not None or self.high_dofs is not None:
+            self._eliminate_high_dofs()
+        if self.sector_coupling is None:
+            raise ValueError(
+                "sector_coupling missing: give K1 (sector j to j+1) or the full sector "
+                "matrices with low_dofs and high_dofs"
+            )
         m0 = _as_square("sector_mass", self.sector_mass)
         n = m0.shape[0]
         k0 = _as_square("sector_stiffness", self.sector_stiffness, n)
         k1 = _as_square("sector_coupling", self.sector_coupling, n)
+        m1 = (
+            np.zeros((n, n))
+            if self.sector_mass_coupling is None
+            else _as_square("sector_mass_coupling", self.sector_mass_coupling, n)
+        )
         _check_symmetric("sector_mass", m0)
         _check_symmetric("sector_stiffness", k0)
         if np.linalg.eigvalsh(m0).min() <= 0:
             raise ValueError("sector_mass must be positive definite (all masses > 0)")
+        s(self, "sector_mass_coupling", freeze(m1))
         s(self, "loss_factor", check_positive("loss_factor", self.loss_factor))
         check_choice("mistuning", self.mistuning, MISTUNING_KINDS)
         s(self, "family", check_int("family", self.family, minimum=0))
@@ -157,13 +184,116 @@ class CyclicModel(BladedDiscModel):
             s(self, name, freeze(a))
         s(self, "blade_mass_matrix", freeze(mb))
         s(self, "blade_stiffness_matrix", freeze(kb))
-        freqs = self._nodal_diameter_eigenvalues()
+        try:
+            freqs = self._nodal_diameter_eigenvalues()
+        except np.linalg.LinAlgError:
+            raise ValueError(
+                "sector_mass_coupling: the assembled tuned mass is not positive definite"
+            ) from None
         if freqs.min() <= 0:
             raise ValueError(
                 "the tuned assembly must be positive definite: sector_stiffness and "
                 "sector_coupling give a zero or negative eigenvalue (a rigid-body mode "
                 "or a non-positive stiffness)"
             )
+
+    def _eliminate_high_dofs(self) -> None:
+        """Full sector matrices with paired cyclic boundaries -> M0, M1, K0, K1.
+
+        The high-side DOFs of sector j are the low-side DOFs of sector j+1: they are
+        removed and their rows and columns folded onto the low-side DOFs (own-sector
+        blocks into M0/K0, cross-sector blocks into M1/K1); the DOF indices are
+        renumbered to the kept DOFs.
+        """
+        s = object.__setattr__
+        if self.low_dofs is None or self.high_dofs is None:
+            raise ValueError("low_dofs and high_dofs must be given together")
+        if self.sector_coupling is not None or self.sector_mass_coupling is not None:
+            raise ValueError(
+                "sector_coupling: omit it with low_dofs/high_dofs (K1 follows from the "
+                "full sector matrices)"
+            )
+        mass = _as_square("sector_mass", self.sector_mass)
+        n = mass.shape[0]
+        stiff = _as_square("sector_stiffness", self.sector_stiffness, n)
+        _check_symmetric("sector_mass", mass)
+        _check_symmetric("sector_stiffness", stiff)
+        low = _as_dofs("low_dofs", self.low_dofs, n)
+        high = _as_dofs("high_dofs", self.high_dofs, n)
+        if len(low) != len(high):
+            raise ValueError(
+                f"low_dofs and high_dofs must pair up one to one, got {len(low)} low and "
+                f"{len(high)} high DOFs"
+            )
+        both = np.intersect1d(low, high)
+        if both.size:
+            raise ValueError(f"high_dofs must not also be low_dofs, got {both.tolist()} in both")
+        keep = np.setdiff1d(np.arange(n), high)
+        pos = np.searchsorted(keep, low)
+
+        def fold(a):
+            a0 = a[np.ix_(keep, keep)].copy()
+            a0[np.ix_(pos, pos)] += a[np.ix_(high, high)]
+            a1 = np.zeros_like(a0)
+            a1[:, pos] += a[np.ix_(keep, high)]
+            return a0, a1
+
+        m0, m1 = fold(mass)
+        k0, k1 = fold(stiff)
+        s(self, "sector_mass", m0)
+        s(self, "sector_stiffness", k0)
+        s(self, "sector_coupling", k1)
+        s(self, "sector_mass_coupling", m1 if np.any(m1) else None)
+        for name in ("blade_dofs", "force_dofs", "response_dofs"):
+            dofs = _as_dofs(name, getattr(self, name), n)
+            bad = np.intersect1d(dofs, high)
+            if bad.size:
+                raise ValueError(
+                    f"{name} must not hold high_dofs (they belong to the next sector), "
+                    f"got {bad.tolist()}; name their low_dofs partners"
+                )
+            s(self, name, np.searchsorted(keep, dofs))
+        for name in ("blade_mass_matrix", "blade_stiffness_matrix"):
+            a = getattr(self, name)
+            if a is not None:
+                a = _as_square(name, a, n)
+                if np.any(a[high]) or np.any(a[:, high]):
+                    raise ValueError(f"{name} must be zero at the high_dofs")
+                s(self, name, a[np.ix_(keep, keep)])
+        s(self, "low_dofs", None)
+        s(self, "high_dofs", None)
+
+    @classmethod
+    def from_sector(
+        cls, stiffness, mass, low_dofs, high_dofs, *, n_blades, **kwargs
+    ) -> CyclicModel:
+        """A cyclic model from one FE sector with both cyclic boundaries.
+
+        Parameters
+        ----------
+        stiffness, mass : array_like or sparse matrix, shape (n, n)
+            The full sector stiffness (N/m) and mass (kg), symmetric, including the
+            DOFs of both cyclic boundaries (in the sector's cylindrical coordinates).
+        low_dofs, high_dofs : sequence of int
+            Paired boundary DOF indices: ``high_dofs[i]`` of sector j is
+            ``low_dofs[i]`` of sector j+1.
+        n_blades : int
+        **kwargs
+            The other :class:`CyclicModel` fields (``blade_dofs``, ``force_dofs``,
+            ``response_dofs``, ``loss_factor``, ...), DOF indices in the full numbering.
+        """
+
+        def dense(a):
+            return a.toarray() if hasattr(a, "toarray") else a
+
+        return cls(
+            n_blades=n_blades,
+            sector_stiffness=dense(stiffness),
+            sector_mass=dense(mass),
+            low_dofs=low_dofs,
+            high_dofs=high_dofs,
+            **kwargs,
+        )
 
     # -- tuned cyclic analysis ------------------------------------------------------
     @property
@@ -177,11 +307,19 @@ class CyclicModel(BladedDiscModel):
         k1 = self.sector_coupling
         return self.sector_stiffness + k1 * np.exp(1j * theta) + k1.T * np.exp(-1j * theta)
 
+    def sector_mass_at(self, nodal_diameter: int) -> np.ndarray:
+        """Complex Hermitian sector mass ``M0 + M1 e^{i theta} + M1^T e^{-i theta}``."""
+        theta = 2.0 * np.pi * nodal_diameter / self.n_blades
+        m1 = self.sector_mass_coupling
+        return self.sector_mass + m1 * np.exp(1j * theta) + m1.T * np.exp(-1j * theta)
+
     def _nodal_diameter_eigenvalues(self) -> np.ndarray:
         """Squared tuned frequencies, shape (N//2 + 1, n): row = nodal diameter."""
         if "nd_eig" not in self._cache:
             rows = [
-                scipy.linalg.eigh(self.sector_stiffness_at(nd), self.sector_mass, eigvals_only=True)
+                scipy.linalg.eigh(
+                    self.sector_stiffness_at(nd), self.sector_mass_at(nd), eigvals_only=True
+                )
                 for nd in range(self.n_blades // 2 + 1)
             ]
             self._cache["nd_eig"] = np.array(rows)
@@ -195,10 +333,13 @@ class CyclicModel(BladedDiscModel):
         eigenvalue : float
             Squared natural frequency, (rad/s)^2.
         shape : ndarray, shape (n,), complex
-            Sector mode shape, mass-normalised (``shape^H M0 shape = 1``).
+            Sector mode shape, mass-normalised (``shape^H M(n) shape = 1`` with the
+            sector mass at that nodal diameter, :meth:`sector_mass_at`).
         """
         family = self.family if family is None else family
-        w, v = scipy.linalg.eigh(self.sector_stiffness_at(nodal_diameter), self.sector_mass)
+        w, v = scipy.linalg.eigh(
+            self.sector_stiffness_at(nodal_diameter), self.sector_mass_at(nodal_diameter)
+        )
         return float(w[family]), v[:, family]
 
     def tuned_family_frequencies(self) -> np.ndarray:
@@ -219,16 +360,24 @@ class CyclicModel(BladedDiscModel):
             )
 
     # -- assembled matrices ---------------------------------------------------------
+    def _assemble(self, a0: np.ndarray, a1: np.ndarray) -> np.ndarray:
+        n, nb = self.n_sector_dofs, self.n_blades
+        a = np.zeros((nb, n, nb, n))
+        for j in range(nb):
+            a[j, :, j, :] += a0
+            a[j, :, (j + 1) % nb, :] += a1
+            a[(j + 1) % nb, :, j, :] += a1.T
+        return a.reshape(nb * n, nb * n)
+
     def _tuned_stiffness(self) -> np.ndarray:
         if "K" not in self._cache:
-            n, nb = self.n_sector_dofs, self.n_blades
-            k = np.zeros((nb, n, nb, n))
-            for j in range(nb):
-                k[j, :, j, :] += self.sector_stiffness
-                k[j, :, (j + 1) % nb, :] += self.sector_coupling
-                k[(j + 1) % nb, :, j, :] += self.sector_coupling.T
-            self._cache["K"] = k.reshape(nb * n, nb * n)
+            self._cache["K"] = self._assemble(self.sector_stiffness, self.sector_coupling)
         return self._cache["K"]
+
+    def _tuned_mass(self) -> np.ndarray:
+        if "M" not in self._cache:
+            self._cache["M"] = self._assemble(self.sector_mass, self.sector_mass_coupling)
+        return self._cache["M"]
 
     def matrices(self, deviations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Assembled mistuned stiffness and mass (undamped).
@@ -245,9 +394,9 @@ class CyclicModel(BladedDiscModel):
         nb, n = self.n_blades, self.n_sector_dofs
         b = d.shape[0]
         k = np.broadcast_to(self._tuned_stiffness(), (b, nb * n, nb * n)).copy()
-        m = np.zeros((b, nb, n, nb, n))
+        m = np.broadcast_to(self._tuned_mass(), (b, nb * n, nb * n)).copy()
+        m = m.reshape(b, nb, n, nb, n)
         idx = np.arange(nb)
-        m[:, idx, :, idx, :] = self.sector_mass
         if self.mistuning == "mass":
             u = (1.0 + d) ** -2 - 1.0
             m[:, idx, :, idx, :] += u.T[:, :, None, None] * self.blade_mass_matrix
@@ -257,16 +406,100 @@ class CyclicModel(BladedDiscModel):
             k5[:, idx, :, idx, :] += s.T[:, :, None, None] * self.blade_stiffness_matrix
         return k, m.reshape(b, nb * n, nb * n)
 
+    # -- the exact fast path (non-diagonal mass) -------------------------------------
+    def _mass_is_diagonal(self) -> bool:
+        if "diag_mass" not in self._cache:
+            m0, mb = self.sector_mass, self.blade_mass_matrix
+            self._cache["diag_mass"] = bool(
+                np.count_nonzero(m0 - np.diag(np.diag(m0))) == 0
+                and np.count_nonzero(mb - np.diag(np.diag(mb))) == 0
+                and not np.any(self.sector_mass_coupling)
+            )
+        return self._cache["diag_mass"]
+
+    def _uses_fast_path(self) -> bool:
+        """The tuned-modal-basis path of :mod:`._fastpath` (non-diagonal mass only)."""
+        return bool(self.fast_path) and not self._mass_is_diagonal()
+
+    def _mistuning_values(self, deviations) -> np.ndarray:
+        d = np.asarray(deviations, dtype=float)
+        return (1.0 + d) ** -2 - 1.0 if self.mistuning == "mass" else (1.0 + d) ** 2 - 1.0
+
+    def _fast_basis(self) -> _fastpath.TunedBasis:
+        if "fast" not in self._cache:
+            blade = (
+                self.blade_mass_matrix if self.mistuning == "mass" else self.blade_stiffness_matrix
+            )
+            self._cache["fast"] = _fastpath.tuned_basis(
+                self._tuned_stiffness(), self._tuned_mass(), blade, self.n_blades, self.mistuning
+            )
+        return self._cache["fast"]
+
+    def _dof_rows(self, dofs) -> np.ndarray:
+        """Assembled DOF indices of sector DOFs ``dofs`` on every blade, blade by blade."""
+        n = self.n_sector_dofs
+        return (np.arange(self.n_blades)[:, None] * n + np.asarray(dofs)[None, :]).ravel()
+
+    def modal_system(self, deviations, engine_orders, blade_vectors: bool = False):
+        """The :class:`~patopt.modal.ModalSystem` of a batch of patterns.
+
+        For a non-diagonal mass (an FE sector) the modes come from the tuned-basis fast
+        path and are formed only at the force, response (and, if asked, blade) DOFs;
+        otherwise the base class builds it from the private hooks.
+        """
+        if getattr(self, "omega_rotation", 0) or not self._uses_fast_path():
+            return super().modal_system(deviations, engine_orders, blade_vectors)
+        from ..modal import ModalSystem
+
+        d = np.atleast_2d(np.asarray(deviations, dtype=float))
+        eos = np.atleast_1d(np.asarray(engine_orders))
+        basis = self._fast_basis()
+        lam, coords = _fastpath.eig_coordinates(basis, self._mistuning_values(d))
+        self._check_positive(lam)
+        nb = self.n_blades
+        shapes = basis.shapes
+        fdofs = self._dof_rows(self.force_dofs)
+        phase = np.exp(2j * np.pi * np.outer(np.arange(nb), eos) / nb)  # (N, E)
+        # the force is phase_j at every force DOF of blade j: sum those rows per blade
+        f_rows = shapes[fdofs].reshape(nb, len(self.force_dofs), -1).sum(axis=1)  # (N, n)
+        gen_force = f_rows.T @ phase  # (n, E): Phi^T f in coordinates
+        ct = np.swapaxes(coords, 1, 2)
+        modal_force = (ct @ gen_force.real) + 1j * (ct @ gen_force.imag)
+        response = shapes[self._dof_rows(self.response_dofs)] @ coords
+        right = left = None
+        if blade_vectors:
+            right = shapes[self._dof_rows(self.blade_dofs)] @ coords
+            left = np.swapaxes(right, 1, 2)
+        return ModalSystem(
+            poles=lam * (1.0 + 1j * self.loss_factor),
+            response=response,
+            modal_force=modal_force,
+            variable="w2",
+            band_modes=self._family_modes(),
+            loss_factor=self.loss_factor,
+            n_response=self.n_response,
+            blade_right=right,
+            blade_left=left,
+        )
+
+    @staticmethod
+    def _check_positive(lam) -> None:
+        if lam[:, 0].min() <= 0:
+            raise ValueError(
+                "the mistuned stiffness is not positive definite for these deviations; "
+                "give blade_stiffness_matrix (the blade's own stiffness) or smaller deviations"
+            )
+
     def _eig(self, deviations):
         nb, n = self.n_blades, self.n_sector_dofs
         d = deviations
         b = d.shape[0]
         m0d = np.diag(self.sector_mass)
         mbd = np.diag(self.blade_mass_matrix)
-        mass_is_diagonal = np.count_nonzero(self.sector_mass - np.diag(m0d)) == 0 and (
-            np.count_nonzero(self.blade_mass_matrix - np.diag(mbd)) == 0
-        )
-        if self.mistuning == "mass" and mass_is_diagonal:
+        mass_is_diagonal = self._mass_is_diagonal()
+        if self._uses_fast_path():
+            lam, modes = _fastpath.eig(self._fast_basis(), self._mistuning_values(d))
+        elif self.mistuning == "mass" and mass_is_diagonal:
             u = (1.0 + d) ** -2 - 1.0
             diag = (m0d[None, None, :] + u[:, :, None] * mbd[None, None, :]).reshape(b, nb * n)
             scale = 1.0 / np.sqrt(diag)
@@ -277,7 +510,7 @@ class CyclicModel(BladedDiscModel):
             k, _ = self.matrices(d)
             linv_t = self._cache.get("linv_t")
             if linv_t is None:
-                chol = np.linalg.cholesky(np.kron(np.eye(nb), self.sector_mass))
+                chol = np.linalg.cholesky(self._tuned_mass())
                 linv_t = np.linalg.inv(chol).T
                 self._cache["linv_t"] = linv_t
             a = linv_t.T @ k @ linv_t
@@ -289,11 +522,7 @@ class CyclicModel(BladedDiscModel):
             a = np.swapaxes(linv_t, -1, -2) @ k @ linv_t
             lam, v = np.linalg.eigh(a)
             modes = linv_t @ v
-        if lam[:, 0].min() <= 0:
-            raise ValueError(
-                "the mistuned stiffness is not positive definite for these deviations; "
-                "give blade_stiffness_matrix (the blade's own stiffness) or smaller deviations"
-            )
+        self._check_positive(lam)
         return lam, modes
 
     def _force(self, engine_orders):

@@ -1,0 +1,136 @@
+"""Exact eigen-decomposition of low-rank mistuned systems in the tuned modal basis.
+
+Blade mistuning changes only the blade DOFs: with mass mistuning ``K`` is tuned and
+``M(u) = M_t + sum_j u_j Mb_j``; with stiffness mistuning ``M`` is tuned and
+``K(s) = K_t + sum_j s_j Kb_j``. The tuned problem ``K_t Phi = M_t Phi Lambda`` is solved
+once (``Phi^T M_t Phi = I``, ``Phi^T K_t Phi = Lambda``: one factorisation of both
+tuned matrices), and the blade matrix factored once, ``Mb = V diag(e) V^T`` on its
+support. In tuned modal coordinates every pattern is then a diagonal plus a low-rank
+update, with ``G_j = diag(sqrt|e|) V^T Phi_j`` (``Phi_j``: rows of blade j's DOFs):
+
+* mass: ``Lambda q = lambda (I + sum_j u_j G_j^T S G_j) q``; with ``psi = Lambda^{1/2} q``
+  the standard symmetric problem ``(Lambda^-1 + Gs^T diag(u S) Gs) psi = psi / lambda``,
+  ``Gs = G Lambda^{-1/2}``;
+* stiffness: ``(Lambda + sum_j s_j G_j^T S G_j) q = lambda q``;
+
+(``S = sign(e)``). No per-pattern Cholesky, inverse or triangular products remain: one
+matrix product of rank ``N * r`` and one ``eigh`` per pattern, the same mathematics as the
+direct path (only rounding differs). Mode shapes are ``x = (Phi Lambda^{-1/2}) psi /
+sqrt(mu)`` (mass) or ``Phi q`` (stiffness), so they can be formed only at the DOFs that
+are needed (force, response, blades) instead of all of them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+__all__ = ["TunedBasis", "tuned_basis", "eig", "eig_coordinates"]
+
+#: Patterns per inner block: bounds the (block, n, n) temporaries (about 35 MB for
+#: 520 DOFs) without losing the batched LAPACK calls.
+BLOCK = 16
+
+
+@dataclass(frozen=True, eq=False)
+class TunedBasis:
+    """The tuned factorisation shared by every pattern of one model.
+
+    Attributes
+    ----------
+    kind : {"mass", "stiffness"}
+    lam : ndarray, shape (n,)
+        Tuned eigenvalues, ascending (rad/s)^2.
+    factor : ndarray, shape (N * r, n)
+        ``Gs`` (mass) or ``G`` (stiffness): the blade matrix factors in tuned modal
+        coordinates, blade by blade.
+    sign : ndarray, shape (r,)
+        Signs of the blade matrix eigenvalues (all +1 for a semi-definite blade).
+    shapes : ndarray, shape (n, n)
+        ``Phi Lambda^{-1/2}`` (mass) or ``Phi`` (stiffness): physical DOFs from the
+        coordinates that :func:`eig_coordinates` returns.
+    """
+
+    kind: str
+    lam: np.ndarray
+    factor: np.ndarray
+    sign: np.ndarray
+    shapes: np.ndarray
+
+
+def tuned_basis(stiffness, mass, blade_matrix, n_blades: int, kind: str) -> TunedBasis:
+    """Factor the tuned system and the blade mistuning matrix once.
+
+    Parameters
+    ----------
+    stiffness, mass : ndarray, shape (N*n, N*n)
+        Tuned assembled matrices (sector by sector).
+    blade_matrix : ndarray, shape (n, n)
+        ``Mb`` (mass mistuning) or ``Kb`` (stiffness mistuning) of one sector.
+    n_blades : int
+    kind : {"mass", "stiffness"}
+    """
+    lam, phi = scipy.linalg.eigh(stiffness, mass)
+    n = blade_matrix.shape[0]
+    support = np.flatnonzero(np.any(blade_matrix != 0, axis=0))
+    e, v = np.linalg.eigh(blade_matrix[np.ix_(support, support)])
+    keep = np.abs(e) > 1e-13 * max(np.abs(e).max(), 1e-300)
+    e, v = e[keep], v[:, keep]
+    root = np.sqrt(np.abs(e))[:, None] * v.T  # (r, |support|)
+    rows = np.arange(n_blades)[:, None] * n + support[None, :]  # (N, |support|)
+    factor = np.einsum("rs,jsm->jrm", root, phi[rows]).reshape(-1, phi.shape[1])
+    if kind == "mass":
+        factor = factor / np.sqrt(lam)[None, :]
+        shapes = phi / np.sqrt(lam)[None, :]
+    else:
+        shapes = phi
+    return TunedBasis(kind, lam, np.ascontiguousarray(factor), np.sign(e), shapes)
+
+
+def eig_coordinates(basis: TunedBasis, values: np.ndarray):
+    """Mistuned eigenvalues and modal coordinates.
+
+    Parameters
+    ----------
+    basis : TunedBasis
+    values : ndarray, shape (B, N)
+        ``u_j = (1 + d_j)^-2 - 1`` (mass) or ``s_j = (1 + d_j)^2 - 1`` (stiffness).
+
+    Returns
+    -------
+    lam : ndarray, shape (B, n)
+        Squared natural frequencies, ascending.
+    coords : ndarray, shape (B, n, n)
+        Mass-normalised modes are ``basis.shapes @ coords``.
+    """
+    b, n = values.shape[0], basis.lam.size
+    lam = np.empty((b, n))
+    coords = np.empty((b, n, n))
+    g = basis.factor
+    for i in range(0, b, BLOCK):
+        w = (values[i : i + BLOCK, :, None] * basis.sign[None, None, :]).reshape(
+            len(values[i : i + BLOCK]), -1
+        )
+        a = np.swapaxes(g[None, :, :] * w[:, :, None], 1, 2) @ g
+        diag = 1.0 / basis.lam if basis.kind == "mass" else basis.lam
+        idx = np.arange(n)
+        a[:, idx, idx] += diag
+        mu, v = np.linalg.eigh(a)
+        if basis.kind == "mass":
+            if mu[:, 0].min() <= 0:
+                raise ValueError("a mistuned mass is not positive definite for these deviations")
+            mu, v = mu[:, ::-1], v[:, :, ::-1]
+            lam[i : i + BLOCK] = 1.0 / mu
+            coords[i : i + BLOCK] = v / np.sqrt(mu)[:, None, :]
+        else:
+            lam[i : i + BLOCK] = mu
+            coords[i : i + BLOCK] = v
+    return lam, coords
+
+
+def eig(basis: TunedBasis, values: np.ndarray):
+    """Mistuned eigenvalues (B, n) and mass-normalised mode shapes (B, n, n) at every DOF."""
+    lam, coords = eig_coordinates(basis, values)
+    return lam, basis.shapes @ coords
