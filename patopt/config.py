@@ -27,6 +27,7 @@ __all__ = [
     "parse_config",
     "build_model",
     "read_matrix",
+    "read_tuned_frequencies",
     "is_number",
     "is_int",
     "section",
@@ -125,29 +126,161 @@ def _type_name(kind: str) -> str:
         _MATRIX: "a matrix: a .npy or .csv file name, or a list of lists of numbers",
         "bool": "true or false",
         "table": "a table",
+        "model": "a model table or a TOML file name",
     }[kind]
 
 
+#: Matrix file suffixes read by :func:`read_matrix` (``.full`` needs the ``fe`` extra).
+MATRIX_SUFFIXES = (".npy", ".npz", ".csv", ".mtx", ".mm", ".rua", ".rsa", ".hb", ".full")
+
+
 def read_matrix(value, base: Path | None, where: str) -> np.ndarray:
-    """A matrix or vector from a ``.npy``/``.csv`` file name (relative to the config) or a list."""
+    """A matrix or vector from a file name (relative to the config) or a list.
+
+    File formats, by suffix: ``.npy``; ``.npz`` (one array, a ``scipy.sparse.save_npz``
+    file, or ``name.npz#key``); ``.csv`` (numbers, or a tuned-frequency table with the
+    header ``nodal_diameter, family, frequency``: see :func:`read_tuned_frequencies`);
+    Matrix Market ``.mtx``/``.mm``; Harwell-Boeing ``.rua``/``.rsa``/``.hb`` (what
+    ANSYS ``HBMAT`` writes; symmetric files are expanded); ANSYS ``.full`` with
+    ``#K`` or ``#M`` (needs ``pip install "patopt[fe]"``). Sparse matrices are returned
+    dense, a stored triangle of a symmetric matrix mirrored.
+    """
     if isinstance(value, str):
-        path = Path(value)
+        name, _, key = value.partition("#")
+        path = Path(name)
         if not path.is_absolute() and base is not None:
             path = base / path
         if not path.exists():
             raise ConfigError(f"{where}: file {str(path)!r} does not exist")
+        if path.suffix not in MATRIX_SUFFIXES:
+            raise ConfigError(
+                f"{where}: file {str(path)!r} must end in one of {', '.join(MATRIX_SUFFIXES)}"
+            )
         try:
-            if path.suffix == ".npy":
-                return np.load(path, allow_pickle=False)
-            if path.suffix == ".csv":
-                return np.loadtxt(path, delimiter=",", ndmin=1)
-        except (ValueError, OSError) as exc:
+            return _read_matrix_file(path, key, where)
+        except ConfigError:
+            raise
+        except (ValueError, OSError, KeyError, IndexError) as exc:
             raise ConfigError(f"{where}: cannot read {str(path)!r}: {exc}") from None
-        raise ConfigError(f"{where}: file {str(path)!r} must end in .npy or .csv")
     try:
         return np.array(value, dtype=float)
     except (TypeError, ValueError):
         raise ConfigError(f"{where}: must be numbers, got {value!r}") from None
+
+
+def _dense(a) -> np.ndarray:
+    """Dense float array; a sparse matrix stored as one triangle is mirrored."""
+    if hasattr(a, "toarray"):
+        a = a.toarray()
+    a = np.asarray(a, dtype=float)
+    if a.ndim == 2 and a.shape[0] == a.shape[1] and a.shape[0] > 1:
+        lower, upper = np.tril(a, -1), np.triu(a, 1)
+        if not np.any(upper) and np.any(lower):
+            a = a + lower.T
+        elif not np.any(lower) and np.any(upper):
+            a = a + upper.T
+    return a
+
+
+def _read_matrix_file(path: Path, key: str, where: str) -> np.ndarray:
+    suffix = path.suffix
+    if suffix == ".npy":
+        return np.load(path, allow_pickle=False)
+    if suffix == ".csv":
+        head = path.read_text().lstrip().split("\n", 1)[0].lower()
+        if "nodal_diameter" in head:
+            return read_tuned_frequencies(path, where)
+        return np.loadtxt(path, delimiter=",", ndmin=1)
+    if suffix == ".npz":
+        with np.load(path, allow_pickle=False) as z:
+            names = list(z.files)
+            if "format" in names and "indptr" in names:
+                import scipy.sparse
+
+                return _dense(scipy.sparse.load_npz(path))
+            if key:
+                if key not in names:
+                    raise ConfigError(
+                        f"{where}: {str(path)!r} has no array {key!r}; it has {names}"
+                    )
+                return _dense(z[key])
+            if len(names) != 1:
+                raise ConfigError(
+                    f"{where}: {str(path)!r} holds {len(names)} arrays {names}; name one as "
+                    f'"{path.name}#{names[0]}"'
+                )
+            return _dense(z[names[0]])
+    if suffix in (".mtx", ".mm"):
+        import scipy.io
+
+        return _dense(scipy.io.mmread(path))
+    if suffix in (".rua", ".rsa", ".hb"):
+        return _read_harwell_boeing(path)
+    return _read_ansys_full(path, key, where)
+
+
+def _read_harwell_boeing(path: Path) -> np.ndarray:
+    """Harwell-Boeing: scipy reads unsymmetric ``RUA``; a symmetric ``RSA`` file stores
+    one triangle in the same layout, so it is read as ``RUA`` and mirrored."""
+    import io
+
+    import scipy.io
+
+    lines = path.read_text().splitlines(keepends=True)
+    if len(lines) < 4:
+        raise ValueError("not a Harwell-Boeing file (fewer than 4 header lines)")
+    kind = lines[2][:3].upper()
+    if kind not in ("RUA", "RSA"):
+        raise ValueError(f"Harwell-Boeing type {kind!r} is not supported (only RUA, RSA)")
+    lines[2] = "RUA" + lines[2][3:]
+    return _dense(scipy.io.hb_read(io.StringIO("".join(lines))))
+
+
+def _read_ansys_full(path: Path, key: str, where: str) -> np.ndarray:
+    if key.upper() not in ("K", "M"):
+        raise ConfigError(f'{where}: name the matrix of {path.name!r}: "{path.name}#K" or "#M"')
+    try:
+        from ansys.mapdl.reader import read_binary
+    except ImportError:
+        raise ConfigError(
+            f'{where}: reading ANSYS .full files needs ansys-mapdl-reader: pip install "patopt[fe]"'
+        ) from None
+    _, k, m = read_binary(str(path)).load_km(as_sparse=True, sort=True)
+    return _dense(k if key.upper() == "K" else m)
+
+
+def read_tuned_frequencies(path, where: str = "tuned frequencies") -> np.ndarray:
+    """A CSV table ``nodal_diameter, family, frequency`` (one row per pair).
+
+    Returns
+    -------
+    ndarray, shape (n_nd, n_families)
+        Frequency of family f at nodal diameter n in row n, column f; every pair
+        0..max must be given exactly once.
+    """
+    path = Path(path)
+    try:
+        rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as exc:
+        raise ConfigError(f"{where}: cannot read {str(path)!r}: {exc}") from None
+    if rows.shape[1] != 3:
+        raise ConfigError(
+            f"{where}: {str(path)!r} must have 3 columns nodal_diameter, family, frequency"
+        )
+    nd, fam = rows[:, 0], rows[:, 1]
+    if np.any(nd != np.round(nd)) or np.any(fam != np.round(fam)) or nd.min() < 0 or fam.min() < 0:
+        raise ConfigError(f"{where}: nodal_diameter and family must be integers >= 0")
+    nd, fam = nd.astype(int), fam.astype(int)
+    table = np.full((nd.max() + 1, fam.max() + 1), np.nan)
+    for n, f, w in zip(nd, fam, rows[:, 2]):
+        if not np.isnan(table[n, f]):
+            raise ConfigError(f"{where}: nodal diameter {n}, family {f} given twice")
+        table[n, f] = w
+    missing = np.argwhere(np.isnan(table))
+    if missing.size:
+        n, f = missing[0]
+        raise ConfigError(f"{where}: nodal diameter {n}, family {f} missing in {str(path)!r}")
+    return table
 
 
 def _check_value(where: str, value, kind: str, base: Path | None):
@@ -163,12 +296,28 @@ def _check_value(where: str, value, kind: str, base: Path | None):
         _MATRIX: lambda v: isinstance(v, (str, list)),
         "bool": lambda v: isinstance(v, bool),
         "table": lambda v: isinstance(v, dict),
+        "model": lambda v: isinstance(v, (dict, str)),
     }[kind](value)
     if not ok:
         raise ConfigError(f"{where}: must be {_type_name(kind)}, got {value!r}")
     if kind in (_MATRIX, _FLOATS):
         return read_matrix(value, base, where)
+    if kind == "model":
+        return _sub_model(where, value, base)
     return value
+
+
+def _sub_model(where: str, value, base: Path | None):
+    """A model named inside another (a reduced model's ``source``)."""
+    if isinstance(value, str):
+        path = Path(value)
+        if not path.is_absolute() and base is not None:
+            path = base / path
+        value, base = {"file": path.name}, path.parent
+    try:
+        return build_model(value, base)
+    except ConfigError as exc:
+        raise ConfigError(f"{where} -> {exc}") from None
 
 
 def build_model(section: dict, base: Path | None = None):

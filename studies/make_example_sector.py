@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 import scipy.io
 import scipy.linalg
+import scipy.sparse
 
 # Steel blade 200 x 40 x 4 mm on a 300 mm radius steel rim, 26 sectors.
 DEFAULTS = dict(
@@ -80,7 +81,9 @@ def example_sector(**overrides) -> dict:
     Returns
     -------
     dict
-        ``stiffness``, ``mass`` (ndarray, shape (n, n), N/m and kg), ``low_dofs``,
+        ``stiffness``, ``mass`` (ndarray, shape (n, n), N/m and kg), ``blade_stiffness``
+        (the blade's own element stiffness, root DOFs included: what stiffness
+        mistuning scales), ``low_dofs``,
         ``high_dofs``, ``blade_dofs``, ``force_dofs``, ``response_dofs`` (lists of int,
         0-based) and ``n_blades``.
     """
@@ -118,15 +121,18 @@ def example_sector(**overrides) -> dict:
     kb_, mb_ = beam_element(p["blade_length"] / ne, E * b * h**3 / 12.0, rho * b * h)
     root = 3 * (nr // 2)
     nodes = [(root, root + 2)] + [(n_ring + 2 * i, n_ring + 2 * i + 1) for i in range(ne)]
+    Kb = np.zeros((n, n))
     for e in range(ne):
         dofs = [*nodes[e], *nodes[e + 1]]
         K[np.ix_(dofs, dofs)] += kb_
+        Kb[np.ix_(dofs, dofs)] += kb_
         M[np.ix_(dofs, dofs)] += mb_
     tip = n - 2
     return dict(
         n_blades=nb,
         stiffness=K,
         mass=M,
+        blade_stiffness=Kb,
         low_dofs=[0, 1, 2],
         high_dofs=[n_ring - 3, n_ring - 2, n_ring - 1],
         blade_dofs=list(range(n_ring, n)),
@@ -162,13 +168,14 @@ def tuned_frequencies(sector: dict, n_families: int) -> np.ndarray:
 def write(out: Path, sector: dict, n_families: int = 4) -> None:
     out.mkdir(parents=True, exist_ok=True)
     comment = "example FE sector: 2-D beam blade on a ring-disc segment (make_example_sector.py)"
-    scipy.io.mmwrite(
-        out / "example_K.mtx",
-        np.round(sector["stiffness"], 9),
-        comment=comment,
-        symmetry="symmetric",
-    )
-    scipy.io.mmwrite(out / "example_M.mtx", sector["mass"], comment=comment, symmetry="symmetric")
+    for name, key in (("K", "stiffness"), ("M", "mass"), ("Kb", "blade_stiffness")):
+        scipy.io.mmwrite(
+            out / f"example_{name}.mtx",
+            scipy.sparse.coo_array(sector[key]),
+            comment=f"{comment}: {key}",
+            symmetry="symmetric",
+            precision=17,
+        )
     freqs = tuned_frequencies(sector, n_families)
     lines = ["nodal_diameter,family,frequency"]
     for nd, row in enumerate(freqs):

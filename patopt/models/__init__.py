@@ -4,5 +4,6 @@ from .base import BladedDiscModel
 from .cyclic import CyclicModel
 from .family import FamilyModel
 from .lumped import LumpedDisc
+from .reduced import ReducedModel
 
-__all__ = ["BladedDiscModel", "CyclicModel", "FamilyModel", "LumpedDisc"]
+__all__ = ["BladedDiscModel", "CyclicModel", "FamilyModel", "LumpedDisc", "ReducedModel"]

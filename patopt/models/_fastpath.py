@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-__all__ = ["TunedBasis", "tuned_basis", "eig", "eig_coordinates"]
+__all__ = ["TunedBasis", "tuned_basis", "modal_basis", "eig", "eig_coordinates"]
 
 #: Patterns per inner block: bounds the (block, n, n) temporaries (about 35 MB for
 #: 520 DOFs) without losing the batched LAPACK calls.
@@ -51,6 +51,8 @@ class TunedBasis:
     shapes : ndarray, shape (n, n)
         ``Phi Lambda^{-1/2}`` (mass) or ``Phi`` (stiffness): physical DOFs from the
         coordinates that :func:`eig_coordinates` returns.
+    flex : ndarray, shape (r,), optional
+        Residual flexibility of a reduced basis (see :func:`modal_basis`).
     """
 
     kind: str
@@ -58,6 +60,7 @@ class TunedBasis:
     factor: np.ndarray
     sign: np.ndarray
     shapes: np.ndarray
+    flex: np.ndarray | None = None
 
 
 def tuned_basis(stiffness, mass, blade_matrix, n_blades: int, kind: str) -> TunedBasis:
@@ -73,12 +76,81 @@ def tuned_basis(stiffness, mass, blade_matrix, n_blades: int, kind: str) -> Tune
     kind : {"mass", "stiffness"}
     """
     lam, phi = scipy.linalg.eigh(stiffness, mass)
+    return modal_basis(phi, lam, blade_matrix, n_blades, kind)
+
+
+def residual_flexibility(stiffness, mass, phi, lam, blade_matrix, n_blades, kind, shift):
+    """Blade-local residual flexibility of the modes outside a reduced basis.
+
+    ``F = root [(K - shift M)^-1 - phi (lam - shift)^-1 phi^T]_{blade 0} root^T``
+    (times ``shift`` for mass mistuning), diagonalised: ``F = Q diag(f) Q^T``. With the
+    truncated modes taken as quasi-static at ``shift`` and their coupling between
+    blades neglected, condensing them out (a Schur complement, by Woodbury's identity)
+    turns a blade's mistuning value ``v`` into ``v / (1 + v * flex)`` along the
+    directions ``Q^T root``, with ``flex = f`` (stiffness) or ``-f`` (mass).
+
+    Returns
+    -------
+    root : ndarray, shape (r, s)
+        The rotated blade factor ``Q^T root``.
+    flex : ndarray, shape (r,)
+    """
     n = blade_matrix.shape[0]
+    support, root, sign = blade_factor(blade_matrix)
+    if np.any(sign < 0):
+        return root, None  # an indefinite blade matrix: no correction
+    rows = support  # blade 0
+    rhs = np.zeros((stiffness.shape[0], len(support)))
+    rhs[rows, np.arange(len(support))] = 1.0
+    x = np.linalg.solve(stiffness - shift * mass, rhs)[rows]
+    x -= (phi[rows] / (lam - shift)[None, :]) @ phi[rows].T
+    f_mat = root @ ((x + x.T) / 2) @ root.T
+    if kind == "mass":
+        f_mat = shift * f_mat
+    f, q = np.linalg.eigh(f_mat)
+    del n
+    return q.T @ root, (f if kind == "stiffness" else -f)
+
+
+def blade_factor(blade_matrix):
+    """``Mb = root^T diag(sign) root`` on its support.
+
+    Returns
+    -------
+    support : ndarray of int, shape (s,)
+        Sector DOFs where the blade matrix is non-zero.
+    root : ndarray, shape (r, s)
+    sign : ndarray, shape (r,)
+    """
     support = np.flatnonzero(np.any(blade_matrix != 0, axis=0))
     e, v = np.linalg.eigh(blade_matrix[np.ix_(support, support)])
     keep = np.abs(e) > 1e-13 * max(np.abs(e).max(), 1e-300)
     e, v = e[keep], v[:, keep]
-    root = np.sqrt(np.abs(e))[:, None] * v.T  # (r, |support|)
+    return support, np.sqrt(np.abs(e))[:, None] * v.T, np.sign(e)
+
+
+def modal_basis(
+    phi, lam, blade_matrix, n_blades: int, kind: str, root=None, flex=None
+) -> TunedBasis:
+    """The :class:`TunedBasis` of given tuned modes (all of them, or a reduced set).
+
+    Parameters
+    ----------
+    phi : ndarray, shape (N*n, m)
+        Tuned modes, mass-normalised, stiffness-orthogonal: ``phi^T K phi = diag(lam)``.
+    lam : ndarray, shape (m,)
+        Their eigenvalues, ascending.
+    blade_matrix, n_blades, kind
+        As for :func:`tuned_basis`.
+    root : ndarray, shape (r, s), optional
+        A factor of the blade matrix on its support (default :func:`blade_factor`'s).
+    flex : ndarray, shape (r,), optional
+        Residual flexibility per factor direction: the mistuning value ``v`` of a blade
+        acts as ``v / (1 + v * flex)`` (a reduced model's static correction).
+    """
+    n = blade_matrix.shape[0]
+    support, root0, sign = blade_factor(blade_matrix)
+    root = root0 if root is None else root
     rows = np.arange(n_blades)[:, None] * n + support[None, :]  # (N, |support|)
     factor = np.einsum("rs,jsm->jrm", root, phi[rows]).reshape(-1, phi.shape[1])
     if kind == "mass":
@@ -86,7 +158,7 @@ def tuned_basis(stiffness, mass, blade_matrix, n_blades: int, kind: str) -> Tune
         shapes = phi / np.sqrt(lam)[None, :]
     else:
         shapes = phi
-    return TunedBasis(kind, lam, np.ascontiguousarray(factor), np.sign(e), shapes)
+    return TunedBasis(kind, lam, np.ascontiguousarray(factor), sign, shapes, flex)
 
 
 def eig_coordinates(basis: TunedBasis, values: np.ndarray):
@@ -110,9 +182,10 @@ def eig_coordinates(basis: TunedBasis, values: np.ndarray):
     coords = np.empty((b, n, n))
     g = basis.factor
     for i in range(0, b, BLOCK):
-        w = (values[i : i + BLOCK, :, None] * basis.sign[None, None, :]).reshape(
-            len(values[i : i + BLOCK]), -1
-        )
+        v = values[i : i + BLOCK, :, None]
+        if basis.flex is not None:
+            v = v / (1.0 + v * basis.flex[None, None, :])
+        w = (v * basis.sign[None, None, :]).reshape(len(v), -1)
         a = np.swapaxes(g[None, :, :] * w[:, :, None], 1, 2) @ g
         diag = 1.0 / basis.lam if basis.kind == "mass" else basis.lam
         idx = np.arange(n)

@@ -43,15 +43,16 @@ def _sector_calibration(cyc, family, w2, participation, grid=None):
     values = np.empty_like(grid)
     nds = range(cyc.n_blades // 2 + 1)
     stiff = [cyc.sector_stiffness_at(nd) for nd in nds]
+    mass = [cyc.sector_mass_at(nd) for nd in nds]
     for i, d in enumerate(grid):
         lam = np.empty(len(stiff))
-        for k, kn in enumerate(stiff):
+        for k, (kn, mn) in enumerate(zip(stiff, mass)):
             if cyc.mistuning == "mass":
-                m = cyc.sector_mass + ((1 + d) ** -2 - 1) * cyc.blade_mass_matrix
+                m = mn + ((1 + d) ** -2 - 1) * cyc.blade_mass_matrix
                 lam[k] = scipy.linalg.eigh(kn, m, eigvals_only=True)[family]
             else:
                 kk = kn + ((1 + d) ** 2 - 1) * cyc.blade_stiffness_matrix
-                lam[k] = scipy.linalg.eigh(kk, cyc.sector_mass, eigvals_only=True)[family]
+                lam[k] = scipy.linalg.eigh(kk, mn, eigvals_only=True)[family]
         if cyc.mistuning == "mass":
             values[i] = np.mean((w2 / lam - 1.0) / participation)
         else:
@@ -61,7 +62,11 @@ def _sector_calibration(cyc, family, w2, participation, grid=None):
 
 @register_model(
     "family",
-    kinds={"tuned_frequencies": "floats", "participation": "floats", "blade_amplitude": "floats"},
+    kinds={
+        "tuned_frequencies": "floats",
+        "participation": "floats",
+        "blade_amplitude": "floats",
+    },
     exclude=("calibration",),
 )
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -111,6 +116,9 @@ class FamilyModel(BladedDiscModel):
         (averaged over nodal diameters). It absorbs, per blade, the leading (second
         order) coupling to the truncated mode families. ``from_cyclic`` builds it;
         outside the table the correction at its nearest end is kept.
+    family : int
+        The column to take when ``tuned_frequencies`` is a (nodal diameter, family)
+        table, e.g. read from a ``nodal_diameter, family, frequency`` CSV (default 0).
     """
 
     n_blades: int
@@ -120,12 +128,22 @@ class FamilyModel(BladedDiscModel):
     participation: np.ndarray | None = None
     blade_amplitude: np.ndarray | None = None
     calibration: tuple | None = None
+    family: int = 0
     _ops: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
         s = object.__setattr__
         n = check_int("n_blades", self.n_blades, minimum=3)
         s(self, "n_blades", n)
+        s(self, "family", check_int("family", self.family, minimum=0))
+        table = np.asarray(self.tuned_frequencies, dtype=float)
+        if table.ndim == 2 and table.shape[1] > 1:  # (nodal diameter, family) table
+            if self.family >= table.shape[1]:
+                raise ValueError(
+                    f"family must be < {table.shape[1]} (the tuned_frequencies table has "
+                    f"{table.shape[1]} families), got {self.family}"
+                )
+            s(self, "tuned_frequencies", table[:, self.family])
         s(
             self,
             "tuned_frequencies",

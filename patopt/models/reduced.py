@@ -1,0 +1,335 @@
+"""A multi-family reduced model of a cyclic sector: subset of nominal modes + residual."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from .._validation import check_int, check_positive
+from . import _fastpath
+from .base import BladedDiscModel, freeze
+from .cyclic import CyclicModel
+from .registry import register_model
+
+__all__ = ["ReducedModel", "ReducedRangeWarning"]
+
+#: Default accurate range of a two-family reduced model with residual, |deviation|:
+#: the worst AF error measured on the example sector stays below 0.6 % up to about
+#: +-10 % (README, "FE sectors and reduced models").
+ACCURATE_RANGE = 0.10
+
+
+#: Mistuning load shapes per kept family whose static residuals augment the basis, by
+#: mistuning kind (stiffness mistuning at the blade root needs them, mass does not).
+LOAD_SHAPES = {"mass": 0, "stiffness": 1}
+#: Relative eigenvalue of the reduced mass below which basis vectors are dependent.
+RANK_TOL = 1e-12
+
+
+class ReducedRangeWarning(UserWarning):
+    """A reduced model is used with deviations beyond its accurate range."""
+
+
+def _nd_modes(cyc: CyclicModel, nd: int):
+    """Sector eigenpairs at one nodal diameter, real for ND 0 and N/2."""
+    k, m = cyc.sector_stiffness_at(nd), cyc.sector_mass_at(nd)
+    if nd == 0 or 2 * nd == cyc.n_blades:
+        return scipy.linalg.eigh(k.real, m.real)
+    return scipy.linalg.eigh(k, m)
+
+
+def _assembled(y: np.ndarray, nd: int, n_blades: int) -> list:
+    """Real assembled vectors (N*n,) spanning the travelling waves of sector vector y."""
+    j = np.arange(n_blades)
+    wave = np.exp(2j * np.pi * nd * j / n_blades)[:, None] * y[None, :] / np.sqrt(n_blades)
+    if nd == 0 or 2 * nd == n_blades:
+        return [wave.real.ravel()]
+    return [np.sqrt(2.0) * wave.real.ravel(), np.sqrt(2.0) * wave.imag.ravel()]
+
+
+def _circulant_apply(a0, a1, x, n_blades):
+    """Block-circulant (A0 on the diagonal, A1 to the next sector) times x (N*n, k)."""
+    n = a0.shape[0]
+    xs = x.reshape(n_blades, n, -1)
+    out = np.einsum("ab,jbk->jak", a0, xs)
+    out += np.einsum("ab,jbk->jak", a1, np.roll(xs, -1, axis=0))
+    out += np.einsum("ba,jbk->jak", a1, np.roll(xs, 1, axis=0))
+    return out.reshape(x.shape)
+
+
+@register_model(
+    "reduced",
+    kinds={"source": "model", "families": "ints", "band": "floats", "target": "ints"},
+)
+@dataclass(frozen=True, kw_only=True, eq=False)
+class ReducedModel(BladedDiscModel):
+    r"""Several mode families of a cyclic sector: subset of nominal modes with residual.
+
+    The tuned modes of the chosen families (N per family, from the sector at every
+    nodal diameter) span the reduced space; with ``residual`` it is augmented by the
+    static residual of the engine-order force for the modes left out,
+    ``K^{-1} f - sum_kept phi phi^T f / lambda`` (N vectors, one per travelling-wave
+    harmonic), which is stiffness- and mass-orthogonal to the kept modes. In that
+    basis the tuned matrices are diagonal and blade mistuning (mass or stiffness, as
+    the source model's) is a low-rank update, solved exactly as in the source model's
+    fast path. Accuracy falls as the deviations grow (the left-out modes then mix
+    in); past ``accurate_range`` a :class:`ReducedRangeWarning` is issued.
+
+    Parameters
+    ----------
+    source : CyclicModel or LumpedDisc
+        The exact model (in a config: a ``[model.source]`` table or a TOML file name).
+    families : sequence of int, optional
+        Mode families kept (0 = lowest). Default: from ``band``, else the source
+        model's targeted family and the one above it.
+    band : (float, float), optional
+        Keep every family with a tuned frequency in [low, high] (source frequency unit).
+    residual : bool
+        Add the static residual of the force for the modes left out (default True).
+    target : sequence of int, optional
+        Families the default excitation band targets (default: the source model's
+        family if kept, else all families in ``band`` or all kept families).
+    accurate_range : float
+        Largest |deviation| treated as accurate (default 0.10, see the README table).
+    load_shapes : int, optional
+        Mistuning load shapes (``Mb phi`` or ``Kb phi`` of the kept modes, leading
+        singular vectors) per kept family whose static residuals, N vectors each, augment
+        the basis with ``residual``. Default 0 for mass and 1 for stiffness mistuning.
+    """
+
+    source: object
+    families: np.ndarray | None = None
+    band: np.ndarray | None = None
+    residual: bool = True
+    target: np.ndarray | None = None
+    accurate_range: float = ACCURATE_RANGE
+    load_shapes: int | None = None
+    n_blades: int = field(init=False)
+    loss_factor: float = field(init=False)
+    mistuning: str = field(init=False)
+    _ops: dict = field(default_factory=dict, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        cyc = getattr(self.source, "cyclic", self.source)
+        if not isinstance(cyc, CyclicModel):
+            raise ValueError(
+                f"source must be a CyclicModel or LumpedDisc, got {type(self.source).__name__}"
+            )
+        if not isinstance(self.residual, (bool, np.bool_)):
+            raise ValueError(f"residual must be true or false, got {self.residual!r}")
+        s(self, "accurate_range", check_positive("accurate_range", self.accurate_range))
+        shapes = LOAD_SHAPES[cyc.mistuning] if self.load_shapes is None else self.load_shapes
+        s(self, "load_shapes", check_int("load_shapes", shapes, minimum=0))
+        s(self, "n_blades", cyc.n_blades)
+        s(self, "loss_factor", cyc.loss_factor)
+        s(self, "mistuning", cyc.mistuning)
+        nb, n = cyc.n_blades, cyc.n_sector_dofs
+        nds = range(nb // 2 + 1)
+        eig = [_nd_modes(cyc, nd) for nd in nds]
+        freqs = np.sqrt(np.array([w for w, _ in eig]))  # (N//2+1, n)
+        families, target = self._choose_families(cyc, freqs)
+        s(self, "families", np.array(families))
+        s(self, "target", np.array(target))
+        # reduced basis: kept family modes, then the force residuals per harmonic
+        cols, lam_kept = [], []
+        for f in families:
+            for nd in nds:
+                vecs = _assembled(eig[nd][1][:, f], nd, nb)
+                cols += vecs
+                lam_kept += [eig[nd][0][f]] * len(vecs)
+        blade = cyc.blade_mass_matrix if self.mistuning == "mass" else cyc.blade_stiffness_matrix
+        if self.residual:
+            loads = self._load_shapes(cyc, eig, families, blade, self.load_shapes)
+            for load in loads:
+                for nd in nds:
+                    w, v = eig[nd]
+                    k = cyc.sector_stiffness_at(nd)
+                    k = k.real if nd == 0 or 2 * nd == nb else k
+                    kept = v[:, families]
+                    r = np.linalg.solve(k, load) - kept @ ((kept.conj().T @ load) / w[families])
+                    cols += _assembled(r, nd, nb)
+        t = np.column_stack(cols)
+        kt = t.T @ _circulant_apply(cyc.sector_stiffness, cyc.sector_coupling, t, nb)
+        mt = t.T @ _circulant_apply(cyc.sector_mass, cyc.sector_mass_coupling, t, nb)
+        # M-orthonormalise (residual vectors can be nearly dependent), then diagonalise
+        c = 1.0 / np.sqrt(np.diag(mt))
+        kt, mt = kt * np.outer(c, c), mt * np.outer(c, c)
+        t = t * c[None, :]
+        sv, u = np.linalg.eigh((mt + mt.T) / 2)
+        keep = sv > RANK_TOL * sv.max()
+        x = u[:, keep] / np.sqrt(sv[keep])
+        lam, q = np.linalg.eigh(x.T @ ((kt + kt.T) / 2) @ x)
+        t = t @ (x @ q)
+        root = flex = None
+        if self.residual:
+            lam_ref = float(np.median(freqs[:, target] ** 2))
+            root, flex = _fastpath.residual_flexibility(
+                cyc._tuned_stiffness(),
+                cyc._tuned_mass(),
+                t,
+                lam,
+                blade,
+                nb,
+                self.mistuning,
+                lam_ref,
+            )
+        basis = _fastpath.modal_basis(t, lam, blade, nb, self.mistuning, root=root, flex=flex)
+        lo = freqs[:, target].min() ** 2
+        first = int(np.searchsorted(lam, lo * (1 - 1e-9)))
+        fam = slice(first, first + nb * len(target))
+        rows = lambda dofs: (np.arange(nb)[:, None] * n + np.asarray(dofs)[None, :]).ravel()  # noqa: E731
+        fdofs = rows(cyc.force_dofs)
+        f_rows = basis.shapes[fdofs].reshape(nb, len(cyc.force_dofs), -1).sum(axis=1)
+        self._ops.update(
+            basis=basis,
+            family_slice=fam,
+            force_rows=f_rows,  # (N, m)
+            response=np.ascontiguousarray(basis.shapes[rows(cyc.response_dofs)]),
+            n_response=len(cyc.response_dofs),
+            tuned=freeze(freqs[:, target]),
+            warned=False,
+        )
+
+    @staticmethod
+    def _load_shapes(cyc, eig, families, blade, shapes):
+        """Sector load shapes whose static residuals augment the basis.
+
+        The engine-order force, and the mistuning loads ``Mb phi`` (mass) or
+        ``Kb phi`` (stiffness) of the kept modes at every nodal diameter, compressed to
+        their leading singular vectors (``LOAD_SHAPES`` per kept family).
+        """
+        n = cyc.n_sector_dofs
+        force = np.zeros(n)
+        force[cyc.force_dofs] = 1.0
+        loads = [blade @ eig[nd][1][:, f] for f in families for nd in range(len(eig))]
+        a = np.column_stack([np.real(loads).T, np.imag(loads).T])
+        u, sv, _ = np.linalg.svd(a, full_matrices=False)
+        p = min(shapes * len(families), int(np.sum(sv > 1e-8 * sv[0])))
+        return [force] + [u[:, i] for i in range(p)]
+
+    def _choose_families(self, cyc, freqs):
+        n = cyc.n_sector_dofs
+        if self.families is not None and self.band is not None:
+            raise ValueError("families and band: give one of them, not both")
+        in_band = None
+        if self.band is not None:
+            try:
+                lo, hi = (float(v) for v in np.asarray(self.band, dtype=float).ravel())
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"band must be two numbers [low, high], got {self.band!r}"
+                ) from None
+            if not (0 < lo < hi):
+                raise ValueError(f"band must satisfy 0 < low < high, got {self.band!r}")
+            s_ = [f for f in range(n) if np.any((freqs[:, f] >= lo) & (freqs[:, f] <= hi))]
+            if not s_:
+                raise ValueError(
+                    f"band [{lo:g}, {hi:g}] holds no tuned frequency of the sector (families "
+                    f"span {freqs.min():g} to {freqs.max():g})"
+                )
+            object.__setattr__(self, "band", freeze([lo, hi]))
+            families, in_band = s_, s_
+        elif self.families is not None:
+            fams = np.atleast_1d(np.asarray(self.families))
+            if fams.size == 0 or not np.issubdtype(fams.dtype, np.integer):
+                raise ValueError(
+                    f"families must be a list of family indices, got {self.families!r}"
+                )
+            if fams.min() < 0 or fams.max() >= n:
+                raise ValueError(f"families must be in 0..{n - 1}, got {fams.tolist()}")
+            if len(np.unique(fams)) != fams.size:
+                raise ValueError(f"families must not repeat, got {fams.tolist()}")
+            families = sorted(int(f) for f in fams)
+        else:
+            families = sorted({cyc.family, min(cyc.family + 1, n - 1)})
+        if self.target is not None:
+            target = sorted(int(check_int("target", int(t), minimum=0)) for t in self.target)
+            if not set(target) <= set(families):
+                raise ValueError(f"target must be among families {families}, got {target}")
+        elif in_band is not None:
+            target = in_band
+        else:
+            target = [cyc.family] if cyc.family in families else families
+        if target != list(range(target[0], target[-1] + 1)):
+            raise ValueError(f"target families must be consecutive, got {target}")
+        return families, target
+
+    @classmethod
+    def from_cyclic(
+        cls, model, families=None, band=None, residual: bool = True, **kwargs
+    ) -> ReducedModel:
+        """Reduce a cyclic (or lumped) model to some of its mode families.
+
+        Parameters
+        ----------
+        model : CyclicModel or LumpedDisc
+        families : sequence of int, optional
+            Families kept (0 = lowest); or give ``band``.
+        band : (float, float), optional
+            Keep (and target) every family with a tuned frequency in this band.
+        residual : bool
+            Static residual correction for the modes left out (default True).
+        **kwargs
+            ``target``, ``accurate_range``.
+        """
+        return cls(source=model, families=families, band=band, residual=residual, **kwargs)
+
+    # -- model hooks ----------------------------------------------------------------
+    @property
+    def n_reduced(self) -> int:
+        """Reduced DOFs (kept modes plus residual vectors)."""
+        return self._ops["basis"].lam.size
+
+    def tuned_family_frequencies(self) -> np.ndarray:
+        t = self._ops["tuned"]
+        return np.array(t[:, 0] if t.shape[1] == 1 else t)
+
+    def _check_range(self, d) -> None:
+        worst = float(np.abs(d).max()) if d.size else 0.0
+        if worst > self.accurate_range and not self._ops["warned"]:
+            self._ops["warned"] = True
+            warnings.warn(
+                f"reduced model used at deviations up to {worst:.1%}, beyond its accurate "
+                f"range +-{self.accurate_range:.0%} (AF errors grow past 1 %); use the exact "
+                'model ([model] type = "cyclic") there',
+                ReducedRangeWarning,
+                stacklevel=3,
+            )
+
+    def _values(self, d):
+        d = np.asarray(d, dtype=float)
+        self._check_range(d)
+        return (1.0 + d) ** -2 - 1.0 if self.mistuning == "mass" else (1.0 + d) ** 2 - 1.0
+
+    def _eig(self, deviations):
+        lam, coords = _fastpath.eig_coordinates(self._ops["basis"], self._values(deviations))
+        if lam[:, 0].min() <= 0:
+            raise ValueError("the mistuned reduced stiffness is not positive definite")
+        return lam, coords
+
+    def _force(self, engine_orders):
+        nb = self.n_blades
+        phase = np.exp(2j * np.pi * np.outer(np.arange(nb), engine_orders) / nb)
+        return self._ops["force_rows"].T @ phase
+
+    @property
+    def n_response(self) -> int:
+        return self._ops["n_response"]
+
+    def _response(self, modes):
+        return self._ops["response"] @ modes
+
+    def _family_modes(self) -> slice:
+        return self._ops["family_slice"]
+
+    def _check_band_overlap(self) -> None:
+        lam = self._ops["basis"].lam
+        fam = self._ops["family_slice"]
+        if fam.start > 0 and lam[fam.start - 1] >= lam[fam.start]:
+            raise ValueError("the targeted families overlap the modes below; give a band")
+        if fam.stop < lam.size and lam[fam.stop] <= lam[fam.stop - 1]:
+            raise ValueError("the targeted families overlap the modes above; give a band")
