@@ -82,7 +82,8 @@ def tuned_basis(stiffness, mass, blade_matrix, n_blades: int, kind: str) -> Tune
 def residual_flexibility(stiffness, mass, phi, lam, blade_matrix, n_blades, kind, shift):
     """Blade-local residual flexibility of the modes outside a reduced basis.
 
-    ``F = root [(K - shift M)^-1 - phi (lam - shift)^-1 phi^T]_{blade 0} root^T``
+    ``F = root [sum_t phi_t phi_t^T / (lam_t - shift)]_{blade 0} root^T`` over the
+    modes ``t`` outside ``phi`` (to first order in ``shift``)
     (times ``shift`` for mass mistuning), diagonalised: ``F = Q diag(f) Q^T``. With the
     truncated modes taken as quasi-static at ``shift`` and their coupling between
     blades neglected, condensing them out (a Schur complement, by Woodbury's identity)
@@ -102,8 +103,13 @@ def residual_flexibility(stiffness, mass, phi, lam, blade_matrix, n_blades, kind
     rows = support  # blade 0
     rhs = np.zeros((stiffness.shape[0], len(support)))
     rhs[rows, np.arange(len(support))] = 1.0
-    x = np.linalg.solve(stiffness - shift * mass, rhs)[rows]
-    x -= (phi[rows] / (lam - shift)[None, :]) @ phi[rows].T
+    # sum over the modes outside phi of phi_t phi_t^T / (lam_t - shift), to first order
+    # in the shift (no singular solve when the shift meets a kept eigenvalue):
+    # [K^-1 - phi lam^-1 phi^T] + shift [K^-1 M K^-1 - phi lam^-2 phi^T]
+    y = np.linalg.solve(stiffness, rhs)
+    p = phi[rows]
+    x = y[rows] - (p / lam[None, :]) @ p.T
+    x += shift * (y.T @ (mass @ y) - (p / lam[None, :] ** 2) @ p.T)
     f_mat = root @ ((x + x.T) / 2) @ root.T
     if kind == "mass":
         f_mat = shift * f_mat
@@ -184,7 +190,10 @@ def eig_coordinates(basis: TunedBasis, values: np.ndarray):
     for i in range(0, b, BLOCK):
         v = values[i : i + BLOCK, :, None]
         if basis.flex is not None:
-            v = v / (1.0 + v * basis.flex[None, None, :])
+            den = 1.0 + v * basis.flex[None, None, :]
+            if den.min() <= 0:
+                raise ValueError("deviations too large for the reduced model's static correction")
+            v = v / den
         w = (v * basis.sign[None, None, :]).reshape(len(v), -1)
         a = np.swapaxes(g[None, :, :] * w[:, :, None], 1, 2) @ g
         diag = 1.0 / basis.lam if basis.kind == "mass" else basis.lam

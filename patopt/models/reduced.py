@@ -16,10 +16,10 @@ from .registry import register_model
 
 __all__ = ["ReducedModel", "ReducedRangeWarning"]
 
-#: Default accurate range of a two-family reduced model with residual, |deviation|:
-#: the worst AF error measured on the example sector stays below 0.6 % up to about
-#: +-10 % (README, "FE sectors and reduced models").
-ACCURATE_RANGE = 0.10
+#: Default accurate range of a reduced model, |deviation|: on the example sector, two
+#: families with residual stay within 0.1 % of the exact AF up to +-40 % (the largest
+#: range measured; README, "FE sectors and reduced models"). Measure your own sector.
+ACCURATE_RANGE = 0.40
 
 
 #: Mistuning load shapes per kept family whose static residuals augment the basis, by
@@ -69,14 +69,20 @@ class ReducedModel(BladedDiscModel):
     r"""Several mode families of a cyclic sector: subset of nominal modes with residual.
 
     The tuned modes of the chosen families (N per family, from the sector at every
-    nodal diameter) span the reduced space; with ``residual`` it is augmented by the
-    static residual of the engine-order force for the modes left out,
-    ``K^{-1} f - sum_kept phi phi^T f / lambda`` (N vectors, one per travelling-wave
-    harmonic), which is stiffness- and mass-orthogonal to the kept modes. In that
-    basis the tuned matrices are diagonal and blade mistuning (mass or stiffness, as
-    the source model's) is a low-rank update, solved exactly as in the source model's
-    fast path. Accuracy falls as the deviations grow (the left-out modes then mix
-    in); past ``accurate_range`` a :class:`ReducedRangeWarning` is issued.
+    nodal diameter) span the reduced space. With ``residual`` (default):
+
+    * it is augmented by the static residuals, for the modes left out, of the
+      engine-order force and of ``load_shapes`` mistuning load shapes per targeted
+      family, ``K^{-1} l - sum_kept phi phi^T l / lambda`` (N vectors per load, one per
+      travelling-wave harmonic; stiffness- and mass-orthogonal to the kept modes);
+    * the remaining modes are condensed out of the blade mistuning as quasi-static and
+      blade-local (a Schur complement by Woodbury's identity): a blade's mistuning value
+      ``v`` acts as ``v / (1 + v f)`` along the eigenvectors of the blade's residual
+      flexibility ``f`` (only when every family below the targeted ones is kept).
+
+    In that basis the tuned matrices are diagonal and blade mistuning (mass or
+    stiffness, as the source model's) is a low-rank update, solved as in the source
+    model's fast path. Past ``accurate_range`` a :class:`ReducedRangeWarning` is issued.
 
     Parameters
     ----------
@@ -93,7 +99,7 @@ class ReducedModel(BladedDiscModel):
         Families the default excitation band targets (default: the source model's
         family if kept, else all families in ``band`` or all kept families).
     accurate_range : float
-        Largest |deviation| treated as accurate (default 0.10, see the README table).
+        Largest |deviation| treated as accurate (default 0.40, see the README table).
     load_shapes : int, optional
         Mistuning load shapes (``Mb phi`` or ``Kb phi`` of the kept modes, leading
         singular vectors) per kept family whose static residuals, N vectors each, augment
@@ -143,7 +149,7 @@ class ReducedModel(BladedDiscModel):
                 lam_kept += [eig[nd][0][f]] * len(vecs)
         blade = cyc.blade_mass_matrix if self.mistuning == "mass" else cyc.blade_stiffness_matrix
         if self.residual:
-            loads = self._load_shapes(cyc, eig, families, blade, self.load_shapes)
+            loads = self._load_shapes(cyc, eig, target, blade, self.load_shapes)
             for load in loads:
                 for nd in nds:
                     w, v = eig[nd]
@@ -165,7 +171,10 @@ class ReducedModel(BladedDiscModel):
         lam, q = np.linalg.eigh(x.T @ ((kt + kt.T) / 2) @ x)
         t = t @ (x @ q)
         root = flex = None
-        if self.residual:
+        # the blade-local static correction treats the left-out modes as quasi-static:
+        # only when every family below the targeted ones is kept
+        static = all(f in families for f in range(target[0]))
+        if self.residual and static:
             lam_ref = float(np.median(freqs[:, target] ** 2))
             root, flex = _fastpath.residual_flexibility(
                 cyc._tuned_stiffness(),
@@ -189,6 +198,7 @@ class ReducedModel(BladedDiscModel):
             family_slice=fam,
             force_rows=f_rows,  # (N, m)
             response=np.ascontiguousarray(basis.shapes[rows(cyc.response_dofs)]),
+            blade=np.ascontiguousarray(basis.shapes[rows(cyc.blade_dofs)]),
             n_response=len(cyc.response_dofs),
             tuned=freeze(freqs[:, target]),
             warned=False,
@@ -199,8 +209,8 @@ class ReducedModel(BladedDiscModel):
         """Sector load shapes whose static residuals augment the basis.
 
         The engine-order force, and the mistuning loads ``Mb phi`` (mass) or
-        ``Kb phi`` (stiffness) of the kept modes at every nodal diameter, compressed to
-        their leading singular vectors (``LOAD_SHAPES`` per kept family).
+        ``Kb phi`` (stiffness) of the targeted families' modes at every nodal diameter,
+        compressed to their leading singular vectors (``shapes`` per family).
         """
         n = cyc.n_sector_dofs
         force = np.zeros(n)
@@ -325,6 +335,63 @@ class ReducedModel(BladedDiscModel):
 
     def _family_modes(self) -> slice:
         return self._ops["family_slice"]
+
+    def modal_system(self, deviations, engine_orders, blade_vectors: bool = False):
+        """The :class:`~patopt.modal.ModalSystem` (``z = w^2``) of a batch of patterns."""
+        from ..modal import ModalSystem
+
+        d = np.atleast_2d(np.asarray(deviations, dtype=float))
+        lam, coords = self._eig(d)
+        force = self._force(np.atleast_1d(np.asarray(engine_orders)))
+        ct = np.swapaxes(coords, 1, 2)
+        right = left = None
+        if blade_vectors:
+            right = self._ops["blade"] @ coords
+            left = np.swapaxes(right, 1, 2)
+        return ModalSystem(
+            poles=lam * (1.0 + 1j * self.loss_factor),
+            response=self._response(coords),
+            modal_force=(ct @ force.real) + 1j * (ct @ force.imag),
+            variable="w2",
+            band_modes=self._family_modes(),
+            loss_factor=self.loss_factor,
+            n_response=self.n_response,
+            blade_right=right,
+            blade_left=left,
+        )
+
+    def reduced_matrices(self, deviations):
+        """Mistuned reduced stiffness and mass, shape (n_reduced, n_reduced) each.
+
+        In the reduced coordinates ``q`` (physical DOFs ``x = T q``, ``T^T M_t T = I``),
+        with the residual-corrected blade mistuning values.
+        """
+        basis = self._ops["basis"]
+        v = self._values(np.asarray(deviations, dtype=float).reshape(1, -1))[0][:, None]
+        if basis.flex is not None:
+            v = v / (1.0 + v * basis.flex[None, :])
+        w = (v * basis.sign[None, :]).ravel()
+        g = basis.factor * (np.sqrt(basis.lam)[None, :] if self.mistuning == "mass" else 1.0)
+        update = g.T @ (w[:, None] * g)
+        k, m = np.diag(basis.lam), np.eye(basis.lam.size)
+        if self.mistuning == "mass":
+            return k, m + update
+        return k + update, m
+
+    def direct_response(self, deviations, engine_order: int, frequencies) -> np.ndarray:
+        """Blade responses by a dense solve of the reduced matrices (for checks).
+
+        Returns
+        -------
+        ndarray, shape (F, N * n_response), complex
+        """
+        k, m = self.reduced_matrices(deviations)
+        scale = np.sqrt(self._ops["basis"].lam) if self.mistuning == "mass" else 1.0
+        f = self._force(np.array([int(engine_order) % self.n_blades]))[:, 0] * scale
+        w = np.asarray(frequencies, dtype=float)
+        a = k[None] * (1 + 1j * self.loss_factor) - (w**2)[:, None, None] * m[None]
+        q = np.linalg.solve(a, np.broadcast_to(f, (len(w), len(f)))[..., None])[..., 0]
+        return q @ (self._ops["response"] * scale).T
 
     def _check_band_overlap(self) -> None:
         lam = self._ops["basis"].lam
