@@ -233,6 +233,7 @@ def main(argv=None) -> int:
     """Entry point of the ``patopt`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    _one_line_warnings()
     try:
         return args.func(args)
     except ValueError as exc:  # includes ConfigError: bad input, one clear line
@@ -241,6 +242,16 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("patopt: interrupted", file=sys.stderr)
         return 130
+
+
+def _one_line_warnings() -> None:
+    """Warnings (e.g. a reduced model beyond its accurate range) as one line each."""
+    import warnings
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"patopt: warning: {message}", file=sys.stderr if file is None else file)
+
+    warnings.showwarning = show
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import io
+import re
 import warnings
 from pathlib import Path
 
@@ -288,9 +289,9 @@ def test_fast_path_equals_direct_path(kind, sector):
     )
 
 
-@pytest.mark.parametrize("kind", ["mass", "stiffness"])
-def test_fast_path_matches_a_dense_direct_solve(kind):
-    model = small_model(kind)
+def test_fast_path_matches_a_dense_direct_solve():
+    """(Stiffness mistuning: the fast path equals the direct one, tested above.)"""
+    model = small_model("mass")
     d = np.random.default_rng(6).uniform(-0.2, 0.2, 8)
     eo = 2
     res = patopt.forced_response(model, d, eo)
@@ -300,8 +301,10 @@ def test_fast_path_matches_a_dense_direct_solve(kind):
     f = model._force(np.array([eo]))[:, 0]
     rows = model._dof_rows(model.response_dofs)
     out = np.eye(k.shape[0])[rows]
-    tuned_ref = dense_peaks(kt, mt, 0.004, f, out, tuned.band).max()
-    ref = dense_peaks(k, m, 0.004, f, out, res.band).reshape(8, 2).max(axis=1) / tuned_ref
+    grid = dict(n_grid=1500, n_refine=40)
+    tuned_ref = dense_peaks(kt, mt, 0.004, f, out, tuned.band, **grid).max()
+    ref = dense_peaks(k, m, 0.004, f, out, res.band, **grid).reshape(8, 2).max(axis=1)
+    ref = ref / tuned_ref
     np.testing.assert_allclose(res.blade_peaks, ref, rtol=1e-6)
 
 
@@ -351,7 +354,53 @@ def test_reduced_model_band_and_range_warning():
         patopt.ReducedModel.from_cyclic(exact, families=[0], band=(1.0, 2.0))
 
 
-def test_reduced_config_loads():
+def test_reduced_config_loads_and_checks_the_tuned_frequencies(tmp_path):
     cfg = load_config(ROOT / "configs/fe_reduced.toml")
     assert isinstance(cfg.model, patopt.ReducedModel)
     assert cfg.model.n_reduced == 3 * 26
+    table = read_tuned_frequencies(ROOT / "configs/sectors/example_tuned.csv")
+    table[3, 1] *= 1.01
+    np.save(tmp_path / "t.npy", table)
+    text = (ROOT / "configs/fe_reduced.toml").read_text()
+    text = text.replace('"sectors/example_tuned.csv"', '"t.npy"')
+    text = text.replace('"fe_sector.toml"', f'"{(ROOT / "configs/fe_sector.toml").as_posix()}"')
+    (tmp_path / "r.toml").write_text(text)
+    with pytest.raises(
+        ConfigError,
+        match=r"^\[model\] tuned_frequencies: do not match .*"
+        r"family 1, nodal diameter 3",
+    ):
+        load_config(tmp_path / "r.toml")
+
+
+def test_cli_warns_beyond_the_accurate_range(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    MES.write(tmp_path / "sectors", SMALL)  # the 8 x 12 DOF sector as Matrix Market files
+    text = (ROOT / "configs/fe_sector.toml").read_text()
+    s = SMALL
+    for key in ("high_dofs", "blade_dofs", "force_dofs", "response_dofs"):
+        text = re.sub(rf"(?m)^{key} = \[.*?\]", f"{key} = {s[key]}", text)
+    text = text.replace("n_blades = 26", "n_blades = 8").replace(
+        "engine_orders = [3, 6, 13]", "engine_orders = [1, 2]"
+    )
+    (tmp_path / "fe_sector.toml").write_text(text)
+    red = (ROOT / "configs/fe_reduced.toml").read_text().replace("[3, 6, 13]", "[1, 2]")
+    (tmp_path / "fe_reduced.toml").write_text(red)
+    csv = tmp_path / "p.csv"
+    big = np.where(np.arange(8) % 2, 0.45, -0.45)
+    csv.write_text("alternate," + ",".join(f"{v:.2f}" for v in big) + "\n")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cfg = str(tmp_path / "fe_reduced.toml")
+    out = subprocess.run(
+        [sys.executable, "-m", "patopt", "evaluate", cfg, "--deviations", str(csv)],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=True,
+    )
+    lines = [x for x in out.stderr.splitlines() if "warning" in x]
+    assert len(lines) == 1 and "beyond its accurate range +-40%" in lines[0]
+    assert lines[0].startswith("patopt: warning: reduced model used at deviations up to 45.0%")

@@ -62,7 +62,13 @@ def _circulant_apply(a0, a1, x, n_blades):
 
 @register_model(
     "reduced",
-    kinds={"source": "model", "families": "ints", "band": "floats", "target": "ints"},
+    kinds={
+        "source": "model",
+        "families": "ints",
+        "band": "floats",
+        "target": "ints",
+        "tuned_frequencies": "floats",
+    },
 )
 @dataclass(frozen=True, kw_only=True, eq=False)
 class ReducedModel(BladedDiscModel):
@@ -104,6 +110,11 @@ class ReducedModel(BladedDiscModel):
         Mistuning load shapes (``Mb phi`` or ``Kb phi`` of the kept modes, leading
         singular vectors) per kept family whose static residuals, N vectors each, augment
         the basis with ``residual``. Default 0 for mass and 1 for stiffness mistuning.
+    tuned_frequencies : array_like, shape (N//2 + 1, n_families), optional
+        The FE code's tuned frequencies per nodal diameter (row) and family (column),
+        e.g. a ``nodal_diameter, family, frequency`` CSV, in rad/s or Hz: checked
+        against the source sector for the kept families (0.1 %), so a wrong import
+        fails early.
     """
 
     source: object
@@ -113,6 +124,7 @@ class ReducedModel(BladedDiscModel):
     target: np.ndarray | None = None
     accurate_range: float = ACCURATE_RANGE
     load_shapes: int | None = None
+    tuned_frequencies: np.ndarray | None = None
     n_blades: int = field(init=False)
     loss_factor: float = field(init=False)
     mistuning: str = field(init=False)
@@ -138,6 +150,8 @@ class ReducedModel(BladedDiscModel):
         eig = [_nd_modes(cyc, nd) for nd in nds]
         freqs = np.sqrt(np.array([w for w, _ in eig]))  # (N//2+1, n)
         families, target = self._choose_families(cyc, freqs)
+        if self.tuned_frequencies is not None:
+            self._check_reference(freqs, families)
         s(self, "families", np.array(families))
         s(self, "target", np.array(target))
         # reduced basis: kept family modes, then the force residuals per harmonic
@@ -220,6 +234,26 @@ class ReducedModel(BladedDiscModel):
         u, sv, _ = np.linalg.svd(a, full_matrices=False)
         p = min(shapes * len(families), int(np.sum(sv > 1e-8 * sv[0])))
         return [force] + [u[:, i] for i in range(p)]
+
+    def _check_reference(self, freqs, families) -> None:
+        ref = np.asarray(self.tuned_frequencies, dtype=float)
+        ref = ref[:, None] if ref.ndim == 1 else ref
+        if ref.ndim != 2 or ref.shape[0] != freqs.shape[0] or ref.shape[1] <= max(families):
+            raise ValueError(
+                f"tuned_frequencies must be a table of {freqs.shape[0]} nodal diameters x "
+                f"at least {max(families) + 1} families, got shape {ref.shape}"
+            )
+        model = freqs[:, families]
+        for scale in (1.0, 2 * np.pi):  # rad/s or Hz
+            err = np.abs(ref[:, families] * scale / model - 1)
+            if err.max() <= 1e-3:
+                return
+        nd, k = np.unravel_index(np.argmax(err), err.shape)
+        raise ValueError(
+            f"tuned_frequencies do not match the source sector: family {families[k]}, nodal "
+            f"diameter {nd}: table {ref[nd, families[k]]:g}, sector {model[nd, k]:g} rad/s "
+            f"= {model[nd, k] / (2 * np.pi):g} Hz (allowed 0.1 %)"
+        )
 
     def _choose_families(self, cyc, freqs):
         n = cyc.n_sector_dofs

@@ -1,0 +1,135 @@
+"""FE sectors: the exact engine (direct and fast path) and the reduced model, same run.
+
+On the example sector (studies/make_example_sector.py: a beam blade on a ring-disc
+segment, 26 sectors x 20 DOFs = 520 DOFs, consistent mass) with mass and with stiffness
+mistuning, prints
+
+1. throughput of ``forced_response`` (3 EOs) with the direct path (``fast_path=False``:
+   per-pattern Cholesky, inverse and products), the fast path, and the reduced model
+   (two families + residual), as ratios;
+2. the eigen stage alone: direct ``_eig``, fast ``_eig`` (all DOFs) and the fast
+   ``modal_system`` (vectors only at the force/response DOFs);
+3. the largest AF difference fast vs direct path, and the reduced model's AF error
+   against the exact engine on random patterns at several ranges.
+
+Usage::
+
+    python benchmarks/bench_fe.py                 # 1,000 patterns at +-5 %, 200 elsewhere
+    python benchmarks/bench_fe.py --n-target 200 --n 50 --quick
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib.util
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import patopt
+
+ROOT = Path(__file__).resolve().parents[1]
+EOS = [3, 6, 13]
+
+
+def example_models(kind):
+    spec = importlib.util.spec_from_file_location(
+        "make_example_sector", ROOT / "studies/make_example_sector.py"
+    )
+    mes = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mes)
+    s = mes.example_sector()
+    dofs = {k: s[k] for k in ("low_dofs", "high_dofs", "blade_dofs", "force_dofs", "response_dofs")}
+    exact = patopt.CyclicModel.from_sector(
+        s["stiffness"],
+        s["mass"],
+        n_blades=26,
+        loss_factor=0.003,
+        mistuning=kind,
+        blade_stiffness_matrix=s["blade_stiffness"] if kind == "stiffness" else None,
+        **dofs,
+    )
+    return exact, dataclasses.replace(exact, fast_path=False)
+
+
+def rate(n, fn, *args, repeat=2):
+    """Calls of ``fn(*args)`` (n patterns each) per second, best of ``repeat``."""
+    best = np.inf
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn(*args)
+        best = min(best, time.perf_counter() - t)
+    return n / best
+
+
+def patterns(n, r, seed):
+    return np.random.default_rng(np.random.SeedSequence([seed, int(r * 1000)])).uniform(
+        -r, r, (n, 26)
+    )
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--n-target", type=int, default=1000, help="patterns at +-5 %%")
+    ap.add_argument("--n", type=int, default=200, help="patterns at the other ranges")
+    ap.add_argument("--n-speed", type=int, default=64, help="patterns for the exact timing")
+    ap.add_argument("--ranges", default="0.05,0.1,0.2,0.3,0.4")
+    ap.add_argument("--quick", action="store_true", help="speed only for mass mistuning")
+    args = ap.parse_args(argv)
+    ranges = [float(r) for r in args.ranges.split(",")]
+    warnings.simplefilter("ignore", patopt.models.reduced.ReducedRangeWarning)
+    from threadpoolctl import threadpool_limits
+
+    for kind in ("mass", "stiffness"):
+        fast, slow = example_models(kind)
+        red = patopt.ReducedModel.from_cyclic(fast, families=[0, 1], residual=True)
+        d = patterns(max(args.n_speed, 8), 0.05, 1)
+        nb = args.n_speed
+        for m in (fast, slow, red):
+            patopt.forced_response(m, d[:8], EOS)  # warm caches, compile kernels
+        print(f"\n== {kind} mistuning, 26 x {fast.n_sector_dofs} DOFs, reduced {red.n_reduced}")
+        if not (args.quick and kind == "stiffness"):
+            r_slow = rate(nb, patopt.forced_response, slow, d[:nb], EOS)
+            r_fast = rate(nb, patopt.forced_response, fast, d[:nb], EOS)
+            dr = patterns(1000, 0.05, 2)
+            r_red = rate(len(dr), patopt.forced_response, red, dr, EOS)
+            print(
+                f"forced_response, patterns/s: direct {r_slow:.1f}, fast path {r_fast:.1f}, "
+                f"reduced {r_red:.0f}"
+            )
+            print(
+                f"  fast / direct {r_fast / r_slow:.2f}x; reduced / fast {r_red / r_fast:.0f}x; "
+                f"reduced / direct {r_red / r_slow:.0f}x"
+            )
+            eos = np.array(EOS)
+            with threadpool_limits(1, "blas"):
+                e_slow = rate(16, slow._eig, d[:16])
+                e_fast = rate(16, fast._eig, d[:16])
+                e_ms = rate(16, fast.modal_system, d[:16], eos)
+            print(
+                f"eigen stage (one thread), patterns/s: direct {e_slow:.1f}, fast all DOFs "
+                f"{e_fast:.1f} ({e_fast / e_slow:.2f}x), fast modal_system at the force/"
+                f"response DOFs {e_ms:.1f} ({e_ms / e_slow:.2f}x)"
+            )
+        a = patopt.forced_response(fast, d[:nb], EOS).amplification
+        b = patopt.forced_response(slow, d[:nb], EOS).amplification
+        print(f"AF fast vs direct path: max relative difference {np.abs(a / b - 1).max():.1e}")
+        print("reduced model (families 0, 1 + residual) AF error vs the exact engine:")
+        print("  range   patterns   max error   mean error   exact max AF")
+        for r in ranges:
+            n = args.n_target if r == 0.05 else args.n
+            dd = patterns(n, r, 3)
+            ex = patopt.forced_response(fast, dd, EOS).amplification
+            rd = patopt.forced_response(red, dd, EOS).amplification
+            err = np.abs(rd / ex - 1)
+            print(
+                f"  +-{r:4.0%}   {n:8d}   {err.max():9.3%}   {err.mean():10.4%}   {ex.max():.3f}",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
