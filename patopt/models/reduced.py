@@ -370,6 +370,11 @@ class ReducedModel(BladedDiscModel):
     def _family_modes(self) -> slice:
         return self._ops["family_slice"]
 
+    def symmetries(self) -> frozenset:
+        """The source model's symmetries (a projection onto its tuned modes keeps them)."""
+        own = getattr(self.source, "symmetries", None)
+        return own() if own is not None else frozenset({"rotation", "reflection"})
+
     def modal_system(self, deviations, engine_orders, blade_vectors: bool = False):
         """The :class:`~patopt.modal.ModalSystem` (``z = w^2``) of a batch of patterns."""
         from ..modal import ModalSystem
