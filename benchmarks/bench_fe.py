@@ -78,12 +78,13 @@ def main(argv=None):
     ap.add_argument("--n-speed", type=int, default=64, help="patterns for the exact timing")
     ap.add_argument("--ranges", default="0.05,0.1,0.2,0.3,0.4")
     ap.add_argument("--quick", action="store_true", help="speed only for mass mistuning")
+    ap.add_argument("--kinds", default="mass,stiffness", help="mistuning kinds to run")
     args = ap.parse_args(argv)
     ranges = [float(r) for r in args.ranges.split(",")]
     warnings.simplefilter("ignore", patopt.models.reduced.ReducedRangeWarning)
     from threadpoolctl import threadpool_limits
 
-    for kind in ("mass", "stiffness"):
+    for kind in args.kinds.split(","):
         fast, slow = example_models(kind)
         red = patopt.ReducedModel.from_cyclic(fast, families=[0, 1], residual=True)
         d = patterns(max(args.n_speed, 8), 0.05, 1)

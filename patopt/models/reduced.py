@@ -84,7 +84,10 @@ class ReducedModel(BladedDiscModel):
     * the remaining modes are condensed out of the blade mistuning as quasi-static and
       blade-local (a Schur complement by Woodbury's identity): a blade's mistuning value
       ``v`` acts as ``v / (1 + v f)`` along the eigenvectors of the blade's residual
-      flexibility ``f`` (only when every family below the targeted ones is kept).
+      flexibility ``f`` (only when every family below the targeted ones is kept);
+    * with mass mistuning (which leaves the static response ``K^{-1} f`` unchanged) the
+      force residuals then stay uncoupled tuned modes, so only the kept modes enter the
+      per-pattern eigenproblem (N per family).
 
     In that basis the tuned matrices are diagonal and blade mistuning (mass or
     stiffness, as the source model's) is a low-rank update, solved as in the source
@@ -154,41 +157,37 @@ class ReducedModel(BladedDiscModel):
             self._check_reference(freqs, families)
         s(self, "families", np.array(families))
         s(self, "target", np.array(target))
-        # reduced basis: kept family modes, then the force residuals per harmonic
-        cols, lam_kept = [], []
+        # reduced basis: kept family modes, then the static residuals per harmonic of the
+        # force and of the mistuning load shapes
+        cols = []
         for f in families:
             for nd in nds:
-                vecs = _assembled(eig[nd][1][:, f], nd, nb)
-                cols += vecs
-                lam_kept += [eig[nd][0][f]] * len(vecs)
+                cols += _assembled(eig[nd][1][:, f], nd, nb)
         blade = cyc.blade_mass_matrix if self.mistuning == "mass" else cyc.blade_stiffness_matrix
+        uncoupled = []
+        # the left-out modes can be treated as quasi-static only when every family below
+        # the targeted ones is kept
+        static = all(f in families for f in range(target[0]))
         if self.residual:
             loads = self._load_shapes(cyc, eig, target, blade, self.load_shapes)
-            for load in loads:
+            for i, load in enumerate(loads):
+                vecs = []
                 for nd in nds:
                     w, v = eig[nd]
                     k = cyc.sector_stiffness_at(nd)
                     k = k.real if nd == 0 or 2 * nd == nb else k
                     kept = v[:, families]
                     r = np.linalg.solve(k, load) - kept @ ((kept.conj().T @ load) / w[families])
-                    cols += _assembled(r, nd, nb)
-        t = np.column_stack(cols)
-        kt = t.T @ _circulant_apply(cyc.sector_stiffness, cyc.sector_coupling, t, nb)
-        mt = t.T @ _circulant_apply(cyc.sector_mass, cyc.sector_mass_coupling, t, nb)
-        # M-orthonormalise (residual vectors can be nearly dependent), then diagonalise
-        c = 1.0 / np.sqrt(np.diag(mt))
-        kt, mt = kt * np.outer(c, c), mt * np.outer(c, c)
-        t = t * c[None, :]
-        sv, u = np.linalg.eigh((mt + mt.T) / 2)
-        keep = sv > RANK_TOL * sv.max()
-        x = u[:, keep] / np.sqrt(sv[keep])
-        lam, q = np.linalg.eigh(x.T @ ((kt + kt.T) / 2) @ x)
-        t = t @ (x @ q)
+                    vecs += _assembled(r, nd, nb)
+                # mass mistuning leaves the static response K^-1 f unchanged: the force
+                # residual then needs no coupling to the blades (a much smaller eigh)
+                if i == 0 and self.mistuning == "mass" and len(loads) == 1 and static:
+                    uncoupled = vecs
+                else:
+                    cols += vecs
+        t, lam = self._ritz(cyc, np.column_stack(cols))
         root = flex = None
-        # the blade-local static correction treats the left-out modes as quasi-static:
-        # only when every family below the targeted ones is kept
-        static = all(f in families for f in range(target[0]))
-        if self.residual and static:
+        if self.residual and static:  # the blade-local static correction
             lam_ref = float(np.median(freqs[:, target] ** 2))
             root, flex = _fastpath.residual_flexibility(
                 cyc._tuned_stiffness(),
@@ -201,22 +200,49 @@ class ReducedModel(BladedDiscModel):
                 lam_ref,
             )
         basis = _fastpath.modal_basis(t, lam, blade, nb, self.mistuning, root=root, flex=flex)
+        shapes, lam_all = basis.shapes, lam
+        # x = (shapes * scale) q with M-orthonormal coordinates q (basis.shapes of mass
+        # mistuning carry Lambda^-1/2)
+        scale = np.sqrt(lam) if self.mistuning == "mass" else np.ones_like(lam)
+        if uncoupled:
+            t_s, lam_s = self._ritz(cyc, np.column_stack(uncoupled))
+            shapes = np.column_stack([shapes, t_s])
+            lam_all = np.concatenate([lam, lam_s])
+            scale = np.concatenate([scale, np.ones_like(lam_s)])
+        order = np.argsort(lam_all, kind="stable")
         lo = freqs[:, target].min() ** 2
-        first = int(np.searchsorted(lam, lo * (1 - 1e-9)))
+        first = int(np.searchsorted(lam_all[order], lo * (1 - 1e-9)))
         fam = slice(first, first + nb * len(target))
         rows = lambda dofs: (np.arange(nb)[:, None] * n + np.asarray(dofs)[None, :]).ravel()  # noqa: E731
         fdofs = rows(cyc.force_dofs)
-        f_rows = basis.shapes[fdofs].reshape(nb, len(cyc.force_dofs), -1).sum(axis=1)
+        f_rows = shapes[fdofs].reshape(nb, len(cyc.force_dofs), -1).sum(axis=1)
         self._ops.update(
             basis=basis,
+            static_lam=lam_all[lam.size :],
+            lam=lam_all,
+            scale=scale,
             family_slice=fam,
             force_rows=f_rows,  # (N, m)
-            response=np.ascontiguousarray(basis.shapes[rows(cyc.response_dofs)]),
-            blade=np.ascontiguousarray(basis.shapes[rows(cyc.blade_dofs)]),
+            response=np.ascontiguousarray(shapes[rows(cyc.response_dofs)]),
+            blade=np.ascontiguousarray(shapes[rows(cyc.blade_dofs)]),
             n_response=len(cyc.response_dofs),
             tuned=freeze(freqs[:, target]),
             warned=False,
         )
+
+    @staticmethod
+    def _ritz(cyc, t):
+        """M-orthonormalise the columns of t (dropping dependent ones), diagonalise K."""
+        nb = cyc.n_blades
+        kt = t.T @ _circulant_apply(cyc.sector_stiffness, cyc.sector_coupling, t, nb)
+        mt = t.T @ _circulant_apply(cyc.sector_mass, cyc.sector_mass_coupling, t, nb)
+        c = 1.0 / np.sqrt(np.diag(mt))
+        kt, mt = kt * np.outer(c, c), mt * np.outer(c, c)
+        sv, u = np.linalg.eigh((mt + mt.T) / 2)
+        keep = sv > RANK_TOL * sv.max()
+        x = u[:, keep] / np.sqrt(sv[keep])
+        lam, q = np.linalg.eigh(x.T @ ((kt + kt.T) / 2) @ x)
+        return (t * c[None, :]) @ (x @ q), lam
 
     @staticmethod
     def _load_shapes(cyc, eig, families, blade, shapes):
@@ -326,7 +352,7 @@ class ReducedModel(BladedDiscModel):
     @property
     def n_reduced(self) -> int:
         """Reduced DOFs (kept modes plus residual vectors)."""
-        return self._ops["basis"].lam.size
+        return self._ops["lam"].size
 
     def tuned_family_frequencies(self) -> np.ndarray:
         t = self._ops["tuned"]
@@ -353,6 +379,17 @@ class ReducedModel(BladedDiscModel):
         lam, coords = _fastpath.eig_coordinates(self._ops["basis"], self._values(deviations))
         if lam[:, 0].min() <= 0:
             raise ValueError("the mistuned reduced stiffness is not positive definite")
+        static = self._ops["static_lam"]
+        if static.size:  # uncoupled static-residual modes
+            b, mc = lam.shape
+            m = mc + static.size
+            full = np.zeros((b, m, m))
+            full[:, :mc, :mc] = coords
+            full[:, np.arange(mc, m), np.arange(mc, m)] = 1.0
+            lam = np.concatenate([lam, np.broadcast_to(static, (b, static.size))], axis=1)
+            order = np.argsort(lam, axis=1, kind="stable")
+            lam = np.take_along_axis(lam, order, axis=1)
+            coords = np.take_along_axis(full, order[:, None, :], axis=2)
         return lam, coords
 
     def _force(self, engine_orders):
@@ -411,8 +448,11 @@ class ReducedModel(BladedDiscModel):
             v = v / (1.0 + v * basis.flex[None, :])
         w = (v * basis.sign[None, :]).ravel()
         g = basis.factor * (np.sqrt(basis.lam)[None, :] if self.mistuning == "mass" else 1.0)
-        update = g.T @ (w[:, None] * g)
-        k, m = np.diag(basis.lam), np.eye(basis.lam.size)
+        lam = self._ops["lam"]
+        update = np.zeros((lam.size, lam.size))
+        mc = basis.lam.size
+        update[:mc, :mc] = g.T @ (w[:, None] * g)
+        k, m = np.diag(lam), np.eye(lam.size)
         if self.mistuning == "mass":
             return k, m + update
         return k + update, m
@@ -425,7 +465,7 @@ class ReducedModel(BladedDiscModel):
         ndarray, shape (F, N * n_response), complex
         """
         k, m = self.reduced_matrices(deviations)
-        scale = np.sqrt(self._ops["basis"].lam) if self.mistuning == "mass" else 1.0
+        scale = self._ops["scale"]
         f = self._force(np.array([int(engine_order) % self.n_blades]))[:, 0] * scale
         w = np.asarray(frequencies, dtype=float)
         a = k[None] * (1 + 1j * self.loss_factor) - (w**2)[:, None, None] * m[None]
@@ -433,7 +473,7 @@ class ReducedModel(BladedDiscModel):
         return q @ (self._ops["response"] * scale).T
 
     def _check_band_overlap(self) -> None:
-        lam = self._ops["basis"].lam
+        lam = np.sort(self._ops["lam"])
         fam = self._ops["family_slice"]
         if fam.start > 0 and lam[fam.start - 1] >= lam[fam.start]:
             raise ValueError("the targeted families overlap the modes below; give a band")
