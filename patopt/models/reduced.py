@@ -17,7 +17,7 @@ from .registry import register_model
 __all__ = ["ReducedModel", "ReducedRangeWarning"]
 
 #: Default accurate range of a reduced model, |deviation|: on the example sector, two
-#: families with residual stay within 0.1 % of the exact AF up to +-40 % (the largest
+#: families with residual stay within 0.5 % of the exact AF up to +-40 % (the largest
 #: range measured; README, "FE sectors and reduced models"). Measure your own sector.
 ACCURATE_RANGE = 0.40
 
