@@ -49,7 +49,8 @@ def example_models(kind):
         n_blades=26,
         loss_factor=0.003,
         mistuning=kind,
-        blade_stiffness_matrix=s["blade_stiffness"] if kind == "stiffness" else None,
+        blade_stiffness_matrix=s["blade_stiffness"],
+        blade_mass_matrix=s["blade_mass"],
         **dofs,
     )
     return exact, dataclasses.replace(exact, fast_path=False)

@@ -82,8 +82,9 @@ def example_sector(**overrides) -> dict:
     -------
     dict
         ``stiffness``, ``mass`` (ndarray, shape (n, n), N/m and kg), ``blade_stiffness``
-        (the blade's own element stiffness, root DOFs included: what stiffness
-        mistuning scales), ``low_dofs``,
+        and ``blade_mass`` (the blade's own element matrices, root DOFs included:
+        what stiffness or mass mistuning scales; the rest of the sector, the disc, stays
+        positive semi-definite), ``low_dofs``,
         ``high_dofs``, ``blade_dofs``, ``force_dofs``, ``response_dofs`` (lists of int,
         0-based) and ``n_blades``.
     """
@@ -122,17 +123,20 @@ def example_sector(**overrides) -> dict:
     root = 3 * (nr // 2)
     nodes = [(root, root + 2)] + [(n_ring + 2 * i, n_ring + 2 * i + 1) for i in range(ne)]
     Kb = np.zeros((n, n))
+    Mb = np.zeros((n, n))
     for e in range(ne):
         dofs = [*nodes[e], *nodes[e + 1]]
         K[np.ix_(dofs, dofs)] += kb_
         Kb[np.ix_(dofs, dofs)] += kb_
         M[np.ix_(dofs, dofs)] += mb_
+        Mb[np.ix_(dofs, dofs)] += mb_
     tip = n - 2
     return dict(
         n_blades=nb,
         stiffness=K,
         mass=M,
         blade_stiffness=Kb,
+        blade_mass=Mb,
         low_dofs=[0, 1, 2],
         high_dofs=[n_ring - 3, n_ring - 2, n_ring - 1],
         blade_dofs=list(range(n_ring, n)),
@@ -168,7 +172,8 @@ def tuned_frequencies(sector: dict, n_families: int) -> np.ndarray:
 def write(out: Path, sector: dict, n_families: int = 4) -> None:
     out.mkdir(parents=True, exist_ok=True)
     comment = "example FE sector: 2-D beam blade on a ring-disc segment (make_example_sector.py)"
-    for name, key in (("K", "stiffness"), ("M", "mass"), ("Kb", "blade_stiffness")):
+    matrices = (("K", "stiffness"), ("M", "mass"), ("Kb", "blade_stiffness"), ("Mb", "blade_mass"))
+    for name, key in matrices:
         scipy.io.mmwrite(
             out / f"example_{name}.mtx",
             scipy.sparse.coo_array(sector[key]),

@@ -46,7 +46,8 @@ def small_model(kind="mass", **kw):
         response_dofs=[s["force_dofs"][0], s["force_dofs"][0] - 2],
         loss_factor=0.004,
         mistuning=kind,
-        blade_stiffness_matrix=s["blade_stiffness"] if kind == "stiffness" else None,
+        blade_stiffness_matrix=s["blade_stiffness"],
+        blade_mass_matrix=s["blade_mass"],
         **dofs,
         **kw,
     )
@@ -209,6 +210,8 @@ def _bad(**change):
         force_dofs=s["force_dofs"],
         response_dofs=s["force_dofs"],
         loss_factor=0.003,
+        blade_mass_matrix=s["blade_mass"],
+        blade_stiffness_matrix=s["blade_stiffness"],
     )
     kw.update(change)
     return patopt.CyclicModel(**kw)
