@@ -105,7 +105,22 @@ class CyclicModel(BladedDiscModel):
         Which mode family (0 = lowest) the default excitation band targets.
     blade_mass_matrix, blade_stiffness_matrix : array_like, shape (n, n), optional
         ``Mb`` and ``Kb`` when the blade blocks are not the blade-DOF part of
-        ``M0``/``K0`` (for example a blade spring to a disc DOF).
+        ``M0``/``K0`` (for example a blade spring to a disc DOF, or an FE blade's own
+        element matrices including its root DOFs).
+    sector_mass_coupling : array_like, shape (n, n), optional
+        ``M1``: mass coupling from sector j to sector j+1 (consistent or Craig–Bampton
+        masses; default zero). The sector mass at nodal diameter n is then
+        ``M0 + M1 e^{i theta} + M1^T e^{-i theta}``.
+    low_dofs, high_dofs : sequence of int, optional
+        An FE sector with both cyclic boundaries: ``sector_stiffness`` and
+        ``sector_mass`` are then the full sector matrices, ``high_dofs[i]`` of sector j
+        is ``low_dofs[i]`` of sector j+1, and ``sector_coupling`` is omitted. The high
+        DOFs are eliminated (giving K0, K1, M0, M1) and every DOF index, given in the
+        full numbering, is renumbered; afterwards both fields are None. See also
+        :meth:`from_sector`.
+    fast_path : bool
+        Solve non-diagonal-mass systems in the tuned modal basis (:mod:`._fastpath`,
+        default True); False forces the direct per-pattern Cholesky path (for checks).
 
     Notes
     -----
