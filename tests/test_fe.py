@@ -407,3 +407,24 @@ def test_cli_warns_beyond_the_accurate_range(tmp_path):
     lines = [x for x in out.stderr.splitlines() if "warning" in x]
     assert len(lines) == 1 and "beyond its accurate range +-40%" in lines[0]
     assert lines[0].startswith("patopt: warning: reduced model used at deviations up to 45.0%")
+
+
+@pytest.mark.parametrize("kind", ["mass", "stiffness"])
+def test_reduced_model_keeping_every_family_is_exact(kind):
+    """A lumped disc has two families: keeping both leaves nothing out (no residual)."""
+    disc = patopt.LumpedDisc(
+        n_blades=13,
+        blade_mass=1.0,
+        disc_mass=1.0,
+        blade_stiffness=1.0,
+        disc_stiffness=1.0,
+        coupling_stiffness=0.05,
+        loss_factor=0.003,
+        mistuning=kind,
+    )
+    red = patopt.ReducedModel.from_cyclic(disc, families=[0, 1])
+    assert red.n_reduced == 26
+    d = np.random.default_rng(9).uniform(-0.3, 0.3, (10, 13))
+    a = patopt.forced_response(disc, d, EOS).amplification
+    b = patopt.forced_response(red, d, EOS).amplification
+    np.testing.assert_allclose(b, a, rtol=1e-9)

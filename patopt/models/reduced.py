@@ -177,10 +177,14 @@ class ReducedModel(BladedDiscModel):
                     k = cyc.sector_stiffness_at(nd)
                     k = k.real if nd == 0 or 2 * nd == nb else k
                     kept = v[:, families]
-                    r = np.linalg.solve(k, load) - kept @ ((kept.conj().T @ load) / w[families])
-                    vecs += _assembled(r, nd, nb)
+                    full = np.linalg.solve(k, load)
+                    r = full - kept @ ((kept.conj().T @ load) / w[families])
+                    if np.linalg.norm(r) > 1e-8 * np.linalg.norm(full):  # else nothing left out
+                        vecs += _assembled(r, nd, nb)
                 # mass mistuning leaves the static response K^-1 f unchanged: the force
                 # residual then needs no coupling to the blades (a much smaller eigh)
+                if not vecs:
+                    continue
                 if i == 0 and self.mistuning == "mass" and len(loads) == 1 and static:
                     uncoupled = vecs
                 else:
@@ -204,8 +208,10 @@ class ReducedModel(BladedDiscModel):
         # x = (shapes * scale) q with M-orthonormal coordinates q (basis.shapes of mass
         # mistuning carry Lambda^-1/2)
         scale = np.sqrt(lam) if self.mistuning == "mass" else np.ones_like(lam)
+        t_s, lam_s = (None, [])
         if uncoupled:
             t_s, lam_s = self._ritz(cyc, np.column_stack(uncoupled))
+        if len(lam_s):
             shapes = np.column_stack([shapes, t_s])
             lam_all = np.concatenate([lam, lam_s])
             scale = np.concatenate([scale, np.ones_like(lam_s)])
@@ -236,6 +242,11 @@ class ReducedModel(BladedDiscModel):
         nb = cyc.n_blades
         kt = t.T @ _circulant_apply(cyc.sector_stiffness, cyc.sector_coupling, t, nb)
         mt = t.T @ _circulant_apply(cyc.sector_mass, cyc.sector_mass_coupling, t, nb)
+        norm = np.diag(mt)
+        ok = norm > 1e-24 * max(norm.max(), 1e-300)  # zero residuals: nothing left out
+        if not np.any(ok):
+            return np.zeros((t.shape[0], 0)), np.zeros(0)
+        t, kt, mt = t[:, ok], kt[np.ix_(ok, ok)], mt[np.ix_(ok, ok)]
         c = 1.0 / np.sqrt(np.diag(mt))
         kt, mt = kt * np.outer(c, c), mt * np.outer(c, c)
         sv, u = np.linalg.eigh((mt + mt.T) / 2)
