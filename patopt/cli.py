@@ -465,6 +465,7 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version, or a usage error (one line)
         return _exit_code(exc)
+    _one_line_warnings()
     debug = getattr(args, "debug", False)
     from .interrupt import Interrupted, SigintCancel
 
@@ -511,6 +512,16 @@ def main(argv=None) -> int:
             return 1
         finally:
             _CANCEL["event"] = None
+
+
+def _one_line_warnings() -> None:
+    """Warnings (e.g. a reduced model beyond its accurate range) as one line each."""
+    import warnings
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        print(f"patopt: warning: {message}", file=sys.stderr if file is None else file)
+
+    warnings.showwarning = show
 
 
 if __name__ == "__main__":  # pragma: no cover

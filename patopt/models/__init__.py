@@ -6,6 +6,7 @@ from .cyclic import CyclicModel
 from .family import FamilyModel
 from .fan import FanDisc
 from .lumped import LumpedDisc
+from .reduced import ReducedModel
 
 __all__ = [
     "BladedDiscModel",
@@ -14,4 +15,5 @@ __all__ = [
     "FamilyModel",
     "FanDisc",
     "LumpedDisc",
+    "ReducedModel",
 ]
