@@ -35,8 +35,11 @@ _LAZY = {
     "moments": "patopt.stats",
     "monte_carlo": "patopt.stats",
     "random_deviations": "patopt.stats",
+    "sequence": "patopt.sequencing",
+    "SequenceResult": "patopt.sequencing",
+    "read_blades": "patopt.sequencing",
 }
-_SUBMODULES = ("patterns", "stats", "models", "testing", "runners", "jobs")
+_SUBMODULES = ("patterns", "stats", "models", "testing", "runners", "jobs", "sequencing")
 
 
 def __getattr__(name):
@@ -75,6 +78,10 @@ __all__ = [
     "moments",
     "monte_carlo",
     "random_deviations",
+    "read_blades",
+    "sequence",
+    "sequencing",
+    "SequenceResult",
     "stats",
     "forced_response",
     "frequency_response",

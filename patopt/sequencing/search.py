@@ -1,0 +1,590 @@
+"""Best and worst arrangements of a measured blade set under a hard balance limit.
+
+The search works on orders (slot j holds blade ``order[j]``, blades in canonical serial
+order). It minimises (or, for the worst order, maximises) the config's response
+objective of the arranged deviations; every candidate is first repaired to the balance
+limit by greedy swaps (:func:`~patopt.sequencing.balance.repair`), so balance is a hard
+constraint and never a penalty.
+
+Algorithm: a few simulated-annealing chains with swap and segment-reversal moves, all
+chains' candidates evaluated in one batch through :func:`patopt.forced_response`
+(batched evaluation costs a fraction of one-by-one), then a steepest-descent polish
+over the full swap neighbourhood of the best order. Every evaluated order is cached
+under its canonical form, so symmetric copies are never evaluated twice.
+
+Perturbed objective: the measurement error of a blade's frequency belongs to the blade,
+so perturbation draw k adds ``delta[k, b]`` to blade b wherever it sits; the objective
+is then a function of the arrangement alone and the symmetries hold exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+import objectives as _objectives
+
+from ..response import forced_response
+from .balance import balance_search, repair, unbalance, weight_margin
+from .blades import BladeSet, read_blades
+
+__all__ = [
+    "SequenceResult",
+    "sequence",
+    "model_symmetries",
+    "exploited_symmetries",
+    "canonical",
+    "ArrangementObjective",
+    "EVALS_PER_BLADE",
+    "N_RANDOM",
+]
+
+#: Order evaluations per blade at ``effort = 1`` for one search (best or worst).
+EVALS_PER_BLADE = 60
+#: Random balanced orders of the ``random`` baseline.
+N_RANDOM = 1000
+#: Independent seed streams (SeedSequence([seed, stream])).
+_STREAM_BALANCE, _STREAM_BEST, _STREAM_WORST, _STREAM_RANDOM = 1, 2, 3, 4
+
+
+def model_symmetries(model) -> frozenset:
+    """The model's order symmetries: ``"rotation"`` and possibly ``"reflection"``.
+
+    ``"reflection"`` means: reflecting an order (slot j -> -j) equals negating the
+    engine orders. Taken from ``model.symmetries()`` when the model has it; otherwise
+    rotation always, and reflection for a :class:`LumpedDisc`, a :class:`FamilyModel`
+    and a :class:`CyclicModel` with a symmetric sector coupling that does not rotate.
+    """
+    if hasattr(model, "symmetries"):
+        return frozenset(model.symmetries())
+    from ..models import CyclicModel, FamilyModel, LumpedDisc
+
+    sym = {"rotation"}
+    if isinstance(model, (LumpedDisc, FamilyModel)):
+        sym.add("reflection")
+    elif isinstance(model, CyclicModel):
+        k1 = np.asarray(model.sector_coupling)
+        spin = getattr(model, "omega_rotation", 0) or 0
+        if np.allclose(k1, k1.T, rtol=0, atol=1e-12 * max(np.abs(k1).max(), 1.0)) and not spin:
+            sym.add("reflection")
+    return frozenset(sym)
+
+
+def exploited_symmetries(model, engine_orders, *, fixed=False, disc=0j) -> frozenset:
+    """The symmetries the search may use: none with fixed slots or a disc unbalance;
+    reflection only when the model has it and the EO set is closed under negation."""
+    if fixed or disc != 0:
+        return frozenset()
+    n = model.n_blades
+    sym = model_symmetries(model)
+    out = {"rotation"} & sym
+    eo = {int(e) % n for e in engine_orders}
+    if "reflection" in sym and eo == {(-e) % n for e in eo}:
+        out.add("reflection")
+    return frozenset(out)
+
+
+def canonical(orders, symmetries) -> np.ndarray:
+    """The canonical representative of each order under the symmetries.
+
+    Rotation: blade 0 goes to slot 0. Reflection: then the lexicographically smaller of
+    the order and its reflection (slot j -> -j).
+
+    Parameters
+    ----------
+    orders : ndarray of int, shape (B, N) or (N,)
+    symmetries : set of str
+
+    Returns
+    -------
+    ndarray of int, same shape
+    """
+    o = np.asarray(orders)
+    single = o.ndim == 1
+    o = np.atleast_2d(o)
+    if "rotation" in symmetries:
+        n = o.shape[1]
+        pos = np.argmax(o == 0, axis=1)
+        o = np.take_along_axis(o, (np.arange(n)[None, :] + pos[:, None]) % n, axis=1)
+        if "reflection" in symmetries:
+            r = o[:, (-np.arange(n)) % n]
+            diff = r != o
+            first = np.argmax(diff, axis=1)
+            rows = np.arange(len(o))
+            take = diff.any(axis=1) & (r[rows, first] < o[rows, first])
+            o = np.where(take[:, None], r, o)
+    return o[0] if single else o
+
+
+class ArrangementObjective:
+    """The response objective of orders of one blade set, with a cache.
+
+    Parameters
+    ----------
+    model : BladedDiscModel
+    deviations : ndarray, shape (N,)
+        Blade deviations, canonical blade index.
+    engine_orders : list of int
+    objective : objectives.Nominal or objectives.Perturbed
+    band : (float, float), optional
+    symmetries : set of str
+        Orders equal under these share a cache entry.
+    """
+
+    def __init__(self, model, deviations, engine_orders, objective, band=None, symmetries=()):
+        if not isinstance(objective, (_objectives.Nominal, _objectives.Perturbed)):
+            raise ValueError(
+                f"objective must be objectives.Nominal or objectives.Perturbed, got "
+                f"{type(objective).__name__}"
+            )
+        self.model, self.d = model, np.asarray(deviations, dtype=float)
+        self.eos, self.band, self.objective = list(engine_orders), band, objective
+        self.symmetries = frozenset(symmetries)
+        n = len(self.d)
+        self.delta = objective.draws(n) if isinstance(objective, _objectives.Perturbed) else None
+        self.cache: dict = {}
+        self.n_evaluations = 0
+
+    def _per_eo(self, orders):
+        d = self.d[orders]
+        if self.delta is None:
+            af = forced_response(self.model, d, self.eos, band=self.band).amplification
+            return np.atleast_2d(af)
+        b, n = orders.shape
+        batch = d[:, None, :] + self.delta[:, orders].transpose(1, 0, 2)
+        af = forced_response(self.model, batch.reshape(-1, n), self.eos, band=self.band)
+        af = af.amplification.reshape(b, -1, len(self.eos))
+        return self.objective._statistic_of(af)
+
+    def aggregate(self, per_eo):
+        """Objective values from per-EO values, shape (B,)."""
+        return per_eo.max(axis=1) if self.objective.aggregate == "max" else per_eo.mean(axis=1)
+
+    def __call__(self, orders) -> np.ndarray:
+        """Objective of each order (evaluating only the ones not cached), shape (B,)."""
+        orders = np.atleast_2d(np.asarray(orders))
+        keys = [c.tobytes() for c in canonical(orders, self.symmetries)]
+        todo = {}
+        for k, o in zip(keys, orders):
+            if k not in self.cache and k not in todo:
+                todo[k] = o
+        if todo:
+            per_eo = self._per_eo(np.array(list(todo.values())))
+            for k, v in zip(todo, self.aggregate(per_eo)):
+                self.cache[k] = float(v)
+            self.n_evaluations += len(todo)
+        return np.array([self.cache[k] for k in keys])
+
+    def per_eo(self, orders) -> np.ndarray:
+        """Per-EO objective values (not cached), shape (B, n_eo)."""
+        return self._per_eo(np.atleast_2d(np.asarray(orders)))
+
+    def nominal(self, orders) -> np.ndarray:
+        """Nominal AF per EO of the arranged measured deviations, shape (B, n_eo)."""
+        d = self.d[np.atleast_2d(np.asarray(orders))]
+        return np.atleast_2d(forced_response(self.model, d, self.eos, band=self.band).amplification)
+
+
+@dataclass
+class SequenceResult:
+    """A recommended arrangement with its figures and baselines (what sequence.json holds).
+
+    Attributes
+    ----------
+    order : list of str
+        Serials by slot (slot 0 first).
+    objective : float
+        The response objective of the order (max over EOs unless configured).
+    nominal_amplification : dict of str to float
+        Nominal AF of the arranged measured deviations, keyed by EO.
+    unbalance : float
+        Residual static unbalance |U| (moment-weight unit).
+    balance_limit : float or None
+    baselines : dict
+        ``as_listed``, ``balance_only`` (same figures) and ``random`` (distribution of
+        the objective over random orders repaired to the limit: ``n``, ``percentile``
+        of the recommendation, ``p5``, ``p50``, ``p95``, ...).
+    worst : dict or None
+        The worst balanced order and its figures, when asked for.
+    complete : bool
+        False when the search was cancelled (the best order found so far).
+    deviations, moment_weights : list of float
+        By slot.
+    unbalance_angle_deg : float
+    effective_limit : float or None
+        The limit less the moment-weight-uncertainty margin (what the search enforces).
+    symmetries : list of str
+        The symmetries exploited.
+    evaluations : int
+        Distinct orders evaluated.
+    engine_orders : list of int
+    objective_name, moment_weight_unit : str
+    seed : int
+    effort : float
+    replace : dict or None
+        The spare-replacement options (``--replace``).
+    """
+
+    order: list
+    objective: float
+    nominal_amplification: dict
+    unbalance: float
+    balance_limit: float | None
+    baselines: dict
+    worst: dict | None = None
+    complete: bool = True
+    deviations: list = field(default_factory=list)
+    moment_weights: list = field(default_factory=list)
+    unbalance_angle_deg: float = 0.0
+    effective_limit: float | None = None
+    symmetries: list = field(default_factory=list)
+    evaluations: int = 0
+    engine_orders: list = field(default_factory=list)
+    objective_name: str = ""
+    moment_weight_unit: str = "g*mm"
+    seed: int = 0
+    effort: float = 1.0
+    replace: dict | None = None
+
+    def to_dict(self) -> dict:
+        """The JSON-serialisable result (sequence.json)."""
+        return asdict(self)
+
+
+class _Problem:
+    """Everything the searches share: blades, balance, objective, symmetries."""
+
+    def __init__(self, model, blades, eos, objective, band, limit, disc, margin, symmetries):
+        self.model, self.blades, self.eos = model, blades, list(eos)
+        self.n = blades.n_blades
+        self.w = blades.weights
+        self.d = blades.deviations
+        self.disc = disc
+        self.limit = limit
+        self.eff = math.inf if limit is None else limit - margin
+        self.movable = np.ones(self.n, bool)
+        fixed = blades.fixed_slots
+        self.movable[fixed[fixed >= 0]] = False
+        self.free = np.flatnonzero(self.movable)
+        base = np.full(self.n, -1)
+        base[fixed[fixed >= 0]] = np.flatnonzero(fixed >= 0)
+        base[self.free] = np.flatnonzero(fixed < 0)
+        self.base = base
+        self.symmetries = symmetries
+        self.f = ArrangementObjective(model, self.d, eos, objective, band, symmetries)
+
+    def repair(self, order):
+        return repair(self.w, order, self.eff, self.disc, self.movable, self.d)
+
+    def unbalance(self, order):
+        return unbalance(self.w, order, self.disc)
+
+    def random_order(self, rng):
+        o = self.base.copy()
+        o[self.free] = rng.permutation(o[self.free])
+        return o
+
+    def figures(self, order) -> dict:
+        """order, objective, nominal_amplification, unbalance of one order."""
+        order = np.asarray(order)
+        u = self.unbalance(order)
+        nom = self.f.nominal(order)[0]
+        return {
+            "order": [self.blades.serials[i] for i in order],
+            "objective": float(self.f(order)[0]),
+            "nominal_amplification": {str(e): float(v) for e, v in zip(self.eos, nom)},
+            "unbalance": float(abs(u)),
+            "meets_limit": bool(self.limit is None or abs(u) <= self.limit),
+        }
+
+
+def _move(order, movable_idx, rng, reversal: bool):
+    """A random swap of two movable slots, or (no fixed slots) a segment reversal."""
+    o = order.copy()
+    n = len(o)
+    if reversal and rng.random() < 0.5:
+        a, b = sorted(rng.choice(n, 2, replace=False))
+        o[a : b + 1] = o[a : b + 1][::-1]
+    else:
+        a, b = rng.choice(movable_idx, 2, replace=False)
+        o[[a, b]] = o[[b, a]]
+    return o
+
+
+def _search(p: _Problem, starts, budget, seed, sign, progress, cancel, label):
+    """Simulated annealing chains, then a swap-neighbourhood descent; minimises sign*f."""
+    rng = np.random.default_rng(seed)
+    f = p.f
+    if len(p.free) < 2:
+        o = starts[0]
+        return o, float(f(o)[0]), True
+    reversal = len(p.free) == p.n
+    used0 = f.n_evaluations
+    cur = [np.array(s) for s in starts]
+    cur_v = list(f(np.array(cur)))
+    best_i = int(np.argmin([sign * v for v in cur_v]))
+    best, best_v = cur[best_i].copy(), cur_v[best_i]
+    k = len(cur)
+    m = 8
+    sa_budget = 0.7 * budget
+    t0 = None
+    complete = True
+    stall = 0
+    while f.n_evaluations - used0 < sa_budget and stall < 50:
+        if cancel is not None and cancel.is_set():
+            complete = False
+            break
+        cands, owner = [], []
+        for c in range(k):
+            for _ in range(m):
+                o, ok = p.repair(_move(cur[c], p.free, rng, reversal))
+                if ok:
+                    cands.append(o)
+                    owner.append(c)
+        if not cands:
+            stall += 1
+            continue
+        before = f.n_evaluations
+        vals = f(np.array(cands))
+        stall = stall + 1 if f.n_evaluations == before else 0
+        owner = np.array(owner)
+        if t0 is None:
+            gaps = np.abs(vals - np.array(cur_v)[owner])
+            t0 = max(float(np.median(gaps)), 1e-6)
+        frac = min(1.0, (f.n_evaluations - used0) / sa_budget)
+        temp = t0 * 0.01**frac
+        for c in range(k):
+            mine = np.flatnonzero(owner == c)
+            if not len(mine):
+                continue
+            j = mine[np.argmin(sign * vals[mine])]
+            delta = sign * (vals[j] - cur_v[c])
+            if delta <= 0 or rng.random() < math.exp(-delta / temp):
+                cur[c], cur_v[c] = cands[j], float(vals[j])
+            if sign * cur_v[c] < sign * best_v:
+                best, best_v = cur[c].copy(), cur_v[c]
+        progress(
+            min(1.0, (f.n_evaluations - used0) / budget),
+            f"sequence {label}: {f.n_evaluations - used0}/{budget} evaluations, "
+            f"{label} objective {best_v:.4f}",
+        )
+    # polish: steepest descent over the swap neighbourhood (sampled for large N)
+    pairs = [(a, b) for i, a in enumerate(p.free) for b in p.free[i + 1 :]]
+    improved = complete
+    while improved and f.n_evaluations - used0 < budget:
+        if cancel is not None and cancel.is_set():
+            complete = False
+            break
+        improved = False
+        sel = pairs
+        if len(pairs) > 512:
+            sel = [pairs[i] for i in rng.choice(len(pairs), 512, replace=False)]
+        cands = []
+        for a, b in sel:
+            o = best.copy()
+            o[[a, b]] = o[[b, a]]
+            o, ok = p.repair(o)
+            if ok:
+                cands.append(o)
+        if not cands:
+            break
+        vals = f(np.array(cands))
+        j = int(np.argmin(sign * vals))
+        if sign * vals[j] < sign * best_v - 1e-12:
+            best, best_v, improved = cands[j], float(vals[j]), True
+        progress(
+            min(1.0, (f.n_evaluations - used0) / budget),
+            f"sequence {label} (polish): {f.n_evaluations - used0}/{budget} evaluations, "
+            f"{label} objective {best_v:.4f}",
+        )
+    return canonical(best, p.symmetries), float(best_v), complete
+
+
+def _disc_complex(disc_unbalance) -> complex:
+    if isinstance(disc_unbalance, complex):
+        return disc_unbalance
+    if np.isscalar(disc_unbalance):
+        return complex(float(disc_unbalance))
+    mag, ang = disc_unbalance
+    return complex(mag * np.exp(1j * np.deg2rad(ang)))
+
+
+def _noop(fraction, message):
+    pass
+
+
+def sequence(
+    model,
+    blades,
+    engine_orders,
+    *,
+    objective=None,
+    band=None,
+    balance_limit=None,
+    disc_unbalance=(0.0, 0.0),
+    moment_weight_uncertainty=0.0,
+    seed=0,
+    effort=1.0,
+    worst=False,
+    n_random=N_RANDOM,
+    moment_weight_unit="g*mm",
+    progress=None,
+    cancel=None,
+) -> SequenceResult:
+    """Recommend the slot of each measured blade: the lowest robust response within the
+    balance limit (and, with ``worst=True``, the highest too).
+
+    Parameters
+    ----------
+    model : BladedDiscModel
+        Its ``n_blades`` must equal the number of blades.
+    blades : BladeSet or path
+        The measured blades (a path is read with :func:`read_blades`).
+    engine_orders : int or list of int
+    objective : objectives.Nominal or objectives.Perturbed, optional
+        Default: the worst of 20 draws of ``U(-0.005, 0.005)`` added to each blade's
+        deviation (measurement error), seeded from ``seed``.
+    band : (float, float), optional
+        Excitation band (model frequency unit).
+    balance_limit : float, optional
+        Hard limit on the residual unbalance |U| (moment-weight unit); default: none.
+    disc_unbalance : (magnitude, angle_deg) or complex
+        The disc's own unbalance, added to the blades'.
+    moment_weight_uncertainty : float
+        Relative error ``U(-u, u)`` of each measured moment weight; the search keeps
+        |U| below the limit less the 95 % margin of :func:`weight_margin`.
+    seed : int
+    effort : float
+        Search budget: ``effort * EVALS_PER_BLADE * N`` order evaluations per search.
+    worst : bool
+        Also search the worst balanced order.
+    n_random : int
+        Random balanced orders of the ``random`` baseline.
+    moment_weight_unit : str
+        Only labels the figures.
+    progress : callable(fraction, message), optional
+    cancel : threading.Event-like, optional
+        When set, the searches stop and the best order so far is returned
+        (``complete=False``).
+
+    Returns
+    -------
+    SequenceResult
+    """
+    progress = progress or _noop
+    if not isinstance(blades, BladeSet):
+        blades = read_blades(blades, model.n_blades)
+    if blades.n_blades != model.n_blades:
+        raise ValueError(
+            f"blades: {blades.n_blades} blades, but the model has n_blades = {model.n_blades}"
+        )
+    eos = [int(engine_orders)] if np.isscalar(engine_orders) else [int(e) for e in engine_orders]
+    if objective is None:
+        objective = _objectives.Perturbed(n=20, range=0.005, seed=seed)
+    if not (isinstance(effort, (int, float)) and effort > 0):
+        raise ValueError(f"effort must be a number > 0, got {effort!r}")
+    disc = _disc_complex(disc_unbalance)
+    fixed = bool((blades.fixed_slots >= 0).any())
+    sym = exploited_symmetries(model, eos, fixed=fixed, disc=disc)
+    if balance_limit is not None and blades.moment_weights is None:
+        raise ValueError("balance_limit: the blade set has no moment_weight column")
+    margin = weight_margin(blades.weights, moment_weight_uncertainty)
+    if balance_limit is not None and balance_limit - margin <= 0:
+        raise ValueError(
+            f"balance_limit: {balance_limit:g} {moment_weight_unit} is unreachable: the "
+            f"moment-weight uncertainty alone needs a margin of {margin:.4g}"
+        )
+    p = _Problem(model, blades, eos, objective, band, balance_limit, disc, margin, sym)
+    ss = np.random.SeedSequence
+    bal, bal_u = balance_search(
+        p.w, p.base, disc, p.movable, restarts=8, seed=ss([seed, _STREAM_BALANCE])
+    )
+    if bal_u > p.eff:
+        raise ValueError(
+            f"balance_limit: {balance_limit:g} {moment_weight_unit} is unreachable: the best "
+            f"balanced order found has |U| = {bal_u:.4g}"
+            + (f" (limit less the weight-uncertainty margin {margin:.4g})" if margin else "")
+        )
+    progress(0.0, f"sequence: {p.n} blades, best balance |U| = {bal_u:.4g} {moment_weight_unit}")
+    budget = max(int(effort * EVALS_PER_BLADE * p.n), 10)
+    rng = np.random.default_rng(ss([seed, _STREAM_BEST, 0]))
+    starts = [bal] + [p.repair(p.random_order(rng))[0] for _ in range(3)]
+    starts = [s for s in starts if abs(p.unbalance(s)) <= p.eff] or [bal]
+    best, best_v, complete = _search(
+        p, starts, budget, ss([seed, _STREAM_BEST]), 1.0, progress, cancel, "best"
+    )
+    worst_fig = None
+    if worst:
+        worst_order, _, ok = _search(
+            p, starts, budget, ss([seed, _STREAM_WORST]), -1.0, progress, cancel, "worst"
+        )
+        complete = complete and ok
+        worst_fig = p.figures(worst_order)
+    # baselines
+    listed = p.base.copy()
+    listed_free = [b for b in blades.listed_order if blades.fixed_slots[b] < 0]
+    listed[p.free] = listed_free
+    rng = np.random.default_rng(ss([seed, _STREAM_RANDOM]))
+    rand_vals, n_fail = [], 0
+    chunk = []
+    for i in range(n_random):
+        if cancel is not None and cancel.is_set():
+            complete = False
+            break
+        o, ok = p.repair(p.random_order(rng))
+        if ok:
+            chunk.append(o)
+        else:
+            n_fail += 1
+        if len(chunk) == 500 or (i == n_random - 1 and chunk):
+            rand_vals.extend(p.f.aggregate(p.f.per_eo(np.array(chunk))))
+            chunk = []
+            progress(None, f"sequence random baseline: {i + 1}/{n_random} orders")
+    rand_vals = np.array(rand_vals, dtype=float)
+    fig = p.figures(best)
+    u = p.unbalance(best)
+    rnd = {
+        "n": int(len(rand_vals)),
+        "not_repairable": int(n_fail),
+        "repaired": "each random order repaired to the balance limit by greedy swaps "
+        "(random orders almost never meet a tight limit)",
+    }
+    if len(rand_vals):
+        rnd.update(
+            {
+                "percentile": float(100.0 * np.mean(rand_vals < fig["objective"])),
+                "p5": float(np.percentile(rand_vals, 5)),
+                "p50": float(np.percentile(rand_vals, 50)),
+                "p95": float(np.percentile(rand_vals, 95)),
+                "min": float(rand_vals.min()),
+                "max": float(rand_vals.max()),
+            }
+        )
+    baselines = {
+        "as_listed": p.figures(listed),
+        "balance_only": p.figures(canonical(bal, sym)),
+        "random": rnd,
+    }
+    return SequenceResult(
+        order=fig["order"],
+        objective=fig["objective"],
+        nominal_amplification=fig["nominal_amplification"],
+        unbalance=fig["unbalance"],
+        balance_limit=balance_limit,
+        baselines=baselines,
+        worst=worst_fig,
+        complete=complete,
+        deviations=[float(x) for x in blades.deviations[best]],
+        moment_weights=[float(x) for x in blades.weights[best]],
+        unbalance_angle_deg=float(np.degrees(np.angle(u))),
+        effective_limit=None if balance_limit is None else float(p.eff),
+        symmetries=sorted(sym),
+        evaluations=int(p.f.n_evaluations),
+        engine_orders=eos,
+        objective_name=objective.name,
+        moment_weight_unit=moment_weight_unit,
+        seed=int(seed),
+        effort=float(effort),
+    )
