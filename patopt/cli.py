@@ -97,6 +97,21 @@ def _pareto(args) -> int:
     return 0
 
 
+def _sequence(args) -> int:
+    job = _job(
+        "sequence",
+        args,
+        blades=_abs(args.blades),
+        spares=_abs(args.replace),
+        worst=True if args.worst else None,
+    )
+    res = job.execute(args.output)
+    from .sequencing.job import summary_lines
+
+    print("\n".join(summary_lines(res)))
+    return 0
+
+
 def _command(sub, name, *, help, description, config_help, func, output=True):
     """A subcommand with its CONFIG argument (and ``--output DIR``)."""
     cmd = sub.add_parser(name, help=help, description=description)
@@ -218,6 +233,30 @@ def build_parser() -> argparse.ArgumentParser:
             "exceedance.csv and plots into [output] directory/mc."
         ),
         config_help="TOML config with [model], [excitation] and [mc]",
+    )
+    seq = _command(
+        sub,
+        "sequence",
+        func=_sequence,
+        help="blade-assembly sequencing: best (and worst) order of measured blades",
+        description=(
+            "Recommend the slot of each measured blade (--blades CSV: serial, frequency or "
+            "deviation, optional moment_weight and fixed_slot) that minimises the "
+            "[objective] (nominal or perturbed by [sequence] frequency_uncertainty) within "
+            "the [sequence] balance_limit; --worst also finds the worst balanced order; "
+            "--replace SPARES.csv proposes one- or two-blade swaps for spares on an "
+            "assembled disc. Writes sequence.csv, sequence.json, sequence.md and "
+            "sequence.png into [output] directory."
+        ),
+        config_help="TOML config with [model], [excitation], [sequence] and [objective]",
+    )
+    seq.add_argument("--blades", metavar="BLADES.csv", required=True, help="the measured blades")
+    seq.add_argument("--worst", action="store_true", help="also find the worst balanced order")
+    seq.add_argument(
+        "--replace",
+        metavar="SPARES.csv",
+        help="spares (serial, frequency or deviation, moment_weight) for an assembled disc "
+        "(every blade of --blades has a fixed_slot)",
     )
     for cmd in (pa, mc):
         cmd.add_argument(

@@ -175,3 +175,6 @@ def _mc(cfg, options, base_dir):
         }
 
     return run
+
+
+from .sequencing import job as _sequence_job  # noqa: E402, F401  (registers "sequence")

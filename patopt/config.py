@@ -87,6 +87,7 @@ SECTIONS = (
     "search",
     "study",
     "pareto",
+    "sequence",
 )
 
 _INT, _FLOAT, _STR, _INTS, _FLOATS, _MATRIX = "int", "float", "str", "ints", "floats", "matrix"
