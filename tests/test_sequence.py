@@ -392,3 +392,59 @@ def test_bad_config_exit_2_with_one_line(tmp_path, capsys, extra, objective, mes
     assert code == 2
     assert len(err.splitlines()) == 1 and err.startswith("patopt: error: ")
     assert message in err
+
+
+def test_replace_finds_the_best_exchange(tmp_path):
+    """An assembled N = 8 disc and 2 spares: every 1- and 2-blade exchange by enumeration."""
+    serials, dev, w = _blades(seed=13)
+    fixed = np.array([3, 0, 6, 1, 7, 2, 5, 4])  # blade i sits in slot fixed[i]
+    csv = _write_csv(tmp_path / "disc.csv", serials, dev, w, fixed=fixed)
+    sp_dev, sp_w = np.array([-0.025, 0.01]), np.array([1010.0, 985.0])
+    _write_csv(tmp_path / "spares.csv", ["P1", "P2"], sp_dev, sp_w)
+    d_all, w_all = np.concatenate([dev, sp_dev]), np.concatenate([w, sp_w])
+    current = np.argsort(fixed)
+    options = [((), current)]
+    for s in range(N):
+        for q in (8, 9):
+            o = current.copy()
+            o[s] = q
+            options.append((((s, q),), o))
+    for s1, s2 in itertools.combinations(range(N), 2):
+        for q1, q2 in ((8, 9), (9, 8)):
+            o = current.copy()
+            o[s1], o[s2] = q1, q2
+            options.append((((s1, q1), (s2, q2)), o))
+    orders = np.array([o for _, o in options])
+    u = np.array([abs(np.sum(w_all[o] * np.exp(2j * np.pi * np.arange(N) / N))) for o in orders])
+    af = patopt.forced_response(_disc(), d_all[orders], [3]).amplification
+    limit = float(np.quantile(u, 0.5))
+    ok = u <= limit
+    best = af[ok].min()
+    near = [i for i in np.flatnonzero(ok) if af[i] <= best * 1.01]
+    fewest = min(len(options[i][0]) for i in near)
+    cfg = _write_config(tmp_path / "c.toml", [3], {"balance_limit": limit, "effort": 1.0})
+    argv = ["sequence", str(cfg), "--blades", str(csv), "--replace", str(tmp_path / "spares.csv")]
+    code, res = _run(tmp_path, [*argv, "--output", str(tmp_path / "res")])
+    assert code == 0
+    rep = res["replace"]
+    assert rep["n_pairs_evaluated"] == int(ok[1 + 2 * N :].sum())  # every balanced pair
+    assert rep["options"][0]["objective"] == pytest.approx(best, abs=1e-9)
+    assert rep["current"]["objective"] == pytest.approx(af[0], abs=1e-9)
+    chosen = rep["options"][rep["recommended"]]
+    assert chosen["moved"] == fewest and chosen["objective"] <= best * 1.01 + 1e-12
+    assert all(o["unbalance"] <= limit for o in rep["options"])
+    assert res["order"] == chosen["order"]
+
+
+def test_replace_needs_an_assembled_disc(tmp_path, capsys):
+    serials, dev, w = _blades()
+    fixed = np.array([0, 1, 2, 3, 4, 5, 6, -1])
+    csv = _write_csv(tmp_path / "disc.csv", serials, dev, w, fixed=fixed)
+    _write_csv(tmp_path / "spares.csv", ["P1"], [0.01], [1000.0])
+    cfg = _write_config(tmp_path / "c.toml", [3], {})
+    capsys.readouterr()
+    code = main(
+        ["sequence", str(cfg), "--blades", str(csv), "--replace", str(tmp_path / "spares.csv")]
+    )
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "must be an assembled disc" in err and "'S07'" in err

@@ -361,7 +361,17 @@ def summary_lines(data) -> list:
     lines = []
     if data.get("replace"):
         opts = data["replace"]["options"]
-        lines.append(f"assembled disc: objective {data['replace']['current']['objective']:.4f}")
+        rep = data["replace"]
+        lines.append(
+            f"assembled disc: objective {rep['current']['objective']:.4f}, "
+            f"|U| {rep['current']['unbalance']:.4g} {unit}"
+        )
+        if rep["recommended"] is not None:
+            o = opts[rep["recommended"]]
+            lines.append(
+                f"recommended ({rep['rule']}): {o['description']}: objective "
+                f"{o['objective']:.4f}, |U| {o['unbalance']:.4g} {unit}"
+            )
         for i, o in enumerate(opts[:5]):
             lines.append(
                 f"option {i}: {o['description']}: objective {o['objective']:.4f}, "

@@ -131,9 +131,13 @@ class ArrangementObjective:
     band : (float, float), optional
     symmetries : set of str
         Orders equal under these share a cache entry.
+    delta : ndarray, shape (n_draws, N), optional
+        The perturbation of each draw and blade (default: the objective's draws).
     """
 
-    def __init__(self, model, deviations, engine_orders, objective, band=None, symmetries=()):
+    def __init__(
+        self, model, deviations, engine_orders, objective, band=None, symmetries=(), delta=None
+    ):
         if not isinstance(objective, (_objectives.Nominal, _objectives.Perturbed)):
             raise ValueError(
                 f"objective must be objectives.Nominal or objectives.Perturbed, got "
@@ -143,7 +147,9 @@ class ArrangementObjective:
         self.eos, self.band, self.objective = list(engine_orders), band, objective
         self.symmetries = frozenset(symmetries)
         n = len(self.d)
-        self.delta = objective.draws(n) if isinstance(objective, _objectives.Perturbed) else None
+        if delta is None and isinstance(objective, _objectives.Perturbed):
+            delta = objective.draws(n)
+        self.delta = delta
         self.cache: dict = {}
         self.n_evaluations = 0
 
