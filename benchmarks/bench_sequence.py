@@ -90,9 +90,10 @@ def example(worst=True):
     )
     if res.worst:
         nom = res.worst["nominal_amplification"]
+        ratio = res.worst["objective"] / res.objective
         print(
             f"   worst balanced order {res.worst['objective']:.4f} (nominal AF max "
-            f"{max(nom.values()):.4f}); ratio worst/best {res.worst['objective'] / res.objective:.2f}"
+            f"{max(nom.values()):.4f}); ratio worst/best {ratio:.2f}"
         )
     return res
 

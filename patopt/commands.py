@@ -118,7 +118,7 @@ def _run(cfg, options, base_dir):
 def _study(cfg, options, base_dir):
     from .run import parse_study
 
-    parse_study(cfg.raw.get("study"), cfg.model.n_blades)
+    parse_study(cfg.raw.get("study"), cfg.model.n_blades, base_dir, cfg.raw)
 
     def run(job, out_dir, progress, cancel):
         from .run import study_config

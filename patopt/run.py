@@ -247,9 +247,15 @@ def run_config(
 STUDY_KEYS = ("patterns", "n", "range", "seed", "permutations")
 
 
-def parse_study(section, n_blades):
+def parse_study(section, n_blades, base=None, raw=None):
     """Validate ``[study]``: ``patterns`` (tables with ``family``, optional ``name``,
-    parameters and a ``sweep`` table of lists expanded as a cartesian product)."""
+    parameters and a ``sweep`` table of lists expanded as a cartesian product).
+
+    An ``arrangement`` with ``blades = "file.csv"`` and ``order = "best" | "worst"`` is
+    the best or worst arrangement of that blade set (:mod:`patopt.sequencing.study`;
+    ``base`` resolves the file, ``raw`` gives its ``[sequence]``); its entry holds an
+    ``ArrangementSpec`` instead of the deviations until :func:`study_config` resolves it.
+    """
     section = config_section({"study": section}, "study", STUDY_KEYS, missing="needs patterns")
     pats = section.get("patterns")
     if not isinstance(pats, list) or not pats:
@@ -259,6 +265,12 @@ def parse_study(section, n_blades):
         where = f"[study] patterns[{i}]"
         if not isinstance(p, dict) or "family" not in p:
             raise ConfigError(f"{where}: must be a table with a family")
+        if p.get("family") == "arrangement" and isinstance(p.get("blades"), str):
+            from .sequencing.study import arrangement_spec
+
+            spec = arrangement_spec(p, where, n_blades, base, raw)
+            out.append((p.get("name") or f"arrangement {spec.order}", spec))
+            continue
         p = dict(p)
         family = p.pop("family")
         name = p.pop("name", None)
@@ -289,7 +301,14 @@ def study_config(cfg, out_dir: Path | None = None, log=None) -> pd.DataFrame:
     """Evaluate the config's named patterns: nominal, perturbed, % diff, permuted per EO."""
     log = log or (lambda m: print(m, file=sys.stderr, flush=True))
     section = cfg.raw.get("study")
-    pats = parse_study(section, cfg.model.n_blades)
+    base = cfg.path.parent if cfg.path is not None else None
+    pats = parse_study(section, cfg.model.n_blades, base, cfg.raw)
+    specs = [p[1] for p in pats if not isinstance(p[1], np.ndarray)]
+    if specs:
+        from .sequencing.study import resolve_arrangements
+
+        resolved = iter(resolve_arrangements(specs, cfg, log))
+        pats = [(k, v if isinstance(v, np.ndarray) else next(resolved)) for k, v in pats]
     n = section.get("n", 100)
     rng_ = section.get("range", 0.005)
     seed = section.get("seed", 0)

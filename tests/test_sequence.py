@@ -448,3 +448,31 @@ def test_replace_needs_an_assembled_disc(tmp_path, capsys):
     )
     err = capsys.readouterr().err.strip()
     assert code == 2 and "must be an assembled disc" in err and "'S07'" in err
+
+
+def test_study_names_best_and_worst_arrangements(tmp_path):
+    serials, dev, w = _blades()
+    perms = np.array([(0, *p) for p in itertools.permutations(range(1, N))])
+    af = patopt.forced_response(_disc(), dev[perms], [3]).amplification
+    _write_csv(tmp_path / "b.csv", serials, dev, w)
+    cfg = _write_config(tmp_path / "c.toml", [3], {"seed": 2, "effort": 0.5})
+    text = cfg.read_text() + "\n".join(
+        [
+            "[study]",
+            "n = 5",
+            "permutations = false",
+            *[
+                f'[[study.patterns]]\nfamily = "arrangement"\nblades = "b.csv"\norder = "{o}"'
+                for o in ("listed", "best", "worst")
+            ],
+        ]
+    )
+    cfg.write_text(text + "\n")
+    assert main(["study", str(cfg), "--output", str(tmp_path / "st")]) == 0
+    import pandas as pd
+
+    table = pd.read_csv(tmp_path / "st" / "study.csv")
+    assert list(table["pattern"]) == ["arrangement listed", "arrangement best", "arrangement worst"]
+    nominal = table["3EO nominal"].to_numpy()
+    listed = patopt.forced_response(_disc(), dev, 3).amplification
+    assert nominal == pytest.approx([listed, af.min(), af.max()], abs=1e-9)
