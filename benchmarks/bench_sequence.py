@@ -135,10 +135,11 @@ def balance_only():
     w = blades.weights
     balance_search(w, np.arange(40), restarts=1)  # warm up
     reps = 5
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     for _ in range(reps):
         order, residual = balance_search(w, np.arange(40), seed=0)
     dt = (time.perf_counter() - t) / reps
+    dc = (time.process_time() - c) / reps
     fo = abs(unbalance(w, fixed_opposition(w)))
     rnd = np.median(
         np.abs(
@@ -147,8 +148,8 @@ def balance_only():
     )
     print(
         f"3. balance only, 40 blades (moment weights 1.6e5 g*mm, scatter 640): |U| "
-        f"{residual:.3g} g*mm in {1e3 * dt:.1f} ms; fixed opposition {fo:.1f} g*mm "
-        f"(ratio {fo / residual:.0f}); random median {rnd:.0f}"
+        f"{residual:.3g} g*mm in {1e3 * dt:.1f} ms ({1e3 * dc:.1f} ms CPU); fixed opposition "
+        f"{fo:.1f} g*mm (ratio {fo / residual:.0f}); random median {rnd:.0f}"
     )
 
 
