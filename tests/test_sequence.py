@@ -476,3 +476,21 @@ def test_study_names_best_and_worst_arrangements(tmp_path):
     nominal = table["3EO nominal"].to_numpy()
     listed = patopt.forced_response(_disc(), dev, 3).amplification
     assert nominal == pytest.approx([listed, af.min(), af.max()], abs=1e-9)
+
+
+def test_shipped_configs_and_blades(tmp_path):
+    import sys
+
+    from patopt.jobs import prepare
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from make_sequence_blades import make_blades, write_csv
+
+    write_csv(tmp_path / "b.csv", make_blades(26, 2026))
+    assert (tmp_path / "b.csv").read_text() == (ROOT / "configs/sequence_blades.csv").read_text()
+    blades = str(ROOT / "configs/sequence_blades.csv")
+    job = prepare(
+        "sequence", str(ROOT / "configs/sequence_example.toml"), options={"blades": blades}
+    )
+    assert job.config.model.n_blades == 26
+    prepare("study", str(ROOT / "configs/sequence_study.toml"))
