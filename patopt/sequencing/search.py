@@ -43,6 +43,10 @@ __all__ = [
 
 #: Order evaluations per blade at ``effort = 1`` for one search (best or worst).
 EVALS_PER_BLADE = 60
+#: With a perturbed objective, each chain draws this many times more candidate moves and
+#: evaluates only the most promising by the nominal objective (a twentieth of the cost
+#: for 20 draws).
+SCREEN = 3
 #: Random balanced orders of the ``random`` baseline.
 N_RANDOM = 1000
 #: Independent seed streams (SeedSequence([seed, stream])).
@@ -224,7 +228,7 @@ class SequenceResult:
     symmetries : list of str
         The symmetries exploited.
     evaluations : int
-        Distinct orders evaluated.
+        Distinct orders the searches evaluated.
     engine_orders : list of int
     objective_name, moment_weight_unit : str
     seed : int
@@ -334,6 +338,7 @@ def _search(p: _Problem, starts, budget, seed, sign, progress, cancel, label):
     best, best_v = cur[best_i].copy(), cur_v[best_i]
     k = len(cur)
     m = 8
+    screen = SCREEN if f.delta is not None else 1
     sa_budget = 0.7 * budget
     t0 = None
     complete = True
@@ -344,7 +349,7 @@ def _search(p: _Problem, starts, budget, seed, sign, progress, cancel, label):
             break
         cands, owner = [], []
         for c in range(k):
-            for _ in range(m):
+            for _ in range(m * screen):
                 o, ok = p.repair(_move(cur[c], p.free, rng, reversal))
                 if ok:
                     cands.append(o)
@@ -352,6 +357,17 @@ def _search(p: _Problem, starts, budget, seed, sign, progress, cancel, label):
         if not cands:
             stall += 1
             continue
+        if screen > 1:
+            # keep each chain's m most promising candidates by the nominal objective
+            # (1/n_draws of the cost of the perturbed one)
+            owner = np.array(owner)
+            pre = sign * f.aggregate(f.nominal(np.array(cands)))
+            keep = []
+            for c in range(k):
+                mine = np.flatnonzero(owner == c)
+                keep.extend(mine[np.argsort(pre[mine], kind="stable")[:m]])
+            cands = [cands[i] for i in keep]
+            owner = list(owner[keep])
         before = f.n_evaluations
         vals = f(np.array(cands))
         stall = stall + 1 if f.n_evaluations == before else 0
@@ -528,6 +544,7 @@ def sequence(
         )
         complete = complete and ok
         worst_fig = p.figures(worst_order)
+    n_searched = int(p.f.n_evaluations)  # the searches' (the baselines' not counted)
     # baselines
     listed = p.base.copy()
     listed_free = [b for b in blades.listed_order if blades.fixed_slots[b] < 0]
@@ -587,7 +604,7 @@ def sequence(
         unbalance_angle_deg=float(np.degrees(np.angle(u))),
         effective_limit=None if balance_limit is None else float(p.eff),
         symmetries=sorted(sym),
-        evaluations=int(p.f.n_evaluations),
+        evaluations=n_searched,
         engine_orders=eos,
         objective_name=objective.name,
         moment_weight_unit=moment_weight_unit,
