@@ -118,7 +118,7 @@ def test_best_and_worst_are_the_exhaustive_ones(tmp_path, eos, symmetries):
     assert af.min() < true_best - 1e-3  # the limit binds: the unconstrained best is lower
     csv = _write_csv(tmp_path / "b.csv", serials, dev, w)
     cfg = _write_config(
-        tmp_path / "c.toml", eos, {"balance_limit": limit, "seed": 1, "effort": 0.5}
+        tmp_path / "c.toml", eos, {"balance_limit": limit, "seed": 1, "effort": 0.3}
     )
     code, res = _run(
         tmp_path,
@@ -163,7 +163,7 @@ def test_fixed_slots_respected_and_exhaustive(tmp_path):
     af = patopt.forced_response(_disc(), dev[perms], [3]).amplification
     csv = _write_csv(tmp_path / "b.csv", serials, dev, w, fixed=fixed)
     cfg = _write_config(
-        tmp_path / "c.toml", [3], {"balance_limit": limit, "seed": 3, "effort": 0.5}
+        tmp_path / "c.toml", [3], {"balance_limit": limit, "seed": 3, "effort": 0.3}
     )
     code, res = _run(
         tmp_path, ["sequence", str(cfg), "--blades", str(csv), "--output", str(tmp_path / "res")]
@@ -179,7 +179,7 @@ def test_shuffled_rows_change_no_figure(tmp_path):
     serials, dev, w = _blades(seed=7)
     eos = [2, 6]
     obj = {"kind": "perturbed", "n": 4, "statistic": "max"}
-    seq = {"balance_limit": 40.0, "seed": 4, "effort": 0.3, "frequency_uncertainty": 0.004}
+    seq = {"balance_limit": 40.0, "seed": 4, "effort": 0.2, "frequency_uncertainty": 0.004}
     cfg = _write_config(tmp_path / "c.toml", eos, seq, objective=obj)
     results = []
     for k, rows in enumerate([range(N), [5, 2, 7, 0, 3, 1, 6, 4]]):
@@ -455,7 +455,7 @@ def test_study_names_best_and_worst_arrangements(tmp_path):
     perms = np.array([(0, *p) for p in itertools.permutations(range(1, N))])
     af = patopt.forced_response(_disc(), dev[perms], [3]).amplification
     _write_csv(tmp_path / "b.csv", serials, dev, w)
-    cfg = _write_config(tmp_path / "c.toml", [3], {"seed": 2, "effort": 0.5})
+    cfg = _write_config(tmp_path / "c.toml", [3], {"seed": 2, "effort": 0.3})
     text = cfg.read_text() + "\n".join(
         [
             "[study]",

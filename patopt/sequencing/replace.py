@@ -4,7 +4,7 @@ Every blade of the disc has a ``fixed_slot``. The options are: keeping the disc 
 (moves 0 blades), one blade exchanged for one spare in its slot (moves 1), and two blades
 exchanged for two spares in their slots (moves 2). All single exchanges are evaluated;
 of the pairs, those within the balance limit are ranked by the sum of their two
-single-exchange gains and the best ``effort * 60 * N`` of them are evaluated. The
+single-exchange gains and the best ``effort * 100 * N`` of them are evaluated. The
 recommendation is the option that moves the fewest blades among those within 1 % of the
 best objective (and within the limit).
 """

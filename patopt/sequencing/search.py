@@ -42,11 +42,16 @@ __all__ = [
 ]
 
 #: Order evaluations per blade at ``effort = 1`` for one search (best or worst).
-EVALS_PER_BLADE = 60
+EVALS_PER_BLADE = 100
 #: With a perturbed objective, each chain draws this many times more candidate moves and
 #: evaluates only the most promising by the nominal objective (a twentieth of the cost
 #: for 20 draws).
 SCREEN = 3
+#: Under screening, the polish may evaluate only this many of the best swap neighbours by
+#: the nominal objective per step (0: all; screening the polish made results worse).
+POLISH_KEEP = 0
+#: Share of a search's budget for the annealing chains (the rest polishes).
+SA_SHARE = 0.7
 #: Random balanced orders of the ``random`` baseline.
 N_RANDOM = 1000
 #: Independent seed streams (SeedSequence([seed, stream])).
@@ -339,7 +344,7 @@ def _search(p: _Problem, starts, budget, seed, sign, progress, cancel, label):
     k = len(cur)
     m = 8
     screen = SCREEN if f.delta is not None else 1
-    sa_budget = 0.7 * budget
+    sa_budget = SA_SHARE * budget
     t0 = None
     complete = True
     stall = 0
@@ -412,6 +417,9 @@ def _search(p: _Problem, starts, budget, seed, sign, progress, cancel, label):
                 cands.append(o)
         if not cands:
             break
+        if screen > 1 and POLISH_KEEP and len(cands) > POLISH_KEEP:
+            pre = sign * f.aggregate(f.nominal(np.array(cands)))
+            cands = [cands[i] for i in np.argsort(pre, kind="stable")[:POLISH_KEEP]]
         vals = f(np.array(cands))
         j = int(np.argmin(sign * vals))
         if sign * vals[j] < sign * best_v - 1e-12:
