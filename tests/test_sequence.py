@@ -494,3 +494,13 @@ def test_shipped_configs_and_blades(tmp_path):
     )
     assert job.config.model.n_blades == 26
     prepare("study", str(ROOT / "configs/sequence_study.toml"))
+
+
+def test_frequencies_become_deviations(tmp_path):
+    rows = ["serial,frequency,moment_weight"] + [f"B{i},{100 + i},{1000 + i}" for i in range(N)]
+    (tmp_path / "f.csv").write_text("\n".join(rows) + "\n")
+    own = read_blades(tmp_path / "f.csv", N)
+    assert own.deviations == pytest.approx((100 + np.arange(N)) / 103.5 - 1, rel=1e-12)
+    given = read_blades(tmp_path / "f.csv", N, nominal_frequency=100.0)
+    assert given.deviations == pytest.approx(np.arange(N) / 100.0, abs=1e-12)
+    assert given.serials == tuple(f"B{i}" for i in range(N))
