@@ -42,8 +42,11 @@ _LAZY = {
     # the function on the package as soon as it is imported
     "Sensitivity": "patopt.sensitivities",
     "sensitivity": "patopt.sensitivities",
+    "sequence": "patopt.sequencing",
+    "SequenceResult": "patopt.sequencing",
+    "read_blades": "patopt.sequencing",
 }
-_SUBMODULES = ("patterns", "stats", "models", "testing", "runners", "jobs")
+_SUBMODULES = ("patterns", "stats", "models", "testing", "runners", "jobs", "sequencing")
 
 
 def __getattr__(name):
@@ -85,6 +88,10 @@ __all__ = [
     "moments",
     "monte_carlo",
     "random_deviations",
+    "read_blades",
+    "sequence",
+    "sequencing",
+    "SequenceResult",
     "stats",
     "forced_response",
     "frequency_response",

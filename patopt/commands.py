@@ -243,7 +243,7 @@ def _run(cfg, options, base_dir):
 def _study(cfg, options, base_dir):
     from .run import parse_study
 
-    patterns = parse_study(cfg.raw.get("study"), cfg.model.n_blades)
+    patterns = parse_study(cfg.raw.get("study"), cfg.model.n_blades, base_dir, cfg.raw)
     n = cfg.raw["study"].get("n", 100)
     _guard(cfg.model, len(patterns) * (n + 1), len(cfg.engine_orders), "[study] n")
 
@@ -336,3 +336,4 @@ def _mc(cfg, options, base_dir):
 
 
 from . import campbell, robust_jobs  # noqa: E402, F401  (campbell; sensitivity, tolerance)
+from .sequencing import job as _sequence_job  # noqa: E402, F401  (registers "sequence")

@@ -378,10 +378,16 @@ class StudySettings:
 STUDY_KEYS = tuple(f.name for f in fields(StudySettings))
 
 
-def parse_study(section, n_blades):
+def parse_study(section, n_blades, base=None, raw=None):
     """Validate ``[study]``: ``patterns`` (tables with ``family``, optional ``name``,
     parameters and a ``sweep`` table of lists expanded as a cartesian product), ``n``,
-    ``range``, ``seed`` and ``permutations``. Returns ``[(label, deviations), ...]``."""
+    ``range``, ``seed`` and ``permutations``. Returns ``[(label, deviations), ...]``.
+
+    An ``arrangement`` with ``blades = "file.csv"`` and ``order = "best" | "worst"`` is
+    the best or worst arrangement of that blade set (:mod:`patopt.sequencing.study`;
+    ``base`` resolves the file, ``raw`` gives its ``[sequence]``); its entry holds an
+    ``ArrangementSpec`` instead of the deviations until :func:`study_config` resolves it.
+    """
     settings = parse_section(StudySettings, section, "study", required="needs patterns")
     out = []
     for i, p in enumerate(settings.patterns):
@@ -389,6 +395,12 @@ def parse_study(section, n_blades):
         family = p.get("family")
         if family is None:
             raise ConfigError("study", where, p, "a table with a family", problem="no family")
+        if family == "arrangement" and isinstance(p.get("blades"), str):
+            from .sequencing.study import arrangement_spec
+
+            spec = arrangement_spec(p, f"[study] {where}", n_blades, base, raw)
+            out.append((p.get("name") or f"arrangement {spec.order}", spec))
+            continue
         check_value("study", f"{where}.family", family, Rule(choices=tuple(FAMILIES)))
         p = dict(p)
         p.pop("family")
@@ -452,7 +464,14 @@ def study_config(cfg, out_dir: Path | None = None, log=None, cancel=None) -> pd.
 
     log = log or (lambda m: print(m, file=sys.stderr, flush=True))
     section = cfg.raw.get("study")
-    pats = parse_study(section, cfg.model.n_blades)
+    base = cfg.path.parent if cfg.path is not None else None
+    pats = parse_study(section, cfg.model.n_blades, base, cfg.raw)
+    specs = [p[1] for p in pats if not isinstance(p[1], np.ndarray)]
+    if specs:
+        from .sequencing.study import resolve_arrangements
+
+        resolved = iter(resolve_arrangements(specs, cfg, log))
+        pats = [(k, v if isinstance(v, np.ndarray) else next(resolved)) for k, v in pats]
     n = section.get("n", 100)
     rng_ = section.get("range", 0.005)
     seed = section.get("seed", 0)

@@ -42,6 +42,8 @@ LAYERS = [
             "patopt.settings",
             "patopt.search.space",
             "patopt.search.polish",
+            "patopt.sequencing.job",
+            "patopt.sequencing.study",
             "patopt.robust_jobs",
             "patopt.campbell",
             "patopt.jobs",
