@@ -589,14 +589,14 @@ class CyclicModel(BladedDiscModel):
         from ..modal import ModalSystem
 
         d = np.atleast_2d(np.asarray(deviations, dtype=float))
-        eos = np.atleast_1d(np.asarray(engine_orders))
+        eos = reduced_engine_orders(engine_orders, self.n_blades)  # exact for any order
         basis = self._fast_basis()
         lam, coords = _fastpath.eig_coordinates(basis, self._mistuning_values(d))
         self._check_positive(lam)
         nb = self.n_blades
         shapes = basis.shapes
         fdofs = self._dof_rows(self.force_dofs)
-        phase = np.exp(2j * np.pi * np.outer(np.arange(nb), eos) / nb)  # (N, E)
+        phase = np.exp(2j * np.pi * (np.outer(np.arange(nb), eos) % nb) / nb)  # (N, E)
         # the force is phase_j at every force DOF of blade j: sum those rows per blade
         f_rows = shapes[fdofs].reshape(nb, len(self.force_dofs), -1).sum(axis=1)  # (N, n)
         gen_force = f_rows.T @ phase  # (n, E): Phi^T f in coordinates

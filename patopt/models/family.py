@@ -156,6 +156,12 @@ class FamilyModel(BladedDiscModel):
         check_memory("n_blades", 6 * 8 * n**2, f"one pattern of {n} blades (dense {n} x {n})")
         s(self, "family", check_int("family", self.family, minimum=0))
         table = np.asarray(self.tuned_frequencies, dtype=float)
+        if table.ndim == 2 and table.shape[1] > 1 and table.shape[0] != n // 2 + 1:
+            raise ValueError(
+                f"tuned_frequencies must have shape ({n // 2 + 1},) or ({n // 2 + 1}, "
+                f"n_families) (nodal diameters 0..{n // 2} for {n} blades), got shape "
+                f"{table.shape}"
+            )
         if table.ndim == 2 and table.shape[1] > 1:  # (nodal diameter, family) table
             if self.family >= table.shape[1]:
                 raise ValueError(
