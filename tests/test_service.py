@@ -73,7 +73,9 @@ def _local(command, out):
 
 
 def _strip(command, result):
-    return {k: v for k, v in result.items() if k not in PLACE_KEYS.get(command, ())}
+    """The result without what names where it ran (paths in "saved", storage, ...)."""
+    place = set(PLACE_KEYS.get(command, ())) | {"saved"}
+    return {k: v for k, v in result.items() if k not in place}
 
 
 @pytest.fixture(scope="module")
@@ -431,14 +433,19 @@ def test_concurrent_submissions_and_polls(client, server):
 
 
 def _complete_trials(storage_path):
+    """Finished trials of the job's study: its journal file (the default storage)."""
     import optuna
 
+    from patopt.search.optuna_run import make_storage
+
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    url = f"sqlite:///{storage_path}"
+    if not storage_path.exists():
+        return {}
+    storage, _, _ = make_storage(storage_path)
     from sqlalchemy.exc import SQLAlchemyError
 
     try:
-        study = optuna.load_study(study_name="patopt", storage=url)
+        study = optuna.load_study(study_name="patopt", storage=storage)
     except (KeyError, SQLAlchemyError):  # the file is there, the study (or table) not yet
         return {}
     return {
@@ -447,21 +454,31 @@ def _complete_trials(storage_path):
     }
 
 
+#: Trials of the kill test's run: enough that it is still running when killed (the
+#: journal storage makes trials fast).
+N_KILL = 300
+
+
 def test_kill9_of_the_server_loses_no_trial(tmp_path):
     srv = Server(tmp_path / "data", workers=2)
     srv.start()
     try:
         with srv.client() as c:
-            run_cfg = CONFIG.read_text().replace("n_trials = 6", "n_trials = 16")
+            run_cfg = (  # slower trials, so that the run is still going when killed
+                CONFIG.read_text()
+                .replace("n_trials = 6", f"n_trials = {N_KILL}")
+                .replace('kind = "perturbed"\nn = 5\n', 'kind = "perturbed"\nn = 400\n')
+            )
+            assert "n = 400" in run_cfg
             run_id = c.post("/api/v1/jobs", json={"command": "run", "config": run_cfg}).json()["id"]
             mc_cfg = CONFIG.read_text().replace("n_samples = 20", "n_samples = 200000")
             mc_id = c.post("/api/v1/jobs", json={"command": "mc", "config": mc_cfg}).json()["id"]
             queued_id = c.post("/api/v1/jobs", json=_request("evaluate")).json()["id"]
-            db = srv.data / "jobs" / run_id / "out" / "study.db"
+            db = srv.data / "jobs" / run_id / "out" / "study.journal"
             t0 = time.time()
             # follow the progress through the API only: opening the study file while the
             # worker creates it could race with its table creation
-            while (c.get(f"/api/v1/jobs/{run_id}/progress").json()["fraction"] or 0) < 3 / 16:
+            while (c.get(f"/api/v1/jobs/{run_id}/progress").json()["fraction"] or 0) < 3 / N_KILL:
                 assert time.time() - t0 < 180, "the run job did not start"
                 time.sleep(0.3)
             assert c.get(f"/api/v1/jobs/{mc_id}").json()["status"] == "running"
@@ -472,15 +489,15 @@ def test_kill9_of_the_server_loses_no_trial(tmp_path):
     srv.kill9()
     time.sleep(1.5)  # the orphaned workers notice and exit
     before = _complete_trials(db)
-    assert 3 <= len(before) < 16
+    assert 3 <= len(before) < N_KILL
     srv.start()
     try:
         with srv.client() as c:
             # then kill -9 of the worker running it: the server requeues it again
             killed = False
             while (j := c.get(f"/api/v1/jobs/{run_id}").json())["status"] != "succeeded":
-                n_done = round(16 * (j["progress"]["fraction"] or 0))
-                if j["status"] == "running" and j["worker"] and len(before) < n_done < 14:
+                n_done = round(N_KILL * (j["progress"]["fraction"] or 0))
+                if j["status"] == "running" and j["worker"] and len(before) < n_done < N_KILL - 2:
                     os.kill(int(j["worker"].rpartition(":")[2]), signal.SIGKILL)
                     killed = True
                     break
@@ -490,7 +507,7 @@ def test_kill9_of_the_server_loses_no_trial(tmp_path):
             print(f"\nworker killed after the restart: {killed}")
             assert job["attempts"] == 2 + killed
             after = _complete_trials(db)
-            assert len(after) == 16 == job["result"]["n_trials"]
+            assert len(after) == N_KILL == job["result"]["n_trials"]
             for number, (params, value) in before.items():
                 assert after[number] == (params, value)  # nothing finished is lost
             mc = c.get(f"/api/v1/jobs/{mc_id}").json()
