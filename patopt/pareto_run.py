@@ -17,6 +17,7 @@ import numpy as np
 from .config import ConfigError, is_int, is_number, section
 from .io import write_json_atomic
 from .outputs import OutputSet, changed_parts, config_hash, fingerprint, recover
+from .reports import pareto as pareto_report
 from .runners import make_runner
 from .search.pareto import PARETO_FAMILIES, ParetoSpace, pareto_search, random_reference
 from .search.space import parse_objective
@@ -205,47 +206,6 @@ def parse_pareto(raw: dict, n_blades: int) -> dict:
     }
 
 
-def _plot(front, outset, reference):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7.5, 4.8))
-    families = list(dict.fromkeys(front["family"]))
-    markers = dict(zip(families, "osD^v<>p"))
-    for fam in families:
-        f = front[front["family"] == fam]
-        ax.scatter(f["blade_types"], f["objective"], marker=markers[fam], s=55, label=fam, zorder=3)
-    ax.plot(front["blade_types"], front["objective"], "-", color="0.6", lw=1, zorder=2)
-    ax.scatter(
-        front["blade_types"],
-        reference,
-        marker="x",
-        color="0.35",
-        zorder=3,
-        label="random mistuning, same tolerance range (worst disc)",
-    )
-    for k, r, y in zip(front["blade_types"], reference, front["objective"]):
-        ax.plot([k, k], [y, r], ":", color="0.6", lw=0.8)
-    for i, (_, row) in enumerate(front.iterrows()):  # labels alternate above and below
-        ax.annotate(
-            f"{row['family']}, ±{50 * row['tolerance_range']:.1f}%",
-            (row["blade_types"], row["objective"]),
-            textcoords="offset points",
-            xytext=(-20, 8) if i % 2 == 0 else (-20, -14),
-            fontsize=7,
-        )
-    ax.set_xlabel("blade types k")
-    ax.set_ylabel("robust AF (objective)")
-    ax.set_title("Pareto front: blade types against robust response")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(outset.path("pareto.png"), dpi=120)
-    plt.close(fig)
-
-
 def pareto_fingerprint(cfg, objective) -> dict:
     """What a Pareto search's generations depend on (not ``n_generations``, ``workers``,
     ``chunks`` or ``random_reference_samples``: a longer run of the same search
@@ -379,7 +339,7 @@ def run_pareto(
         outset.text("history.csv", res.history.to_csv(index=False))
         outset.text("evaluations.csv", res.evaluations.to_csv(index=False))
         if res.complete:
-            _plot(front, outset, front["random_reference"].to_numpy())
+            pareto_report.plot(front, outset, front["random_reference"].to_numpy())
         outset.commit(
             complete=res.complete,
             config_hash=config_hash(cfg),

@@ -24,6 +24,7 @@ import objectives as obj_mod
 from .config import ConfigError, is_int, is_number
 from .outputs import OutputSet, config_hash, fingerprint, recover
 from .patterns import FAMILIES, make_pattern
+from .reports import run as run_report
 from .response import forced_response, frequency_response
 from .search.optuna_run import SAMPLERS, make_storage, run_study, trial_result
 from .search.space import check_deviations, check_pattern_params, parse_objective, parse_pattern
@@ -71,55 +72,29 @@ def parse_search(section) -> SearchSettings:
     return parse_section(SearchSettings, section, "search")
 
 
-def _plots_run(outset, model, eos, band, trials: pd.DataFrame, best_d: np.ndarray) -> list:
-    import matplotlib
+def envelope_data(model, deviations, engine_orders, band, n_points: int = 1500) -> dict:
+    """The response envelope of a pattern and of the tuned disc, for the report's plot.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.5, 3.8))
-    ax.plot(trials["trial"], trials["value"], ".", alpha=0.6, label="trial")
-    ax.plot(trials["trial"], trials["value"].cummin(), "-", label="best so far")
-    ax.set_xlabel("trial")
-    ax.set_ylabel("objective")
-    ax.set_title("Optimisation history")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(outset.path("history.png"), dpi=120)
-    plt.close(fig)
-
-    fig, ax = plt.subplots(figsize=(6.5, 3.5))
-    ax.bar(np.arange(best_d.size), 100 * best_d, color="tab:blue")
-    ax.axhline(0, color="k", lw=0.8)
-    ax.set_xlabel("slot")
-    ax.set_ylabel("frequency deviation (%)")
-    ax.set_title("Best pattern by slot")
-    fig.tight_layout()
-    fig.savefig(outset.path("best_pattern.png"), dpi=120)
-    plt.close(fig)
-
-    res = forced_response(model, best_d, eos, band=band)
-    tuned = forced_response(model, np.zeros(model.n_blades), eos, band=band)
+    Returns
+    -------
+    dict
+        ``frequency`` (P,), and per engine order ``pattern`` and ``tuned`` (P,): the
+        largest blade amplitude over the band divided by the tuned peak; ``amplification``
+        (E,).
+    """
+    d = np.asarray(deviations, dtype=float)
+    res = forced_response(model, d, engine_orders, band=band)
+    tuned = forced_response(model, np.zeros(model.n_blades), engine_orders, band=band)
     lo = min(res.band[0], tuned.band[0])
     hi = max(res.band[1], tuned.band[1])
-    w = np.linspace(lo, hi, 1500)
-    fig, axes = plt.subplots(1, len(eos), figsize=(4.5 * len(eos), 3.5), squeeze=False, sharey=True)
-    for k, e in enumerate(eos):
-        ax = axes[0, k]
-        env = frequency_response(model, best_d, e, w).max(axis=1) / res.tuned_peak[k]
-        env_t = frequency_response(model, np.zeros(model.n_blades), e, w).max(axis=1)
-        ax.plot(w, env, label=f"best pattern (AF {res.amplification[k]:.3f})")
-        ax.plot(w, env_t / res.tuned_peak[k], "k--", lw=1, label="tuned")
-        ax.set_title(f"{e}EO")
-        ax.set_xlabel("frequency")
-        ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel("max blade amplitude / tuned peak")
-    axes[0, 0].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(outset.path("envelope.png"), dpi=120)
-    plt.close(fig)
-    return ["history.png", "best_pattern.png", "envelope.png"]
+    w = np.linspace(lo, hi, n_points)
+    out = {"frequency": w, "amplification": np.atleast_1d(res.amplification), "orders": {}}
+    tp = np.atleast_1d(res.tuned_peak)
+    for k, e in enumerate(engine_orders):
+        env = frequency_response(model, d, e, w).max(axis=1) / tp[k]
+        env_t = frequency_response(model, np.zeros(model.n_blades), e, w).max(axis=1) / tp[k]
+        out["orders"][int(e)] = {"pattern": env, "tuned": env_t}
+    return out
 
 
 def trials_table(study) -> pd.DataFrame:
@@ -326,9 +301,9 @@ def _write_run_set(cfg, out, study, objective, space, search, storage_desc, comp
         outset.json("best.json", best)
         plots = []
         if complete:
-            plots = _plots_run(
-                outset, cfg.model, eos, cfg.band, trials, np.array(best["deviations"])
-            )
+            best_d = np.array(best["deviations"])
+            envelope = envelope_data(cfg.model, best_d, eos, cfg.band)
+            plots = run_report.plots(outset, trials, best_d, envelope)
         outset.commit(
             complete=complete,
             config_hash=config_hash(cfg),

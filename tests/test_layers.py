@@ -42,6 +42,7 @@ LAYERS = [
             "patopt.settings",
             "patopt.search.space",
             "patopt.search.polish",
+            "patopt.reports",
             "patopt.sequencing.job",
             "patopt.sequencing.study",
             "patopt.robust_jobs",
@@ -56,7 +57,7 @@ LAYERS = [
     (
         7,
         "reports and interfaces",
-        ["patopt.cli", "patopt.__main__", "patopt.service", "patopt.reports"],
+        ["patopt.cli", "patopt.__main__", "patopt.service"],
     ),
 ]
 
@@ -142,3 +143,20 @@ def test_objectives_import_alone_in_a_fresh_interpreter():
     code = "from objectives import Perturbed; import patopt; print(patopt.LumpedDisc)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
+
+
+def test_reports_compute_nothing():
+    """Reports draw and write what a job computed: no engine, model, search or objective."""
+    computing = (
+        "patopt.response",
+        "patopt.models",
+        "patopt.search",
+        "objectives",
+        "patopt.stats",
+        "patopt.sensitivities",
+        "patopt.sequencing",
+    )
+    for module, path in MODULES:
+        if module.startswith("patopt.reports"):
+            bad = [t for t, _ in _imports(module, path) if t.startswith(computing)]
+            assert not bad, f"{module} imports {bad}"
