@@ -182,10 +182,26 @@ def _sampled_response(ms: ModalSystem, pts, band):
     g = _kernels.weighted_resolvent(ms.poles, ms.modal_force, pts, first, stop - first)
     resp = ms.response[:, :, first:stop]
     if np.isrealobj(resp):
-        x = (resp.astype(np.float32) @ g.view(np.float32)).view(np.complex64)
+        a, b = resp.astype(np.float32), g.view(np.float32)
     else:
-        x = resp.astype(np.complex64) @ g
+        a, b = resp.astype(np.complex64), g
+    x = _matmul_two_threads(a, b)
+    if np.isrealobj(resp):
+        x = x.view(np.complex64)
     return x.reshape(n_b, r_n * n_e, pts.shape[1])
+
+
+def _matmul_two_threads(a, b):
+    """``a @ b`` for stacks, the two halves of the stack in two threads (BLAS releases the
+    GIL and runs single-threaded here, so this uses both cores)."""
+    if len(a) < 16:
+        return a @ b
+    half = len(a) // 2
+    out = np.empty(a.shape[:2] + b.shape[2:], np.result_type(a, b))
+    first = _pool().submit(np.matmul, a[:half], b[:half], out[:half])
+    np.matmul(a[half:], b[half:], out[half:])
+    first.result()
+    return out
 
 
 def _peaks_chunk(model, d, engine_orders, band):
