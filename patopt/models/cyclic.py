@@ -719,3 +719,56 @@ class CyclicModel(BladedDiscModel):
 
         ok = symmetric(self.sector_coupling) and symmetric(self.sector_mass_coupling)
         return frozenset({"rotation", "reflection"} if ok else {"rotation"})
+
+
+class CyclicWrapper(BladedDiscModel):
+    """A model defined by its own parameters that builds a :class:`CyclicModel`.
+
+    Subclasses set the field ``cyclic`` in ``__post_init__``; everything numerical (the
+    modal system, the dense solve, symmetries, the memory estimate) is the cyclic
+    model's. :class:`~patopt.models.lumped.LumpedDisc` and
+    :class:`~patopt.models.fan.FanDisc` are such models.
+    """
+
+    cyclic: CyclicModel
+
+    def modal_system(self, deviations, engine_orders, blade_vectors=False):
+        return self.cyclic.modal_system(deviations, engine_orders, blade_vectors)
+
+    def symmetries(self):
+        return self.cyclic.symmetries()
+
+    def direct_response(self, deviations, engine_order, frequencies):
+        return self.cyclic.direct_response(deviations, engine_order, frequencies)
+
+    def _blade_rows(self):
+        return self.cyclic._blade_rows()
+
+    def _eig(self, deviations):
+        return self.cyclic._eig(deviations)
+
+    def _force(self, engine_orders):
+        return self.cyclic._force(engine_orders)
+
+    def _bytes_per_pattern(self) -> int:
+        return self.cyclic._bytes_per_pattern()
+
+    def _response(self, modes):
+        return self.cyclic._response(modes)
+
+    def _family_modes(self):
+        return self.cyclic._family_modes()
+
+    def _check_band_overlap(self):
+        self.cyclic._check_band_overlap()
+
+    @property
+    def n_response(self) -> int:
+        return self.cyclic.n_response
+
+    def tuned_family_frequencies(self):
+        return self.cyclic.tuned_family_frequencies()
+
+    def matrices(self, deviations):
+        """Assembled mistuned stiffness and mass, see :meth:`CyclicModel.matrices`."""
+        return self.cyclic.matrices(np.atleast_2d(deviations))

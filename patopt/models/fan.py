@@ -18,8 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validation import check_choice, check_int, check_positive
-from .base import MISTUNING_KINDS, BladedDiscModel, freeze
-from .cyclic import CyclicModel
+from .base import MISTUNING_KINDS, freeze
+from .cyclic import CyclicModel, CyclicWrapper
 from .registry import register_model
 
 __all__ = ["FanDisc", "disc_stiffness_curve"]
@@ -97,7 +97,7 @@ class _CirculantCyclic(CyclicModel):
 
 @register_model("fan", kinds={"disc_stiffness": "floats"})
 @dataclass(frozen=True, kw_only=True, eq=False)
-class FanDisc(BladedDiscModel):
+class FanDisc(CyclicWrapper):
     r"""Lumped fan: a blade on each disc DOF, the disc's stiffness given per nodal diameter.
 
     Sector j has a blade mass ``m_b`` on a spring ``k_b`` to a disc mass ``m_d``, force
@@ -193,41 +193,6 @@ class FanDisc(BladedDiscModel):
                 blade_stiffness_matrix=np.array([[kb, -kb], [-kb, kb]]),
             ),
         )
-
-    # Everything numerical is the cyclic model's.
-    def modal_system(self, deviations, engine_orders, blade_vectors=False):
-        return self.cyclic.modal_system(deviations, engine_orders, blade_vectors)
-
-    def symmetries(self):
-        return self.cyclic.symmetries()
-
-    def _blade_rows(self):
-        return self.cyclic._blade_rows()
-
-    def direct_response(self, deviations, engine_order, frequencies):
-        return self.cyclic.direct_response(deviations, engine_order, frequencies)
-
-    def _eig(self, deviations):
-        return self.cyclic._eig(deviations)
-
-    def _force(self, engine_orders):
-        return self.cyclic._force(engine_orders)
-
-    def _response(self, modes):
-        return self.cyclic._response(modes)
-
-    def _family_modes(self):
-        return self.cyclic._family_modes()
-
-    def _check_band_overlap(self):
-        self.cyclic._check_band_overlap()
-
-    def tuned_family_frequencies(self):
-        return self.cyclic.tuned_family_frequencies()
-
-    def matrices(self, deviations):
-        """Assembled mistuned stiffness and mass, see :meth:`CyclicModel.matrices`."""
-        return self.cyclic.matrices(np.atleast_2d(deviations))
 
     def interblade_coupling(self) -> np.ndarray:
         """Disc stiffness between slots 0 and s, ``c_s`` for s = 0..N//2.

@@ -7,14 +7,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validation import check_choice, check_int, check_loss_factor, check_magnitude
-from .base import MISTUNING_KINDS, BladedDiscModel
-from .cyclic import CyclicModel
+from .base import MISTUNING_KINDS
+from .cyclic import CyclicModel, CyclicWrapper
 from .registry import register_model
 
 
 @register_model("lumped")
 @dataclass(frozen=True, kw_only=True, eq=False)
-class LumpedDisc(BladedDiscModel):
+class LumpedDisc(CyclicWrapper):
     r"""Lumped mass–spring bladed disc, two DOFs per sector.
 
     Sector j has a disc mass ``m_d`` on a spring ``k_d`` to ground and a blade mass
@@ -94,41 +94,3 @@ class LumpedDisc(BladedDiscModel):
                 blade_stiffness_matrix=np.array([[kb, -kb], [-kb, kb]]),
             ),
         )
-
-    # Everything numerical is the cyclic model's.
-    def modal_system(self, deviations, engine_orders, blade_vectors=False):
-        return self.cyclic.modal_system(deviations, engine_orders, blade_vectors)
-
-    def symmetries(self):
-        return self.cyclic.symmetries()
-
-    def _blade_rows(self):
-        return self.cyclic._blade_rows()
-
-    def direct_response(self, deviations, engine_order, frequencies):
-        return self.cyclic.direct_response(deviations, engine_order, frequencies)
-
-    def _eig(self, deviations):
-        return self.cyclic._eig(deviations)
-
-    def _force(self, engine_orders):
-        return self.cyclic._force(engine_orders)
-
-    def _bytes_per_pattern(self) -> int:
-        return self.cyclic._bytes_per_pattern()
-
-    def _response(self, modes):
-        return self.cyclic._response(modes)
-
-    def _family_modes(self):
-        return self.cyclic._family_modes()
-
-    def _check_band_overlap(self):
-        self.cyclic._check_band_overlap()
-
-    def tuned_family_frequencies(self):
-        return self.cyclic.tuned_family_frequencies()
-
-    def matrices(self, deviations):
-        """Assembled mistuned stiffness and mass, see :meth:`CyclicModel.matrices`."""
-        return self.cyclic.matrices(np.atleast_2d(deviations))
