@@ -228,6 +228,7 @@ def _run(cfg, options, base_dir):
             workers=options.get("workers"),
             n_trials=options.get("n_trials"),
             log=_log(progress),
+            progress=progress,
             cancel=cancel,
             new=bool(options.get("new")),
         )

@@ -175,8 +175,12 @@ def run_config(
     log=None,
     cancel=None,
     new: bool = False,
+    progress=None,
 ) -> dict:
     """Run the optimisation a config describes and write its outputs.
+
+    ``progress(fraction, message)``, when given, receives the trial progress lines with
+    the finished fraction (the job contract's reporter); otherwise they go to stderr.
 
     Parameters
     ----------
@@ -243,6 +247,7 @@ def run_config(
     t0 = time.perf_counter()
     try:
         study, status = run_study(
+            progress=progress or True,
             space=space,
             objective=objective,
             model=model,

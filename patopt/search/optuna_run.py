@@ -385,8 +385,12 @@ def _counts(trials):
 
 
 class _Progress:
-    def __init__(self, total, start_count, out=None, every=1.0):  # None: sys.stderr now
+    """A progress line at most every ``every`` seconds: to ``report(fraction, message)``
+    (the job's progress callback) when given, else to standard error."""
+
+    def __init__(self, total, start_count, out=None, every=1.0, report=None):
         self.total, self.start, self.out, self.every = total, start_count, out, every
+        self.report = report
         self.t0 = time.perf_counter()
         self.last = 0.0
 
@@ -403,11 +407,11 @@ class _Progress:
             best = f"{study.best_value:.4f}"
         except ValueError:
             best = "-"
-        print(
-            f"  trials {done}/{self.total}, best {best}, ETA {eta:.0f} s",
-            file=self.out or sys.stderr,
-            flush=True,
-        )
+        line = f"  trials {done}/{self.total}, best {best}, ETA {eta:.0f} s"
+        if self.report is not None:
+            self.report(min(done / max(self.total, 1), 1.0), line)
+            return
+        print(line, file=self.out or sys.stderr, flush=True)
 
 
 def _work(study, func, n_total, timeout, cancel, lock, progress=None, stop_if=None):
@@ -550,7 +554,8 @@ def run_study(
     sampler = make_sampler(sampler_name, seed, space, grid_points)
     study = open_study(store, study_name, sampler, lock, fingerprint, new)
     start = _counts(study.get_trials(deepcopy=False))[0]
-    prog = _Progress(n_trials, start) if progress else None
+    report = progress if callable(progress) else None
+    prog = _Progress(n_trials, start, report=report) if progress else None
     if start >= n_trials:
         return study, "done"
     func = trial_objective(space, objective, model, engine_orders, band, resolution)
