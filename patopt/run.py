@@ -353,6 +353,8 @@ class StudySettings:
     worst_case: bool = setting(True, kind="bool")
     starts: int = setting(4, kind="int", ge=1)
     budget: int = setting(60, kind="int", ge=0)
+    # order evaluations of the worst-rearrangement search per pattern and EO (default 10 N)
+    permutation_budget: int = setting(None, kind="int", ge=0, optional=True)
 
 
 STUDY_KEYS = tuple(f.name for f in fields(StudySettings))
@@ -499,6 +501,31 @@ def study_config(cfg, out_dir: Path | None = None, log=None, cancel=None) -> pd.
             # the sampled worst is the "perturbed" column (same draws)
             cols[f"{e}EO searched worst"] = worst.worst[:, k]
             cols[f"{e}EO searched/sampled"] = worst.worst[:, k] / worst.sampled[:, k]
+    if section.get("worst_case", True) and section.get("permutations", True):
+        # the worst rearrangement of each pattern's blades, searched from the worst
+        # of the same draws as the "permuted" column (sequencing's order search)
+        from .sequencing.search import worst_arrangement
+
+        budget_p = section.get("permutation_budget", 10 * cfg.model.n_blades)
+        for k, e in enumerate(eos):
+            searched = []
+            for b in range(len(d)):
+                if cancelled():
+                    return None
+                w, _, _ = worst_arrangement(
+                    cfg.model,
+                    d[b],
+                    e,
+                    n=n,
+                    seed=seed,
+                    starts=min(starts, n),
+                    budget=budget_p,
+                    band=cfg.band,
+                )
+                searched.append(max(w, permuted[b, k]))
+            searched = np.array(searched)
+            cols[f"{e}EO permuted searched"] = searched
+            cols[f"{e}EO permuted searched/sampled"] = searched / permuted[:, k]
     table = pd.DataFrame(cols)
     out = Path(out_dir) if out_dir is not None else cfg.output_directory
     out.mkdir(parents=True, exist_ok=True)

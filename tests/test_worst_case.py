@@ -75,7 +75,7 @@ def test_study_reports_searched_and_sampled(tmp_path):
         "sweep = { amplitude = [0.005, 0.4] }\n"
         f'[output]\ndirectory = "{tmp_path / "st"}"\n'
     )
-    text = text.replace("n = 100", "n = 8\nstarts = 2\nbudget = 10")
+    text = text.replace("n = 100", "n = 8\nstarts = 2\nbudget = 10\npermutation_budget = 40")
     cfg = tmp_path / "st.toml"
     cfg.write_text(text)
     assert main(["study", str(cfg)]) == 0
@@ -84,6 +84,10 @@ def test_study_reports_searched_and_sampled(tmp_path):
         assert (table[f"{e}EO searched worst"] >= table[f"{e}EO perturbed"] - 1e-12).all()
         ratio = table[f"{e}EO searched worst"] / table[f"{e}EO perturbed"]
         np.testing.assert_allclose(table[f"{e}EO searched/sampled"], ratio)
+        # and the searched worst rearrangement against the sampled permutations
+        assert (table[f"{e}EO permuted searched"] >= table[f"{e}EO permuted"] - 1e-12).all()
+        ratio_p = table[f"{e}EO permuted searched"] / table[f"{e}EO permuted"]
+        np.testing.assert_allclose(table[f"{e}EO permuted searched/sampled"], ratio_p)
     cfg.write_text(text.replace("budget = 10", 'budget = 10\nworst_case = "yes"'))
     assert main(["study", str(cfg)]) == 2
 
@@ -128,3 +132,22 @@ seed = 3
     comps = best["breakdown"]
     assert comps["worst_case"]["2"] >= comps["sampled_worst"]["2"]
     assert best["objective"] == comps["worst_case"]["2"]
+
+
+def test_worst_arrangement_is_the_exhaustive_worst_order():
+    """N = 8: every order (slot 0 fixed, by rotation) against the searched worst."""
+    import itertools
+
+    from patopt.sequencing.search import worst_arrangement
+
+    model = lumped(n=8, kc=0.02)
+    d = np.random.default_rng(3).uniform(-0.05, 0.05, 8)
+    worst, sampled, order = worst_arrangement(model, d, 2, n=20, seed=1)
+    perms = np.array([(0, *p) for p in itertools.permutations(range(1, 8))])
+    exhaustive = patopt.forced_response(model, d[perms], 2).amplification.max()
+    assert sampled <= worst
+    assert worst == pytest.approx(exhaustive, rel=1e-9)
+    assert patopt.forced_response(model, d[order], 2).amplification == pytest.approx(worst)
+    # never below the worst of the same draws objectives.Permuted uses
+    draws = objectives.Permuted(n=20, seed=1).draws(8)
+    assert sampled == pytest.approx(patopt.forced_response(model, d[draws], 2).amplification.max())

@@ -619,3 +619,60 @@ def sequence(
         seed=int(seed),
         effort=float(effort),
     )
+
+
+def worst_arrangement(
+    model, deviations, engine_order, *, n=100, seed=0, starts=4, budget=None, band=None
+):
+    """The worst order of a pattern's blades, searched (not sampled).
+
+    The rearrangement counterpart of :class:`objectives.WorstCase`: the order of the
+    same blades with the highest nominal AF at one engine order, by the sequencing
+    search (annealing with swap moves, then a swap descent; no balance limit), started
+    from the ``starts`` worst of the ``n`` random rearrangements that
+    ``objectives.Permuted(n, seed=seed)`` draws, so it is never below that sampled worst.
+
+    Parameters
+    ----------
+    model : BladedDiscModel
+    deviations : array_like, shape (N,)
+        The pattern's blade deviations (fractions), in slot order.
+    engine_order : int
+    n, seed : int
+        The draws of ``objectives.Permuted``.
+    starts : int
+        Searches start from this many of the worst draws.
+    budget : int, optional
+        Order evaluations (default ``20 * N``).
+    band : (float, float), optional
+
+    Returns
+    -------
+    worst : float
+        The highest AF found (>= ``sampled``).
+    sampled : float
+        The worst AF of the ``n`` draws.
+    order : ndarray of int, shape (N,)
+        The worst order found: slot j gets the pattern's blade ``order[j]``.
+    """
+    d = np.asarray(deviations, dtype=float)
+    nb = len(d)
+    if nb != model.n_blades:
+        raise ValueError(f"deviations: {nb} blades, but the model has n_blades = {model.n_blades}")
+    blades = BladeSet(
+        serials=tuple(f"{j:05d}" for j in range(nb)),
+        deviations=d,
+        moment_weights=None,
+        fixed_slots=np.full(nb, -1),
+        listed_order=np.arange(nb),
+    )
+    eos = [int(engine_order)]
+    sym = exploited_symmetries(model, eos)
+    p = _Problem(model, blades, eos, _objectives.Nominal(), band, None, 0j, 0.0, sym)
+    draws = _objectives.Permuted(n=n, seed=seed).draws(nb)
+    values = p.f(draws)
+    sampled = float(values.max())
+    first = draws[np.argsort(-values, kind="stable")[: max(1, min(starts, n))]]
+    budget = 20 * nb if budget is None else int(budget)
+    order, worst, _ = _search(p, list(first), budget, seed, -1.0, _noop, None, "worst")
+    return max(worst, sampled), sampled, np.asarray(order)
