@@ -90,7 +90,7 @@ MC = (
     + """
 [mc]
 ranges = [0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.4]
-n_samples = 60
+n_samples = 600  # each range takes long enough for a Ctrl-C to land mid-run
 seed = 5
 batch_size = 10
 fit = false
@@ -429,7 +429,7 @@ def test_resuming_a_checkpoint_of_another_config_exits_2(tmp_path, capsys):
 
     out = tmp_path / "mc"
     cfg = _config(tmp_path, "mc", MC, out)
-    res = prepare("mc", cfg).execute(out, cancel=_CancelAfter(30), progress=lambda f, m: None)
+    res = prepare("mc", cfg).execute(out, cancel=_CancelAfter(90), progress=lambda f, m: None)
     assert res["complete"] is False and _ranges_done(out) >= 1
     changed = _config(tmp_path, "mc", MC.replace("seed = 5", "seed = 6"), out)
     capsys.readouterr()
