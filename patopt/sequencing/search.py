@@ -197,9 +197,25 @@ class ArrangementObjective:
         return self._per_eo(np.atleast_2d(np.asarray(orders)))
 
     def nominal(self, orders) -> np.ndarray:
-        """Nominal AF per EO of the arranged measured deviations, shape (B, n_eo)."""
-        d = self.d[np.atleast_2d(np.asarray(orders))]
-        return np.atleast_2d(forced_response(self.model, d, self.eos, band=self.band).amplification)
+        """Nominal AF per EO of the arranged measured deviations, shape (B, n_eo).
+
+        Cached like the objective (orders equal under the symmetries share an entry): the
+        search screens many more candidates than it scores, and proposes the same
+        neighbours of an unchanged order again and again.
+        """
+        orders = np.atleast_2d(np.asarray(orders))
+        keys = [c.tobytes() for c in canonical(orders, self.symmetries)]
+        cache = self.__dict__.setdefault("nominal_cache", {})
+        todo = {}
+        for k, o in zip(keys, orders):
+            if k not in cache and k not in todo:
+                todo[k] = o
+        if todo:
+            d = self.d[np.array(list(todo.values()))]
+            af = forced_response(self.model, d, self.eos, band=self.band).amplification
+            for k, v in zip(todo, np.atleast_2d(af)):
+                cache[k] = v
+        return np.array([cache[k] for k in keys])
 
 
 @dataclass
