@@ -106,7 +106,7 @@ def client(server):
 def submitted(client):
     """Every command submitted at once (they queue while the tests compute locally)."""
     ids = {}
-    for command in COMMANDS + (["sequence"] if _has_sequence() else []):
+    for command in COMMANDS + ["sequence"]:
         r = client.post("/api/v1/jobs", json=_request(command))
         assert r.status_code == 201, r.text
         ids[command] = r.json()["id"]
@@ -118,8 +118,7 @@ def submitted(client):
 
 @pytest.mark.parametrize("command", COMMANDS + ["sequence"])
 def test_command_result_equals_the_cli(command, client, submitted, tmp_path):
-    if command == "sequence" and not _has_sequence():
-        pytest.skip("the sequence command is not in this build (patopt.jobs.COMMANDS)")
+    assert _has_sequence(), "the sequence command must be registered"
     expected = clean(_local(command, tmp_path / "local"))
     job = wait_for(client, submitted[command])
     assert job["status"] == "succeeded", job
@@ -588,8 +587,7 @@ def _page(p, server):
 
 def test_browser_sequence(server, tmp_path):
     pw = _browser()
-    if not _has_sequence():
-        pytest.skip("the sequence command is not in this build (patopt.jobs.COMMANDS)")
+    assert _has_sequence(), "the sequence command must be registered"
     blades = ROOT / "configs" / "sequence_blades.csv"
     n_blades = sum(
         1 for ln in blades.read_text().splitlines()[1:] if ln.strip() and not ln.startswith("#")
