@@ -318,22 +318,73 @@ def _mc(cfg, options, base_dir):
         results=4 * 8 * n_values * (cfg.model.n_blades + 3),  # AFs, tables and their copies
     )
     _check_normal_draws(settings, cfg.model.n_blades)
+    variants = {"with": cfg}
+    from .config import ConfigError
+
+    if settings.coriolis != "with":
+        if not getattr(cfg.model, "omega_rotation", 0):
+            raise ConfigError(
+                "mc", "coriolis", settings.coriolis, '"with" (the model does not rotate)'
+            )
+        import dataclasses
+
+        still = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, omega_rotation=0.0))
+        variants = (
+            {"without": still}
+            if settings.coriolis == "without"
+            else {"with": cfg, "without": still}
+        )
 
     def run(job, out_dir, progress, cancel):
         from .mc import run_mc
 
         out = _check_out(job, out_dir, "mc")
-        res = run_mc(
-            cfg, settings, out, log=_log(progress), cancel=cancel, new=bool(options.get("new"))
-        )
-        return {
-            "summary": res["summary"].to_dict("records"),
-            "reduction": res["reduction"].to_dict("records"),
-            "complete": res["complete"],
-            "saved": res["saved"],
-        }
+        new = bool(options.get("new"))
+        if len(variants) == 1:
+            (config,) = variants.values()
+            res = run_mc(config, settings, out, log=_log(progress), cancel=cancel, new=new)
+            return {
+                "summary": res["summary"].to_dict("records"),
+                "reduction": res["reduction"].to_dict("records"),
+                "complete": res["complete"],
+                "saved": res["saved"],
+            }
+        return _mc_both(variants, settings, out, progress, cancel, new)
 
     return run
+
+
+def _mc_both(variants, settings, out, progress, cancel, new) -> dict:
+    """``[mc] coriolis = "both"``: the study with and without Coriolis forces (same draws),
+    in ``with_coriolis/`` and ``without_coriolis/``, and ``coriolis_comparison.csv``."""
+    from .io import write_text_atomic
+    from .mc import run_mc
+
+    results = {}
+    for name, config in variants.items():
+        progress(None, f"patopt mc: {name} Coriolis forces")
+        res = run_mc(
+            config, settings, out / f"{name}_coriolis", log=_log(progress), cancel=cancel, new=new
+        )
+        results[name] = res
+        if not res["complete"]:
+            return {"complete": False, "saved": res["saved"], "variants": list(results)}
+    keys = ["range", "engine_order"]
+    w = results["with"]["summary"][keys + ["max", "mean"]]
+    wo = results["without"]["summary"][keys + ["max", "mean"]]
+    table = w.merge(wo, on=keys, suffixes=("_with", "_without"))
+    table["max_ratio"] = table["max_with"] / table["max_without"]
+    write_text_atomic(out / "coriolis_comparison.csv", table.to_csv(index=False))
+    progress(None, f"wrote {out / 'coriolis_comparison.csv'}")
+    return {
+        "comparison": table.to_dict("records"),
+        "summary_with": results["with"]["summary"].to_dict("records"),
+        "summary_without": results["without"]["summary"].to_dict("records"),
+        "complete": True,
+        "saved": f"both studies and {out / 'coriolis_comparison.csv'}",
+        "summary": results["with"]["summary"].to_dict("records"),
+        "reduction": results["with"]["reduction"].to_dict("records"),
+    }
 
 
 from . import campbell, robust_jobs  # noqa: E402, F401  (campbell; sensitivity, tolerance)

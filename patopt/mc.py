@@ -69,6 +69,9 @@ class McSection:
         allowed="a list of integers >= 10",
     )
     fit_blades: bool = setting(False, kind="bool")
+    # a rotating model: with Coriolis forces (as configured), without them
+    # (omega_rotation = 0), or both, side by side (patopt mc writes both and their ratio)
+    coriolis: str = setting("with", choices=("with", "without", "both"))
 
 
 MC_KEYS = {f.name: f.metadata["rule"].describe() for f in fields(McSection)}
@@ -89,6 +92,7 @@ class McSettings:
     distributions: tuple = tuple(DISTRIBUTIONS)
     sample_sizes: tuple = (1000, 6500, 13000)
     fit_blades: bool = False
+    coriolis: str = "with"
     scheduler: str | None = None
     workers: int = 2
 

@@ -471,3 +471,43 @@ def test_objective_coriolis_both_reports_both_values_and_ratio():
     assert np.allclose(score.components["coriolis_ratio"], score.value / without)
     with pytest.raises(ConfigError, match=r"\[objective\] coriolis: must be 'both' or 'with'"):
         parse_objective({"kind": "nominal", "coriolis": "yes"})
+
+
+def test_mc_with_and_without_coriolis(tmp_path):
+    """``[mc] coriolis = "both"``: the same draws on the rotating and the resting disc."""
+    import pandas as pd
+
+    from patopt.cli import main
+
+    base = f"""
+[model]
+file = "{(ROOT / "configs" / "coriolis24.toml").as_posix()}"
+[excitation]
+engine_orders = [2]
+[mc]
+ranges = [0.05]
+n_samples = 10
+seed = 3
+fit = false
+sample_sizes = [10]
+"""
+    both = tmp_path / "both.toml"
+    both.write_text(base + 'coriolis = "both"\n')
+    assert main(["mc", str(both), "--output", str(tmp_path / "both")]) == 0
+    comp = pd.read_csv(tmp_path / "both" / "coriolis_comparison.csv")
+    rest = tmp_path / "rest.toml"
+    rest.write_text(base.replace("[excitation]", "omega_rotation = 0.0\n[excitation]"))
+    assert main(["mc", str(rest), "--output", str(tmp_path / "rest")]) == 0
+    alone = pd.read_csv(tmp_path / "rest" / "summary.csv")
+    assert comp["max_without"].iloc[0] == pytest.approx(alone["max"].iloc[0], rel=1e-12)
+    with_ = pd.read_csv(tmp_path / "both" / "with_coriolis" / "summary.csv")
+    assert comp["max_with"].iloc[0] == pytest.approx(with_["max"].iloc[0], rel=1e-12)
+    assert comp["max_ratio"].iloc[0] == pytest.approx(
+        comp["max_with"].iloc[0] / comp["max_without"].iloc[0]
+    )
+    assert abs(comp["max_ratio"].iloc[0] - 1) > 1e-3  # Coriolis forces do change the answer
+    # a disc that does not rotate has nothing to compare: one line, exit 2
+    rest.write_text(
+        base.replace("[excitation]", "omega_rotation = 0.0\n[excitation]") + 'coriolis = "both"\n'
+    )
+    assert main(["mc", str(rest), "--output", str(tmp_path / "x")]) == 2
