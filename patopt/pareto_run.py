@@ -202,8 +202,14 @@ def parse_pareto(raw: dict, n_blades: int) -> dict:
         "seed": seed,
         **kw,
         "random_reference_samples": sec.get("random_reference_samples", 200),
-        "workers": sec.get("workers", 1),
+        # [pareto] workers, else the [compute] workers every command reads, else 1
+        "workers": sec.get("workers", _compute_workers(raw)),
     }
+
+
+def _compute_workers(raw) -> int:
+    compute = raw.get("compute")
+    return compute.get("workers", 1) if isinstance(compute, dict) else 1
 
 
 def pareto_fingerprint(cfg, objective) -> dict:

@@ -212,6 +212,10 @@ def run_config(
     raw = cfg.raw
     model = cfg.model
     search = parse_search(raw.get("search"))
+    compute = raw.get("compute") if isinstance(raw.get("compute"), dict) else {}
+    given = raw.get("search") if isinstance(raw.get("search"), dict) else {}
+    if workers is None and "workers" not in given and "workers" in compute:
+        workers = compute["workers"]  # [compute] workers, as in mc and pareto
     if workers is not None:
         search = SearchSettings(**{**search.__dict__, "workers": workers})
     if n_trials is not None:

@@ -73,3 +73,38 @@ def test_checkpoint_stores_round_trip_without_pickle(tmp_path, store):
         assert not list((tmp_path / "ck").glob("*.tmp"))
         with pytest.raises(ValueError, match="plain file name"):
             st.save_json("../escape", 1)
+
+
+@pytest.mark.parametrize("command", ["run", "pareto"])
+def test_compute_workers_is_read_by_run_and_pareto_too(command, tmp_path, monkeypatch):
+    """One place for the process count: [compute] workers (a command's own key wins)."""
+    import patopt.pareto_run as pareto_run
+    import patopt.run as run
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake_runner(workers, scheduler=None):
+        seen["workers"] = workers
+        raise Stop
+
+    def fake_study(**kw):
+        seen["workers"] = kw["workers"]
+        raise Stop
+
+    monkeypatch.setattr(pareto_run, "make_runner", fake_runner)
+    monkeypatch.setattr(run, "run_study", fake_study)
+    text = (ROOT / "tests" / "data" / "service_small.toml").read_text()
+    cfg = tomllib.loads(text)
+    for compute, own, want in [({"workers": 3}, None, 3), ({"workers": 3}, 2, 2), ({}, None, 1)]:
+        cfg["compute"] = compute
+        section = "search" if command == "run" else "pareto"
+        cfg[section].pop("workers", None)
+        if own is not None:
+            cfg[section]["workers"] = own
+        seen.clear()
+        with pytest.raises(Stop):
+            jobs.prepare(command, cfg, base_dir=tmp_path).execute(tmp_path / command)
+        assert seen["workers"] == want, (compute, own)
