@@ -69,3 +69,19 @@ def shipped_config_text(name: str) -> str:
     """A shipped config's text with its ``[model] file`` made absolute (to copy it elsewhere)."""
     text = (ROOT / "configs" / name).read_text()
     return text.replace('file = "models/', f'file = "{(ROOT / "configs").as_posix()}/models/')
+
+
+#: A 7-blade lumped disc at 2EO: the head of the small configs of the robust-design tests.
+SMALL_LUMPED = """
+[model]
+type = "lumped"
+n_blades = 7
+blade_mass = 1.0
+disc_mass = 1.0
+blade_stiffness = 1.0
+disc_stiffness = 1.0
+coupling_stiffness = 0.05
+loss_factor = 0.003
+[excitation]
+engine_orders = [2]
+"""

@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import lumped
+from conftest import SMALL_LUMPED, lumped
 
 import patopt
 from patopt.cli import main
@@ -33,19 +33,9 @@ def test_polish_lowers_the_nominal_max_within_bounds():
     assert res.gain > 0
 
 
-CONFIG = """
-[model]
-type = "lumped"
-n_blades = 7
-blade_mass = 1.0
-disc_mass = 1.0
-blade_stiffness = 1.0
-disc_stiffness = 1.0
-coupling_stiffness = 0.05
-loss_factor = 0.003
-[excitation]
-engine_orders = [2]
-[pattern]
+CONFIG = (
+    SMALL_LUMPED
+    + """[pattern]
 family = "free"
 bound = 0.1
 draws = 1
@@ -58,6 +48,7 @@ range = 0.005
 [output]
 directory = "{out}"
 """
+)
 
 
 def test_run_with_family_free(tmp_path, capsys):

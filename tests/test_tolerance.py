@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, SMALL_LUMPED
 
 import objectives
 import patopt
@@ -52,19 +52,9 @@ def test_random_mistuning_intervals():
     assert not res.meets.all()
 
 
-CONFIG = """
-[model]
-type = "lumped"
-n_blades = 7
-blade_mass = 1.0
-disc_mass = 1.0
-blade_stiffness = 1.0
-disc_stiffness = 1.0
-coupling_stiffness = 0.05
-loss_factor = 0.003
-[excitation]
-engine_orders = [2]
-[objective]
+CONFIG = (
+    SMALL_LUMPED
+    + """[objective]
 kind = "worst_case"
 n = 6
 starts = 1
@@ -74,6 +64,7 @@ n_samples = 20
 [output]
 directory = "{out}"
 """
+)
 
 PATTERN = """
 [pattern]

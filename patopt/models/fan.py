@@ -20,6 +20,7 @@ import numpy as np
 from .._validation import check_choice, check_int, check_positive
 from .base import MISTUNING_KINDS, freeze
 from .cyclic import CyclicModel, CyclicWrapper
+from .lumped import blade_on_disc_sector
 from .registry import register_model
 
 __all__ = ["FanDisc", "disc_stiffness_curve"]
@@ -180,17 +181,11 @@ class FanDisc(CyclicWrapper):
             _CirculantCyclic(
                 couplings=couplings,
                 n_blades=nb,
-                sector_mass=np.diag([mb, md]),
-                sector_stiffness=np.array([[kb, -kb], [-kb, kb + c[0]]]),
+                **blade_on_disc_sector(mb, md, kb, c[0]),
                 sector_coupling=couplings[0],
-                blade_dofs=[0],
-                force_dofs=[0],
-                response_dofs=[0],
                 loss_factor=self.loss_factor,
                 mistuning=self.mistuning,
                 family=family,
-                blade_mass_matrix=np.diag([mb, 0.0]),
-                blade_stiffness_matrix=np.array([[kb, -kb], [-kb, kb]]),
             ),
         )
 

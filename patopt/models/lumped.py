@@ -12,6 +12,24 @@ from .cyclic import CyclicModel, CyclicWrapper
 from .registry import register_model
 
 
+def blade_on_disc_sector(mb, md, kb, disc_diagonal) -> dict:
+    """Sector matrices of a blade (mass ``mb``, spring ``kb``) on a disc DOF (mass ``md``).
+
+    DOFs (blade, disc); ``disc_diagonal`` is the disc DOF's own stiffness (ground plus
+    the diagonal of its couplings). The blade blocks carry the mistuning; the blade is
+    forced and measured. Shared by :class:`LumpedDisc` and the default fan.
+    """
+    return dict(
+        sector_mass=np.diag([mb, md]),
+        sector_stiffness=np.array([[kb, -kb], [-kb, kb + disc_diagonal]]),
+        blade_dofs=[0],
+        force_dofs=[0],
+        response_dofs=[0],
+        blade_mass_matrix=np.diag([mb, 0.0]),
+        blade_stiffness_matrix=np.array([[kb, -kb], [-kb, kb]]),
+    )
+
+
 @register_model("lumped")
 @dataclass(frozen=True, kw_only=True, eq=False)
 class LumpedDisc(CyclicWrapper):
@@ -81,16 +99,10 @@ class LumpedDisc(CyclicWrapper):
             "cyclic",
             CyclicModel(
                 n_blades=self.n_blades,
-                sector_mass=np.diag([mb, md]),
-                sector_stiffness=np.array([[kb, -kb], [-kb, kb + kd + 2.0 * kc]]),
+                **blade_on_disc_sector(mb, md, kb, kd + 2.0 * kc),
                 sector_coupling=np.array([[0.0, 0.0], [0.0, -kc]]),
-                blade_dofs=[0],
-                force_dofs=[0],
-                response_dofs=[0],
                 loss_factor=self.loss_factor,
                 mistuning=self.mistuning,
                 family=family,
-                blade_mass_matrix=np.diag([mb, 0.0]),
-                blade_stiffness_matrix=np.array([[kb, -kb], [-kb, kb]]),
             ),
         )
