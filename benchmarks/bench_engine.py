@@ -1,6 +1,6 @@
 """Throughput of the forced-response engine against a naive baseline, same process.
 
-    python benchmarks/bench_engine.py [--patterns 2000] [--baseline-patterns 8]
+    python benchmarks/bench_engine.py [--patterns 2000] [--baseline-patterns 8] [--repeat 7]
 
 For N = 26 blades, random +-2 % patterns and engine orders 3, 6, 13 it prints the
 pattern x EO evaluations per second of :func:`patopt.forced_response` for the
@@ -48,6 +48,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--patterns", type=int, default=2000)
     ap.add_argument("--baseline-patterns", type=int, default=8)
+    ap.add_argument("--repeat", type=int, default=7, help="interleaved repeats (best of)")
     args = ap.parse_args(argv)
 
     lumped = patopt.LumpedDisc(
@@ -63,20 +64,6 @@ def main(argv=None):
     d = np.random.default_rng(0).uniform(-0.02, 0.02, (args.patterns, 26))
     evals = args.patterns * len(EOS)
 
-    rates = {}
-    for name, model in (("LumpedDisc", lumped), ("FamilyModel", fmm)):
-        patopt.forced_response(model, d[:8], EOS)  # compile kernels, warm caches
-        best = np.inf
-        for _ in range(3):
-            t0 = time.perf_counter()
-            patopt.forced_response(model, d, EOS)
-            best = min(best, time.perf_counter() - t0)
-        rates[name] = evals / best
-        print(
-            f"{name:12s} {args.patterns} patterns x {len(EOS)} EOs in {best:.3f} s: "
-            f"{rates[name]:,.0f} evaluations/s"
-        )
-
     # the floor: the batched eigen-decompositions alone, split over two threads as the
     # engine splits them (single-threaded BLAS, chunks of the engine's size)
     from patopt import response as engine
@@ -90,8 +77,25 @@ def main(argv=None):
                 lumped._eig(c[half:])
                 f.result()
 
+    rates = {}
+    models = (("LumpedDisc", lumped), ("FamilyModel", fmm))
+    for _, model in models:
+        patopt.forced_response(model, d[:8], EOS)  # compile kernels, warm caches
     eig_only()
-    t_eig = min(_timed(eig_only) for _ in range(3))
+    # interleaved repeats, best of each: a loaded machine slows both alike
+    best = {name: np.inf for name, _ in models}
+    t_eig = np.inf
+    for _ in range(args.repeat):
+        for name, model in models:
+            t = _timed(lambda m=model: patopt.forced_response(m, d, EOS))
+            best[name] = min(best[name], t)
+        t_eig = min(t_eig, _timed(eig_only))
+    for name, _ in models:
+        rates[name] = evals / best[name]
+        print(
+            f"{name:12s} {args.patterns} patterns x {len(EOS)} EOs in {best[name]:.3f} s: "
+            f"{rates[name]:,.0f} evaluations/s"
+        )
     print(
         f"eigen-decompositions alone (LumpedDisc): {evals / t_eig:,.0f} evaluations/s; "
         f"engine / eig time: {evals / rates['LumpedDisc'] / t_eig:.2f}x (target <= 2)"

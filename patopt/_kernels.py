@@ -67,33 +67,35 @@ def modal_coefficients(resp, modal_force):  # pragma: no cover - compiled
     return coef
 
 
-@numba.njit(parallel=True, cache=True)
-def weighted_resolvent(poles, modal_force, pts, first, count):  # pragma: no cover
+@numba.njit(parallel=True, cache=True, fastmath={"contract", "arcp"})
+def weighted_resolvent(poles, modal_force, pts, first, count, g):  # pragma: no cover
     """``G[b, k, e*P + p] = modal_force[b, first+k, e] / (poles[b, first+k] - pts[b, p])``.
 
     The sampling operand for the targeted modes ``first .. first+count-1``, complex64,
     shape (B, count, E*P): the sampled response is then ``response[:, :, modes] @ G``,
-    a real x complex product for real modes.
+    a real x complex product for real modes. ``Re(p) - z`` is formed in double
+    precision (z is within a few half-widths of the pole), the rest in single
+    precision, the precision of the samples (the peaks are refined in double).
+    ``g`` (complex64, shape (B, count, E*P)) receives the result (a reused buffer).
     """
     n_b = poles.shape[0]
     n_e = modal_force.shape[2]
     p_n = pts.shape[1]
-    g = np.empty((n_b, count, n_e * p_n), np.complex64)
     for b in numba.prange(n_b):
-        h_re = np.empty(p_n)
-        h_im = np.empty(p_n)
+        h_re = np.empty(p_n, np.float32)
+        h_im = np.empty(p_n, np.float32)
         for k in range(count):
             i = first + k
             lr = poles[b, i].real
-            li = poles[b, i].imag
+            li = np.float32(poles[b, i].imag)
             for p in range(p_n):
-                a = lr - pts[b, p]
-                inv = 1.0 / (a * a + li * li)
+                a = np.float32(lr - pts[b, p])
+                inv = np.float32(1.0) / (a * a + li * li)
                 h_re[p] = a * inv
                 h_im[p] = -li * inv
             for e in range(n_e):
-                mr = modal_force[b, i, e].real
-                mi = modal_force[b, i, e].imag
+                mr = np.float32(modal_force[b, i, e].real)
+                mi = np.float32(modal_force[b, i, e].imag)
                 base = e * p_n
                 for p in range(p_n):
                     g[b, k, base + p] = complex(
@@ -102,26 +104,43 @@ def weighted_resolvent(poles, modal_force, pts, first, count):  # pragma: no cov
     return g
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, fastmath={"reassoc", "contract"})
 def _modal_sum(coef, poles, s):  # pragma: no cover - compiled
-    """|x|^2, Re(conj(x) x') and |x'|^2 + Re(conj(x) x'') of the pole sum at real z = s."""
-    x0 = 0j
-    x1 = 0j
-    x2 = 0j
+    """|x|^2, Re(conj(x) x') and |x'|^2 + Re(conj(x) x'') of the pole sum at real z = s.
+
+    In real arithmetic with reassociation allowed, so the sum over modes vectorises
+    (the order of a sum of a few dozen terms moves its last bits only; NaN and inf
+    still propagate, no ``fastmath`` flag assumes them away).
+    """
+    x0r = 0.0
+    x0i = 0.0
+    x1r = 0.0
+    x1i = 0.0
+    x2r = 0.0
+    x2i = 0.0
     for k in range(coef.shape[0]):
         a = poles[k].real - s
         b = poles[k].imag
         inv = 1.0 / (a * a + b * b)
-        h = complex(a * inv, -b * inv)
-        c1 = coef[k] * h
-        c2 = c1 * h
-        x0 += c1
-        x1 += c2
-        x2 += c2 * h
-    x2 *= 2.0
-    f = x0.real * x0.real + x0.imag * x0.imag
-    g = (x0.conjugate() * x1).real
-    curv = x1.real * x1.real + x1.imag * x1.imag + (x0.conjugate() * x2).real
+        hr = a * inv
+        hi = -b * inv
+        cr = coef[k].real
+        ci = coef[k].imag
+        c1r = cr * hr - ci * hi
+        c1i = cr * hi + ci * hr
+        c2r = c1r * hr - c1i * hi
+        c2i = c1r * hi + c1i * hr
+        x0r += c1r
+        x0i += c1i
+        x1r += c2r
+        x1i += c2i
+        x2r += c2r * hr - c2i * hi
+        x2i += c2r * hi + c2i * hr
+    x2r *= 2.0
+    x2i *= 2.0
+    f = x0r * x0r + x0i * x0i
+    g = x0r * x1r + x0i * x1i
+    curv = x1r * x1r + x1i * x1i + (x0r * x2r + x0i * x2i)
     return f, g, curv
 
 
@@ -156,7 +175,7 @@ def _newton(coef, poles, rel, s, lo, hi, tol, max_iter):  # pragma: no cover - c
 
 @numba.njit(parallel=True, cache=True)
 def refine_peaks(
-    sampled, pts, coef, poles, rel, s_lo, s_hi, margin, tol, max_iter
+    sampled, pts, resp, modal_force, poles, rel, s_lo, s_hi, margin, tol, max_iter
 ):  # pragma: no cover
     """Peak of every row from its sampled curve.
 
@@ -167,8 +186,13 @@ def refine_peaks(
         ``pts[b]`` (``|x|^2`` is formed here, row by row).
     pts : ndarray, shape (B, P)
         Sample points in ``s = w^2``, ascending per pattern.
-    coef : ndarray, shape (B, R, m), complex128
-        Modal coefficients.
+    resp : ndarray, shape (B, R / E, m), float64 or complex128
+        Right modal vectors at the response DOFs.
+    modal_force : ndarray, shape (B, m, E), complex128
+        Left vectors dotted with each engine order's force: row ``r`` of ``sampled`` is
+        response row ``r // E`` under engine order ``r % E``, whose modal coefficients
+        ``resp[b, r // E, k] * modal_force[b, k, r % E]`` are formed here, row by row
+        (no (B, R, m) array).
     poles : ndarray, shape (B, m), complex
         Poles in the frequency variable z.
     rel : float
@@ -187,11 +211,16 @@ def refine_peaks(
         ``|x|^2`` at each row's peak and where it is.
     """
     n_b, n_r, p_n = sampled.shape
+    n_e = modal_force.shape[2]
+    m = poles.shape[1]
     peak2 = np.empty((n_b, n_r))
     peak_s = np.empty((n_b, n_r))
     for job in numba.prange(n_b * n_r):
         b = job // n_r
         r = job % n_r
+        coef = np.empty(m, np.complex128)
+        for k in range(m):
+            coef[k] = resp[b, r // n_e, k] * modal_force[b, k, r % n_e]
         row = np.empty(p_n, np.float32)
         best = np.float32(0.0)
         for p in range(p_n):
@@ -211,7 +240,7 @@ def refine_peaks(
                 continue
             if p < p_n - 1 and row[p + 1] > v:
                 continue
-            s, f = _newton(coef[b, r], poles[b], rel, pts[b, p], s_lo[b], s_hi[b], tol, max_iter)
+            s, f = _newton(coef, poles[b], rel, pts[b, p], s_lo[b], s_hi[b], tol, max_iter)
             if f > top_f:
                 top_f = f
                 top_s = s

@@ -27,6 +27,7 @@ once fooled a sparser seed strategy).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -179,25 +180,43 @@ def _sampled_response(ms: ModalSystem, pts, band):
         first, stop, _ = ms.band_modes.indices(m)
     else:
         first, stop = int((ms.poles.real <= 0).sum(axis=1).max()), m
-    g = _kernels.weighted_resolvent(ms.poles, ms.modal_force, pts, first, stop - first)
+    g = _buffer("resolvent", (n_b, stop - first, n_e * pts.shape[1]), np.complex64)
+    _kernels.weighted_resolvent(ms.poles, ms.modal_force, pts, first, stop - first, g)
     resp = ms.response[:, :, first:stop]
     if np.isrealobj(resp):
         a, b = resp.astype(np.float32), g.view(np.float32)
     else:
         a, b = resp.astype(np.complex64), g
-    x = _matmul_two_threads(a, b)
+    out = _buffer("sampled", a.shape[:2] + b.shape[2:], np.result_type(a, b))
+    x = _matmul_two_threads(a, b, out)
     if np.isrealobj(resp):
         x = x.view(np.complex64)
     return x.reshape(n_b, r_n * n_e, pts.shape[1])
 
 
-def _matmul_two_threads(a, b):
+def _buffer(name, shape, dtype):
+    """A scratch array of this shape, reused across chunks (this thread only).
+
+    The sampling arrays are tens of MB per chunk; allocating them afresh for every
+    chunk costs page faults (11-21 % of the engine time on a 26-blade disc). The
+    contents are garbage; each chunk overwrites them before use.
+    """
+    cache = _SCRATCH.__dict__.setdefault("arrays", {})
+    size = int(np.prod(shape))
+    have = cache.get(name)
+    if have is None or have.dtype != dtype or have.size < size:
+        have = cache[name] = np.empty(size, dtype)
+    return have[:size].reshape(shape)
+
+
+def _matmul_two_threads(a, b, out=None):
     """``a @ b`` for stacks, the two halves of the stack in two threads (BLAS releases the
     GIL and runs single-threaded here, so this uses both cores)."""
+    if out is None:
+        out = np.empty(a.shape[:2] + b.shape[2:], np.result_type(a, b))
     if len(a) < 16:
-        return a @ b
+        return np.matmul(a, b, out)
     half = len(a) // 2
-    out = np.empty(a.shape[:2] + b.shape[2:], np.result_type(a, b))
     first = _pool().submit(np.matmul, a[:half], b[:half], out[:half])
     np.matmul(a[half:], b[half:], out[half:])
     first.result()
@@ -207,7 +226,6 @@ def _matmul_two_threads(a, b):
 def _peaks_chunk(model, d, engine_orders, band):
     ms = _modal_system(model, d, engine_orders)
     n_e = len(engine_orders)
-    coef = _kernels.modal_coefficients(ms.response, ms.modal_force)
     s_lo, s_hi, pts = _band_and_seeds(ms, band)
     # 1. the response at the sorted sample points, in single precision: plenty to
     #    choose seeds (the peaks themselves are computed in double)
@@ -216,7 +234,8 @@ def _peaks_chunk(model, d, engine_orders, band):
     peak2, peak_s = _kernels.refine_peaks(
         sampled,
         pts,
-        coef,
+        ms.response,
+        ms.modal_force,
         ms.poles,
         ms.relative_width,
         s_lo,
@@ -237,6 +256,8 @@ def _peaks_chunk(model, d, engine_orders, band):
 
 #: Lazily created runtime helpers: the BLAS thread controller and a one-thread pool.
 _RUNTIME = {}
+#: Per-thread scratch arrays of the sampling stage (see :func:`_buffer`).
+_SCRATCH = threading.local()
 
 
 def _single_threaded_blas():
