@@ -9,8 +9,10 @@ mistuning, prints
    (two families + residual), as ratios;
 2. the eigen stage alone: direct ``_eig``, fast ``_eig`` (all DOFs) and the fast
    ``modal_system`` (vectors only at the force/response DOFs);
-3. the largest AF difference fast vs direct path, and the reduced model's AF error
-   against the exact engine on random patterns at several ranges.
+3. the largest AF difference fast vs direct path, and of each against a refined dense
+   solve (LU with iterative refinement in extended precision, ``tests/reference.py``:
+   no eigen-decomposition) on a few patterns; the reduced model's AF error against the
+   exact engine on random patterns at several ranges.
 
 Usage::
 
@@ -23,6 +25,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib.util
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -32,6 +35,9 @@ import numpy as np
 import patopt
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+from reference import refined_peak  # noqa: E402  (the independent reference)
+
 EOS = [3, 6, 13]
 
 
@@ -72,12 +78,32 @@ def patterns(n, r, seed):
     )
 
 
+def reference_errors(fast, slow, n):
+    """Largest AF error of the fast and direct paths against refined dense solves."""
+    d = np.vstack([np.zeros(26), patterns(n, 0.05, 11)])
+    out = []
+    for model in (fast, slow):
+        res = patopt.forced_response(model, d, EOS)
+        rows = model._dof_rows(model.response_dofs)
+        ref = np.empty((len(d), len(EOS)))
+        for b in range(len(d)):
+            k, m = (x[0] for x in model.matrices(d[b : b + 1]))
+            for e, eo in enumerate(EOS):
+                f = model._force(np.array([eo]))[:, 0]
+                j = res.blade_peaks[b, :, e].argmax()
+                w0 = res.blade_peak_frequency[b, j, e]
+                ref[b, e] = refined_peak(k, m, model.loss_factor, f, rows[j], w0)[0]
+        out.append(np.abs(res.amplification[1:] / (ref[1:] / ref[0]) - 1).max())
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n-target", type=int, default=1000, help="patterns at +-5 %%")
     ap.add_argument("--n", type=int, default=200, help="patterns at the other ranges")
     ap.add_argument("--n-speed", type=int, default=64, help="patterns for the exact timing")
     ap.add_argument("--ranges", default="0.05,0.1,0.2,0.3,0.4")
+    ap.add_argument("--n-reference", type=int, default=4, help="patterns for the refined solve")
     ap.add_argument("--quick", action="store_true", help="speed only for mass mistuning")
     ap.add_argument("--kinds", default="mass,stiffness", help="mistuning kinds to run")
     args = ap.parse_args(argv)
@@ -119,6 +145,11 @@ def main(argv=None):
         a = patopt.forced_response(fast, d[:nb], EOS).amplification
         b = patopt.forced_response(slow, d[:nb], EOS).amplification
         print(f"AF fast vs direct path: max relative difference {np.abs(a / b - 1).max():.1e}")
+        err_fast, err_slow = reference_errors(fast, slow, args.n_reference)
+        print(
+            f"AF against a refined dense solve ({args.n_reference} patterns + tuned, 3 EOs): "
+            f"fast path {err_fast:.1e}, direct path {err_slow:.1e}"
+        )
         print("reduced model (families 0, 1 + residual) AF error vs the exact engine:")
         print("  range   patterns   max error   mean error   exact max AF")
         for r in ranges:

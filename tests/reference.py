@@ -105,3 +105,40 @@ def dense_peaks(K, M, eta, f, out, band, n_grid=4000, n_refine=60):
                     f2 = val(c2)
             peaks[r] = max(peaks[r], f1, f2)
     return peaks
+
+
+def refined_solve(K, M, eta, f, w, iterations=3):
+    """``(K (1 + i eta) - w^2 M) x = f`` to near double precision: one complex LU, then
+    iterative refinement with residuals in extended precision (``np.clongdouble``).
+
+    A plain dense solve loses about ``cond * eps`` (1e-6 for an FE sector whose
+    eigenvalues span 1e7); the refined one keeps the solution to about 1e-13 and
+    serves as the reference for checks tighter than that.
+    """
+    import scipy.linalg
+
+    a = K * (1 + 1j * eta) - w**2 * M
+    lu = scipy.linalg.lu_factor(a)
+    wl = np.longdouble(w)
+    a_ext = K.astype(np.longdouble) * (1 + 1j * np.longdouble(eta)) - wl * wl * M.astype(
+        np.longdouble
+    )
+    f_ext = np.asarray(f).astype(np.clongdouble)
+    x = scipy.linalg.lu_solve(lu, f).astype(np.clongdouble)
+    for _ in range(iterations):
+        r = f_ext - a_ext @ x
+        x = x + scipy.linalg.lu_solve(lu, r.astype(complex))
+    return x
+
+
+def refined_peak(K, M, eta, f, row, w0, step=1e-4):
+    """Peak of ``|x[row]|`` near ``w0`` (a parabola in w through three refined solves
+    ``step`` half-power half-widths apart; w0 within a small fraction of a width of the
+    peak, as the engine's peak frequency is). Returns (peak amplitude, frequency)."""
+    h = step * eta * w0 / 2
+    ws = w0 + h * np.array([-1.0, 0.0, 1.0])
+    y = np.array([abs(complex(refined_solve(K, M, eta, f, w)[row])) ** 2 for w in ws])
+    den = y[0] - 2 * y[1] + y[2]
+    t = 0.5 * (y[0] - y[2]) / den if den < 0 else 0.0
+    peak2 = y[1] - 0.25 * (y[0] - y[2]) * t
+    return float(np.sqrt(peak2)), float(w0 + t * h)

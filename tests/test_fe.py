@@ -14,7 +14,7 @@ import pytest
 import scipy.io
 import scipy.sparse
 from conftest import three_dof_sector
-from reference import dense_peaks
+from reference import dense_peaks, refined_peak
 
 import patopt
 from patopt.config import ConfigError, load_config, read_matrix, read_tuned_frequencies
@@ -309,6 +309,47 @@ def test_fast_path_matches_a_dense_direct_solve():
     ref = dense_peaks(k, m, 0.004, f, out, res.band, **grid).reshape(8, 2).max(axis=1)
     ref = ref / tuned_ref
     np.testing.assert_allclose(res.blade_peaks, ref, rtol=1e-6)
+
+
+@pytest.mark.parametrize("kind", ["mass", "stiffness"])
+def test_fast_path_is_exact_to_1e9_on_the_big_sector(kind):
+    """26 x 20 DOFs, eigenvalues spanning 1.2e7: AF against a refined dense solve.
+
+    The reference solves ``(K (1 + i eta) - w^2 M) x = f`` by LU with iterative
+    refinement in extended precision at three frequencies around each peak (no eigen-
+    decomposition). The fast path is within 4e-10 (its tuned modes come from the
+    sector at every nodal diameter, and stiffness mistuning refines the targeted
+    family by Rayleigh-Ritz); one dense ``eigh`` of the assembled matrices instead gave
+    1.7e-8, without the refinement 2.5e-8, so 1e-9 fails on either.
+    """
+    s = MES.example_sector()
+    dofs = {k: s[k] for k in ("low_dofs", "high_dofs", "blade_dofs", "force_dofs", "response_dofs")}
+    model = patopt.CyclicModel.from_sector(
+        s["stiffness"],
+        s["mass"],
+        n_blades=26,
+        loss_factor=0.003,
+        mistuning=kind,
+        blade_stiffness_matrix=s["blade_stiffness"],
+        blade_mass_matrix=s["blade_mass"],
+        **dofs,
+    )
+    assert model._uses_fast_path()
+    d = np.random.default_rng(11).uniform(-0.05, 0.05, (3, 26))
+    d = np.vstack([np.zeros(26), d])
+    eos = [3, 6, 13]
+    res = patopt.forced_response(model, d, eos)
+    rows = model._dof_rows(model.response_dofs)
+    ref = np.empty((len(d), len(eos)))
+    for b in range(len(d)):
+        k, m = (a[0] for a in model.matrices(d[b : b + 1]))
+        for e, eo in enumerate(eos):
+            f = model._force(np.array([eo]))[:, 0]
+            j = res.blade_peaks[b, :, e].argmax()
+            w0 = res.blade_peak_frequency[b, j, e]
+            ref[b, e] = refined_peak(k, m, 0.003, f, rows[j], w0)[0]
+    np.testing.assert_allclose(res.tuned_peak, ref[0], rtol=1e-10)
+    np.testing.assert_allclose(res.amplification[1:], ref[1:] / ref[0], rtol=1e-9)
 
 
 # -- reduced model --------------------------------------------------------------------

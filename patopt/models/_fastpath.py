@@ -22,7 +22,7 @@ are needed (force, response, blades) instead of all of them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
@@ -32,6 +32,10 @@ __all__ = ["TunedBasis", "tuned_basis", "modal_basis", "eig", "eig_coordinates"]
 #: Patterns per inner block: bounds the (block, n, n) temporaries (about 35 MB for
 #: 520 DOFs) without losing the batched LAPACK calls.
 BLOCK = 16
+#: Bytes of one block of mistuned matrices (small reduced models take larger blocks).
+BLOCK_BYTES = 36e6
+#: Largest table of blade outer products kept per basis (see :func:`_outer_products`).
+OUTER_BYTES = 64e6
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,6 +65,7 @@ class TunedBasis:
     sign: np.ndarray
     shapes: np.ndarray
     flex: np.ndarray | None = None
+    _cache: dict = field(default_factory=dict, repr=False)
 
 
 def tuned_basis(stiffness, mass, blade_matrix, n_blades: int, kind: str) -> TunedBasis:
@@ -167,7 +172,7 @@ def modal_basis(
     return TunedBasis(kind, lam, np.ascontiguousarray(factor), sign, shapes, flex)
 
 
-def eig_coordinates(basis: TunedBasis, values: np.ndarray):
+def eig_coordinates(basis: TunedBasis, values: np.ndarray, refine: slice | None = None):
     """Mistuned eigenvalues and modal coordinates.
 
     Parameters
@@ -175,6 +180,10 @@ def eig_coordinates(basis: TunedBasis, values: np.ndarray):
     basis : TunedBasis
     values : ndarray, shape (B, N)
         ``u_j = (1 + d_j)^-2 - 1`` (mass) or ``s_j = (1 + d_j)^2 - 1`` (stiffness).
+    refine : slice, optional
+        Stiffness mistuning: modes (ascending) to refine by a Rayleigh-Ritz step in
+        their own span, see :func:`_refine`. Mass mistuning needs none (its targeted
+        low modes are the largest eigenvalues of its matrix, so accurate already).
 
     Returns
     -------
@@ -184,35 +193,110 @@ def eig_coordinates(basis: TunedBasis, values: np.ndarray):
         Mass-normalised modes are ``basis.shapes @ coords``.
     """
     b, n = values.shape[0], basis.lam.size
+    if basis.kind == "mass" or basis.flex is not None:
+        refine = None  # (see above; a reduced basis is far coarser than the rounding)
     lam = np.empty((b, n))
     coords = np.empty((b, n, n))
+    outer = _outer_products(basis)
     g = basis.factor
-    for i in range(0, b, BLOCK):
-        v = values[i : i + BLOCK, :, None]
+    n_r = basis.sign.size
+    diag = 1.0 / basis.lam if basis.kind == "mass" else basis.lam
+    idx = np.arange(n)
+    block = max(BLOCK, int(BLOCK_BYTES // (8 * n * n)))
+    for i in range(0, b, block):
+        v = values[i : i + block, :, None]
         if basis.flex is not None:
             den = 1.0 + v * basis.flex[None, None, :]
             if den.min() <= 0:
                 raise ValueError("deviations too large for the reduced model's static correction")
             v = v / den
-        w = (v * basis.sign[None, None, :]).reshape(len(v), -1)
-        a = np.swapaxes(g[None, :, :] * w[:, :, None], 1, 2) @ g
-        diag = 1.0 / basis.lam if basis.kind == "mass" else basis.lam
-        idx = np.arange(n)
+        if outer is None:
+            w = (v * basis.sign[None, None, :]).reshape(len(v), -1)
+            a = np.swapaxes(g[None, :, :] * w[:, :, None], 1, 2) @ g
+        elif basis.flex is None:  # one value per blade: sum_j v_j H_j
+            a = (v[:, :, 0] @ outer).reshape(len(v), n, n)
+        else:  # one value per blade and factor direction
+            w = np.broadcast_to(v * basis.sign[None, None, :], (len(v), values.shape[1], n_r))
+            a = (w.reshape(len(v), -1) @ outer).reshape(len(v), n, n)
         a[:, idx, idx] += diag
         mu, v = np.linalg.eigh(a)
         if basis.kind == "mass":
             if mu[:, 0].min() <= 0:
                 raise ValueError("a mistuned mass is not positive definite for these deviations")
             mu, v = mu[:, ::-1], v[:, :, ::-1]
-            lam[i : i + BLOCK] = 1.0 / mu
-            coords[i : i + BLOCK] = v / np.sqrt(mu)[:, None, :]
+            lam[i : i + block] = 1.0 / mu
+            coords[i : i + block] = v / np.sqrt(mu)[:, None, :]
         else:
-            lam[i : i + BLOCK] = mu
-            coords[i : i + BLOCK] = v
+            if refine is not None:
+                w = np.broadcast_to(
+                    values[i : i + block, :, None] * basis.sign[None, None, :],
+                    (len(v), values.shape[1], n_r),
+                ).reshape(len(v), -1)
+                _refine(basis, w, mu, v, refine)
+            lam[i : i + block] = mu
+            coords[i : i + block] = v
     return lam, coords
 
 
-def eig(basis: TunedBasis, values: np.ndarray):
+def _refine(basis: TunedBasis, w, mu, v, modes: slice) -> None:
+    """Rayleigh-Ritz in the span of some computed modes, in place (stiffness mistuning).
+
+    A dense ``eigh`` of ``Lambda + G^T diag(w) G`` resolves each eigenvalue to
+    ``eps * lambda_max``; for an FE sector (``lambda_max / lambda_min`` about 1e7) its
+    closely spaced low modes mix by ``eps * lambda_max / gap``, about 1e-6 within a mode
+    family, which moves AFs by up to 2.5e-8. In the span ``V`` of the family the
+    projected matrix ``(Lambda^1/2 V)^T (Lambda^1/2 V) + (G V)^T diag(w) (G V)`` is formed
+    without that cancellation (the high-mode components of ``V`` are tiny), and its
+    small ``eigh`` gives the modes to about 3e-10 (against a refined dense solve). The
+    span stays orthogonal to the other modes.
+
+    Parameters
+    ----------
+    w : ndarray, shape (B, N * r)
+        Signed blade values per factor row.
+    mu : ndarray, shape (B, n)
+        Eigenvalues, ascending (overwritten in ``modes``).
+    v : ndarray, shape (B, n, n)
+        Eigenvectors (columns; overwritten in ``modes``).
+    """
+    vt = v[:, :, modes]
+    sv = vt * np.sqrt(basis.lam)[None, :, None]
+    gv = basis.factor @ vt
+    p = np.swapaxes(sv, 1, 2) @ sv + np.swapaxes(gv * w[:, :, None], 1, 2) @ gv
+    theta, y = np.linalg.eigh((p + np.swapaxes(p, 1, 2)) / 2)
+    mu[:, modes] = theta
+    v[:, :, modes] = vt @ y
+
+
+def _outer_products(basis: TunedBasis):
+    """The blade update as a table: ``G^T diag(w) G = w @ table``, or None if too large.
+
+    Without a residual correction every factor direction of blade j carries the same
+    value, so the table holds one matrix per blade, ``H_j = G_j^T diag(sign) G_j``
+    (shape (N, n*n)); with one (``flex``) one outer product per blade and direction
+    (shape (N*r, n*n)). One matrix product per block then forms every pattern's update
+    (for a reduced model about 3x faster than the per-pattern products, whose small
+    operands run BLAS poorly); the arithmetic is the same sum in another order.
+    """
+    cache = basis._cache
+    if "outer" not in cache:
+        g = basis.factor
+        n_r, n = basis.sign.size, g.shape[1]
+        n_b = g.shape[0] // n_r
+        rows = n_b if basis.flex is None else n_b * n_r
+        table = None
+        if rows * n * n * 8 <= OUTER_BYTES:
+            gb = g.reshape(n_b, n_r, n)
+            if basis.flex is None:
+                table = np.einsum("jrm,r,jrn->jmn", gb, basis.sign, gb, optimize=True)
+            else:
+                table = g[:, :, None] * g[:, None, :]
+            table = np.ascontiguousarray(table.reshape(rows, n * n))
+        cache["outer"] = table
+    return cache["outer"]
+
+
+def eig(basis: TunedBasis, values: np.ndarray, refine: slice | None = None):
     """Mistuned eigenvalues (B, n) and mass-normalised mode shapes (B, n, n) at every DOF."""
-    lam, coords = eig_coordinates(basis, values)
+    lam, coords = eig_coordinates(basis, values, refine)
     return lam, basis.shapes @ coords

@@ -6,12 +6,11 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 
 from .._validation import check_int, check_positive
 from . import _fastpath
 from .base import BladedDiscModel, freeze
-from .cyclic import CyclicModel
+from .cyclic import CyclicModel, _assembled, _nd_modes
 from .registry import register_model
 
 __all__ = ["ReducedModel", "ReducedRangeWarning"]
@@ -31,23 +30,6 @@ RANK_TOL = 1e-12
 
 class ReducedRangeWarning(UserWarning):
     """A reduced model is used with deviations beyond its accurate range."""
-
-
-def _nd_modes(cyc: CyclicModel, nd: int):
-    """Sector eigenpairs at one nodal diameter, real for ND 0 and N/2."""
-    k, m = cyc.sector_stiffness_at(nd), cyc.sector_mass_at(nd)
-    if nd == 0 or 2 * nd == cyc.n_blades:
-        return scipy.linalg.eigh(k.real, m.real)
-    return scipy.linalg.eigh(k, m)
-
-
-def _assembled(y: np.ndarray, nd: int, n_blades: int) -> list:
-    """Real assembled vectors (N*n,) spanning the travelling waves of sector vector y."""
-    j = np.arange(n_blades)
-    wave = np.exp(2j * np.pi * nd * j / n_blades)[:, None] * y[None, :] / np.sqrt(n_blades)
-    if nd == 0 or 2 * nd == n_blades:
-        return [wave.real.ravel()]
-    return [np.sqrt(2.0) * wave.real.ravel(), np.sqrt(2.0) * wave.imag.ravel()]
 
 
 def _circulant_apply(a0, a1, x, n_blades):
@@ -85,9 +67,13 @@ class ReducedModel(BladedDiscModel):
       blade-local (a Schur complement by Woodbury's identity): a blade's mistuning value
       ``v`` acts as ``v / (1 + v f)`` along the eigenvectors of the blade's residual
       flexibility ``f`` (only when every family below the targeted ones is kept);
-    * with mass mistuning (which leaves the static response ``K^{-1} f`` unchanged) the
-      force residuals then stay uncoupled tuned modes, so only the kept modes enter the
-      per-pattern eigenproblem (N per family).
+    * the force residuals then stay uncoupled tuned modes (M-orthogonalised to the
+      coupled basis), so only the kept modes and the mistuning-load residuals enter the
+      per-pattern eigenproblem. With mass mistuning this is exact (it leaves the static
+      response ``K^{-1} f`` unchanged); with stiffness mistuning the mistuned static
+      response differs, but on the example sector coupling the force residuals changed
+      no AF by more than 0.015 % at +-5 % (0.14 % at +-40 %) for a third more
+      reduced DOFs (README, "FE sectors and reduced models").
 
     In that basis the tuned matrices are diagonal and blade mistuning (mass or
     stiffness, as the source model's) is a low-rank update, solved as in the source
@@ -185,7 +171,7 @@ class ReducedModel(BladedDiscModel):
                 # residual then needs no coupling to the blades (a much smaller eigh)
                 if not vecs:
                     continue
-                if i == 0 and self.mistuning == "mass" and len(loads) == 1 and static:
+                if i == 0 and static and (self.mistuning == "stiffness" or len(loads) == 1):
                     uncoupled = vecs
                 else:
                     cols += vecs
@@ -210,7 +196,9 @@ class ReducedModel(BladedDiscModel):
         scale = np.sqrt(lam) if self.mistuning == "mass" else np.ones_like(lam)
         t_s, lam_s = (None, [])
         if uncoupled:
-            t_s, lam_s = self._ritz(cyc, np.column_stack(uncoupled))
+            u = np.column_stack(uncoupled)
+            u = u - t @ (t.T @ _circulant_apply(cyc.sector_mass, cyc.sector_mass_coupling, u, nb))
+            t_s, lam_s = self._ritz(cyc, u)
         if len(lam_s):
             shapes = np.column_stack([shapes, t_s])
             lam_all = np.concatenate([lam, lam_s])
