@@ -104,6 +104,7 @@ def main(argv=None):
     ap.add_argument("--n-speed", type=int, default=64, help="patterns for the exact timing")
     ap.add_argument("--ranges", default="0.05,0.1,0.2,0.3,0.4")
     ap.add_argument("--n-reference", type=int, default=4, help="patterns for the refined solve")
+    ap.add_argument("--repeat", type=int, default=3, help="interleaved timing repeats (best of)")
     ap.add_argument("--quick", action="store_true", help="speed only for mass mistuning")
     ap.add_argument("--kinds", default="mass,stiffness", help="mistuning kinds to run")
     args = ap.parse_args(argv)
@@ -120,10 +121,15 @@ def main(argv=None):
             patopt.forced_response(m, d[:8], EOS)  # warm caches, compile kernels
         print(f"\n== {kind} mistuning, 26 x {fast.n_sector_dofs} DOFs, reduced {red.n_reduced}")
         if not (args.quick and kind == "stiffness"):
-            r_slow = rate(nb, patopt.forced_response, slow, d[:nb], EOS)
-            r_fast = rate(nb, patopt.forced_response, fast, d[:nb], EOS)
             dr = patterns(1000, 0.05, 2)
-            r_red = rate(len(dr), patopt.forced_response, red, dr, EOS)
+            runs = {"direct": (slow, d[:nb]), "fast": (fast, d[:nb]), "reduced": (red, dr)}
+            best = dict.fromkeys(runs, np.inf)
+            for _ in range(args.repeat):  # interleaved: a loaded machine slows all alike
+                for key, (model, dd) in runs.items():
+                    t = time.perf_counter()
+                    patopt.forced_response(model, dd, EOS)
+                    best[key] = min(best[key], (time.perf_counter() - t) / len(dd))
+            r_slow, r_fast, r_red = (1.0 / best[k] for k in runs)
             print(
                 f"forced_response, patterns/s: direct {r_slow:.1f}, fast path {r_fast:.1f}, "
                 f"reduced {r_red:.0f}"

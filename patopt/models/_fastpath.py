@@ -209,15 +209,16 @@ def eig_coordinates(basis: TunedBasis, values: np.ndarray, refine: slice | None 
             den = 1.0 + v * basis.flex[None, None, :]
             if den.min() <= 0:
                 raise ValueError("deviations too large for the reduced model's static correction")
-            v = v / den
-        if outer is None:
+        series = _flex_series(basis, v[:, :, 0]) if basis.flex is not None else None
+        if series is not None:  # sum_p sum_j t_j^(p+1) H_j^(p), see _flex_tables
+            a = (series @ _flex_tables(basis)[: series.shape[1]]).reshape(len(v), n, n)
+        elif outer is None or basis.flex is not None:
+            if basis.flex is not None:
+                v = v / den
             w = (v * basis.sign[None, None, :]).reshape(len(v), -1)
             a = np.swapaxes(g[None, :, :] * w[:, :, None], 1, 2) @ g
-        elif basis.flex is None:  # one value per blade: sum_j v_j H_j
+        else:  # one value per blade: sum_j v_j H_j
             a = (v[:, :, 0] @ outer).reshape(len(v), n, n)
-        else:  # one value per blade and factor direction
-            w = np.broadcast_to(v * basis.sign[None, None, :], (len(v), values.shape[1], n_r))
-            a = (w.reshape(len(v), -1) @ outer).reshape(len(v), n, n)
         a[:, idx, idx] += diag
         mu, v = np.linalg.eigh(a)
         if basis.kind == "mass":
@@ -269,31 +270,86 @@ def _refine(basis: TunedBasis, w, mu, v, modes: slice) -> None:
 
 
 def _outer_products(basis: TunedBasis):
-    """The blade update as a table: ``G^T diag(w) G = w @ table``, or None if too large.
+    """The blade update as a table, ``G^T diag(w) G = v @ table``, or None if too large.
 
     Without a residual correction every factor direction of blade j carries the same
-    value, so the table holds one matrix per blade, ``H_j = G_j^T diag(sign) G_j``
-    (shape (N, n*n)); with one (``flex``) one outer product per blade and direction
-    (shape (N*r, n*n)). One matrix product per block then forms every pattern's update
-    (for a reduced model about 3x faster than the per-pattern products, whose small
-    operands run BLAS poorly); the arithmetic is the same sum in another order.
+    value ``v_j``, so the table holds one matrix per blade, ``H_j = G_j^T diag(sign)
+    G_j`` (shape (N, n*n)), and one matrix product per block forms every pattern's
+    update (the per-pattern products of small operands run BLAS poorly); the
+    arithmetic is the same sum in another order. (With ``flex``, see
+    :func:`_flex_tables`.)
     """
     cache = basis._cache
     if "outer" not in cache:
         g = basis.factor
         n_r, n = basis.sign.size, g.shape[1]
         n_b = g.shape[0] // n_r
-        rows = n_b if basis.flex is None else n_b * n_r
         table = None
-        if rows * n * n * 8 <= OUTER_BYTES:
+        if basis.flex is None and n_b * n * n * 8 <= OUTER_BYTES:
             gb = g.reshape(n_b, n_r, n)
-            if basis.flex is None:
-                table = np.einsum("jrm,r,jrn->jmn", gb, basis.sign, gb, optimize=True)
-            else:
-                table = g[:, :, None] * g[:, None, :]
-            table = np.ascontiguousarray(table.reshape(rows, n * n))
+            table = np.einsum("jrm,r,jrn->jmn", gb, basis.sign, gb, optimize=True)
+            table = np.ascontiguousarray(table.reshape(n_b, n * n))
         cache["outer"] = table
     return cache["outer"]
+
+
+#: Relative truncation error allowed in the series of :func:`_flex_series`.
+SERIES_TOL = 1e-15
+#: Most terms kept in the residual-correction tables.
+SERIES_TERMS = 8
+
+
+def _flex_centre(basis: TunedBasis) -> tuple[float, np.ndarray]:
+    """``f0`` (the midrange of ``flex``) and ``eps = flex - f0``."""
+    f0 = 0.5 * (float(basis.flex.max()) + float(basis.flex.min()))
+    return f0, basis.flex - f0
+
+
+def _flex_tables(basis: TunedBasis) -> np.ndarray:
+    """Tables ``H_j^(p) = G_j^T diag(sign (-eps)^p) G_j``, shape (P * N, n*n), p-major.
+
+    A reduced model's corrected value of blade j along factor direction r is
+    ``v_j / (1 + v_j f_r)``; with ``t_j = v_j / (1 + v_j f0)`` this is
+    ``t_j / (1 + eps_r t_j) = sum_p (-eps_r)^p t_j^(p+1)``, so the update is
+    ``sum_p sum_j t_j^(p+1) H_j^(p)``: a few matrices per blade instead of one outer
+    product per blade and direction (4x fewer rows on the example sector).
+    """
+    cache = basis._cache
+    if "flex_tables" not in cache:
+        g = basis.factor
+        n_r, n = basis.sign.size, g.shape[1]
+        n_b = g.shape[0] // n_r
+        terms = int(min(SERIES_TERMS, n_r - 1, OUTER_BYTES // (8 * n_b * n * n)))
+        _, eps = _flex_centre(basis)
+        gb = g.reshape(n_b, n_r, n)
+        tables = [
+            np.einsum("jrm,r,jrn->jmn", gb, basis.sign * (-eps) ** p, gb, optimize=True)
+            for p in range(max(terms, 0))
+        ]
+        cache["flex_tables"] = (
+            np.ascontiguousarray(np.concatenate(tables).reshape(-1, n * n)) if tables else None
+        )
+    return cache["flex_tables"]
+
+
+def _flex_series(basis: TunedBasis, v: np.ndarray):
+    """Series weights ``[t, t^2, ..., t^P]`` (B, P * N) for :func:`_flex_tables`, or None
+    when the series would need more terms than the tables hold (then the update is
+    formed directly). ``P`` makes the tail ``q^P / (1 - q)`` below ``SERIES_TOL``,
+    ``q = max |eps| max |t|``."""
+    tables = _flex_tables(basis)
+    if tables is None:
+        return None
+    n_b = v.shape[1]
+    f0, eps = _flex_centre(basis)
+    t = v / (1.0 + v * f0)
+    q = float(np.abs(eps).max() * np.abs(t).max()) if t.size else 0.0
+    if q >= 0.5:
+        return None
+    terms = 1 if q == 0 else max(1, int(np.ceil(np.log(SERIES_TOL * (1 - q)) / np.log(q))))
+    if terms * n_b > tables.shape[0]:
+        return None
+    return np.concatenate([t**p for p in range(1, terms + 1)], axis=1)
 
 
 def eig(basis: TunedBasis, values: np.ndarray, refine: slice | None = None):

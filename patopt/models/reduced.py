@@ -412,21 +412,53 @@ class ReducedModel(BladedDiscModel):
         return own() if own is not None else frozenset({"rotation", "reflection"})
 
     def modal_system(self, deviations, engine_orders, blade_vectors: bool = False):
-        """The :class:`~patopt.modal.ModalSystem` (``z = w^2``) of a batch of patterns."""
+        """The :class:`~patopt.modal.ModalSystem` (``z = w^2``) of a batch of patterns.
+
+        The coupled modes come from the per-pattern eigenproblem; the uncoupled static
+        residual modes (tuned, identity coordinates) are appended as they are, without
+        forming the full coordinate matrix, and merged by frequency only if they
+        interleave with the coupled ones.
+        """
         from ..modal import ModalSystem
 
         d = np.atleast_2d(np.asarray(deviations, dtype=float))
-        lam, coords = self._eig(d)
-        force = self._force(np.atleast_1d(np.asarray(engine_orders)))
+        lam, coords = _fastpath.eig_coordinates(self._ops["basis"], self._values(d))
+        if lam[:, 0].min() <= 0:
+            raise ValueError("the mistuned reduced stiffness is not positive definite")
+        force = self._force(np.atleast_1d(np.asarray(engine_orders)))  # (m_all, E)
+        mc = lam.shape[1]
         ct = np.swapaxes(coords, 1, 2)
-        right = left = None
-        if blade_vectors:
-            right = self._ops["blade"] @ coords
-            left = np.swapaxes(right, 1, 2)
+        fc = force[:mc]
+        modal_force = (ct @ fc.real) + 1j * (ct @ fc.imag)
+        resp_all = self._ops["response"]
+        response = resp_all[:, :mc] @ coords
+        right = self._ops["blade"][:, :mc] @ coords if blade_vectors else None
+        static = self._ops["static_lam"]
+        if static.size:
+            b, ms = len(d), static.size
+            lam = np.concatenate([lam, np.broadcast_to(static, (b, ms))], axis=1)
+            modal_force = np.concatenate(
+                [modal_force, np.broadcast_to(force[mc:], (b,) + force[mc:].shape)], axis=1
+            )
+            response = np.concatenate(
+                [response, np.broadcast_to(resp_all[:, mc:], (b,) + resp_all[:, mc:].shape)],
+                axis=2,
+            )
+            if right is not None:
+                blade = self._ops["blade"][:, mc:]
+                right = np.concatenate([right, np.broadcast_to(blade, (b,) + blade.shape)], 2)
+            if static.min() <= lam[:, mc - 1].max():  # interleaved: sort by frequency
+                order = np.argsort(lam, axis=1, kind="stable")
+                lam = np.take_along_axis(lam, order, axis=1)
+                modal_force = np.take_along_axis(modal_force, order[:, :, None], axis=1)
+                response = np.take_along_axis(response, order[:, None, :], axis=2)
+                if right is not None:
+                    right = np.take_along_axis(right, order[:, None, :], axis=2)
+        left = None if right is None else np.swapaxes(right, 1, 2)
         return ModalSystem(
             poles=lam * (1.0 + 1j * self.loss_factor),
-            response=self._response(coords),
-            modal_force=(ct @ force.real) + 1j * (ct @ force.imag),
+            response=np.ascontiguousarray(response),
+            modal_force=np.ascontiguousarray(modal_force),
             variable="w2",
             band_modes=self._family_modes(),
             loss_factor=self.loss_factor,
