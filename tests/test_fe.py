@@ -354,6 +354,38 @@ def test_fast_path_is_exact_to_1e9_on_the_big_sector(kind):
 
 # -- reduced model --------------------------------------------------------------------
 @pytest.mark.parametrize("kind", ["mass", "stiffness"])
+@pytest.mark.parametrize("spread", [0.05, 0.6])
+def test_residual_corrected_updates_match_a_direct_formation(kind, spread):
+    """The series over per-blade tables (small deviations) and the direct per-direction
+    products (large ones, more terms than the tables hold) give the reduced matrix."""
+    from patopt.models import _fastpath
+
+    red = patopt.ReducedModel.from_cyclic(small_model(kind), families=[0, 1], accurate_range=1)
+    basis = red._ops["basis"]
+    assert basis.flex is not None
+    d = np.random.default_rng(4).uniform(-spread, spread, (5, 8))
+    values = red._values(d)
+    series = _fastpath._flex_series(basis, values)
+    if kind == "mass":  # (this sector's stiffness flex spread needs more terms: direct)
+        assert (series is not None) == (spread < 0.5)
+    v = values[:, :, None] / (1.0 + values[:, :, None] * basis.flex[None, None, :])
+    w = (v * basis.sign).reshape(len(d), -1)
+    a = np.swapaxes(basis.factor[None] * w[:, :, None], 1, 2) @ basis.factor
+    n = basis.lam.size
+    a[:, np.arange(n), np.arange(n)] += 1.0 / basis.lam if kind == "mass" else basis.lam
+    mu = np.linalg.eigvalsh(a)
+    lam = 1.0 / mu[:, ::-1] if kind == "mass" else mu
+    got, _ = _fastpath.eig_coordinates(basis, values)
+    np.testing.assert_allclose(got, lam, rtol=1e-11)
+    if series is not None:  # and the direct path agrees with the series
+        direct = _fastpath.TunedBasis(
+            basis.kind, basis.lam, basis.factor, basis.sign, basis.shapes, basis.flex
+        )
+        direct._cache["flex_tables"] = None
+        np.testing.assert_allclose(_fastpath.eig_coordinates(direct, values)[0], got, rtol=1e-11)
+
+
+@pytest.mark.parametrize("kind", ["mass", "stiffness"])
 def test_reduced_model_error_bounds(kind):
     exact = small_model(kind)
     d = np.random.default_rng(7).uniform(-0.05, 0.05, (60, 8))
