@@ -245,11 +245,15 @@ def _peaks_chunk(model, d, engine_orders, band):
         MAX_NEWTON,
     )
     b = d.shape[0]
-    peak = np.sqrt(peak2).reshape(b, -1, ms.n_response, n_e)
-    peak_s = peak_s.reshape(b, -1, ms.n_response, n_e)
-    k_dof = peak.argmax(axis=2)[:, :, None, :]
-    peak = np.take_along_axis(peak, k_dof, axis=2)[:, :, 0, :]
-    peak_w = ms.to_frequency(np.take_along_axis(peak_s, k_dof, axis=2)[:, :, 0, :])
+    if ms.n_response == 1:
+        peak = np.sqrt(peak2).reshape(b, -1, n_e)
+        peak_w = ms.to_frequency(peak_s.reshape(b, -1, n_e))
+    else:  # a blade's peak is the largest over its response DOFs
+        peak = np.sqrt(peak2).reshape(b, -1, ms.n_response, n_e)
+        peak_s = peak_s.reshape(b, -1, ms.n_response, n_e)
+        k_dof = peak.argmax(axis=2)[:, :, None, :]
+        peak = np.take_along_axis(peak, k_dof, axis=2)[:, :, 0, :]
+        peak_w = ms.to_frequency(np.take_along_axis(peak_s, k_dof, axis=2)[:, :, 0, :])
     band_w = ms.to_frequency(np.stack([s_lo, s_hi], axis=1))
     return peak, peak_w, band_w
 
