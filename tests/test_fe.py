@@ -353,20 +353,44 @@ def test_fast_path_is_exact_to_1e9_on_the_big_sector(kind):
 
 
 # -- reduced model --------------------------------------------------------------------
+def _example_reduced(kind):
+    s = MES.example_sector()
+    dofs = {k: s[k] for k in ("low_dofs", "high_dofs", "blade_dofs", "force_dofs", "response_dofs")}
+    exact = patopt.CyclicModel.from_sector(
+        s["stiffness"],
+        s["mass"],
+        n_blades=26,
+        loss_factor=0.003,
+        mistuning=kind,
+        blade_stiffness_matrix=s["blade_stiffness"],
+        blade_mass_matrix=s["blade_mass"],
+        **dofs,
+    )
+    return patopt.ReducedModel.from_cyclic(exact, families=[0, 1], accurate_range=1)
+
+
 @pytest.mark.parametrize("kind", ["mass", "stiffness"])
 @pytest.mark.parametrize("spread", [0.05, 0.6])
-def test_residual_corrected_updates_match_a_direct_formation(kind, spread):
-    """The series over per-blade tables (small deviations) and the direct per-direction
-    products (large ones, more terms than the tables hold) give the reduced matrix."""
+@pytest.mark.parametrize("sector", ["small", "example"])
+def test_residual_corrected_updates_match_a_direct_formation(kind, spread, sector):
+    """The series over per-blade tables (the 26 x 20 example sector, small deviations)
+    and the direct per-direction products (large deviations, or a sector whose tables
+    would save nothing) give the reduced matrix."""
     from patopt.models import _fastpath
 
-    red = patopt.ReducedModel.from_cyclic(small_model(kind), families=[0, 1], accurate_range=1)
+    if sector == "small":
+        red = patopt.ReducedModel.from_cyclic(
+            small_model(kind), families=[0, 1], accurate_range=1
+        )
+    else:
+        red = _example_reduced(kind)
     basis = red._ops["basis"]
     assert basis.flex is not None
-    d = np.random.default_rng(4).uniform(-spread, spread, (5, 8))
+    n_b = red.n_blades
+    d = np.random.default_rng(4).uniform(-spread, spread, (5, n_b))
     values = red._values(d)
     series = _fastpath._flex_series(basis, values)
-    if kind == "mass":  # (this sector's stiffness flex spread needs more terms: direct)
+    if sector == "example":
         assert (series is not None) == (spread < 0.5)
     v = values[:, :, None] / (1.0 + values[:, :, None] * basis.flex[None, None, :])
     w = (v * basis.sign).reshape(len(d), -1)

@@ -211,7 +211,7 @@ def eig_coordinates(basis: TunedBasis, values: np.ndarray, refine: slice | None 
                 raise ValueError("deviations too large for the reduced model's static correction")
         series = _flex_series(basis, v[:, :, 0]) if basis.flex is not None else None
         if series is not None:  # sum_p sum_j t_j^(p+1) H_j^(p), see _flex_tables
-            a = (series @ _flex_tables(basis)[: series.shape[1]]).reshape(len(v), n, n)
+            a = (series @ _flex_tables(basis)).reshape(len(v), n, n)
         elif outer is None or basis.flex is not None:
             if basis.flex is not None:
                 v = v / den
@@ -295,61 +295,91 @@ def _outer_products(basis: TunedBasis):
 
 #: Relative truncation error allowed in the series of :func:`_flex_series`.
 SERIES_TOL = 1e-15
-#: Most terms kept in the residual-correction tables.
-SERIES_TERMS = 8
+#: Residual flexibilities closer than this (relative to max(1, |f|)) share one series.
+GROUP_SPREAD = 0.01
+#: Largest |t| the tables are built for (|deviations| up to about 40 %, either kind).
+SERIES_RANGE = 2.0
 
 
-def _flex_centre(basis: TunedBasis) -> tuple[float, np.ndarray]:
-    """``f0`` (the midrange of ``flex``) and ``eps = flex - f0``."""
-    f0 = 0.5 * (float(basis.flex.max()) + float(basis.flex.min()))
-    return f0, basis.flex - f0
+def _flex_groups(basis: TunedBasis):
+    """Factor directions grouped by residual flexibility, with each group's series.
+
+    Returns a list of ``(directions, f0, eps, terms)``: the directions' indices, their
+    midrange ``f0``, ``eps = flex - f0`` and the number of series terms that keeps the
+    tail ``q^P / (1 - q)`` below ``SERIES_TOL`` for ``|t| <= SERIES_RANGE``.
+    """
+    cache = basis._cache
+    if "flex_groups" not in cache:
+        order = np.argsort(basis.flex, kind="stable")
+        groups, current = [], [order[0]]
+        for r in order[1:]:
+            lo = basis.flex[current[0]]
+            if basis.flex[r] - lo <= GROUP_SPREAD * max(1.0, abs(lo)):
+                current.append(r)
+            else:
+                groups.append(current)
+                current = [r]
+        groups.append(current)
+        out = []
+        for g in groups:
+            g = np.array(g)
+            f = basis.flex[g]
+            f0 = 0.5 * (float(f.max()) + float(f.min()))
+            eps = f - f0
+            q = float(np.abs(eps).max()) * SERIES_RANGE
+            terms = 1 if q == 0 else int(np.ceil(np.log(SERIES_TOL * (1 - q)) / np.log(q)))
+            out.append((g, f0, eps, max(terms, 1)))
+        cache["flex_groups"] = out
+    return cache["flex_groups"]
 
 
-def _flex_tables(basis: TunedBasis) -> np.ndarray:
-    """Tables ``H_j^(p) = G_j^T diag(sign (-eps)^p) G_j``, shape (P * N, n*n), p-major.
+def _flex_tables(basis: TunedBasis):
+    """Tables ``H_j^(g,p) = sum_{r in g} sign_r (-eps_r)^p G_jr^T G_jr``, (rows, n*n).
 
     A reduced model's corrected value of blade j along factor direction r is
-    ``v_j / (1 + v_j f_r)``; with ``t_j = v_j / (1 + v_j f0)`` this is
+    ``v_j / (1 + v_j f_r)``. Within a group of directions of nearly equal flexibility
+    (midrange ``f0``, ``eps_r = f_r - f0``), with ``t_j = v_j / (1 + v_j f0)`` this is
     ``t_j / (1 + eps_r t_j) = sum_p (-eps_r)^p t_j^(p+1)``, so the update is
-    ``sum_p sum_j t_j^(p+1) H_j^(p)``: a few matrices per blade instead of one outer
-    product per blade and direction (4x fewer rows on the example sector).
+    ``sum_g sum_p sum_j t_j^(p+1) H_j^(g,p)``: a few matrices per blade instead of one
+    outer product per blade and direction (2-3x fewer rows on the example sector).
+    None when the tables would exceed ``OUTER_BYTES`` or save nothing.
     """
     cache = basis._cache
     if "flex_tables" not in cache:
         g = basis.factor
         n_r, n = basis.sign.size, g.shape[1]
         n_b = g.shape[0] // n_r
-        terms = int(min(SERIES_TERMS, n_r - 1, OUTER_BYTES // (8 * n_b * n * n)))
-        _, eps = _flex_centre(basis)
-        gb = g.reshape(n_b, n_r, n)
-        tables = [
-            np.einsum("jrm,r,jrn->jmn", gb, basis.sign * (-eps) ** p, gb, optimize=True)
-            for p in range(max(terms, 0))
-        ]
-        cache["flex_tables"] = (
-            np.ascontiguousarray(np.concatenate(tables).reshape(-1, n * n)) if tables else None
-        )
+        groups = _flex_groups(basis)
+        rows = n_b * sum(terms for *_, terms in groups)
+        table = None
+        if rows < n_b * n_r and rows * n * n * 8 <= OUTER_BYTES:
+            gb = g.reshape(n_b, n_r, n)
+            parts = []
+            for dirs, _, eps, terms in groups:
+                for p in range(terms):
+                    weight = basis.sign[dirs] * (-eps) ** p
+                    parts.append(
+                        np.einsum("jrm,r,jrn->jmn", gb[:, dirs], weight, gb[:, dirs], optimize=True)
+                    )
+            table = np.ascontiguousarray(np.concatenate(parts).reshape(rows, n * n))
+        cache["flex_tables"] = table
     return cache["flex_tables"]
 
 
 def _flex_series(basis: TunedBasis, v: np.ndarray):
-    """Series weights ``[t, t^2, ..., t^P]`` (B, P * N) for :func:`_flex_tables`, or None
-    when the series would need more terms than the tables hold (then the update is
-    formed directly). ``P`` makes the tail ``q^P / (1 - q)`` below ``SERIES_TOL``,
-    ``q = max |eps| max |t|``."""
-    tables = _flex_tables(basis)
-    if tables is None:
+    """Series weights ``[t_g, t_g^2, ...]`` per group, shape (B, rows), matching
+    :func:`_flex_tables`; None when there are no tables or some ``|t|`` exceeds the
+    range they were built for (then the update is formed directly)."""
+    if _flex_tables(basis) is None:
         return None
-    n_b = v.shape[1]
-    f0, eps = _flex_centre(basis)
-    t = v / (1.0 + v * f0)
-    q = float(np.abs(eps).max() * np.abs(t).max()) if t.size else 0.0
-    if q >= 0.5:
-        return None
-    terms = 1 if q == 0 else max(1, int(np.ceil(np.log(SERIES_TOL * (1 - q)) / np.log(q))))
-    if terms * n_b > tables.shape[0]:
-        return None
-    return np.concatenate([t**p for p in range(1, terms + 1)], axis=1)
+    weights = []
+    for _, f0, eps, terms in _flex_groups(basis):
+        t = v / (1.0 + v * f0)
+        q = float(np.abs(eps).max() * np.abs(t).max()) if t.size else 0.0
+        if q > 0 and (q >= 0.5 or q**terms / (1 - q) > SERIES_TOL):
+            return None
+        weights += [t**p for p in range(1, terms + 1)]
+    return np.concatenate(weights, axis=1)
 
 
 def eig(basis: TunedBasis, values: np.ndarray, refine: slice | None = None):
