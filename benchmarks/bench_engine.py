@@ -85,11 +85,16 @@ def main(argv=None):
     # interleaved repeats, best of each: a loaded machine slows both alike
     best = {name: np.inf for name, _ in models}
     t_eig = np.inf
+    ratios = []  # engine / eig of adjacent runs: load bursts hit both of a pair alike
     for _ in range(args.repeat):
         for name, model in models:
             t = _timed(lambda m=model: patopt.forced_response(m, d, EOS))
             best[name] = min(best[name], t)
-        t_eig = min(t_eig, _timed(eig_only))
+            if name == "LumpedDisc":
+                t_engine = t
+        t = _timed(eig_only)
+        t_eig = min(t_eig, t)
+        ratios.append(t_engine / t)
     for name, _ in models:
         rates[name] = evals / best[name]
         print(
@@ -98,7 +103,9 @@ def main(argv=None):
         )
     print(
         f"eigen-decompositions alone (LumpedDisc): {evals / t_eig:,.0f} evaluations/s; "
-        f"engine / eig time: {evals / rates['LumpedDisc'] / t_eig:.2f}x (target <= 2)"
+        f"engine / eig time: best / best {evals / rates['LumpedDisc'] / t_eig:.2f}x, "
+        f"median of adjacent pairs {np.median(ratios):.2f}x "
+        f"(range {min(ratios):.2f}-{max(ratios):.2f}; target <= 2)"
     )
 
     nb = args.baseline_patterns

@@ -117,18 +117,23 @@ def refined_solve(K, M, eta, f, w, iterations=3):
     """
     import scipy.linalg
 
-    a = K * (1 + 1j * eta) - w**2 * M
+    # equilibrate (S A S y = S f, x = S y, S = diag(K)^-1/2, exact powers of two): an FE
+    # sector mixes DOF kinds (deflections, slopes), and the attainable accuracy is about
+    # cond(S A S) times the residual precision
+    s = 2.0 ** np.round(-0.5 * np.log2(np.abs(np.diag(K))))
+    ks, ms = K * np.outer(s, s), M * np.outer(s, s)
+    a = ks * (1 + 1j * eta) - w**2 * ms
     lu = scipy.linalg.lu_factor(a)
     wl = np.longdouble(w)
-    a_ext = K.astype(np.longdouble) * (1 + 1j * np.longdouble(eta)) - wl * wl * M.astype(
+    a_ext = ks.astype(np.longdouble) * (1 + 1j * np.longdouble(eta)) - wl * wl * ms.astype(
         np.longdouble
     )
-    f_ext = np.asarray(f).astype(np.clongdouble)
-    x = scipy.linalg.lu_solve(lu, f).astype(np.clongdouble)
+    f_ext = (np.asarray(f) * s).astype(np.clongdouble)
+    y = scipy.linalg.lu_solve(lu, np.asarray(f) * s).astype(np.clongdouble)
     for _ in range(iterations):
-        r = f_ext - a_ext @ x
-        x = x + scipy.linalg.lu_solve(lu, r.astype(complex))
-    return x
+        r = f_ext - a_ext @ y
+        y = y + scipy.linalg.lu_solve(lu, r.astype(complex))
+    return y * s
 
 
 def refined_peak(K, M, eta, f, row, w0, step=1e-4):

@@ -312,15 +312,16 @@ def test_fast_path_matches_a_dense_direct_solve():
 
 
 @pytest.mark.parametrize("kind", ["mass", "stiffness"])
-def test_fast_path_is_exact_to_1e9_on_the_big_sector(kind):
+def test_fast_path_is_exact_to_1e10_on_the_big_sector(kind):
     """26 x 20 DOFs, eigenvalues spanning 1.2e7: AF against a refined dense solve.
 
     The reference solves ``(K (1 + i eta) - w^2 M) x = f`` by LU with iterative
     refinement in extended precision at three frequencies around each peak (no eigen-
-    decomposition). The fast path is within 4e-10 (its tuned modes come from the
-    sector at every nodal diameter, and stiffness mistuning refines the targeted
-    family by Rayleigh-Ritz); one dense ``eigh`` of the assembled matrices instead gave
-    1.7e-8, without the refinement 2.5e-8, so 1e-9 fails on either.
+    decomposition). The fast path is within 2e-11: its tuned modes come from the sector
+    at every nodal diameter, the low ones from the inverse problem, and stiffness
+    mistuning refines the targeted family by Rayleigh-Ritz. Measured without each
+    step: one dense ``eigh`` of the assembled matrices 1.7e-8, without the refinement
+    2.5e-8, without the inverse problem 4e-10; the direct path 1.3e-8.
     """
     s = MES.example_sector()
     dofs = {k: s[k] for k in ("low_dofs", "high_dofs", "blade_dofs", "force_dofs", "response_dofs")}
@@ -349,7 +350,7 @@ def test_fast_path_is_exact_to_1e9_on_the_big_sector(kind):
             w0 = res.blade_peak_frequency[b, j, e]
             ref[b, e] = refined_peak(k, m, 0.003, f, rows[j], w0)[0]
     np.testing.assert_allclose(res.tuned_peak, ref[0], rtol=1e-10)
-    np.testing.assert_allclose(res.amplification[1:], ref[1:] / ref[0], rtol=1e-9)
+    np.testing.assert_allclose(res.amplification[1:], ref[1:] / ref[0], rtol=1e-10)
 
 
 # -- reduced model --------------------------------------------------------------------

@@ -89,11 +89,32 @@ def _as_dofs(name: str, value, n_dof: int) -> np.ndarray:
 
 
 def _nd_modes(cyc, nd: int):
-    """Sector eigenpairs at one nodal diameter (mass-normalised), real for ND 0 and N/2."""
+    """Sector eigenpairs at one nodal diameter (mass-normalised), real for ND 0 and N/2.
+
+    ``eigh(K, M)`` resolves eigenvalues to about ``eps * lambda_max``: for an FE sector
+    (``lambda_max / lambda_min`` 1.2e7 on the example) the lowest modes then have
+    relative residuals of 2e-10. Their inverse problem ``M v = (1 / lambda) K v`` holds
+    them as its largest eigenvalues, to 4e-12; so the modes below the geometric middle
+    of the spectrum come from it, the others from ``eigh(K, M)`` (the two sets stay
+    orthogonal to rounding: they are eigenvectors of one pencil, well separated).
+    """
     k, m = cyc.sector_stiffness_at(nd), cyc.sector_mass_at(nd)
     if nd == 0 or 2 * nd == cyc.n_blades:
-        return scipy.linalg.eigh(k.real, m.real)
-    return scipy.linalg.eigh(k, m)
+        k, m = k.real, m.real
+    lam, vec = scipy.linalg.eigh(k, m)
+    if lam[0] <= 0 or lam[-1] <= lam[0] * 1e3:
+        return lam, vec
+    try:
+        nu, low = scipy.linalg.eigh(m, k)  # ascending 1/lambda, low^H K low = I
+    except np.linalg.LinAlgError:
+        return lam, vec
+    n_low = int(np.searchsorted(lam, np.sqrt(lam[0] * lam[-1])))
+    nu, low = nu[::-1][:n_low], low[:, ::-1][:, :n_low]
+    lam = lam.copy()
+    vec = vec.copy()
+    lam[:n_low] = 1.0 / nu
+    vec[:, :n_low] = low / np.sqrt(nu)[None, :]  # mass-normalised
+    return lam, vec
 
 
 def _assembled(y: np.ndarray, nd: int, n_blades: int) -> list:

@@ -71,9 +71,9 @@ class ReducedModel(BladedDiscModel):
       coupled basis), so only the kept modes and the mistuning-load residuals enter the
       per-pattern eigenproblem. With mass mistuning this is exact (it leaves the static
       response ``K^{-1} f`` unchanged); with stiffness mistuning the mistuned static
-      response differs, but on the example sector coupling the force residuals changed
-      no AF by more than 0.015 % at +-5 % (0.14 % at +-40 %) for a third more
-      reduced DOFs (README, "FE sectors and reduced models").
+      response differs, but on the example sector keeping them uncoupled adds at most
+      0.01 % AF error at +-5 % (0.2 % at +-40 %) and saves a quarter of the coupled
+      DOFs (README, "FE sectors and reduced models").
 
     In that basis the tuned matrices are diagonal and blade mistuning (mass or
     stiffness, as the source model's) is a low-rank update, solved as in the source
