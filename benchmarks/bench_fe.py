@@ -36,29 +36,19 @@ import patopt
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
-from reference import refined_peak  # noqa: E402  (the independent reference)
+from reference import refined_peaks  # noqa: E402  (the independent reference)
 
 EOS = [3, 6, 13]
 
 
 def example_models(kind):
+    """The example sector's exact model, with the fast path and with the direct one."""
     spec = importlib.util.spec_from_file_location(
         "make_example_sector", ROOT / "studies/make_example_sector.py"
     )
     mes = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mes)
-    s = mes.example_sector()
-    dofs = {k: s[k] for k in ("low_dofs", "high_dofs", "blade_dofs", "force_dofs", "response_dofs")}
-    exact = patopt.CyclicModel.from_sector(
-        s["stiffness"],
-        s["mass"],
-        n_blades=26,
-        loss_factor=0.003,
-        mistuning=kind,
-        blade_stiffness_matrix=s["blade_stiffness"],
-        blade_mass_matrix=s["blade_mass"],
-        **dofs,
-    )
+    exact = mes.example_model(kind)
     return exact, dataclasses.replace(exact, fast_path=False)
 
 
@@ -84,15 +74,7 @@ def reference_errors(fast, slow, n):
     out = []
     for model in (fast, slow):
         res = patopt.forced_response(model, d, EOS)
-        rows = model._dof_rows(model.response_dofs)
-        ref = np.empty((len(d), len(EOS)))
-        for b in range(len(d)):
-            k, m = (x[0] for x in model.matrices(d[b : b + 1]))
-            for e, eo in enumerate(EOS):
-                f = model._force(np.array([eo]))[:, 0]
-                j = res.blade_peaks[b, :, e].argmax()
-                w0 = res.blade_peak_frequency[b, j, e]
-                ref[b, e] = refined_peak(k, m, model.loss_factor, f, rows[j], w0)[0]
+        ref = refined_peaks(model, d, EOS, res)
         out.append(np.abs(res.amplification[1:] / (ref[1:] / ref[0]) - 1).max())
     return out
 

@@ -145,6 +145,24 @@ def example_sector(**overrides) -> dict:
     )
 
 
+def example_model(mistuning: str = "mass", loss_factor: float = 0.003, **overrides):
+    """The example sector as a ``patopt.CyclicModel`` (26 x 20 DOFs by default)."""
+    import patopt
+
+    s = example_sector(**overrides)
+    keys = ("low_dofs", "high_dofs", "blade_dofs", "force_dofs", "response_dofs")
+    return patopt.CyclicModel.from_sector(
+        s["stiffness"],
+        s["mass"],
+        n_blades=s["n_blades"],
+        loss_factor=loss_factor,
+        mistuning=mistuning,
+        blade_stiffness_matrix=s["blade_stiffness"],
+        blade_mass_matrix=s["blade_mass"],
+        **{k: s[k] for k in keys},
+    )
+
+
 def tuned_frequencies(sector: dict, n_families: int) -> np.ndarray:
     """Tuned frequencies in Hz, shape (N//2 + 1, n_families), by the cyclic formula.
 

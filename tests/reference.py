@@ -147,3 +147,21 @@ def refined_peak(K, M, eta, f, row, w0, step=1e-4):
     t = 0.5 * (y[0] - y[2]) / den if den < 0 else 0.0
     peak2 = y[1] - 0.25 * (y[0] - y[2]) * t
     return float(np.sqrt(peak2)), float(w0 + t * h)
+
+
+def refined_peaks(model, deviations, engine_orders, res):
+    """Peak of each pattern and engine order by :func:`refined_peak`, shape (B, E).
+
+    For a cyclic model with ``matrices``, ``_force`` and ``_dof_rows``, at the blade
+    and frequency where ``res`` (its forced response) puts each peak.
+    """
+    rows = model._dof_rows(model.response_dofs)
+    ref = np.empty((len(deviations), len(engine_orders)))
+    for b in range(len(deviations)):
+        k, m = (a[0] for a in model.matrices(deviations[b : b + 1]))
+        for e, eo in enumerate(engine_orders):
+            f = model._force(np.array([eo]))[:, 0]
+            j = res.blade_peaks[b, :, e].argmax()
+            w0 = res.blade_peak_frequency[b, j, e]
+            ref[b, e] = refined_peak(k, m, model.loss_factor, f, rows[j], w0)[0]
+    return ref

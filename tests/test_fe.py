@@ -14,7 +14,7 @@ import pytest
 import scipy.io
 import scipy.sparse
 from conftest import three_dof_sector
-from reference import dense_peaks, refined_peak
+from reference import dense_peaks, refined_peaks
 
 import patopt
 from patopt.config import ConfigError, load_config, read_matrix, read_tuned_frequencies
@@ -51,6 +51,11 @@ def small_model(kind="mass", **kw):
         **dofs,
         **kw,
     )
+
+
+def example_model(kind="mass"):
+    """The shipped 26 x 20 example sector (520 DOFs, eigenvalues spanning 1.2e7)."""
+    return MES.example_model(kind)
 
 
 # -- matrix files ---------------------------------------------------------------------
@@ -323,51 +328,20 @@ def test_fast_path_is_exact_to_1e10_on_the_big_sector(kind):
     step: one dense ``eigh`` of the assembled matrices 1.7e-8, without the refinement
     2.5e-8, without the inverse problem 4e-10; the direct path 1.3e-8.
     """
-    s = MES.example_sector()
-    dofs = {k: s[k] for k in ("low_dofs", "high_dofs", "blade_dofs", "force_dofs", "response_dofs")}
-    model = patopt.CyclicModel.from_sector(
-        s["stiffness"],
-        s["mass"],
-        n_blades=26,
-        loss_factor=0.003,
-        mistuning=kind,
-        blade_stiffness_matrix=s["blade_stiffness"],
-        blade_mass_matrix=s["blade_mass"],
-        **dofs,
-    )
+    model = example_model(kind)
     assert model._uses_fast_path()
     d = np.random.default_rng(11).uniform(-0.05, 0.05, (3, 26))
     d = np.vstack([np.zeros(26), d])
     eos = [3, 6, 13]
     res = patopt.forced_response(model, d, eos)
-    rows = model._dof_rows(model.response_dofs)
-    ref = np.empty((len(d), len(eos)))
-    for b in range(len(d)):
-        k, m = (a[0] for a in model.matrices(d[b : b + 1]))
-        for e, eo in enumerate(eos):
-            f = model._force(np.array([eo]))[:, 0]
-            j = res.blade_peaks[b, :, e].argmax()
-            w0 = res.blade_peak_frequency[b, j, e]
-            ref[b, e] = refined_peak(k, m, 0.003, f, rows[j], w0)[0]
+    ref = refined_peaks(model, d, eos, res)
     np.testing.assert_allclose(res.tuned_peak, ref[0], rtol=1e-10)
     np.testing.assert_allclose(res.amplification[1:], ref[1:] / ref[0], rtol=1e-10)
 
 
 # -- reduced model --------------------------------------------------------------------
 def _example_reduced(kind):
-    s = MES.example_sector()
-    dofs = {k: s[k] for k in ("low_dofs", "high_dofs", "blade_dofs", "force_dofs", "response_dofs")}
-    exact = patopt.CyclicModel.from_sector(
-        s["stiffness"],
-        s["mass"],
-        n_blades=26,
-        loss_factor=0.003,
-        mistuning=kind,
-        blade_stiffness_matrix=s["blade_stiffness"],
-        blade_mass_matrix=s["blade_mass"],
-        **dofs,
-    )
-    return patopt.ReducedModel.from_cyclic(exact, families=[0, 1], accurate_range=1)
+    return patopt.ReducedModel.from_cyclic(example_model(kind), families=[0, 1], accurate_range=1)
 
 
 @pytest.mark.parametrize("kind", ["mass", "stiffness"])
