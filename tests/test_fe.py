@@ -354,9 +354,7 @@ def test_residual_corrected_updates_match_a_direct_formation(kind, spread, secto
     from patopt.models import _fastpath
 
     if sector == "small":
-        red = patopt.ReducedModel.from_cyclic(
-            small_model(kind), families=[0, 1], accurate_range=1
-        )
+        red = patopt.ReducedModel.from_cyclic(small_model(kind), families=[0, 1], accurate_range=1)
     else:
         red = _example_reduced(kind)
     basis = red._ops["basis"]
