@@ -1,13 +1,20 @@
 """Throughput of the forced-response engine against a naive baseline, same process.
 
     python benchmarks/bench_engine.py [--patterns 2000] [--baseline-patterns 8] [--repeat 7]
+    python benchmarks/bench_engine.py --fe --run     # also the FE sector and patopt run
 
 For N = 26 blades, random +-2 % patterns and engine orders 3, 6, 13 it prints the
 pattern x EO evaluations per second of :func:`patopt.forced_response` for the
 ``LumpedDisc`` and its ``FamilyModel``, and of a naive baseline: a dense complex solve
 of the full system at each of 2,000 grid frequencies over the band, per pattern and EO.
 The ratio compares the two. It also reports the baseline's own peak error (a fixed grid
-is not exact), which the engine does not have.
+is not exact), which the engine does not have, and the engine's time over the batched
+eigen-decompositions alone (the target is 2x).
+
+``--fe`` adds ``bench_fe.py`` in the same process (the 26 x 20 FE sector: direct path,
+fast path and reduced model, speed ratios and AF errors, quick settings unless
+``--fe-args`` says otherwise) and ``--run`` adds ``bench_run.py`` (200 trials of
+``patopt run`` on the journal storage against the former SQLite path).
 """
 
 from __future__ import annotations
@@ -49,6 +56,14 @@ def main(argv=None):
     ap.add_argument("--patterns", type=int, default=2000)
     ap.add_argument("--baseline-patterns", type=int, default=8)
     ap.add_argument("--repeat", type=int, default=7, help="interleaved repeats (best of)")
+    ap.add_argument("--fe", action="store_true", help="also run bench_fe.py")
+    ap.add_argument(
+        "--fe-args",
+        default="--n-target 200 --n 50 --ranges 0.05,0.2,0.4",
+        help="arguments for bench_fe.py (default: quick)",
+    )
+    ap.add_argument("--run", action="store_true", help="also run bench_run.py")
+    ap.add_argument("--run-args", default="", help="arguments for bench_run.py")
     args = ap.parse_args(argv)
 
     lumped = patopt.LumpedDisc(
@@ -122,6 +137,21 @@ def main(argv=None):
     )
     for name, rate in rates.items():
         print(f"ratio {name} / naive: {rate / naive_rate:,.0f}x")
+
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    if args.fe:
+        import bench_fe
+
+        print("\n# FE sector (bench_fe.py " + args.fe_args + ")", flush=True)
+        bench_fe.main(args.fe_args.split())
+    if args.run:
+        import bench_run
+
+        print("\n# patopt run storage (bench_run.py " + args.run_args + ")", flush=True)
+        bench_run.main(args.run_args.split())
 
 
 if __name__ == "__main__":
