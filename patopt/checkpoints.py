@@ -76,6 +76,27 @@ class CheckpointStore:
         for suffix in (".json", ".npz"):
             self._path(name, suffix).unlink(missing_ok=True)
 
+    def names(self, prefix: str = "") -> list:
+        """Saved names starting with ``prefix``, sorted."""
+        if not self.directory.is_dir():
+            return []
+        found = {
+            p.name[: -len(p.suffix)]
+            for p in self.directory.iterdir()
+            if p.suffix in (".json", ".npz") and not p.name.startswith(".")
+        }
+        return sorted(n for n in found if n.startswith(prefix))
+
+    def clear_prefix(self, prefix: str) -> None:
+        """Forget every name starting with ``prefix``."""
+        for name in self.names(prefix):
+            self.clear(name)
+
+    @property
+    def location(self) -> str:
+        """Where the checkpoints live (for messages)."""
+        return str(self.directory)
+
 
 class MemoryCheckpoints(CheckpointStore):
     """A store in memory (notebooks, tests): the same interface, nothing on disk."""
@@ -98,3 +119,10 @@ class MemoryCheckpoints(CheckpointStore):
     def clear(self, name):
         self._data.pop(name + ".json", None)
         self._data.pop(name + ".npz", None)
+
+    def names(self, prefix=""):
+        return sorted({k.rsplit(".", 1)[0] for k in self._data if k.startswith(prefix)})
+
+    @property
+    def location(self):
+        return "memory"

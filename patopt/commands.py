@@ -287,6 +287,7 @@ def _pareto(cfg, options, base_dir):
             log=_log(progress),
             cancel=cancel,
             new=bool(options.get("new")),
+            checkpoints=job.checkpoints,
         )
         return {
             "front": res["front"].to_dict("records"),
@@ -342,19 +343,27 @@ def _mc(cfg, options, base_dir):
         new = bool(options.get("new"))
         if len(variants) == 1:
             (config,) = variants.values()
-            res = run_mc(config, settings, out, log=_log(progress), cancel=cancel, new=new)
+            res = run_mc(
+                config,
+                settings,
+                out,
+                log=_log(progress),
+                cancel=cancel,
+                new=new,
+                checkpoints=job.checkpoints,
+            )
             return {
                 "summary": res["summary"].to_dict("records"),
                 "reduction": res["reduction"].to_dict("records"),
                 "complete": res["complete"],
                 "saved": res["saved"],
             }
-        return _mc_both(variants, settings, out, progress, cancel, new)
+        return _mc_both(variants, settings, out, progress, cancel, new, job.checkpoints)
 
     return run
 
 
-def _mc_both(variants, settings, out, progress, cancel, new) -> dict:
+def _mc_both(variants, settings, out, progress, cancel, new, checkpoints=None) -> dict:
     """``[mc] coriolis = "both"``: the study with and without Coriolis forces (same draws),
     in ``with_coriolis/`` and ``without_coriolis/``, and ``coriolis_comparison.csv``."""
     from .io import write_text_atomic
@@ -364,7 +373,14 @@ def _mc_both(variants, settings, out, progress, cancel, new) -> dict:
     for name, config in variants.items():
         progress(None, f"patopt mc: {name} Coriolis forces")
         res = run_mc(
-            config, settings, out / f"{name}_coriolis", log=_log(progress), cancel=cancel, new=new
+            config,
+            settings,
+            out / f"{name}_coriolis",
+            log=_log(progress),
+            cancel=cancel,
+            new=new,
+            checkpoints=checkpoints,
+            checkpoint_name=f"mc.{name}_coriolis",
         )
         results[name] = res
         if not res["complete"]:

@@ -8,9 +8,6 @@ min and every blade's AF), ``moments.csv``, ``fits.csv``, ``sample_size.csv``,
 
 from __future__ import annotations
 
-import io
-import json
-import shutil
 import sys
 import time
 from dataclasses import dataclass, fields, replace
@@ -20,7 +17,6 @@ import numpy as np
 import pandas as pd
 
 from .config import ConfigError
-from .io import write_bytes_atomic, write_json_atomic
 from .outputs import OutputSet, changed_parts, config_hash, fingerprint, recover
 from .reports import mc as mc_report
 from .runners import SerialRunner, make_runner
@@ -279,50 +275,47 @@ def mc_fingerprint(cfg, s: McSettings) -> dict:
     )
 
 
-def _checkpoint(folder: Path, fp: dict, new: bool) -> None:
-    """Open (or start) the per-range checkpoint folder; a different config is an error."""
+def _checkpoint(store, name: str, fp: dict, new: bool) -> None:
+    """Open (or start) the per-range checkpoints ``<name>.*``; another config is an error."""
     if new:
-        shutil.rmtree(folder, ignore_errors=True)
-    meta = folder / "meta.json"
-    if meta.exists():
-        diff = changed_parts(json.loads(meta.read_text()), fp)
+        store.clear_prefix(name + ".")
+    meta = store.load_json(f"{name}.meta")
+    if meta is not None:
+        diff = changed_parts(meta, fp)
         if diff:
             raise ConfigError(
-                f"[mc]: the unfinished run in {folder} was made with a different "
-                f"{', '.join(diff)}; rerun with --new to start again"
+                f"[mc]: the unfinished run kept in {store.location} was made with a "
+                f"different {', '.join(diff)}; rerun with --new to start again"
             )
     else:
-        folder.mkdir(parents=True, exist_ok=True)
-        write_json_atomic(meta, fp)
+        store.save_json(f"{name}.meta", fp)
 
 
-def _range_file(folder: Path, r: float) -> Path:
-    return folder / f"range_{float(r)!r}.npz"
+def _load_range(store, name: str, shape) -> np.ndarray | None:
+    data = store.load_arrays(name)
+    af = None if data is None else data.get("blade_af")
+    return af if af is not None and af.shape == tuple(shape) else None
 
 
-def _save_range(path: Path, r: float, blade_af: np.ndarray) -> None:
-    buf = io.BytesIO()
-    np.savez(buf, range=np.float64(r), blade_af=blade_af)
-    write_bytes_atomic(path, buf.getvalue())
-
-
-def _load_range(path: Path, shape) -> np.ndarray | None:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            af = z["blade_af"]
-    except (OSError, ValueError, KeyError):
-        return None
-    return af if af.shape == tuple(shape) else None
-
-
-def run_mc(cfg, settings: McSettings, out_dir: Path, log=None, cancel=None, new=False) -> dict:
+def run_mc(
+    cfg,
+    settings: McSettings,
+    out_dir: Path,
+    log=None,
+    cancel=None,
+    new=False,
+    checkpoints=None,
+    checkpoint_name: str = "mc",
+) -> dict:
     """Run the study and write every output; returns the tables.
 
-    Each finished range is kept in ``out_dir/mc.checkpoint`` (NPZ), so an interrupted
-    run (``cancel`` set, or a kill) loses no finished range and a rerun computes only
-    the missing ones; the checkpoint is removed once the set is complete. An
-    interrupted run writes the tables of the finished ranges, marked
-    ``complete: false`` in ``mc.manifest.json``.
+    Each finished range is kept in ``checkpoints`` (a
+    :class:`~patopt.checkpoints.CheckpointStore`, default ``out_dir/.checkpoints``) as
+    ``<checkpoint_name>.range_<r>`` (NPZ), so an interrupted run (``cancel`` set, or a
+    kill) loses no finished range and a rerun with the same store computes only the
+    missing ones; they are removed once the set is complete. An interrupted run writes
+    the tables of the finished ranges, marked ``complete: false`` in
+    ``mc.manifest.json``.
 
     Returns
     -------
@@ -335,8 +328,11 @@ def run_mc(cfg, settings: McSettings, out_dir: Path, log=None, cancel=None, new=
     recover(out_dir, "mc")
     model = cfg.model
     eos = list(cfg.engine_orders)
-    ckpt = out_dir / "mc.checkpoint"
-    _checkpoint(ckpt, mc_fingerprint(cfg, settings), new)
+    if checkpoints is None:
+        from .checkpoints import CheckpointStore
+
+        checkpoints = CheckpointStore(out_dir / ".checkpoints")
+    _checkpoint(checkpoints, checkpoint_name, mc_fingerprint(cfg, settings), new)
 
     def cancelled():
         return cancel is not None and cancel.is_set()
@@ -365,8 +361,8 @@ def run_mc(cfg, settings: McSettings, out_dir: Path, log=None, cancel=None, new=
     computed = 0
     try:
         for i, r in enumerate(settings.ranges):
-            path = _range_file(ckpt, r)
-            af = _load_range(path, shape) if path.exists() else None
+            key = f"{checkpoint_name}.range_{float(r)!r}"
+            af = _load_range(checkpoints, key, shape)
             if af is None:
                 if cancelled():
                     break
@@ -385,7 +381,7 @@ def run_mc(cfg, settings: McSettings, out_dir: Path, log=None, cancel=None, new=
                 except _Cancelled:
                     break
                 af = res.blade_af[0]
-                _save_range(path, r, af)
+                checkpoints.save_arrays(key, range=np.float64(r), blade_af=af)
                 computed += 1
             done[i] = af
             el = time.perf_counter() - t0
@@ -453,7 +449,7 @@ def run_mc(cfg, settings: McSettings, out_dir: Path, log=None, cancel=None, new=
         outset.discard()
         raise
     if complete:
-        shutil.rmtree(ckpt, ignore_errors=True)
+        checkpoints.clear_prefix(checkpoint_name + ".")
         rate = n * computed * len(eos) / t_mc
         log(
             f"forced response {t_mc:.1f} s ({rate:,.0f} pattern x EO evaluations/s), "
@@ -462,7 +458,8 @@ def run_mc(cfg, settings: McSettings, out_dir: Path, log=None, cancel=None, new=
         saved = f"all {len(finished)} ranges; wrote {out_dir}"
     else:
         saved = (
-            f"{len(finished)}/{len(settings.ranges)} ranges finished (kept in {ckpt}); wrote "
+            f"{len(finished)}/{len(settings.ranges)} ranges finished (kept in "
+            f"{checkpoints.location}); wrote "
             f"their summary, samples and moments to {out_dir} (mc.manifest.json: complete "
             "false); rerun the same "
             "command to compute the rest"

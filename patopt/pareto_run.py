@@ -7,7 +7,6 @@ generation), ``evaluations.csv`` (every distinct design) and ``pareto.png`` into
 
 from __future__ import annotations
 
-import json
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,7 +14,6 @@ from pathlib import Path
 import numpy as np
 
 from .config import ConfigError, is_int, is_number, section
-from .io import write_json_atomic
 from .outputs import OutputSet, changed_parts, config_hash, fingerprint, recover
 from .reports import pareto as pareto_report
 from .runners import make_runner
@@ -229,23 +227,26 @@ def pareto_fingerprint(cfg, objective) -> dict:
     )
 
 
-CHECKPOINT = "pareto.checkpoint.json"
+CHECKPOINT = "pareto"
 
 
-def _read_checkpoint(path: Path, fp: dict, new: bool) -> list | None:
+def _read_checkpoint(store, fp: dict, new: bool) -> list | None:
     """The evaluation records of an unfinished run, or None; a different config is an
     error naming the parts that changed."""
-    if new or not path.exists():
+    if new:
+        store.clear(CHECKPOINT)
         return None
     try:
-        data = json.loads(path.read_text())
+        data = store.load_json(CHECKPOINT)
     except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict):
         return None
     diff = changed_parts(data.get("fingerprint"), fp)
     if diff:
         raise ConfigError(
-            f"[pareto]: the unfinished run in {path} was made with a different "
-            f"{', '.join(diff)}; rerun with --new to start again"
+            f"[pareto]: the unfinished run kept in {store.location} was made with a "
+            f"different {', '.join(diff)}; rerun with --new to start again"
         )
     return data.get("rows") or None
 
@@ -258,11 +259,13 @@ def run_pareto(
     log=None,
     cancel=None,
     new: bool = False,
+    checkpoints=None,
 ) -> dict:
     """Run the Pareto study of a config and write its outputs.
 
-    After every generation the evaluations so far go to ``pareto.checkpoint.json``
-    (JSON); a rerun of an unfinished search replays it from there (see
+    After every generation the evaluations so far go to ``checkpoints`` (a
+    :class:`~patopt.checkpoints.CheckpointStore`, default ``out_dir/.checkpoints``) as
+    ``pareto`` (JSON); a rerun with the same store replays it from there (see
     :func:`patopt.pareto_search`, ``resume``) and continues from the last finished
     generation. When ``cancel`` is set, the search stops before the next generation and
     the tables of the finished generations are written (no plot, no random reference),
@@ -286,21 +289,24 @@ def run_pareto(
     out.mkdir(parents=True, exist_ok=True)
     recover(out, "pareto")
     fp = pareto_fingerprint(cfg, objective)
-    ckpt = out / CHECKPOINT
-    resume = _read_checkpoint(ckpt, fp, new)
+    if checkpoints is None:
+        from .checkpoints import CheckpointStore
+
+        checkpoints = CheckpointStore(out / ".checkpoints")
+    resume = _read_checkpoint(checkpoints, fp, new)
     n_gen = kw.get("n_generations", 30)
     state = {"generation": 0}
 
     def on_generation(gen, rows):
         state["generation"] = gen
-        write_json_atomic(ckpt, {"fingerprint": fp, "generation": gen, "rows": rows})
+        checkpoints.save_json(CHECKPOINT, {"fingerprint": fp, "generation": gen, "rows": rows})
 
     runner = make_runner(n_workers, scheduler)
     log(
         f"patopt pareto: families {', '.join(kw['space'].families)}, population "
         f"{kw.get('pop_size', 40)}, {n_gen} generations, objective "
         f"{objective.name}, runner {type(runner).__name__}"
-        + (f"; resuming from {len(resume)} evaluations in {ckpt.name}" if resume else "")
+        + (f"; resuming from {len(resume)} evaluations ({checkpoints.location})" if resume else "")
     )
     try:
         res = pareto_search(
@@ -358,7 +364,8 @@ def run_pareto(
         raise
     if not res.complete:
         saved = (
-            f"{gen}/{n_gen} generations finished (checkpoint {ckpt}); wrote their "
+            f"{gen}/{n_gen} generations finished (checkpoint in {checkpoints.location}); "
+            "wrote their "
             f"pareto.csv, history.csv and evaluations.csv (pareto.manifest.json: complete "
             "false); rerun the same command to resume"
         )
@@ -369,7 +376,7 @@ def run_pareto(
             "complete": False,
             "saved": saved,
         }
-    ckpt.unlink(missing_ok=True)
+    checkpoints.clear(CHECKPOINT)
     n_eval = int(res.history["evaluations"].iloc[-1]) if len(res.history) else 0
     designs = len(res.evaluations)
     per_s = designs * getattr(objective, "n", 1) * len(cfg.engine_orders) / res.seconds

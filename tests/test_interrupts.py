@@ -339,7 +339,7 @@ def test_resuming_a_study_of_another_config_exits_2_unless_new(tmp_path, capsys)
 
 def _generation(out):
     try:
-        return json.loads((out / "pareto.checkpoint.json").read_text())["generation"]
+        return json.loads((out / ".checkpoints" / "pareto.json").read_text())["generation"]
     except (OSError, ValueError, KeyError):
         return 0
 
@@ -368,7 +368,7 @@ def test_pareto_sigint_sigkill_and_resume_equal_an_uninterrupted_run(tmp_path):
         assert _generation(out) > done  # no finished generation lost
     assert verify_manifest(out, "pareto") == []  # the old set (or, if it finished, the new)
 
-    resumable = (out / "pareto.checkpoint.json").exists()
+    resumable = (out / ".checkpoints" / "pareto.json").exists()
     rc, _, err = _finish(_start("pareto", cfg))
     assert rc == 0 and ("resuming from" in err) == resumable, err
     for name in ("evaluations.csv", "pareto.csv", "history.csv"):
@@ -377,7 +377,8 @@ def test_pareto_sigint_sigkill_and_resume_equal_an_uninterrupted_run(tmp_path):
         pd.testing.assert_frame_equal(a[cols], b[cols])
     man = read_manifest(out, "pareto")
     assert man["complete"] is True and "pareto.png" in man["files"]
-    assert verify_manifest(out, "pareto") == [] and not (out / "pareto.checkpoint.json").exists()
+    assert verify_manifest(out, "pareto") == []
+    assert not (out / ".checkpoints" / "pareto.json").exists()
     _clean(out)
 
 
@@ -385,7 +386,7 @@ def test_pareto_sigint_sigkill_and_resume_equal_an_uninterrupted_run(tmp_path):
 
 
 def _ranges_done(out):
-    return len(list((out / "mc.checkpoint").glob("range_*.npz")))
+    return len(list((out / ".checkpoints").glob("mc.range_*.npz")))
 
 
 def test_mc_sigint_sigkill_and_resume_equal_an_uninterrupted_run(tmp_path):
@@ -420,7 +421,7 @@ def test_mc_sigint_sigkill_and_resume_equal_an_uninterrupted_run(tmp_path):
         pd.testing.assert_frame_equal(pd.read_csv(out / name), pd.read_csv(ref / name))
     man = read_manifest(out, "mc")
     assert man["complete"] is True and verify_manifest(out, "mc") == []
-    assert not (out / "mc.checkpoint").exists()
+    assert not list((out / ".checkpoints").glob("mc.*"))
     _clean(out)
 
 
@@ -483,3 +484,48 @@ def test_stale_temporaries_of_dead_writers_only_are_removed(tmp_path):
     live.write_text("x")
     assert remove_stale_temporaries(tmp_path) == [stale.name]
     assert live.exists() and not stale.exists()
+
+
+# -- caller-owned checkpoints (the jobs contract) -------------------------------------
+
+
+@pytest.mark.parametrize("command", ["mc", "pareto"])
+def test_jobs_resume_from_the_checkpoint_store_their_caller_gives(tmp_path, command):
+    """A cancelled job keeps its finished work in the caller's store (here in memory,
+    as a notebook would), not in the output folder; the same store resumes it, and the
+    result equals an uninterrupted run's."""
+    from patopt.checkpoints import MemoryCheckpoints
+    from patopt.jobs import prepare
+
+    text = {"mc": MC.replace("n_samples = 600", "n_samples = 40"), "pareto": PARETO}[command]
+    quiet = dict(progress=lambda f, m: None)
+    ref = tmp_path / "ref"
+    full = prepare(command, _config(tmp_path, "ref", text, ref)).execute(ref, **quiet)
+    assert full["complete"] is True
+
+    class Store(MemoryCheckpoints):  # counts what a rerun takes from the store
+        hits = 0
+
+        def load_arrays(self, name):
+            found = super().load_arrays(name)
+            Store.hits += found is not None
+            return found
+
+        def load_json(self, name, default=None):
+            found = super().load_json(name, default)
+            Store.hits += found is not default
+            return found
+
+    out = tmp_path / "out"
+    cfg = _config(tmp_path, "out", text, out)
+    store = Store()
+    part = prepare(command, cfg).execute(out, cancel=_CancelAfter(3), checkpoints=store, **quiet)
+    saved = store.names(command)
+    assert part["complete"] is False and saved
+    assert not (out / ".checkpoints").exists()
+    Store.hits = 0
+    res = prepare(command, cfg).execute(out, checkpoints=store, **quiet)
+    assert Store.hits >= len(saved)  # the finished work came from the store
+    assert res["complete"] is True and store.names(command) == []
+    key = {"mc": "summary", "pareto": "front"}[command]
+    pd.testing.assert_frame_equal(pd.DataFrame(res[key]), pd.DataFrame(full[key]))
