@@ -199,10 +199,14 @@ def _buffer(name, shape, dtype):
 
     The sampling arrays are tens of MB per chunk; allocating them afresh for every
     chunk costs page faults (11-21 % of the engine time on a 26-blade disc). The
-    contents are garbage; each chunk overwrites them before use.
+    contents are garbage; each chunk overwrites them before use. Arrays above
+    ``SCRATCH_KEEP_BYTES`` are not kept, so a long-lived process (a service worker)
+    holds at most that much per thread and name after a large job.
     """
-    cache = _SCRATCH.__dict__.setdefault("arrays", {})
     size = int(np.prod(shape))
+    if size * np.dtype(dtype).itemsize > SCRATCH_KEEP_BYTES:
+        return np.empty(shape, dtype)  # too large to keep between calls
+    cache = _SCRATCH.__dict__.setdefault("arrays", {})
     have = cache.get(name)
     if have is None or have.dtype != dtype or have.size < size:
         have = cache[name] = np.empty(size, dtype)
@@ -262,6 +266,9 @@ def _peaks_chunk(model, d, engine_orders, band):
 _RUNTIME = {}
 #: Per-thread scratch arrays of the sampling stage (see :func:`_buffer`).
 _SCRATCH = threading.local()
+#: Scratch arrays larger than this are allocated per chunk, not kept (bytes; a
+#: 26-blade lumped disc needs two of about 50 MB).
+SCRATCH_KEEP_BYTES = 256 * 2**20
 
 
 def _single_threaded_blas():

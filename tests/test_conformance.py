@@ -205,3 +205,18 @@ def test_peaks_never_below_a_fine_grid_of_the_modal_sum():
         grid = patopt.frequency_response(model, d[b], 3, w).max(axis=0) / res.tuned_peak
         worst = max(worst, (grid / res.blade_peaks[b] - 1).max())
     assert worst <= 1e-6
+
+
+def test_threads_calling_the_engine_at_once_get_the_serial_results():
+    """The sampling scratch buffers are per thread: concurrent calls (a threaded Dask
+    worker, a notebook) must not see each other's arrays."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    model = lumped(26, 0.05, "mass")
+    rng = np.random.default_rng(9)
+    batches = [rng.uniform(-0.03, 0.03, (40 + 25 * i, 26)) for i in range(4)]
+    serial = [patopt.forced_response(model, d, [3, 6]).blade_peaks for d in batches]
+    with ThreadPoolExecutor(4) as pool:
+        results = list(pool.map(lambda d: patopt.forced_response(model, d, [3, 6]), batches))
+    for got, want in zip(results, serial):
+        np.testing.assert_array_equal(got.blade_peaks, want)
