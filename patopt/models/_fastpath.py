@@ -2,11 +2,12 @@
 
 Blade mistuning changes only the blade DOFs: with mass mistuning ``K`` is tuned and
 ``M(u) = M_t + sum_j u_j Mb_j``; with stiffness mistuning ``M`` is tuned and
-``K(s) = K_t + sum_j s_j Kb_j``. The tuned problem ``K_t Phi = M_t Phi Lambda`` is solved
-once (``Phi^T M_t Phi = I``, ``Phi^T K_t Phi = Lambda``: one factorisation of both
-tuned matrices), and the blade matrix factored once, ``Mb = V diag(e) V^T`` on its
-support. In tuned modal coordinates every pattern is then a diagonal plus a low-rank
-update, with ``G_j = diag(sqrt|e|) V^T Phi_j`` (``Phi_j``: rows of blade j's DOFs):
+``K(s) = K_t + sum_j s_j Kb_j``. The tuned modes ``K_t Phi = M_t Phi Lambda`` are
+found once (``Phi^T M_t Phi = I``, ``Phi^T K_t Phi = Lambda``; the caller supplies them,
+``CyclicModel`` from the sector at every nodal diameter), and the blade matrix is
+factored once, ``Mb = V diag(e) V^T`` on its support. In tuned modal coordinates every
+pattern is then a diagonal plus a low-rank update, with ``G_j = diag(sqrt|e|) V^T Phi_j``
+(``Phi_j``: rows of blade j's DOFs):
 
 * mass: ``Lambda q = lambda (I + sum_j u_j G_j^T S G_j) q``; with ``psi = Lambda^{1/2} q``
   the standard symmetric problem ``(Lambda^-1 + Gs^T diag(u S) Gs) psi = psi / lambda``,
@@ -14,10 +15,12 @@ update, with ``G_j = diag(sqrt|e|) V^T Phi_j`` (``Phi_j``: rows of blade j's DOF
 * stiffness: ``(Lambda + sum_j s_j G_j^T S G_j) q = lambda q``;
 
 (``S = sign(e)``). No per-pattern Cholesky, inverse or triangular products remain: one
-matrix product of rank ``N * r`` and one ``eigh`` per pattern, the same mathematics as the
-direct path (only rounding differs). Mode shapes are ``x = (Phi Lambda^{-1/2}) psi /
-sqrt(mu)`` (mass) or ``Phi q`` (stiffness), so they can be formed only at the DOFs that
-are needed (force, response, blades) instead of all of them.
+matrix product that forms the update from per-blade tables and one ``eigh`` per pattern,
+the same mathematics as the direct path (only rounding differs; stiffness mistuning
+refines the targeted modes by a Rayleigh-Ritz step, see :func:`_refine`). Mode shapes
+are ``x = (Phi Lambda^{-1/2}) psi / sqrt(mu)`` (mass) or ``Phi q`` (stiffness), so they
+can be formed only at the DOFs that are needed (force, response, blades) instead of all
+of them.
 """
 
 from __future__ import annotations
@@ -25,9 +28,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 
-__all__ = ["TunedBasis", "tuned_basis", "modal_basis", "eig", "eig_coordinates"]
+__all__ = ["TunedBasis", "modal_basis", "eig", "eig_coordinates"]
 
 #: Patterns per inner block: bounds the (block, n, n) temporaries (about 35 MB for
 #: 520 DOFs) without losing the batched LAPACK calls.
@@ -66,22 +68,6 @@ class TunedBasis:
     shapes: np.ndarray
     flex: np.ndarray | None = None
     _cache: dict = field(default_factory=dict, repr=False)
-
-
-def tuned_basis(stiffness, mass, blade_matrix, n_blades: int, kind: str) -> TunedBasis:
-    """Factor the tuned system and the blade mistuning matrix once.
-
-    Parameters
-    ----------
-    stiffness, mass : ndarray, shape (N*n, N*n)
-        Tuned assembled matrices (sector by sector).
-    blade_matrix : ndarray, shape (n, n)
-        ``Mb`` (mass mistuning) or ``Kb`` (stiffness mistuning) of one sector.
-    n_blades : int
-    kind : {"mass", "stiffness"}
-    """
-    lam, phi = scipy.linalg.eigh(stiffness, mass)
-    return modal_basis(phi, lam, blade_matrix, n_blades, kind)
 
 
 def residual_flexibility(stiffness, mass, phi, lam, blade_matrix, n_blades, kind, shift):
@@ -151,8 +137,10 @@ def modal_basis(
         Tuned modes, mass-normalised, stiffness-orthogonal: ``phi^T K phi = diag(lam)``.
     lam : ndarray, shape (m,)
         Their eigenvalues, ascending.
-    blade_matrix, n_blades, kind
-        As for :func:`tuned_basis`.
+    blade_matrix : ndarray, shape (n, n)
+        ``Mb`` (mass mistuning) or ``Kb`` (stiffness mistuning) of one sector.
+    n_blades : int
+    kind : {"mass", "stiffness"}
     root : ndarray, shape (r, s), optional
         A factor of the blade matrix on its support (default :func:`blade_factor`'s).
     flex : ndarray, shape (r,), optional
