@@ -325,8 +325,9 @@ def test_fast_path_is_exact_to_1e10_on_the_big_sector(kind):
     decomposition). The fast path is within 2e-11: its tuned modes come from the sector
     at every nodal diameter, the low ones from the inverse problem, and stiffness
     mistuning refines the targeted family by Rayleigh-Ritz. Measured without each
-    step: one dense ``eigh`` of the assembled matrices 1.7e-8, without the refinement
-    2.5e-8, without the inverse problem 4e-10; the direct path 1.3e-8.
+    step: one dense ``eigh`` of the assembled matrices 1.1e-8 (mass) and 2.1e-8
+    (stiffness), without the refinement 2.5e-8, without the inverse problem 4e-10; the
+    direct path 1.3e-8.
     """
     model = example_model(kind)
     assert model._uses_fast_path()
