@@ -299,10 +299,12 @@ def build_parser() -> argparse.ArgumentParser:
         description=(
             "Search the [pattern] family's parameters for the lowest [objective] with an "
             "optuna study ([search]: sampler tpe|random|grid|cmaes, n_trials, timeout, seed, "
-            "storage, study_name, workers). The study is stored (default: SQLite "
-            "study.db in [output] directory), so rerunning continues it: n_trials is the "
-            "total wanted. Writes trials.csv, best.json (deviations, blade types, objective "
-            "breakdown, nominal AF per EO, out-of-sample re-score) and PNG plots."
+            "storage, study_name, workers). The study is stored (default: the optuna journal "
+            "file study.journal in the [output] directory; [search] storage takes any "
+            "optuna RDB URL such as sqlite:// or postgresql://), so rerunning continues "
+            "it: n_trials is the total wanted. Writes trials.csv, best.json (deviations, "
+            "blade types, objective breakdown, nominal AF per EO, out-of-sample re-score) "
+            "and PNG plots."
         ),
         config_help="TOML config with [model], [excitation], [pattern], [objective], [search]",
     )

@@ -359,11 +359,14 @@ def run_mc(
     shape = (len(eos), settings.n_samples, model.n_blades)
     done: dict = {}
     computed = 0
+    fresh = set()  # ranges computed in this run (the others came from the checkpoint)
     try:
         for i, r in enumerate(settings.ranges):
             key = f"{checkpoint_name}.range_{float(r)!r}"
             af = _load_range(checkpoints, key, shape)
-            if af is None:
+            if af is not None:
+                log(f"  range {i + 1}/{len(settings.ranges)} taken from the checkpoint")
+            else:
                 if cancelled():
                     break
                 try:
@@ -383,7 +386,10 @@ def run_mc(
                 af = res.blade_af[0]
                 checkpoints.save_arrays(key, range=np.float64(r), blade_af=af)
                 computed += 1
+                fresh.add(key)
             done[i] = af
+            if key not in fresh:  # taken from the checkpoint (logged above)
+                continue
             el = time.perf_counter() - t0
             n_left = len(settings.ranges) - i - 1
             eta = el / max(computed, 1) * n_left if computed else 0.0

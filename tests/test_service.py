@@ -509,13 +509,52 @@ def test_kill9_of_the_server_loses_no_trial(tmp_path):
             assert len(after) == N_KILL == job["result"]["n_trials"]
             for number, (params, value) in before.items():
                 assert after[number] == (params, value)  # nothing finished is lost
+            # the mc job was running too: requeued (it resumes from its checkpoints)
             mc = c.get(f"/api/v1/jobs/{mc_id}").json()
-            assert mc["status"] == "interrupted"
+            assert mc["status"] in ("queued", "running") and mc["attempts"] >= 1, mc
             assert wait_for(c, queued_id)["status"] == "succeeded"
-            assert c.post("/api/v1/jobs/resubmit").json()["ids"] == [mc_id]
-            assert c.get(f"/api/v1/jobs/{mc_id}").json()["status"] in ("queued", "running")
+            assert c.post("/api/v1/jobs/resubmit").json()["ids"] == []  # none interrupted
             c.post(f"/api/v1/jobs/{mc_id}/cancel")
             assert wait_for(c, mc_id, timeout=60)["status"] == "cancelled"
+    finally:
+        srv.stop()
+
+
+def test_a_killed_worker_s_mc_job_is_requeued_and_resumes(tmp_path):
+    """kill -9 of the worker after some ranges: the server requeues the job, the next
+    worker takes the finished ranges from the job folder's checkpoints, and the result
+    equals an uninterrupted run's (the CLI's)."""
+    text = (
+        CONFIG.read_text()
+        .replace("ranges = [0.01, 0.2]", "ranges = [0.005, 0.01, 0.02, 0.05, 0.1, 0.2]")
+        .replace("n_samples = 20\n", "n_samples = 3000\n")
+        .replace("sample_sizes = [10, 20]", "sample_sizes = [10, 100]")
+    )
+    assert "n_samples = 3000" in text
+    cli_cfg = tmp_path / "mc.toml"
+    cli_cfg.write_text(text)
+    want = patopt.jobs.prepare("mc", cli_cfg).execute(tmp_path / "cli", progress=lambda f, m: 0)
+    srv = Server(tmp_path / "data", workers=1)
+    srv.start()
+    try:
+        with srv.client() as c:
+            job_id = c.post("/api/v1/jobs", json={"command": "mc", "config": text}).json()["id"]
+            ckpt = srv.data / "jobs" / job_id / "out" / ".checkpoints"
+            t0 = time.time()
+            while len(list(ckpt.glob("mc.range_*.npz"))) < 2:
+                assert time.time() - t0 < 120, "no range finished"
+                time.sleep(0.1)
+            job = c.get(f"/api/v1/jobs/{job_id}").json()
+            assert job["status"] == "running", job  # 4 of 6 ranges still to go
+            os.kill(int(job["worker"].rpartition(":")[2]), signal.SIGKILL)
+            job = wait_for(c, job_id, timeout=180)
+            assert job["status"] == "succeeded", job
+            lines = "\n".join(job["progress"]["lines"])
+            assert job["attempts"] == 2 and "taken from the checkpoint" in lines, lines
+            pd = pytest.importorskip("pandas")
+            got = pd.DataFrame(job["result"]["summary"])
+            pd.testing.assert_frame_equal(got, pd.DataFrame(want["summary"]))
+            assert not list(ckpt.glob("mc.*"))  # removed once complete
     finally:
         srv.stop()
 
@@ -727,6 +766,22 @@ def test_claim_is_atomic(tmp_path):
             )
         )  # fmt: skip
     assert db.recover(engine) == [(ids[1], "interrupted")]
+    # resumable commands are requeued until they have been claimed MAX_ATTEMPTS times
+    with engine.begin() as conn:
+        for i, (command, attempts) in enumerate(
+            [("mc", 1), ("pareto", db.MAX_ATTEMPTS - 1), ("mc", db.MAX_ATTEMPTS)]
+        ):
+            conn.execute(
+                db.JOBS.update().where(db.JOBS.c.id == ids[i]).values(
+                    command=command, attempts=attempts, status="running", worker="x:1",
+                    heartbeat=0.0,
+                )
+            )  # fmt: skip
+    changed = dict(db.recover(engine))
+    assert changed == {ids[0]: "queued", ids[1]: "queued", ids[2]: "interrupted"}
+    with engine.connect() as conn:
+        err = conn.execute(select(db.JOBS.c.error).where(db.JOBS.c.id == ids[2])).scalar()
+    assert f"died {db.MAX_ATTEMPTS} times" in err
 
 
 @pytest.mark.parametrize(

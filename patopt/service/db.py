@@ -183,9 +183,18 @@ def pid_alive(pid: int) -> bool:
     return True
 
 
+#: Commands that continue from their job folder after a restart: ``run`` from its study
+#: storage, ``mc`` and ``pareto`` from their checkpoints (finished ranges, generations).
+RESUMABLE = ("run", "mc", "pareto")
+#: A dead worker's job is requeued at most until it has been claimed this many times;
+#: after that it becomes ``interrupted`` (a job that kills its worker must not loop).
+MAX_ATTEMPTS = 5
+
+
 def recover(engine, alive_workers=(), now=None) -> list:
-    """Jobs left ``running`` by a dead worker: optuna ``run`` jobs are requeued (they resume
-    from their study storage), the others become ``interrupted``.
+    """Jobs left ``running`` by a dead worker: resumable jobs (:data:`RESUMABLE`) are
+    requeued while they have been claimed fewer than :data:`MAX_ATTEMPTS` times, the
+    others become ``interrupted``.
 
     A worker is dead when it ran on this host and its process is gone, or when it has not
     written for :data:`STALE_SECONDS`. ``alive_workers`` are names known to be alive.
@@ -199,9 +208,9 @@ def recover(engine, alive_workers=(), now=None) -> list:
     changed = []
     with engine.begin() as conn:
         rows = conn.execute(
-            select(JOBS.c.id, JOBS.c.command, JOBS.c.worker, JOBS.c.heartbeat).where(
-                JOBS.c.status == "running"
-            )
+            select(
+                JOBS.c.id, JOBS.c.command, JOBS.c.worker, JOBS.c.heartbeat, JOBS.c.attempts
+            ).where(JOBS.c.status == "running")
         ).all()
     for r in rows:
         if r.worker in alive_workers:
@@ -212,11 +221,17 @@ def recover(engine, alive_workers=(), now=None) -> list:
             dead = not pid_alive(int(wpid))
         if not dead:
             continue
-        new = "queued" if r.command == "run" else "interrupted"
+        resumable = r.command in RESUMABLE
+        new = "queued" if resumable and (r.attempts or 0) < MAX_ATTEMPTS else "interrupted"
         values = {"status": new, "worker": None}
         if new == "interrupted":
             values["finished_at"] = now
-            values["error"] = "the worker died while the job was running; resubmit it"
+            values["error"] = (
+                f"the worker died {r.attempts} times while running this job; resubmit it "
+                "once the cause is fixed (it resumes from its finished work)"
+                if resumable
+                else "the worker died while the job was running; resubmit it"
+            )
         with engine.begin() as conn:
             res = conn.execute(
                 update(JOBS)

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from sqlalchemy import select, update
 
-from .db import JOBS, N_LINES, claim, make_engine, to_json, worker_name
+from .db import JOBS, N_LINES, RESUMABLE, claim, make_engine, to_json, worker_name
 
 #: seconds a job has to stop by itself after a cancel request
 CANCEL_GRACE = 3.0
@@ -138,8 +138,8 @@ def run_job(engine, row, data_dir: Path, name: str, scheduler=None):
 
     job_id = row["id"]
     in_dir, out_dir = job_paths(data_dir, job_id)
-    if row["command"] != "run" and out_dir.exists():
-        shutil.rmtree(out_dir)  # a fresh start (a resumed optuna run keeps its study)
+    if row["command"] not in RESUMABLE and out_dir.exists():
+        shutil.rmtree(out_dir)  # a fresh start (a resumed run, mc or pareto keeps its work)
     out_dir.mkdir(parents=True, exist_ok=True)
     progress = _Progress(hide=((str(out_dir), "out"), (str(in_dir), "in")))
     cancel = threading.Event()
