@@ -259,15 +259,7 @@ def test_config_builds_the_coriolis_model_and_names_bad_keys():
         build_model({"type": "coriolis", "sector_mass": [[1.0]]})
     cyc = build_model(
         {
-            "type": "cyclic",
-            "n_blades": 5,
-            "sector_mass": [[1.0, 0.0], [0.0, 1.0]],
-            "sector_stiffness": [[1.0, -1.0], [-1.0, 2.2]],
-            "sector_coupling": [[0.0, 0.0], [0.0, -0.1]],
-            "blade_dofs": [0],
-            "force_dofs": [0],
-            "response_dofs": [0],
-            "loss_factor": 0.01,
+            **_cyclic_section(),
             "sector_gyroscopic": [[0.0, -2.0], [2.0, 0.0]],
             "omega_rotation": 0.1,
         }

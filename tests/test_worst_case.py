@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import lumped, shipped_config_text
+from conftest import SMALL_LUMPED, lumped, shipped_config_text
 
 import objectives
 import patopt
@@ -99,18 +99,8 @@ def test_run_with_a_worst_case_objective(tmp_path):
 
     cfg = tmp_path / "wc.toml"
     cfg.write_text(
-        """
-[model]
-type = "lumped"
-n_blades = 7
-blade_mass = 1.0
-disc_mass = 1.0
-blade_stiffness = 1.0
-disc_stiffness = 1.0
-coupling_stiffness = 0.05
-loss_factor = 0.003
-[excitation]
-engine_orders = [2]
+        SMALL_LUMPED
+        + """
 [pattern]
 family = "linear"
 [pattern.search]
