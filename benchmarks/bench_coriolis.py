@@ -60,7 +60,7 @@ def breakdown(model, d):
 
 def split_time(model, d, eos):
     """Engine time in the modal system and in the peak search (the rest), separately."""
-    from patopt import response
+    from patopt.engine import response
 
     eos_mod = np.asarray(eos) % model.n_blades
     with response._single_threaded_blas():  # as in the engine: two threads, 1 BLAS each

@@ -81,7 +81,7 @@ def main(argv=None):
 
     # the floor: the batched eigen-decompositions alone, split over two threads as the
     # engine splits them (single-threaded BLAS, chunks of the engine's size)
-    from patopt import response as engine
+    from patopt.engine import response as engine
 
     def eig_only():
         with engine._single_threaded_blas():

@@ -48,7 +48,7 @@ def main():
         f"(naive one-at-a-time: {1000 * slow:.0f} ms, ratio {slow / fast:.1f}x)"
     )
 
-    from patopt.run import run_config
+    from patopt.jobs.run import run_config
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()

@@ -124,9 +124,9 @@ def main(argv=None):
     from sqlalchemy.engine import URL
 
     from patopt.config import load_config
-    from patopt.run import parse_search
+    from patopt.config.space import parse_objective, parse_pattern
+    from patopt.jobs.run import parse_search
     from patopt.search.optuna_run import trial_result
-    from patopt.search.space import parse_objective, parse_pattern
 
     numba.set_num_threads(1)
     cfg = load_config(args.config)

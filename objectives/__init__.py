@@ -21,12 +21,12 @@ Example
 ((1, 3), (1,))
 """
 
-from .base import AGGREGATES, STATISTICS, Objective, Score
-from .composite import Composite
-from .coriolis import CoriolisBoth
-from .design import BladeTypes, ToleranceRange
-from .response import Nominal, Permuted, Perturbed, Robustness
-from .worst_case import WorstCase
+from objectives.base import AGGREGATES, STATISTICS, Objective, Score
+from objectives.composite import Composite
+from objectives.coriolis import CoriolisBoth
+from objectives.design import BladeTypes, ToleranceRange
+from objectives.response import Nominal, Permuted, Perturbed, Robustness
+from objectives.worst_case import WorstCase
 
 __all__ = [
     "Score",

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Objective, Score
+from objectives.base import Objective, Score
 
 __all__ = ["Composite"]
 

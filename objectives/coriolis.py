@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .base import Objective, Score
+from objectives.base import Objective, Score
 
 __all__ = ["CoriolisBoth"]
 

@@ -6,9 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from objectives.base import Objective, Score
 from patopt.patterns import count_blade_types
-
-from .base import Objective, Score
 
 __all__ = ["BladeTypes", "ToleranceRange"]
 

@@ -6,9 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from patopt.response import forced_response
-
-from .base import Objective, Score, _aggregate, _Drawn
+from objectives.base import Objective, Score, _aggregate, _Drawn
+from patopt.engine.response import forced_response
 
 __all__ = ["Nominal", "Perturbed", "Permuted", "Robustness"]
 

@@ -6,11 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from patopt.response import forced_response
-from patopt.sensitivities import dynamic_system, peak_gradients
-
-from .base import Objective, Score, _aggregate
-from .response import Perturbed
+from objectives.base import Objective, Score, _aggregate
+from objectives.response import Perturbed
+from patopt.engine.response import forced_response
+from patopt.robustness.gradients import dynamic_system, peak_gradients
 
 __all__ = ["WorstCase", "WorstCaseResult", "box_search"]
 

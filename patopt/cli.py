@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from . import __version__
+from patopt import __version__
 
 
 def _abs(path):
@@ -22,15 +22,15 @@ _CANCEL = {"event": None}
 
 
 def _job(command, args, **options):
-    from .interrupt import Interrupted
-    from .jobs import prepare
+    from patopt.io.interrupt import Interrupted
+    from patopt.jobs import prepare
 
     if getattr(args, "new", False):
         options["new"] = True
     options = {k: v for k, v in options.items() if v is not None}
     job = prepare(command, args.config, options=options)
     if getattr(args, "output", None) is not None:
-        from .io import check_output_directory
+        from patopt.io.files import check_output_directory
 
         check_output_directory(args.output, "--output")
     execute = job.execute
@@ -49,7 +49,7 @@ def _job(command, args, **options):
 def _evaluate(args) -> int:
     job = _job("evaluate", args, deviations=_abs(args.deviations))
     if args.json:
-        from .io import check_output_file
+        from patopt.io.files import check_output_file
 
         check_output_file(args.json, "--json")
     result = job.execute(None)
@@ -70,7 +70,7 @@ def _evaluate(args) -> int:
     )
     print(table.to_string(float_format=lambda v: f"{v:.4f}"))
     if args.json:
-        from .io import write_json_atomic
+        from patopt.io.files import write_json_atomic
 
         result = {**result, "config": str(args.config)}
         write_json_atomic(args.json, result)
@@ -81,7 +81,7 @@ def _evaluate(args) -> int:
 def _mc(args) -> int:
     import pandas as pd
 
-    from .mc import summary_markdown
+    from patopt.jobs.mc import summary_markdown
 
     job = _job("mc", args, scheduler=args.scheduler, workers=args.workers)
     res = job.execute(args.output)
@@ -115,7 +115,7 @@ def _study(args) -> int:
 def _pareto(args) -> int:
     import pandas as pd
 
-    from .pareto_run import front_table
+    from patopt.jobs.pareto import front_table
 
     job = _job("pareto", args, workers=args.workers, scheduler=args.scheduler)
     res = job.execute(args.output)
@@ -164,7 +164,7 @@ def _tolerance(args) -> int:
 
 
 def _serve(args) -> int:
-    from .service import serve
+    from patopt.service import serve
 
     return serve(
         host=args.host,
@@ -223,7 +223,7 @@ def _sequence(args) -> int:
         worst=True if args.worst else None,
     )
     res = job.execute(args.output)
-    from .sequencing.job import summary_lines
+    from patopt.reports.sequence import summary_lines
 
     print("\n".join(summary_lines(res)))
     return 0
@@ -508,7 +508,7 @@ def main(argv=None) -> int:
         return _exit_code(exc)
     _one_line_warnings()
     debug = getattr(args, "debug", False)
-    from .interrupt import Interrupted, SigintCancel
+    from patopt.io.interrupt import Interrupted, SigintCancel
 
     # Ctrl-C sets the event (jobs stop at their next safe point and save what finished);
     # a second Ctrl-C raises KeyboardInterrupt.

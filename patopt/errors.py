@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import reprlib
+
 __all__ = ["ConfigError", "label", "show"]
 
 
 def show(value, limit: int = 60) -> str:
     """A short ``repr`` of a config value for messages (long lists are cut)."""
-    import reprlib
 
     r = reprlib.Repr()
     r.maxlist = r.maxtuple = 6

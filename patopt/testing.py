@@ -10,7 +10,7 @@ A new model is one class plus one test line::
 :func:`check_model` runs, on seeded random patterns:
 
 ``modal``
-    the model's :class:`~patopt.modal.ModalSystem` is well formed (shapes, sorted
+    the model's :class:`~patopt.engine.modal.ModalSystem` is well formed (shapes, sorted
     poles, a non-empty targeted band) and its pole sum equals the model's dense direct
     solve (:meth:`direct_response`) at sampled frequencies;
 ``tuned``
@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .response import forced_response
+from patopt.engine.response import forced_response
 
 __all__ = ["CHECKS", "check_model", "dense_peaks"]
 

@@ -30,7 +30,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 import patopt
-from patopt.modal import ModalSystem
+from patopt.engine.modal import ModalSystem
 from patopt.models.base import BladedDiscModel
 from patopt.models.gyroscopic import EIG_CHUNK
 

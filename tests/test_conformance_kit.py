@@ -8,7 +8,7 @@ import pytest
 from conftest import ROOT, family, lumped, three_dof_sector
 
 import patopt
-from patopt.modal import ModalSystem
+from patopt.engine.modal import ModalSystem
 from patopt.testing import CHECKS, check_model
 
 MODELS = {

@@ -450,7 +450,7 @@ def test_conformance_kit_on_the_rotating_disc():
 
 
 def test_objective_coriolis_both_reports_both_values_and_ratio():
-    from patopt.search.space import parse_objective
+    from patopt.config.space import parse_objective
 
     obj = parse_objective({"kind": "nominal", "coriolis": "both"})
     d = np.random.default_rng(5).uniform(-0.05, 0.05, (2, N))

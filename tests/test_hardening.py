@@ -82,7 +82,7 @@ def test_absurd_deviation_is_an_error_naming_the_pattern():
 
 
 def test_check_finite_result_names_the_pattern():
-    from patopt._validation import check_finite_result
+    from patopt.engine.checks import check_finite_result
 
     v = np.ones((4, 26, 2))
     v[3, 0, 1] = np.nan
@@ -92,7 +92,7 @@ def test_check_finite_result_names_the_pattern():
 
 
 def test_json_never_holds_nan(tmp_path):
-    from patopt.io import write_json_atomic
+    from patopt.io.files import write_json_atomic
 
     with pytest.raises(ValueError, match="NaN"):
         write_json_atomic(tmp_path / "x.json", {"af": float("nan")})
@@ -163,7 +163,7 @@ def test_config_error_carries_its_parts():
 def test_settings_rules_describe_themselves():
     from dataclasses import dataclass
 
-    from patopt.settings import Rule, parse_section, setting
+    from patopt.config.settings import Rule, parse_section, setting
 
     @dataclass(frozen=True)
     class Demo:
@@ -189,7 +189,7 @@ def test_settings_rules_describe_themselves():
 def test_sqlite_urls_round_trip_any_path(tmp_path, name):
     from sqlalchemy.engine import make_url
 
-    from patopt.storage import sqlite_url, storage_problem
+    from patopt.config.storage import sqlite_url, storage_problem
 
     path = tmp_path / name / "study.db"
     path.parent.mkdir()
@@ -203,7 +203,7 @@ def test_paths_with_query_characters_give_separate_studies(tmp_path):
     """``?`` once made two output directories share one database."""
     import optuna
 
-    from patopt.storage import sqlite_url
+    from patopt.config.storage import sqlite_url
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     dirs = [tmp_path / "run", tmp_path / "run?mode=x%41{x}"]
@@ -230,7 +230,7 @@ def test_paths_with_query_characters_give_separate_studies(tmp_path):
     ],
 )
 def test_storage_problems_are_found_before_connecting(url, match):
-    from patopt.storage import storage_problem
+    from patopt.config.storage import storage_problem
 
     assert match in storage_problem(url)
 

@@ -12,7 +12,7 @@ from conftest import ROOT, family, lumped
 
 import patopt
 from patopt.cli import main
-from patopt.io import read_patterns
+from patopt.io.files import read_patterns
 
 LUMPED = dict(
     n_blades=26,

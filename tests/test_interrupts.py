@@ -23,8 +23,8 @@ import pytest
 from conftest import ROOT
 
 from patopt.cli import main
-from patopt.io import remove_stale_temporaries
-from patopt.outputs import OutputSet, read_manifest, recover, verify_manifest
+from patopt.io.files import remove_stale_temporaries
+from patopt.io.outputs import OutputSet, read_manifest, recover, verify_manifest
 from patopt.search.optuna_run import fail_stale_trials, make_storage, open_study
 
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
@@ -443,7 +443,7 @@ def test_resuming_a_checkpoint_of_another_config_exits_2(tmp_path, capsys):
 
 
 def test_a_commit_killed_half_way_is_finished_on_the_next_start(tmp_path, monkeypatch):
-    import patopt.outputs as outputs
+    import patopt.io.outputs as outputs
 
     old = OutputSet(tmp_path, "x")
     old.text("a.csv", "old a\n")
@@ -494,7 +494,7 @@ def test_jobs_resume_from_the_checkpoint_store_their_caller_gives(tmp_path, comm
     """A cancelled job keeps its finished work in the caller's store (here in memory,
     as a notebook would), not in the output folder; the same store resumes it, and the
     result equals an uninterrupted run's."""
-    from patopt.checkpoints import MemoryCheckpoints
+    from patopt.io.checkpoints import MemoryCheckpoints
     from patopt.jobs import prepare
 
     text = {"mc": MC.replace("n_samples = 600", "n_samples = 40"), "pareto": PARETO}[command]

@@ -7,9 +7,9 @@ import pytest
 from conftest import ROOT
 
 from patopt import jobs
-from patopt.checkpoints import CheckpointStore, MemoryCheckpoints
 from patopt.cli import main
 from patopt.config import ConfigError, tomllib
+from patopt.io.checkpoints import CheckpointStore, MemoryCheckpoints
 
 FAN = ROOT / "configs" / "fan26.toml"
 PATTERNS = ROOT / "configs" / "quickstart_patterns.csv"
@@ -78,8 +78,8 @@ def test_checkpoint_stores_round_trip_without_pickle(tmp_path, store):
 @pytest.mark.parametrize("command", ["run", "pareto"])
 def test_compute_workers_is_read_by_run_and_pareto_too(command, tmp_path, monkeypatch):
     """One place for the process count: [compute] workers (a command's own key wins)."""
-    import patopt.pareto_run as pareto_run
-    import patopt.run as run
+    import patopt.jobs.pareto as pareto_run
+    import patopt.jobs.run as run
 
     seen = {}
 

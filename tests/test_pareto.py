@@ -9,8 +9,8 @@ from conftest import lumped, shipped_config_text
 
 import objectives
 from patopt.cli import main
-from patopt.runners import DaskRunner, ProcessRunner
 from patopt.search.pareto import ParetoSpace, design_deviations, non_dominated, pareto_search
+from patopt.search.runners import DaskRunner, ProcessRunner
 
 EOS = [2, 3]
 

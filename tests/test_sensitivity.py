@@ -5,7 +5,7 @@ import pytest
 from conftest import lumped, three_dof_sector
 
 import patopt
-from patopt.sensitivities import sensitivity
+from patopt.robustness.gradients import sensitivity
 
 
 def central_differences(model, d, eos, h):
@@ -85,14 +85,14 @@ def test_unsupported_model_names_itself():
     class Other:
         n_blades = 3
 
-    from patopt.sensitivities import dynamic_system
+    from patopt.robustness.gradients import dynamic_system
 
     with pytest.raises(ValueError, match="Other"):
         dynamic_system(Other(), np.zeros((1, 3)), [1])
 
 
 def test_public_name_is_the_function():
-    import patopt.sensitivities  # noqa: F401  (importing the module must not shadow it)
+    import patopt.robustness.gradients  # noqa: F401  (importing the module must not shadow it)
 
     assert callable(patopt.sensitivity) and patopt.Sensitivity is not None
 

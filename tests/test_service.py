@@ -47,7 +47,6 @@ SEQUENCE = DATA / "service_sequence.toml"
 
 
 def _has_sequence() -> bool:
-    patopt.jobs._load_builtin_commands()
     return "sequence" in patopt.jobs.COMMANDS
 
 

@@ -212,7 +212,7 @@ def test_cli_mc_bad_config(tmp_path, capsys, extra, match):
 
 @pytest.mark.parametrize("kind", ["dask", "processes"])
 def test_runners_give_the_same_numbers(kind):
-    from patopt.runners import make_runner
+    from patopt.search.runners import make_runner
 
     if kind == "dask":
         pytest.importorskip("dask.distributed")

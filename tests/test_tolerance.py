@@ -7,7 +7,7 @@ from conftest import ROOT, SMALL_LUMPED
 import objectives
 import patopt
 from patopt.cli import main
-from patopt.tolerance import pattern_tolerance, random_tolerance, worst_over_ranges
+from patopt.search.tolerance import pattern_tolerance, random_tolerance, worst_over_ranges
 
 FAST = dict(n=8, starts=1, budget=6, grid_points=5, rtol=0.02, seed=4)
 

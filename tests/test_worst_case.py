@@ -7,7 +7,7 @@ from conftest import SMALL_LUMPED, lumped, shipped_config_text
 import objectives
 import patopt
 from patopt.config import ConfigError
-from patopt.search.space import parse_objective
+from patopt.config.space import parse_objective
 
 
 def test_never_below_ten_thousand_draws():

@@ -1,12 +1,12 @@
 """Bladed-disc models: cyclic sector matrices, the lumped disc, one mode family."""
 
-from .base import BladedDiscModel
-from .coriolis import CoriolisDisc
-from .cyclic import CyclicModel
-from .family import FamilyModel
-from .fan import FanDisc
-from .lumped import LumpedDisc
-from .reduced import ReducedModel
+from patopt.models.base import BladedDiscModel
+from patopt.models.coriolis import CoriolisDisc
+from patopt.models.cyclic import CyclicModel
+from patopt.models.family import FamilyModel
+from patopt.models.fan import FanDisc
+from patopt.models.lumped import LumpedDisc
+from patopt.models.reduced import ReducedModel
 
 __all__ = [
     "BladedDiscModel",

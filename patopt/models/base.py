@@ -8,7 +8,7 @@ damped forced response exactly:
     x(w) = sum_m  r_m * (phi_m^T f) / (lambda_m * (1 + i*eta) - w^2)
 
 The public template method :meth:`BladedDiscModel.modal_system` turns these hooks into
-the engine's :class:`patopt.modal.ModalSystem` (poles ``lambda (1 + i eta)`` in
+the engine's :class:`patopt.engine.modal.ModalSystem` (poles ``lambda (1 + i eta)`` in
 ``z = w^2``); a model whose modes are complex (a rotating one) overrides
 ``modal_system`` itself. The engine (:func:`patopt.forced_response`) needs nothing else
 from a model.
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..modal import ModalSystem
+from patopt.engine.modal import ModalSystem
 
 MISTUNING_KINDS = ("mass", "stiffness")
 

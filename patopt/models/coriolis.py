@@ -7,9 +7,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validation import MAX_MAGNITUDE, check_magnitude
-from .cyclic import CyclicModel
-from .registry import register_model
+from patopt.engine.checks import MAX_MAGNITUDE, check_magnitude
+from patopt.models.cyclic import CyclicModel
+from patopt.models.registry import register_model
 
 #: Rotation speed (rad/s) calibrated by least squares on thesis Table 5-2 (the thesis
 #: does not give it); see ``tests/test_coriolis.py`` and the README.

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from .._validation import (
+from patopt.engine.checks import (
     MAX_MAGNITUDE,
     check_choice,
     check_int,
@@ -16,9 +16,11 @@ from .._validation import (
     check_memory,
     reduced_engine_orders,
 )
-from . import _fastpath
-from .base import MISTUNING_KINDS, BladedDiscModel, freeze
-from .registry import register_model
+from patopt.engine.modal import ModalSystem
+from patopt.models import _fastpath
+from patopt.models.base import MISTUNING_KINDS, BladedDiscModel, freeze
+from patopt.models.gyroscopic import assembled_gyroscopic, rotating_modal_system
+from patopt.models.registry import register_model
 
 
 def _as_square(name: str, value, n: int | None = None) -> np.ndarray:
@@ -365,15 +367,13 @@ class CyclicModel(BladedDiscModel):
         return gb
 
     def modal_system(self, deviations, engine_orders, blade_vectors=False):
-        """Pole-residue form of the forced response (:class:`patopt.modal.ModalSystem`).
+        """Pole-residue form of the forced response (:class:`patopt.engine.modal.ModalSystem`).
 
         Rotating (``omega_rotation != 0`` with ``sector_gyroscopic``): the 2n complex
         poles in ``z = w`` of the gyroscopic system (:mod:`patopt.models.gyroscopic`);
         otherwise the base class's real modes in ``z = w^2``.
         """
         if self.rotating:
-            from .gyroscopic import rotating_modal_system
-
             return rotating_modal_system(self, deviations, engine_orders, blade_vectors)
         if self._uses_fast_path():
             return self._fast_modal_system(deviations, engine_orders, blade_vectors)
@@ -653,12 +653,11 @@ class CyclicModel(BladedDiscModel):
         return (np.arange(self.n_blades)[:, None] * n + np.asarray(dofs)[None, :]).ravel()
 
     def _fast_modal_system(self, deviations, engine_orders, blade_vectors: bool = False):
-        """The :class:`~patopt.modal.ModalSystem` by the fast path (non-diagonal mass).
+        """The :class:`~patopt.engine.modal.ModalSystem` by the fast path (non-diagonal mass).
 
         For a non-diagonal mass (an FE sector) the modes come from the tuned-basis fast
         path and are formed only at the force, response (and, if asked, blade) DOFs.
         """
-        from ..modal import ModalSystem
 
         d = np.atleast_2d(np.asarray(deviations, dtype=float))
         eos = reduced_engine_orders(engine_orders, self.n_blades)  # exact for any order
@@ -771,8 +770,6 @@ class CyclicModel(BladedDiscModel):
         w = np.asarray(frequencies, dtype=float)
         a = k[None] * (1 + 1j * self.loss_factor) - (w**2)[:, None, None] * m[None]
         if self.rotating:  # thesis eq. 5-6: + i w Omega G
-            from .gyroscopic import assembled_gyroscopic
-
             d = np.atleast_2d(np.asarray(deviations, dtype=float))[:1]
             g = assembled_gyroscopic(self, d)[0]
             a = a + (1j * self.omega_rotation * w)[:, None, None] * g[None]

@@ -5,8 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
 
-from .._validation import (
+from patopt.engine.checks import (
     MAX_MAGNITUDE,
     check_choice,
     check_int,
@@ -14,9 +15,9 @@ from .._validation import (
     check_memory,
     reduced_engine_orders,
 )
-from .base import MISTUNING_KINDS, BladedDiscModel, freeze, real_fourier_basis
-from .cyclic import CyclicModel
-from .registry import register_model
+from patopt.models.base import MISTUNING_KINDS, BladedDiscModel, freeze, real_fourier_basis
+from patopt.models.cyclic import CyclicModel
+from patopt.models.registry import register_model
 
 
 def _per_nodal_diameter(name: str, value, n_blades: int, *, upper: float | None = None):
@@ -55,7 +56,6 @@ def _sector_calibration(cyc, family, w2, participation, grid=None):
     ``w_n^2 (1 + s p_n)`` (stiffness); the exact mistuned sector gives ``lambda_n(d)``.
     Solving per nodal diameter and averaging gives the table value.
     """
-    import scipy.linalg
 
     grid = np.linspace(-0.4, 0.6, 101) if grid is None else grid
     values = np.empty_like(grid)

@@ -17,11 +17,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validation import check_choice, check_int, check_positive
-from .base import MISTUNING_KINDS, freeze
-from .cyclic import CyclicModel, CyclicWrapper
-from .lumped import blade_on_disc_sector
-from .registry import register_model
+from patopt.engine.checks import check_choice, check_int, check_positive
+from patopt.models.base import MISTUNING_KINDS, freeze
+from patopt.models.cyclic import CyclicModel, CyclicWrapper
+from patopt.models.lumped import blade_on_disc_sector
+from patopt.models.registry import register_model
 
 __all__ = ["FanDisc", "disc_stiffness_curve"]
 

@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validation import as_deviations, as_engine_orders
-from ..modal import ModalSystem
+from patopt.engine.checks import as_deviations, as_engine_orders
+from patopt.engine.modal import ModalSystem
 
 __all__ = [
     "assembled_gyroscopic",
@@ -271,3 +271,39 @@ def sector_frequencies(model, nodal_diameter: int, omega_rotation: float | None 
     a[n:, n:] = 1j * omega * gt
     w = np.linalg.eigvals(a)
     return np.sort(w.real[w.real > 0])
+
+
+def campbell_table(model, speeds) -> list[dict]:
+    """Tuned backward / forward frequencies of every nodal diameter and family.
+
+    Parameters
+    ----------
+    model : CyclicModel
+        With ``sector_gyroscopic``.
+    speeds : array_like, shape (S,)
+        Rotation speeds, rad/s.
+
+    Returns
+    -------
+    list of dict
+        One row per (speed, nodal diameter, family): ``omega_rotation``,
+        ``nodal_diameter``, ``family``, ``backward``, ``forward`` (rad/s) and
+        ``split_percent``.
+    """
+    rows = []
+    for omega in np.asarray(speeds, dtype=float):
+        for nd in range(model.n_blades // 2 + 1):
+            back = sector_frequencies(model, nd, omega)
+            fwd = sector_frequencies(model, -nd, omega)
+            for fam, (b, f) in enumerate(zip(back, fwd)):
+                rows.append(
+                    {
+                        "omega_rotation": float(omega),
+                        "nodal_diameter": nd,
+                        "family": fam,
+                        "backward": float(b),
+                        "forward": float(f),
+                        "split_percent": float(200.0 * abs(b - f) / (b + f)),
+                    }
+                )
+    return rows

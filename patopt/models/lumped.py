@@ -6,10 +6,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validation import check_choice, check_int, check_loss_factor, check_magnitude
-from .base import MISTUNING_KINDS
-from .cyclic import CyclicModel, CyclicWrapper
-from .registry import register_model
+from patopt.engine.checks import check_choice, check_int, check_loss_factor, check_magnitude
+from patopt.models.base import MISTUNING_KINDS
+from patopt.models.cyclic import CyclicModel, CyclicWrapper
+from patopt.models.registry import register_model
 
 
 def blade_on_disc_sector(mb, md, kb, disc_diagonal) -> dict:

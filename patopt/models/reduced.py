@@ -7,11 +7,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validation import check_int, check_positive
-from . import _fastpath
-from .base import BladedDiscModel, freeze
-from .cyclic import CyclicModel, _assembled, _nd_modes
-from .registry import register_model
+from patopt.engine.checks import check_int, check_positive
+from patopt.engine.modal import ModalSystem
+from patopt.models import _fastpath
+from patopt.models.base import BladedDiscModel, freeze
+from patopt.models.cyclic import CyclicModel, _assembled, _nd_modes
+from patopt.models.registry import register_model
 
 __all__ = ["ReducedModel", "ReducedRangeWarning"]
 
@@ -412,14 +413,13 @@ class ReducedModel(BladedDiscModel):
         return own() if own is not None else frozenset({"rotation", "reflection"})
 
     def modal_system(self, deviations, engine_orders, blade_vectors: bool = False):
-        """The :class:`~patopt.modal.ModalSystem` (``z = w^2``) of a batch of patterns.
+        """The :class:`~patopt.engine.modal.ModalSystem` (``z = w^2``) of a batch of patterns.
 
         The coupled modes come from the per-pattern eigenproblem; the uncoupled static
         residual modes (tuned, identity coordinates) are appended as they are, without
         forming the full coordinate matrix, and merged by frequency only if they
         interleave with the coupled ones.
         """
-        from ..modal import ModalSystem
 
         d = np.atleast_2d(np.asarray(deviations, dtype=float))
         lam, coords = _fastpath.eig_coordinates(self._ops["basis"], self._values(d))

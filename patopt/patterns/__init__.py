@@ -1,6 +1,6 @@
 """Intentional-mistuning pattern families and optimal quantisation to k blade types."""
 
-from .families import (
+from patopt.patterns.families import (
     FAMILIES,
     Alternate,
     Arrangement,
@@ -16,7 +16,7 @@ from .families import (
     Random,
     make_pattern,
 )
-from .quantize import count_blade_types, quantize
+from patopt.patterns.quantize import count_blade_types, quantize
 
 __all__ = [
     "FAMILIES",

@@ -13,7 +13,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .quantize import count_blade_types, quantize
+from patopt.patterns.quantize import count_blade_types, quantize
 
 __all__ = [
     "Parameter",

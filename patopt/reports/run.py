@@ -19,7 +19,7 @@ def plots(outset, trials, best_d, envelope) -> list:
     best_d : ndarray, shape (N,)
         The best pattern's deviations.
     envelope : dict
-        :func:`patopt.run.envelope_data` of the best pattern.
+        :func:`patopt.jobs.run.envelope_data` of the best pattern.
     """
     import matplotlib
 

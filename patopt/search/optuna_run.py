@@ -28,6 +28,16 @@ from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
+import optuna
+from optuna.storages import JournalStorage, RDBStorage
+from optuna.storages.journal import JournalFileBackend
+from optuna.trial import TrialState
+
+from patopt.errors import ConfigError
+from patopt.io.files import file_lock
+from patopt.io.interrupt import ignore_sigint, pid_alive, sigint_ignored
+from patopt.io.outputs import changed_parts
+from patopt.patterns import count_blade_types
 
 __all__ = [
     "SAMPLERS",
@@ -53,7 +63,6 @@ UNLEASED_SECONDS = 120.0
 
 def make_sampler(name: str, seed: int, space=None, grid_points: int = 5):
     """An optuna sampler by name; ``cmaes`` needs the ``cmaes`` package (lazy)."""
-    import optuna
 
     if name == "tpe":
         return optuna.samplers.TPESampler(seed=seed)
@@ -131,8 +140,6 @@ def make_storage(storage, out_dir=None):
 
 
 def _journal(path: Path):
-    from optuna.storages import JournalStorage
-    from optuna.storages.journal import JournalFileBackend
 
     try:
         from optuna.storages.journal._file import BaseJournalFileLock, get_lock_file
@@ -194,7 +201,6 @@ def sync_journal(storage) -> None:
 
 
 def _rdb(url: str):
-    from optuna.storages import RDBStorage
 
     kwargs = {}
     if _sqlite_path(url) is not None:
@@ -216,16 +222,11 @@ def open_study(storage, study_name: str, sampler, lock=None, fingerprint=None, n
     lock : path, optional
         Lock file (see :func:`make_storage`).
     fingerprint : dict, optional
-        :func:`patopt.outputs.fingerprint` of the config; stored with a new study and
+        :func:`patopt.io.outputs.fingerprint` of the config; stored with a new study and
         compared with an existing one: a difference raises ConfigError naming the parts.
     new : bool
         Delete an existing study of that name first and start again.
     """
-    import optuna
-
-    from ..errors import ConfigError
-    from ..io import file_lock
-    from ..outputs import changed_parts
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     with file_lock(lock) if lock is not None else nullcontext():
@@ -269,7 +270,6 @@ def _suggest(trial, name, p):
 def trial_objective(space, objective, model, engine_orders, band, resolution=1e-4):
     """The optuna objective: build the pattern, score it, record every component in one
     user attribute ``result`` (deviations, blade_types, tolerance_range, components)."""
-    from patopt.patterns import count_blade_types
 
     eos = [int(e) for e in engine_orders]
 
@@ -324,7 +324,6 @@ def _unleased_after(storage) -> float:
 
 
 def _is_stale(trial, now: float, host: str, unleased_after: float = UNLEASED_SECONDS) -> bool:
-    from ..interrupt import pid_alive
 
     lease = trial.user_attrs.get("lease")
     if not isinstance(lease, dict):
@@ -342,7 +341,6 @@ def fail_stale_trials(study, trials=None) -> list[int]:
     trial without a lease on a journal or SQLite file was left by a process that died
     between the two). Returns the numbers of the trials failed.
     """
-    from optuna.trial import TrialState
 
     now, host = time.time(), socket.gethostname()
     unleased = _unleased_after(study._storage)
@@ -362,7 +360,6 @@ def fail_stale_trials(study, trials=None) -> list[int]:
 
 def fail_own_running(study) -> int:
     """Fail the RUNNING trials this process holds (a clean exit leaves none)."""
-    from optuna.trial import TrialState
 
     host, pid, n = socket.gethostname(), os.getpid(), 0
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
@@ -377,7 +374,6 @@ def fail_own_running(study) -> int:
 
 
 def _counts(trials):
-    from optuna.trial import TrialState
 
     done = sum(t.state == TrialState.COMPLETE for t in trials)
     running = sum(t.state == TrialState.RUNNING for t in trials)
@@ -422,9 +418,6 @@ def _work(study, func, n_total, timeout, cancel, lock, progress=None, stop_if=No
     new trial (with its lease) only while their sum is below ``n_total``; when the
     others' running trials would fill the total, wait for them (they may fail).
     """
-    from optuna.trial import TrialState
-
-    from ..io import file_lock
 
     t0 = time.monotonic()
     try:
@@ -472,7 +465,6 @@ def _work(study, func, n_total, timeout, cancel, lock, progress=None, stop_if=No
 
 
 def _worker_init(event):
-    from ..interrupt import ignore_sigint
 
     ignore_sigint()
     global _CANCEL
@@ -548,7 +540,6 @@ def run_study(
     status : str
         ``"done"``, ``"cancelled"`` or ``"timeout"``.
     """
-    from ..interrupt import sigint_ignored
 
     store, _, lock = make_storage(storage, out_dir)
     sampler = make_sampler(sampler_name, seed, space, grid_points)

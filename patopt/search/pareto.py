@@ -22,8 +22,17 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from pymoo.algorithms.moo.nsga2 import RankAndCrowdingSurvival
+from pymoo.core.callback import Callback
+from pymoo.core.mixed import MixedVariableGA
+from pymoo.core.problem import Problem
+from pymoo.core.variable import Choice, Integer, Real
+from pymoo.indicators.hv import HV
+from pymoo.optimize import minimize
 
-from ..patterns import (
+from objectives import Perturbed
+from patopt.engine.response import forced_response
+from patopt.patterns import (
     Alternate,
     Damaged,
     Harmonic,
@@ -34,9 +43,8 @@ from ..patterns import (
     Random,
     count_blade_types,
 )
-from ..response import forced_response
-from ..runners import SerialRunner
-from ..stats.montecarlo import random_deviations
+from patopt.search.runners import SerialRunner
+from patopt.stats.montecarlo import random_deviations
 
 __all__ = [
     "PARETO_FAMILIES",
@@ -94,7 +102,6 @@ class ParetoSpace:
 
     def variables(self, n_blades: int) -> dict:
         """pymoo variables of the families' union."""
-        from pymoo.core.variable import Choice, Integer, Real
 
         used = {v for f in self.families for v in PARETO_FAMILIES[f]}
         out = {"family": Choice(options=list(self.families))}
@@ -244,7 +251,7 @@ def pareto_search(
     hv_reference : sequence of float, optional
         Hypervolume reference point (default: robust 3.0, k_max + 1, and 0).
     runner : runner, optional
-        Where chunks run (:mod:`patopt.runners`); default serial.
+        Where chunks run (:mod:`patopt.search.runners`); default serial.
     chunks : int
         Chunks per generation given to the runner (fixed, so results do not depend on
         the runner).
@@ -264,16 +271,8 @@ def pareto_search(
     -------
     ParetoResult
     """
-    from pymoo.algorithms.moo.nsga2 import RankAndCrowdingSurvival
-    from pymoo.core.callback import Callback
-    from pymoo.core.mixed import MixedVariableGA
-    from pymoo.core.problem import Problem
-    from pymoo.indicators.hv import HV
-    from pymoo.optimize import minimize
 
     if objective is None:  # the thesis' robust objective; any Objective-like works
-        from objectives import Perturbed
-
         objective = Perturbed(n=100, range=0.005, seed=seed)
     runner = runner or SerialRunner()
     eos = [int(e) for e in engine_orders]
@@ -465,7 +464,6 @@ def random_reference(
     -------
     ndarray, shape (len(tolerance_ranges),)
     """
-    from ..response import forced_response
 
     unit = random_deviations(n_samples, model.n_blades, 1.0, seed)
     out = []

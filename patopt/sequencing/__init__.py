@@ -6,7 +6,7 @@ forced response within a hard static-balance limit; ``worst=True`` finds the wor
 balanced order too. See :mod:`patopt.sequencing.search`.
 """
 
-from .balance import (
+from patopt.sequencing.balance import (
     balance_search,
     fixed_opposition,
     repair,
@@ -15,8 +15,8 @@ from .balance import (
     unbalance,
     weight_margin,
 )
-from .blades import COLUMNS, BladeSet, blade_set, read_blades
-from .search import (
+from patopt.sequencing.blades import COLUMNS, BladeSet, blade_set, read_blades
+from patopt.sequencing.search import (
     ArrangementObjective,
     SequenceResult,
     canonical,

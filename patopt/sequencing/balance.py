@@ -16,6 +16,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 __all__ = [
     "slot_phasors",
@@ -132,7 +133,6 @@ def _double_swap(weights, order, u, ia, ib):
 
     Returns ``(value, (a, b), (c, d))`` or None; ``value`` is the new |U|.
     """
-    from scipy.spatial import cKDTree
 
     d = swap_deltas(weights, order)[ia, ib]
     pts = np.column_stack([d.real, d.imag])

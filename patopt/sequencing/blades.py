@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError
+from patopt.errors import ConfigError
 
 __all__ = ["BladeSet", "read_blades", "blade_set", "COLUMNS"]
 

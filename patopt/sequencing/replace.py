@@ -17,11 +17,15 @@ import math
 import numpy as np
 
 import objectives as _objectives
-
-from ..errors import ConfigError
-from .balance import unbalance, weight_margin
-from .blades import BladeSet, read_blades
-from .search import EVALS_PER_BLADE, ArrangementObjective, SequenceResult, _disc_complex
+from patopt.errors import ConfigError
+from patopt.sequencing.balance import unbalance, weight_margin
+from patopt.sequencing.blades import BladeSet, read_blades
+from patopt.sequencing.search import (
+    EVALS_PER_BLADE,
+    ArrangementObjective,
+    SequenceResult,
+    _disc_complex,
+)
 
 __all__ = ["read_spares", "check_replace", "replace", "NEAR_BEST"]
 

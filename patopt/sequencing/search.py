@@ -25,10 +25,10 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 import objectives as _objectives
-
-from ..response import forced_response
-from .balance import balance_search, repair, unbalance, weight_margin
-from .blades import BladeSet, read_blades
+from patopt.engine.response import forced_response
+from patopt.models import CyclicModel, FamilyModel, LumpedDisc
+from patopt.sequencing.balance import balance_search, repair, unbalance, weight_margin
+from patopt.sequencing.blades import BladeSet, read_blades
 
 __all__ = [
     "SequenceResult",
@@ -68,7 +68,6 @@ def model_symmetries(model) -> frozenset:
     """
     if hasattr(model, "symmetries"):
         return frozenset(model.symmetries())
-    from ..models import CyclicModel, FamilyModel, LumpedDisc
 
     sym = {"rotation"}
     if isinstance(model, (LumpedDisc, FamilyModel)):

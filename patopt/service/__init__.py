@@ -9,11 +9,12 @@ and the server that ties them together (:mod:`.server`). Needs the ``serve`` ext
 
 from __future__ import annotations
 
+from patopt.service.server import serve as _serve
+
 __all__ = ["serve"]
 
 
 def serve(**kwargs):
     """Run the service (see :func:`patopt.service.server.serve`)."""
-    from .server import serve as _serve
 
     return _serve(**kwargs)

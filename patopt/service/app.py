@@ -25,10 +25,12 @@ from pydantic import BaseModel, Field
 from sqlalchemy import delete, func, insert, select, update
 from sqlalchemy.exc import IntegrityError
 
+from patopt import __version__
 from patopt.config import ConfigError
-
-from .db import JOBS, STATUSES, new_id
-from .inputs import (
+from patopt.jobs import COMMANDS, prepare
+from patopt.service.db import JOBS, STATUSES, new_id
+from patopt.service.inputs import (
+    FILE_OPTIONS,
     check_file_name,
     decode_files,
     job_options,
@@ -36,7 +38,7 @@ from .inputs import (
     sanitize_config,
     server_config,
 )
-from .worker import job_paths
+from patopt.service.worker import job_paths
 
 STATIC = Path(__file__).parent / "static"
 JSON = "application/json"
@@ -170,7 +172,6 @@ def _digest(body: SubmitRequest) -> str:
 
 def create_app(settings: Settings) -> FastAPI:
     """The FastAPI application over ``settings``' database and data directory."""
-    from patopt import __version__
 
     app = FastAPI(
         title="patopt service",
@@ -243,7 +244,6 @@ def create_app(settings: Settings) -> FastAPI:
         return await run_in_threadpool(_submit, body, idempotency_key)
 
     def _submit(body: SubmitRequest, idempotency_key):
-        from patopt.jobs import _load_builtin_commands, prepare
 
         digest = _digest(body)
         if idempotency_key:
@@ -259,8 +259,6 @@ def create_app(settings: Settings) -> FastAPI:
                         422, "Idempotency-Key: already used for a different request"
                     )
                 return {"id": old.id}
-        _load_builtin_commands()
-        from patopt.jobs import COMMANDS
 
         try:
             if body.command not in COMMANDS:
@@ -472,11 +470,7 @@ def create_app(settings: Settings) -> FastAPI:
 
     @app.get("/api/v1/commands", tags=["server"], summary="The commands a job can run")
     def commands():
-        from patopt.jobs import COMMANDS, _load_builtin_commands
 
-        from .inputs import FILE_OPTIONS
-
-        _load_builtin_commands()
         return {"commands": sorted(COMMANDS), "file_keys": FILE_OPTIONS}
 
     def _configs() -> list:

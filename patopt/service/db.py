@@ -7,6 +7,7 @@ workers (or two servers on one PostgreSQL database) never run the same job.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import os
@@ -77,7 +78,6 @@ def database_url(database: str | None, data_dir) -> URL:
         if url.drivername in ("postgres", "postgresql"):
             # a bare postgresql:// means psycopg (3) in SQLAlchemy 2.1; the serve extra
             # installs psycopg2-binary, so use it unless psycopg is there
-            import importlib.util
 
             if importlib.util.find_spec("psycopg") is None:
                 url = url.set(drivername="postgresql+psycopg2")

@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import base64
 import binascii
+from pathlib import Path
 
-from patopt.config import ConfigError
+from patopt.config import ConfigError, _with_model_file, tomllib
 
 #: the CLI's file flags and the fixed upload keys they map to
 FILE_OPTIONS = {
@@ -70,8 +71,6 @@ def decode_files(files) -> dict:
 def parse_config_input(config) -> dict:
     """TOML text or a table -> the parsed table (never a file name read from disk)."""
     if isinstance(config, str):
-        from patopt.config import tomllib
-
         try:
             config = tomllib.loads(config)
         except tomllib.TOMLDecodeError as exc:
@@ -173,9 +172,6 @@ def server_config(name, configs_dir) -> tuple[dict, dict]:
     (dict, dict)
         The parsed config and ``{name: bytes}`` files to store with the job.
     """
-    from pathlib import Path
-
-    from patopt.config import _with_model_file, tomllib
 
     check_file_name(name, "server_config")
     root = Path(configs_dir).resolve() if configs_dir else None

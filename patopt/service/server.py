@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import multiprocessing as mp
+import socket
 import sys
 import threading
 import time
 from pathlib import Path
 
 from patopt.config import ConfigError
-
-from .db import create_schema, database_url, make_engine, recover
+from patopt.service.app import Settings, create_app
+from patopt.service.db import create_schema, database_url, make_engine, recover
+from patopt.service.worker import worker_main
 
 #: seconds between supervisor passes (dead workers restarted, their jobs recovered)
 SUPERVISE_EVERY = 1.0
@@ -28,7 +30,6 @@ class Supervisor:
         self.thread = threading.Thread(target=self._loop, daemon=True, name="supervisor")
 
     def _spawn(self):
-        from .worker import worker_main
 
         p = self.ctx.Process(
             target=worker_main,
@@ -40,7 +41,6 @@ class Supervisor:
         return p
 
     def _alive_names(self):
-        import socket
 
         host = socket.gethostname()
         return {f"{host}:{p.pid}" for p in self.procs if p.is_alive()}
@@ -108,8 +108,6 @@ def serve(
 ):
     """Run the service until interrupted (see ``patopt serve --help``)."""
     import uvicorn
-
-    from .app import Settings, create_app
 
     if not isinstance(workers, int) or workers < 0:
         raise ConfigError(f"--workers: must be an integer >= 0, got {workers!r}")

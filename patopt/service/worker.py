@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import collections
 import json
+import multiprocessing as mp
 import os
 import re
 import shutil
@@ -23,7 +24,9 @@ from pathlib import Path
 
 from sqlalchemy import select, update
 
-from .db import JOBS, N_LINES, RESUMABLE, claim, make_engine, to_json, worker_name
+from patopt.config import ConfigError
+from patopt.jobs import prepare
+from patopt.service.db import JOBS, N_LINES, RESUMABLE, claim, make_engine, to_json, worker_name
 
 #: seconds a job has to stop by itself after a cancel request
 CANCEL_GRACE = 3.0
@@ -102,7 +105,6 @@ class _StderrTee:
 
 def _watch_parent():
     """Exit at once when the server process is gone."""
-    import multiprocessing as mp
 
     parent = mp.parent_process()
     ppid = os.getppid()
@@ -133,8 +135,6 @@ def job_paths(data_dir: Path, job_id: str):
 
 def run_job(engine, row, data_dir: Path, name: str, scheduler=None):
     """Run one claimed job to its end and store the outcome."""
-    from patopt.config import ConfigError
-    from patopt.jobs import prepare
 
     job_id = row["id"]
     in_dir, out_dir = job_paths(data_dir, job_id)

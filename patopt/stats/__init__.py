@@ -1,6 +1,6 @@
 """Monte-Carlo statistics of mistuned forced response (thesis 6.4.6 and Appendix A6)."""
 
-from .descriptive import (
+from patopt.stats.descriptive import (
     DISTRIBUTIONS,
     Fit,
     chi_square_test,
@@ -11,7 +11,7 @@ from .descriptive import (
     moments,
     sturges_bins,
 )
-from .montecarlo import MonteCarloResult, monte_carlo, random_deviations
+from patopt.stats.montecarlo import MonteCarloResult, monte_carlo, random_deviations
 
 __all__ = [
     "DISTRIBUTIONS",

@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validation import as_engine_orders
-from ..response import forced_response
+from patopt.engine.checks import as_engine_orders
+from patopt.engine.response import forced_response
 
 __all__ = ["MonteCarloResult", "random_deviations", "monte_carlo", "evaluate_batch"]
 
@@ -115,7 +115,7 @@ def monte_carlo(
         order); how batches are run (serially by default, or on a Dask cluster).
     progress : callable, optional
         Called as ``progress(done_ranges, total_ranges)``.
-    runner : patopt.runners.Runner, optional
+    runner : patopt.search.runners.Runner, optional
         Where the batches run (serial, local processes, Dask); the batches are the same
         whatever the runner, so the numbers are too. Used when ``map_batches`` is None.
 

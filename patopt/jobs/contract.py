@@ -1,4 +1,4 @@
-"""Commands as jobs: validate up front, then run, with progress and cancellation.
+"""The job contract: validate up front, then run, with progress and cancellation.
 
 This is the one entry point that the CLI, a notebook and the HTTP service share::
 
@@ -23,7 +23,7 @@ Contract (used by the CLI and the service)
 - ``progress(fraction, message)``: ``fraction`` in [0, 1] or None when unknown.
 - ``cancel``: anything with ``is_set()`` (a ``threading.Event``); a cancelled job stops
   at the next safe point and returns its partial result with ``"complete": False``.
-- ``checkpoints``: a :class:`~patopt.checkpoints.CheckpointStore` owned by the caller
+- ``checkpoints``: a :class:`~patopt.io.checkpoints.CheckpointStore` owned by the caller
   (JSON/NPZ, never pickle) where a job keeps what it has finished, so that a rerun with
   the same store continues; default: ``<out_dir>/.checkpoints``.
 """
@@ -34,9 +34,11 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .config import SECTIONS, Config, ConfigError, load_config, parse_config
+from patopt.config import SECTIONS, Config, ConfigError, load_config, parse_config, tomllib
+from patopt.config.settings import Rule, check_value
+from patopt.io.checkpoints import CheckpointStore
 
-__all__ = ["Job", "COMMANDS", "register_command", "prepare", "read_config"]
+__all__ = ["Job", "read_config", "check_options", "resolve", "stderr_progress"]
 
 
 def read_config(config, base_dir=None) -> Config:
@@ -56,8 +58,6 @@ def read_config(config, base_dir=None) -> Config:
             cfg = parse_config(cfg.raw, base=Path(base_dir), sections=SECTIONS, path=cfg.path)
         return cfg
     if isinstance(config, str):
-        from .config import tomllib
-
         try:
             raw = tomllib.loads(config)
         except tomllib.TOMLDecodeError as exc:
@@ -112,47 +112,11 @@ class Job:
         progress = progress or stderr_progress
         self.checkpoints = checkpoints
         if checkpoints is None and out_dir is not None:
-            from .checkpoints import CheckpointStore
-
             self.checkpoints = CheckpointStore(Path(out_dir) / ".checkpoints")
         return self._run(self, out_dir, progress, cancel)
 
 
-#: command name -> preparer(cfg, options, base_dir) -> run(job, out_dir, progress, cancel)
-COMMANDS: dict = {}
-
-
-def register_command(name: str):
-    """Decorator: ``fn(cfg, options, base_dir)`` validates and returns the run function."""
-
-    def decorate(fn):
-        COMMANDS[name] = fn
-        return fn
-
-    return decorate
-
-
-def prepare(command: str, config, *, base_dir=None, options=None) -> Job:
-    """Validate a command's config, input files and options; raise ConfigError if bad."""
-    _load_builtin_commands()
-    if command not in COMMANDS:
-        raise ConfigError(f"command: got {command!r}; allowed: {', '.join(sorted(COMMANDS))}")
-    cfg = read_config(config, base_dir)
-    if base_dir is None:
-        base_dir = cfg.path.parent if cfg.path is not None else Path.cwd()
-    options = dict(options or {})
-    check_options(options)
-    try:
-        run = COMMANDS[command](cfg, options, Path(base_dir))
-    except ConfigError:
-        raise
-    except ValueError as exc:  # a model, file or resource check: still a config error
-        raise ConfigError(str(exc)) from None
-    return Job(command, cfg, options, Path(base_dir), run)
-
-
 def _option_rules():
-    from .settings import Rule
 
     return {
         "workers": Rule("int", ge=1),
@@ -170,7 +134,6 @@ def check_options(options: dict) -> None:
 
     Options that a command adds for itself are left to its preparer.
     """
-    from .settings import check_value
 
     for key, rule in _option_rules().items():
         if options.get(key) is not None:
@@ -181,7 +144,3 @@ def resolve(base_dir: Path, name) -> Path:
     """A file option relative to the job's base directory."""
     p = Path(name)
     return p if p.is_absolute() else Path(base_dir) / p
-
-
-def _load_builtin_commands():
-    from . import commands  # noqa: F401  (registers the built-in commands)

@@ -11,11 +11,10 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 import objectives as obj_mod
-
-from .._validation import MAX_DEVIATION
-from ..config import ConfigError, label
-from ..patterns import FAMILIES, Parameter, make_pattern
-from ..settings import Rule, check_value
+from patopt.config.schema import ConfigError, is_int, is_number, label
+from patopt.config.settings import Rule, check_value
+from patopt.engine.checks import MAX_DEVIATION
+from patopt.patterns import FAMILIES, Parameter, make_pattern
 
 __all__ = [
     "PatternSpace",
@@ -176,8 +175,6 @@ def parse_pattern(section, n_blades: int) -> PatternSpace:
     if not isinstance(section, dict):
         raise ConfigError("pattern", None, section, "a table with family, fixed, search")
     if section.get("family") == "free":
-        from .polish import parse_free
-
         return parse_free(section, n_blades)
     for key in section:
         if key not in ("family", "fixed", "search", "resolution"):
@@ -399,3 +396,67 @@ def parse_objective(section, default_seed: int = 0, where: str = "[objective]"):
     if len(set(names)) != len(names):
         raise ConfigError(f"{where} components: two components of the same kind ({names})")
     return obj_mod.Composite(built, mode=s.get("mode", "sum"))
+
+
+@dataclass(frozen=True)
+class FreeSpace:
+    """``[pattern] family = "free"``: all N deviations, polished from a start pattern.
+
+    Attributes
+    ----------
+    start : Pattern
+        The start (a family with every parameter given).
+    bound : float
+        ``|d_j| <= bound``.
+    draws : int
+        Perturbations of a perturbed or worst-case objective used in the smooth max.
+    maxiter : int
+        L-BFGS-B iterations per sharpness.
+    keep_types : bool
+        Keep the start's blade types (only their k values move).
+    """
+
+    start: object
+    bound: float
+    draws: int = 20
+    maxiter: int = 40
+    keep_types: bool = False
+    family: str = "free"
+    search: tuple = ()
+    fixed: tuple = ()
+
+
+def parse_free(section, n_blades: int) -> FreeSpace:
+    """Validate ``[pattern] family = "free"`` (start, bound, draws, maxiter, keep_types)."""
+
+    allowed = ("family", "start", "bound", "draws", "maxiter", "keep_types", "resolution")
+    for key in section:
+        if key not in allowed:
+            raise ConfigError(
+                f"[pattern] {key}: unknown key for family 'free'; allowed: {', '.join(allowed)}"
+            )
+    start = section.get("start")
+    if not isinstance(start, dict) or "family" not in start:
+        raise ConfigError(
+            "[pattern] start: family 'free' needs the start pattern as a table, e.g. "
+            'start = { family = "pseudo_linear", amplitude = 0.27, levels = 8 }'
+        )
+    params = {k: v for k, v in start.items() if k != "family"}
+    try:
+        pattern = make_pattern(start["family"], **params)
+        d = pattern.deviations(n_blades)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"[pattern] start: {exc}") from None
+    bound = section.get("bound", float(np.abs(d).max()))
+    if not (is_number(bound) and 0 < bound < 1):
+        raise ConfigError(f"[pattern] bound: must be a fraction in (0, 1), got {bound!r}")
+    draws = section.get("draws", 20)
+    if not is_int(draws, 0):
+        raise ConfigError(f"[pattern] draws: must be an integer >= 0, got {draws!r}")
+    maxiter = section.get("maxiter", 40)
+    if not is_int(maxiter, 1):
+        raise ConfigError(f"[pattern] maxiter: must be an integer >= 1, got {maxiter!r}")
+    keep = section.get("keep_types", False)
+    if not isinstance(keep, bool):
+        raise ConfigError(f"[pattern] keep_types: must be true or false, got {keep!r}")
+    return FreeSpace(pattern, float(bound), draws, maxiter, keep)

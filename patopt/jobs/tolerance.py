@@ -1,127 +1,21 @@
-"""``patopt sensitivity`` and ``patopt tolerance`` as jobs (see :mod:`patopt.jobs`).
-
-``sensitivity``: exact dAF/dd per slot of given patterns (``sensitivity.csv``,
-``sensitivity.png``). ``tolerance``: the widest manufacturing tolerance keeping a
-pattern's worst case under a target AF, or the ranges of random mistuning that meet it
-(``tolerance.json``, ``tolerance.csv``, ``tolerance.png``).
-"""
+"""``patopt tolerance``: the widest manufacturing tolerance keeping a pattern's worst case
+under a target AF, or the ranges of random mistuning that meet it (``tolerance.json``,
+``tolerance.csv``, ``tolerance.png``)."""
 
 from __future__ import annotations
 
-from pathlib import Path
+import json
 
 import numpy as np
+import pandas as pd
 
-from .config import ConfigError, is_int, is_number
-from .jobs import register_command, resolve
-
-
-def _out(job, out_dir, sub):
-    return Path(out_dir) if out_dir is not None else job.config.output_directory / sub
-
-
-def _patterns(cfg, options, base_dir, required=True):
-    from .io import read_patterns
-
-    n = cfg.model.n_blades
-    if options.get("deviations"):
-        return read_patterns(resolve(base_dir, options["deviations"]), n)
-    if not required:
-        return None, None
-    return ["tuned"], np.zeros((1, n))
-
-
-# -- sensitivity ----------------------------------------------------------------------
-
-
-def _plot_sensitivity(path, names, d, grad, eos):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = min(len(names), 6)
-    fig, axes = plt.subplots(
-        rows, len(eos), figsize=(4.2 * len(eos), 2.6 * rows), squeeze=False, sharex=True
-    )
-    slots = np.arange(d.shape[1])
-    for b in range(rows):
-        for k, e in enumerate(eos):
-            ax = axes[b, k]
-            g = grad[b, :, k]
-            ax.bar(slots, g / 100.0, color=np.where(g >= 0, "tab:red", "tab:blue"))
-            ax.axhline(0, color="k", lw=0.8)
-            ax.set_title(f"{names[b]}, {e}EO", fontsize=9)
-            ax.grid(alpha=0.3)
-        axes[b, 0].set_ylabel("dAF / d(deviation %)")
-    for ax in axes[-1]:
-        ax.set_xlabel("slot")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-@register_command("sensitivity")
-def _sensitivity(cfg, options, base_dir):
-    names, d = _patterns(cfg, options, base_dir)
-
-    def run(job, out_dir, progress, cancel):
-        import pandas as pd
-
-        from .io import write_text_atomic
-        from .sensitivities import sensitivity
-
-        eos = [int(e) for e in cfg.engine_orders]
-        progress(0.0, f"patopt sensitivity: {len(names)} patterns x {len(eos)} EOs")
-        sens = sensitivity(cfg.model, d, eos, band=cfg.band)
-        out = _out(job, out_dir, "sensitivity")
-        out.mkdir(parents=True, exist_ok=True)
-        rows = []
-        for b, name in enumerate(names):
-            for k, e in enumerate(eos):
-                for j in range(d.shape[1]):
-                    rows.append(
-                        {
-                            "pattern": name,
-                            "engine_order": e,
-                            "slot": j,
-                            "deviation": d[b, j],
-                            "dAF_dd": sens.gradient[b, j, k],
-                            "amplification": sens.amplification[b, k],
-                            "peak_blade": int(sens.peak_blade[b, k]),
-                            "tied": bool(sens.tied[b, k]),
-                        }
-                    )
-        write_text_atomic(out / "sensitivity.csv", pd.DataFrame(rows).to_csv(index=False))
-        _plot_sensitivity(out / "sensitivity.png", names, d, sens.gradient, eos)
-        progress(1.0, f"wrote {out / 'sensitivity.csv'} and sensitivity.png")
-        return {
-            "engine_orders": eos,
-            "directory": str(out),
-            "patterns": [
-                {
-                    "name": name,
-                    "deviations": d[b].tolist(),
-                    "per_eo": {
-                        str(e): {
-                            "amplification": float(sens.amplification[b, k]),
-                            "peak_blade": int(sens.peak_blade[b, k]),
-                            "peak_frequency": float(sens.peak_frequency[b, k]),
-                            "tied": bool(sens.tied[b, k]),
-                            "at_band_edge": bool(sens.at_band_edge[b, k]),
-                            "gradient": sens.gradient[b, :, k].tolist(),
-                        }
-                        for k, e in enumerate(eos)
-                    },
-                }
-                for b, name in enumerate(names)
-            ],
-        }
-
-    return run
-
-
-# -- tolerance ------------------------------------------------------------------------
+from patopt.config import ConfigError, is_int, is_number
+from patopt.config.space import parse_objective, parse_pattern
+from patopt.engine.response import forced_response
+from patopt.io.files import write_json_atomic, write_text_atomic
+from patopt.jobs.patterns_option import _out, _patterns
+from patopt.reports import tolerance as tolerance_report
+from patopt.search.tolerance import pattern_tolerance, random_tolerance
 
 
 def _number_option(options, key, default, ok, what):
@@ -135,9 +29,6 @@ def _number_option(options, key, default, ok, what):
 
 def _tolerance_pattern(cfg, options, base_dir):
     """(name, deviations) of the pattern to tolerance, or None for random mistuning."""
-    import json
-
-    from .search.space import parse_pattern
 
     names, d = _patterns(cfg, options, base_dir, required=False)
     if d is not None:
@@ -168,7 +59,6 @@ def _tolerance_pattern(cfg, options, base_dir):
 
 def _worst_settings(cfg):
     """Draws, starts, budget and seed from a worst_case [objective] (or defaults)."""
-    from .search.space import parse_objective
 
     seed = (cfg.raw.get("search") or {}).get("seed", 0)
     section = cfg.raw.get("objective")
@@ -178,40 +68,7 @@ def _worst_settings(cfg):
     return 100, 4, 60, seed if is_int(seed, 0) else 0
 
 
-def _plot_tolerance(path, res, pattern_name):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.5, 4.0))
-    if pattern_name is not None:
-        t = 100 * res.ranges
-        ax.semilogx(t, res.sampled, "o-", ms=3, label="worst of the draws")
-        ax.semilogx(t, res.worst, "s-", ms=3, label="searched worst (monotone)")
-        ax.axvline(100 * res.tolerance, color="tab:green", ls=":", label="tolerance")
-        ax.set_xlabel("tolerance t (%): |delta| <= t")
-        ax.set_ylabel("worst AF (max over EOs)")
-        ax.set_title(f"{pattern_name}: widest t = {100 * res.tolerance:.3g} %", fontsize=9)
-    else:
-        ax.semilogx(100 * res.ranges, res.max_af, "o-", ms=3, label="max of the samples")
-        q = 100 * (1 - res.allowed)
-        ax.semilogx(100 * res.ranges, res.quantile_af, "s-", ms=3, label=f"{q:g} % quantile")
-        for lo, hi in res.intervals:
-            ax.axvspan(100 * lo, 100 * hi, color="tab:green", alpha=0.15)
-        ax.set_xlabel("random mistuning range A (%)")
-        ax.set_ylabel("AF (max over EOs)")
-        ax.set_title(f"ranges meeting AF {res.target:g} (shaded)", fontsize=9)
-    ax.axhline(res.target, color="k", lw=1, ls="--", label="target")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
-@register_command("tolerance")
-def _tolerance(cfg, options, base_dir):
+def prepare(cfg, options, base_dir):
     if options.get("target") is None:
         raise ConfigError("--target: required (the target AF, e.g. 1.45)")
     target = _number_option(options, "target", None, lambda v: v > 0, "a number > 0 (an AF)")
@@ -235,7 +92,6 @@ def _tolerance(cfg, options, base_dir):
         mc_seed = mc.get("seed", seed) if is_int(mc.get("seed", seed), 0) else seed
     else:
         name, d = picked
-        from .response import forced_response
 
         nominal = float(forced_response(model, d, eos, band=cfg.band).amplification.max())
         if nominal > target:
@@ -245,10 +101,6 @@ def _tolerance(cfg, options, base_dir):
             )
 
     def run(job, out_dir, progress, cancel):
-        import pandas as pd
-
-        from .io import write_json_atomic, write_text_atomic
-        from .tolerance import pattern_tolerance, random_tolerance
 
         out = _out(job, out_dir, "tolerance")
         out.mkdir(parents=True, exist_ok=True)
@@ -340,7 +192,7 @@ def _tolerance(cfg, options, base_dir):
             }
             label = name
         write_text_atomic(out / "tolerance.csv", table.to_csv(index=False))
-        _plot_tolerance(out / "tolerance.png", res, label)
+        tolerance_report.plot(out / "tolerance.png", res, label)
         result["summary"] = summary
         result["directory"] = str(out)
         result["complete"] = not (cancel is not None and cancel.is_set())

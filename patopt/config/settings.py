@@ -19,6 +19,8 @@ import math
 from dataclasses import dataclass
 from numbers import Integral, Real
 
+from patopt.errors import ConfigError
+
 __all__ = [
     "Rule",
     "setting",
@@ -34,7 +36,6 @@ _MISSING = dataclasses.MISSING
 
 
 def _error(section, key, value, allowed, problem=None):
-    from .errors import ConfigError
 
     return ConfigError(section, key, value, allowed, problem=problem)
 
@@ -275,7 +276,6 @@ def parse_section(cls, table, section: str, context=None, required: str | None =
     -------
     An instance of ``cls``.
     """
-    from .errors import ConfigError
 
     if table is None:
         if required is not None:

@@ -14,7 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ConfigError
+from patopt.errors import ConfigError
+from patopt.jobs.sequence import _check_limit, parse_sequence, sequence_objective
+from patopt.sequencing.blades import read_blades
+from patopt.sequencing.search import sequence
 
 __all__ = ["ArrangementSpec", "arrangement_spec", "is_blade_arrangement", "resolve_arrangements"]
 
@@ -44,8 +47,6 @@ class ArrangementSpec:
 
 def arrangement_spec(table, where, n_blades, base, raw) -> ArrangementSpec:
     """Validate the pattern table, the blade file and the ``[sequence]`` settings."""
-    from .blades import read_blades
-    from .job import _check_limit, parse_sequence, sequence_objective
 
     for key in table:
         if key not in KEYS:
@@ -68,7 +69,6 @@ def arrangement_spec(table, where, n_blades, base, raw) -> ArrangementSpec:
 
 def resolve_arrangements(specs, cfg, log=None) -> list:
     """Deviations (slot order) of each spec; one search per blade file (best and worst)."""
-    from .search import sequence
 
     results = {}
     out = []

@@ -26,7 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import file_lock, remove_stale_temporaries, write_json_atomic
+from patopt.io.files import file_lock, remove_stale_temporaries, write_json_atomic
+from patopt.io.interrupt import pid_alive
 
 __all__ = [
     "OutputSet",
@@ -175,7 +176,6 @@ def recover(out_dir, command: str) -> None:
     A commit journal is rolled forward; staging folders and temporary files of
     processes that are no longer running are removed.
     """
-    from .interrupt import pid_alive
 
     out = Path(out_dir)
     if not out.is_dir():

@@ -1,38 +1,49 @@
-"""``patopt run`` and ``patopt study``: config-driven pattern optimisation and comparison.
+"""``patopt run``: an optuna study over one pattern family under a robust objective.
 
-``run``: an optuna study over one pattern family under a robust objective; writes
-``trials.csv``, ``best.json`` and plots (``history.png``, ``best_pattern.png``,
+Writes ``trials.csv``, ``best.json`` and plots (``history.png``, ``best_pattern.png``,
 ``envelope.png``) into ``[output] directory``.
-
-``study``: a list of named patterns under the nominal, perturbed and permuted
-objectives (thesis Tables 6-10 to 6-15); writes ``study.csv`` and ``study.md``.
 """
 
 from __future__ import annotations
 
-import itertools
 import sys
 import time
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
+import optuna
 import pandas as pd
 
 import objectives as obj_mod
-
-from .config import ConfigError, is_int, is_number
-from .outputs import OutputSet, config_hash, fingerprint, recover
-from .patterns import FAMILIES, make_pattern
-from .reports import run as run_report
-from .response import forced_response, frequency_response
-from .search.optuna_run import SAMPLERS, make_storage, run_study, trial_result
-from .search.space import check_deviations, check_pattern_params, parse_objective, parse_pattern
-from .settings import Rule, check_value, parse_section, setting
+from patopt.config import ConfigError
+from patopt.config.settings import parse_section, setting
+from patopt.config.space import FreeSpace, parse_objective, parse_pattern
+from patopt.config.storage import storage_problem
+from patopt.engine.response import forced_response, frequency_response
+from patopt.io.files import write_json_atomic
+from patopt.io.outputs import OutputSet, config_hash, fingerprint, recover
+from patopt.jobs.common import (
+    check_out,
+    check_perturbation,
+    draws_per_candidate,
+    guard_memory,
+    log_lines,
+)
+from patopt.patterns import count_blade_types
+from patopt.reports import run as run_report
+from patopt.search.optuna_run import (
+    SAMPLERS,
+    make_sampler,
+    make_storage,
+    open_study,
+    run_study,
+    trial_result,
+)
+from patopt.search.polish import polish_free
 
 
 def _storage_check(value, context):
-    from .storage import storage_problem
 
     return storage_problem(value)
 
@@ -99,7 +110,6 @@ def envelope_data(model, deviations, engine_orders, band, n_points: int = 1500) 
 
 def trials_table(study) -> pd.DataFrame:
     """One row per finished trial: parameters, value and every objective component."""
-    import optuna
 
     rows = []
     for t in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)):
@@ -205,8 +215,6 @@ def run_config(
         (DataFrame), ``plots``, ``seconds``, ``complete`` (bool) and ``saved`` (a line
         saying what was written).
     """
-    from .config import ConfigError
-    from .search.optuna_run import make_sampler, open_study
 
     log = log or (lambda m: print(m, file=sys.stderr, flush=True))
     raw = cfg.raw
@@ -226,8 +234,6 @@ def run_config(
     out = Path(out_dir) if out_dir is not None else cfg.output_directory
     out.mkdir(parents=True, exist_ok=True)
     if space.family == "free":  # all N deviations polished from a start pattern
-        from .search.polish import polish_config
-
         best = polish_config(cfg, space, objective, out, log)
         return {
             "best": best,
@@ -331,221 +337,89 @@ def _write_run_set(cfg, out, study, objective, space, search, storage_desc, comp
     return {"best": best, "trials": trials, "plots": plots, "complete": complete, "saved": saved}
 
 
-# -- patopt study ---------------------------------------------------------------------
+def polish_config(cfg, space: FreeSpace, objective, out, log) -> dict:
+    """``patopt run`` for family "free": polish, score, write best.json and a plot."""
 
-#: Most random draws of ``[study] n``.
-MAX_STUDY_DRAWS = 10**6
-#: Most patterns one ``[[study.patterns]]`` sweep may expand to.
-MAX_STUDY_PATTERNS = 100_000
-
-
-@dataclass(frozen=True)
-class StudySettings:
-    """``[study]`` (``patopt study``)."""
-
-    patterns: list = setting(
-        kind="list",
-        nonempty=True,
-        items=Rule("table"),
-        allowed="a non-empty list of tables [[study.patterns]] with a family",
-    )
-    n: int = setting(100, kind="int", ge=1, le=MAX_STUDY_DRAWS)
-    range: float = setting(0.005, kind="float", ge=0.0, lt=1.0)
-    seed: int = setting(0, kind="int", ge=0)
-    permutations: bool = setting(True, kind="bool")
-    # the searched worst case over the same box (objectives.WorstCase)
-    worst_case: bool = setting(True, kind="bool")
-    starts: int = setting(4, kind="int", ge=1)
-    budget: int = setting(60, kind="int", ge=0)
-    # order evaluations of the worst-rearrangement search per pattern and EO (default 10 N)
-    permutation_budget: int = setting(None, kind="int", ge=0, optional=True)
-
-
-STUDY_KEYS = tuple(f.name for f in fields(StudySettings))
-
-
-def parse_study(section, n_blades, base=None, raw=None):
-    """Validate ``[study]``: ``patterns`` (tables with ``family``, optional ``name``,
-    parameters and a ``sweep`` table of lists expanded as a cartesian product), ``n``,
-    ``range``, ``seed`` and ``permutations``. Returns ``[(label, deviations), ...]``.
-
-    An ``arrangement`` with ``blades = "file.csv"`` and ``order = "best" | "worst"`` is
-    the best or worst arrangement of that blade set (:mod:`patopt.sequencing.study`;
-    ``base`` resolves the file, ``raw`` gives its ``[sequence]``); its entry holds an
-    ``ArrangementSpec`` instead of the deviations until :func:`study_config` resolves it.
-    """
-    settings = parse_section(StudySettings, section, "study", required="needs patterns")
-    out = []
-    for i, p in enumerate(settings.patterns):
-        where = f"patterns[{i}]"
-        family = p.get("family")
-        if family is None:
-            raise ConfigError("study", where, p, "a table with a family", problem="no family")
-        if family == "arrangement" and isinstance(p.get("blades"), str):
-            from .sequencing.study import arrangement_spec
-
-            spec = arrangement_spec(p, f"[study] {where}", n_blades, base, raw)
-            out.append((p.get("name") or f"arrangement {spec.order}", spec))
-            continue
-        check_value("study", f"{where}.family", family, Rule(choices=tuple(FAMILIES)))
-        p = dict(p)
-        p.pop("family")
-        name = p.pop("name", None)
-        if name is not None:
-            check_value("study", f"{where}.name", name, Rule("str", nonempty=True))
-        sweep = p.pop("sweep", {})
-        check_value(
-            "study",
-            f"{where}.sweep",
-            sweep,
-            Rule(
-                "table",
-                check=lambda v, c: (
-                    None if all(isinstance(x, list) and x for x in v.values()) else ""
-                ),
-                allowed="a table of non-empty lists",
-            ),
-        )
-        keys = list(sweep)
-        combos = int(np.prod([len(sweep[k]) for k in keys], dtype=object)) if keys else 1
-        if combos > MAX_STUDY_PATTERNS:
-            raise ConfigError(
-                "study",
-                f"{where}.sweep",
-                sweep,
-                f"at most {MAX_STUDY_PATTERNS:,} combinations (this sweep gives {combos:,})",
-            )
-        check_pattern_params(family, p, n_blades, "study", prefix=f"{where}.")
-        for key in keys:
-            for v in sweep[key]:
-                check_pattern_params(family, {key: v}, n_blades, "study", f"{where}.sweep.")
-        for combo in itertools.product(*[sweep[k] for k in keys]) if keys else [()]:
-            params = {**p, **dict(zip(keys, combo))}
-            label = name or family
-            if combo:
-                label += " " + ", ".join(
-                    f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
-                    for k, v in zip(keys, combo)
-                )
-            try:
-                pattern = make_pattern(family, **params)
-                d = pattern.deviations(n_blades)
-            except (TypeError, ValueError) as exc:
-                raise ConfigError(f"[study] {where}: {exc}") from None
-            check_deviations(d, f"study] {where}", label)
-            out.append((label, d))
-    return out
-
-
-def study_config(cfg, out_dir: Path | None = None, log=None, cancel=None) -> pd.DataFrame | None:
-    """Evaluate the config's named patterns: nominal, perturbed, % diff, permuted per EO.
-
-    Writes ``study.csv``, ``study.md`` and ``study.manifest.json`` as one set. When
-    ``cancel`` is set before the tables are complete, nothing is written and None is
-    returned (the old set, if any, stays).
-    """
-
-    def cancelled():
-        return cancel is not None and cancel.is_set()
-
-    log = log or (lambda m: print(m, file=sys.stderr, flush=True))
-    section = cfg.raw.get("study")
-    base = cfg.path.parent if cfg.path is not None else None
-    pats = parse_study(section, cfg.model.n_blades, base, cfg.raw)
-    specs = [p[1] for p in pats if not isinstance(p[1], np.ndarray)]
-    if specs:
-        from .sequencing.study import resolve_arrangements
-
-        resolved = iter(resolve_arrangements(specs, cfg, log))
-        pats = [(k, v if isinstance(v, np.ndarray) else next(resolved)) for k, v in pats]
-    n = section.get("n", 100)
-    rng_ = section.get("range", 0.005)
-    seed = section.get("seed", 0)
-    if not (is_int(n, 1) and is_number(rng_) and 0 <= rng_ < 1 and is_int(seed, 0)):
+    model, eos = cfg.model, [int(e) for e in cfg.engine_orders]
+    n = model.n_blades
+    if isinstance(objective, obj_mod.Nominal):
+        pert = np.zeros((1, n))
+    elif isinstance(objective, (obj_mod.Perturbed, obj_mod.WorstCase)):
+        pert = np.vstack([np.zeros((1, n)), objective.draws(n)[: space.draws]])
+    else:
         raise ConfigError(
-            f"[study]: n must be an integer >= 1, range in [0, 1), seed >= 0; got "
-            f"n={n!r}, range={rng_!r}, seed={seed!r}"
+            "[objective] kind: family 'free' polishes the nominal, perturbed or worst_case "
+            f"objective, got {objective.name!r}"
         )
-    if not isinstance(section.get("worst_case", True), bool):
-        raise ConfigError(
-            f"[study] worst_case: must be true or false, got {section['worst_case']!r}"
-        )
-    starts, budget = section.get("starts", 4), section.get("budget", 60)
-    if not (is_int(starts, 1) and is_int(budget, 0)):
-        raise ConfigError(
-            f"[study]: starts must be an integer >= 1 and budget >= 0; got "
-            f"starts={starts!r}, budget={budget!r}"
-        )
-    eos = [int(e) for e in cfg.engine_orders]
-    names = [p[0] for p in pats]
-    d = np.array([p[1] for p in pats])
-    t0 = time.perf_counter()
-    nominal = obj_mod.Nominal().evaluate(cfg.model, d, eos, cfg.band).per_eo
-    if cancelled():
-        return None
-    perturbed = obj_mod.Perturbed(n=n, range=rng_, seed=seed).evaluate(cfg.model, d, eos, cfg.band)
-    if cancelled():
-        return None
-    cols = {"pattern": names}
-    for k, e in enumerate(eos):
-        cols[f"{e}EO perturbed"] = perturbed.per_eo[:, k]
-        cols[f"{e}EO nominal"] = nominal[:, k]
-        cols[f"{e}EO % diff"] = 100 * (perturbed.per_eo[:, k] / nominal[:, k] - 1)
-    if section.get("permutations", True):
-        permuted = obj_mod.Permuted(n=n, seed=seed).evaluate(cfg.model, d, eos, cfg.band).per_eo
-        if cancelled():
-            return None
-        for k, e in enumerate(eos):
-            cols[f"{e}EO permuted"] = permuted[:, k]
-            cols[f"{e}EO permuted % diff"] = 100 * (permuted[:, k] / nominal[:, k] - 1)
-    if section.get("worst_case", True):
-        wc = obj_mod.WorstCase(range=rng_, starts=min(starts, n), budget=budget, n=n, seed=seed)
-        worst = wc.search(cfg.model, d, eos, cfg.band)
-        for k, e in enumerate(eos):
-            # the sampled worst is the "perturbed" column (same draws)
-            cols[f"{e}EO searched worst"] = worst.worst[:, k]
-            cols[f"{e}EO searched/sampled"] = worst.worst[:, k] / worst.sampled[:, k]
-    if section.get("worst_case", True) and section.get("permutations", True):
-        # the worst rearrangement of each pattern's blades, searched from the worst
-        # of the same draws as the "permuted" column (sequencing's order search)
-        from .sequencing.search import worst_arrangement
-
-        budget_p = section.get("permutation_budget", 10 * cfg.model.n_blades)
-        for k, e in enumerate(eos):
-            searched = []
-            for b in range(len(d)):
-                if cancelled():
-                    return None
-                w, _, _ = worst_arrangement(
-                    cfg.model,
-                    d[b],
-                    e,
-                    n=n,
-                    seed=seed,
-                    starts=min(starts, n),
-                    budget=budget_p,
-                    band=cfg.band,
-                )
-                searched.append(max(w, permuted[b, k]))
-            searched = np.array(searched)
-            cols[f"{e}EO permuted searched"] = searched
-            cols[f"{e}EO permuted searched/sampled"] = searched / permuted[:, k]
-    table = pd.DataFrame(cols)
-    out = Path(out_dir) if out_dir is not None else cfg.output_directory
-    out.mkdir(parents=True, exist_ok=True)
-    recover(out, "study")
-    outset = OutputSet(out, "study")
-    outset.text("study.csv", table.to_csv(index=False))
-    md = ["| " + " | ".join(table.columns) + " |", "|---" * len(table.columns) + "|"]
-    for _, row in table.iterrows():
-        cells = [row["pattern"]] + [
-            f"{v:.1f}%" if "diff" in c else f"{v:.3f}" for c, v in row.items() if c != "pattern"
-        ]
-        md.append("| " + " | ".join(cells) + " |")
-    outset.text("study.md", "\n".join(md) + "\n")
-    outset.commit(complete=True, config_hash=config_hash(cfg), seed=seed)
+    d0 = space.start.deviations(n)
     log(
-        f"{len(names)} patterns x {len(eos)} EOs, {n} draws each: {time.perf_counter() - t0:.1f} s;"
-        f" wrote {out / 'study.csv'} and study.md"
+        f"patopt run: free polish of {space.start.describe().split(':')[0]} within "
+        f"+-{space.bound:g}, smooth max over {len(pert)} perturbation(s) x {len(eos)} EOs"
     )
-    return table
+    res = polish_free(
+        model,
+        d0,
+        eos,
+        space.bound,
+        perturbations=pert,
+        maxiter=space.maxiter,
+        keep_types=space.keep_types,
+        band=cfg.band,
+    )
+    before = objective.evaluate(model, d0, eos, cfg.band)
+    after = objective.evaluate(model, res.deviations, eos, cfg.band)
+    fresh = objective.fresh().evaluate(model, res.deviations, eos, cfg.band)
+    nominal = forced_response(model, res.deviations, eos, band=cfg.band).amplification
+    result = {
+        "family": "free",
+        "start": space.start.describe(),
+        "description": f"free polish (|d| <= {space.bound:g}) of {space.start.describe()}",
+        "bound": space.bound,
+        "deviations": res.deviations.tolist(),
+        "blade_types": count_blade_types(res.deviations, 1e-4),
+        "objective": float(after.value[0]),
+        "start_objective": float(before.value[0]),
+        "gain_pct": 100 * (1 - float(after.value[0]) / float(before.value[0])),
+        "smooth_max_objective": {"start": res.start_value, "polished": res.value},
+        "nominal_amplification": {str(e): float(v) for e, v in zip(eos, nominal)},
+        "out_of_sample": {"objective": float(fresh.value[0])},
+        "evaluations": res.evaluations,
+        "engine_orders": eos,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "best.json", result)
+    log(
+        f"free polish: objective {result['start_objective']:.4f} -> {result['objective']:.4f}"
+        f" ({result['gain_pct']:.1f} % lower; out-of-sample {fresh.value[0]:.4f}); wrote {out}"
+    )
+    return result
+
+
+# -- the job -----------------------------------------------------------------------------
+
+
+def prepare(cfg, options, base_dir):
+
+    search = parse_search(cfg.raw.get("search"))
+    space = parse_pattern(cfg.raw.get("pattern"), cfg.model.n_blades)
+    objective = parse_objective(cfg.raw.get("objective"), default_seed=search.seed)
+    guard_memory(cfg.model, draws_per_candidate(objective), len(cfg.engine_orders), "[objective] n")
+    check_perturbation(space, objective, cfg.model.n_blades)
+
+    def run(job, out_dir, progress, cancel):
+
+        check_out(job, out_dir)
+
+        res = run_config(
+            cfg,
+            out_dir=out_dir,
+            workers=options.get("workers"),
+            n_trials=options.get("n_trials"),
+            log=log_lines(progress),
+            progress=progress,
+            cancel=cancel,
+            new=bool(options.get("new")),
+        )
+        return {**(res["best"] or {}), "complete": res["complete"], "saved": res["saved"]}
+
+    return run

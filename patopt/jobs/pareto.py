@@ -13,13 +13,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ConfigError, is_int, is_number, section
-from .outputs import OutputSet, changed_parts, config_hash, fingerprint, recover
-from .reports import pareto as pareto_report
-from .runners import make_runner
-from .search.pareto import PARETO_FAMILIES, ParetoSpace, pareto_search, random_reference
-from .search.space import parse_objective
-from .settings import Rule, parse_section, setting
+from patopt.config import ConfigError, is_int, is_number, section
+from patopt.config.settings import Rule, parse_section, setting
+from patopt.config.space import parse_objective
+from patopt.io.checkpoints import CheckpointStore
+from patopt.io.outputs import OutputSet, changed_parts, config_hash, fingerprint, recover
+from patopt.jobs.common import check_out, draws_per_candidate, guard_memory, log_lines, scheduler_of
+from patopt.reports import pareto as pareto_report
+from patopt.search.pareto import PARETO_FAMILIES, ParetoSpace, pareto_search, random_reference
+from patopt.search.runners import make_runner
 
 PARETO_KEYS = {
     "families": f"a non-empty list from {', '.join(PARETO_FAMILIES)}",
@@ -264,7 +266,7 @@ def run_pareto(
     """Run the Pareto study of a config and write its outputs.
 
     After every generation the evaluations so far go to ``checkpoints`` (a
-    :class:`~patopt.checkpoints.CheckpointStore`, default ``out_dir/.checkpoints``) as
+    :class:`~patopt.io.checkpoints.CheckpointStore`, default ``out_dir/.checkpoints``) as
     ``pareto`` (JSON); a rerun with the same store replays it from there (see
     :func:`patopt.pareto_search`, ``resume``) and continues from the last finished
     generation. When ``cancel`` is set, the search stops before the next generation and
@@ -290,8 +292,6 @@ def run_pareto(
     recover(out, "pareto")
     fp = pareto_fingerprint(cfg, objective)
     if checkpoints is None:
-        from .checkpoints import CheckpointStore
-
         checkpoints = CheckpointStore(out / ".checkpoints")
     resume = _read_checkpoint(checkpoints, fp, new)
     n_gen = kw.get("n_generations", 30)
@@ -406,3 +406,39 @@ def front_table(front) -> str:
             f"±{50 * r['tolerance_range']:.1f}% | {r.get('random_reference', np.nan):.3f} |"
         )
     return "\n".join(lines) + "\n"
+
+
+# -- the job -----------------------------------------------------------------------------
+
+
+def prepare(cfg, options, base_dir):
+
+    kw = parse_pareto(cfg.raw, cfg.model.n_blades)
+    objective = parse_objective(cfg.raw.get("objective"), default_seed=kw["seed"])
+    scheduler_of(cfg, options)
+    pop = kw.get("pop_size", 40)
+    guard_memory(
+        cfg.model, pop * draws_per_candidate(objective), len(cfg.engine_orders), "[pareto] pop_size"
+    )
+
+    def run(job, out_dir, progress, cancel):
+
+        check_out(job, out_dir)
+
+        res = run_pareto(
+            cfg,
+            out_dir=out_dir,
+            workers=options.get("workers"),
+            scheduler=options.get("scheduler"),
+            log=log_lines(progress),
+            cancel=cancel,
+            new=bool(options.get("new")),
+            checkpoints=job.checkpoints,
+        )
+        return {
+            "front": res["front"].to_dict("records"),
+            "complete": res["complete"],
+            "saved": res["saved"],
+        }
+
+    return run

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from patopt.io.interrupt import pid_alive
+
 __all__ = [
     "read_patterns",
     "write_json_atomic",
@@ -208,7 +210,6 @@ def remove_stale_temporaries(folder, max_age_s: float = 600.0) -> list[str]:
     list of str
         The names removed.
     """
-    from .interrupt import pid_alive
 
     folder = Path(folder)
     removed = []

@@ -7,6 +7,13 @@ depend on the runner: the work is split into the same deterministic batches.
 
 from __future__ import annotations
 
+import importlib.util
+import multiprocessing as mp
+import socket
+from concurrent.futures import ProcessPoolExecutor
+
+from patopt.io.interrupt import ignore_sigint, sigint_ignored
+
 __all__ = [
     "Runner",
     "SerialRunner",
@@ -54,8 +61,6 @@ class SerialRunner(Runner):
 def _single_thread_numba():
     import numba
 
-    from .interrupt import ignore_sigint
-
     ignore_sigint()  # Ctrl-C reaches the whole process group: the parent decides
     numba.set_num_threads(1)
 
@@ -64,8 +69,6 @@ class ProcessRunner(Runner):
     """``workers`` local processes (spawned, one numba thread each)."""
 
     def __init__(self, workers: int):
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
 
         self.workers = workers
         self.pool = ProcessPoolExecutor(
@@ -92,8 +95,6 @@ class DaskRunner(Runner):
                 "a Dask scheduler needs the dask extra: pip install 'patopt[dask]'"
             ) from None
         if scheduler == "local":
-            from .interrupt import sigint_ignored
-
             with sigint_ignored():  # workers ignore Ctrl-C: the parent stops them
                 self.cluster = LocalCluster(
                     n_workers=workers, threads_per_worker=1, dashboard_address=None, processes=True
@@ -138,8 +139,6 @@ def check_scheduler(address, where: str = "scheduler") -> None:
     ``host:port``) address must accept a connection within :data:`CONNECT_TIMEOUT`
     seconds (a quick socket probe, so an unreachable scheduler fails at once).
     """
-    import importlib.util
-    import socket
 
     allowed = "allowed: 'local' or a reachable Dask scheduler address such as tcp://host:8786"
     if not isinstance(address, str) or not address.strip():

@@ -8,6 +8,7 @@ min and every blade's AF), ``moments.csv``, ``fits.csv``, ``sample_size.csv``,
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from dataclasses import dataclass, fields, replace
@@ -16,13 +17,16 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .config import ConfigError
-from .outputs import OutputSet, changed_parts, config_hash, fingerprint, recover
-from .reports import mc as mc_report
-from .runners import SerialRunner, make_runner
-from .settings import ComputeSettings, Rule, parse_compute, parse_section, setting
-from .stats import DISTRIBUTIONS, exceedance, fit_all, moments, monte_carlo
-from .stats.montecarlo import DISTRIBUTION_KINDS, MonteCarloResult, evaluate_batch
+from patopt.config import ConfigError
+from patopt.config.settings import ComputeSettings, Rule, parse_compute, parse_section, setting
+from patopt.io.checkpoints import CheckpointStore
+from patopt.io.files import write_text_atomic
+from patopt.io.outputs import OutputSet, changed_parts, config_hash, fingerprint, recover
+from patopt.jobs.common import check_normal_draws, check_out, guard_memory, log_lines, scheduler_of
+from patopt.reports import mc as mc_report
+from patopt.search.runners import SerialRunner, make_runner
+from patopt.stats import DISTRIBUTIONS, exceedance, fit_all, moments, monte_carlo
+from patopt.stats.montecarlo import DISTRIBUTION_KINDS, MonteCarloResult, evaluate_batch
 
 
 @dataclass(frozen=True)
@@ -310,7 +314,7 @@ def run_mc(
     """Run the study and write every output; returns the tables.
 
     Each finished range is kept in ``checkpoints`` (a
-    :class:`~patopt.checkpoints.CheckpointStore`, default ``out_dir/.checkpoints``) as
+    :class:`~patopt.io.checkpoints.CheckpointStore`, default ``out_dir/.checkpoints``) as
     ``<checkpoint_name>.range_<r>`` (NPZ), so an interrupted run (``cancel`` set, or a
     kill) loses no finished range and a rerun with the same store computes only the
     missing ones; they are removed once the set is complete. An interrupted run writes
@@ -329,8 +333,6 @@ def run_mc(
     model = cfg.model
     eos = list(cfg.engine_orders)
     if checkpoints is None:
-        from .checkpoints import CheckpointStore
-
         checkpoints = CheckpointStore(out_dir / ".checkpoints")
     _checkpoint(checkpoints, checkpoint_name, mc_fingerprint(cfg, settings), new)
 
@@ -482,4 +484,102 @@ def run_mc(
         "exceedance": exc,
         "plots": plots,
         "seconds": t_mc,
+    }
+
+
+# -- the job -----------------------------------------------------------------------------
+
+
+def prepare(cfg, options, base_dir):
+
+    settings = parse_mc(cfg.raw)
+    scheduler_of(cfg, options)
+    for key in ("scheduler", "workers"):
+        if options.get(key) is not None:
+            settings = type(settings)(**{**settings.__dict__, key: options[key]})
+    n_values = len(settings.ranges) * len(cfg.engine_orders) * settings.n_samples
+    guard_memory(
+        cfg.model,
+        min(settings.batch_size, settings.n_samples),
+        len(cfg.engine_orders),
+        "[mc] n_samples",
+        results=4 * 8 * n_values * (cfg.model.n_blades + 3),  # AFs, tables and their copies
+    )
+    check_normal_draws(settings, cfg.model.n_blades)
+    variants = {"with": cfg}
+
+    if settings.coriolis != "with":
+        if not getattr(cfg.model, "omega_rotation", 0):
+            raise ConfigError(
+                "mc", "coriolis", settings.coriolis, '"with" (the model does not rotate)'
+            )
+
+        still = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, omega_rotation=0.0))
+        variants = (
+            {"without": still}
+            if settings.coriolis == "without"
+            else {"with": cfg, "without": still}
+        )
+
+    def run(job, out_dir, progress, cancel):
+
+        out = check_out(job, out_dir, "mc")
+        new = bool(options.get("new"))
+        if len(variants) == 1:
+            (config,) = variants.values()
+            res = run_mc(
+                config,
+                settings,
+                out,
+                log=log_lines(progress),
+                cancel=cancel,
+                new=new,
+                checkpoints=job.checkpoints,
+            )
+            return {
+                "summary": res["summary"].to_dict("records"),
+                "reduction": res["reduction"].to_dict("records"),
+                "complete": res["complete"],
+                "saved": res["saved"],
+            }
+        return _mc_both(variants, settings, out, progress, cancel, new, job.checkpoints)
+
+    return run
+
+
+def _mc_both(variants, settings, out, progress, cancel, new, checkpoints=None) -> dict:
+    """``[mc] coriolis = "both"``: the study with and without Coriolis forces (same draws),
+    in ``with_coriolis/`` and ``without_coriolis/``, and ``coriolis_comparison.csv``."""
+
+    results = {}
+    for name, config in variants.items():
+        progress(None, f"patopt mc: {name} Coriolis forces")
+        res = run_mc(
+            config,
+            settings,
+            out / f"{name}_coriolis",
+            log=log_lines(progress),
+            cancel=cancel,
+            new=new,
+            checkpoints=checkpoints,
+            checkpoint_name=f"mc.{name}_coriolis",
+        )
+        results[name] = res
+        if not res["complete"]:
+            return {"complete": False, "saved": res["saved"], "variants": list(results)}
+    keys = ["range", "engine_order"]
+    w = results["with"]["summary"][keys + ["max", "mean"]]
+    wo = results["without"]["summary"][keys + ["max", "mean"]]
+    table = w.merge(wo, on=keys, suffixes=("_with", "_without"))
+    table["max_ratio"] = table["max_with"] / table["max_without"]
+    write_text_atomic(out / "coriolis_comparison.csv", table.to_csv(index=False))
+    progress(None, f"wrote {out / 'coriolis_comparison.csv'}")
+    return {
+        "comparison": table.to_dict("records"),
+        "summary_with": results["with"]["summary"].to_dict("records"),
+        "summary_without": results["without"]["summary"].to_dict("records"),
+        "complete": True,
+        "saved": f"both studies and {out / 'coriolis_comparison.csv'}",
+        "summary": results["with"]["summary"].to_dict("records"),
+        "reduction": results["with"]["reduction"].to_dict("records"),
     }

@@ -6,16 +6,20 @@ the value and what is allowed, e.g. ``[model] loss_factor: must be > 0, got -0.1
 
 from __future__ import annotations
 
+import io
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import scipy.io
+import scipy.sparse
 
-from . import models as _models  # noqa: F401  (registers the model types)
-from .errors import ConfigError, label, show
-from .models.registry import MODEL_TYPES, model_schema
-from .settings import Rule, parse_compute, parse_output, parse_section, setting
+from patopt import models as _models  # noqa: F401  (registers the model types)
+from patopt.config.settings import Rule, parse_compute, parse_output, parse_section, setting
+from patopt.engine.response import _check_band
+from patopt.errors import ConfigError, label, show
+from patopt.models.registry import MODEL_TYPES, model_schema
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -194,8 +198,6 @@ def _read_matrix_file(path: Path, key: str, where: str) -> np.ndarray:
         with np.load(path, allow_pickle=False) as z:
             names = list(z.files)
             if "format" in names and "indptr" in names:
-                import scipy.sparse
-
                 return _dense(scipy.sparse.load_npz(path))
             if key:
                 if key not in names:
@@ -210,8 +212,6 @@ def _read_matrix_file(path: Path, key: str, where: str) -> np.ndarray:
                 )
             return _dense(z[names[0]])
     if suffix in (".mtx", ".mm"):
-        import scipy.io
-
         return _dense(scipy.io.mmread(path))
     if suffix in (".rua", ".rsa", ".hb"):
         return _read_harwell_boeing(path)
@@ -221,9 +221,6 @@ def _read_matrix_file(path: Path, key: str, where: str) -> np.ndarray:
 def _read_harwell_boeing(path: Path) -> np.ndarray:
     """Harwell-Boeing: scipy reads unsymmetric ``RUA``; a symmetric ``RSA`` file stores
     one triangle in the same layout, so it is read as ``RUA`` and mirrored."""
-    import io
-
-    import scipy.io
 
     lines = path.read_text().splitlines(keepends=True)
     if len(lines) < 4:
@@ -445,8 +442,6 @@ def parse_config(raw: dict, base: Path | None = None, sections=SECTIONS, path=No
     directory = Path(parse_output(raw).directory)
     parse_compute(raw)
     if band is not None:
-        from .response import _check_band
-
         try:
             _check_band(model, band)
         except ValueError as exc:

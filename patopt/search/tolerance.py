@@ -22,8 +22,8 @@ import numpy as np
 
 from objectives.response import Perturbed
 from objectives.worst_case import box_search
-
-from .response import forced_response
+from patopt.engine.response import forced_response
+from patopt.stats import monte_carlo
 
 __all__ = [
     "ToleranceResult",
@@ -290,7 +290,6 @@ def random_tolerance(
     -------
     RandomToleranceResult
     """
-    from .stats import monte_carlo
 
     if not (np.isfinite(target) and target >= 1):
         raise ValueError(

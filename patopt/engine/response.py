@@ -2,7 +2,7 @@
 
 The method, for each pattern of a batch:
 
-1. the model's :class:`~patopt.modal.ModalSystem` (one eigen-decomposition shared by all
+1. the model's :class:`~patopt.engine.modal.ModalSystem` (one eigen-decomposition shared by all
    engine orders): poles ``p_m`` in a frequency variable ``z`` (``w^2`` for
    non-rotating models, whose poles are ``lambda_m (1 + i eta)`` with the undamped
    modes; ``w`` for rotating ones), so the response of blade ``r`` is exactly the pole
@@ -28,14 +28,15 @@ once fooled a sparser seed strategy).
 from __future__ import annotations
 
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
-from . import _kernels
-from ._validation import as_deviations, as_engine_orders
-from .modal import ModalSystem
+from patopt.engine import kernels
+from patopt.engine.checks import as_deviations, as_engine_orders
+from patopt.engine.modal import ModalSystem
 
 __all__ = ["ForcedResponse", "forced_response", "frequency_response"]
 
@@ -159,8 +160,6 @@ def _modal_system(model, d, engine_orders) -> ModalSystem:
 
 def _pool():
     if "pool" not in _RUNTIME:
-        from concurrent.futures import ThreadPoolExecutor
-
         _RUNTIME["pool"] = ThreadPoolExecutor(1, thread_name_prefix="patopt-eig")
     return _RUNTIME["pool"]
 
@@ -181,7 +180,7 @@ def _sampled_response(ms: ModalSystem, pts, band):
     else:
         first, stop = int((ms.poles.real <= 0).sum(axis=1).max()), m
     g = _buffer("resolvent", (n_b, stop - first, n_e * pts.shape[1]), np.complex64)
-    _kernels.weighted_resolvent(ms.poles, ms.modal_force, pts, first, stop - first, g)
+    kernels.weighted_resolvent(ms.poles, ms.modal_force, pts, first, stop - first, g)
     resp = ms.response[:, :, first:stop]
     if np.isrealobj(resp):
         a, b = resp.astype(np.float32), g.view(np.float32)
@@ -235,7 +234,7 @@ def _peaks_chunk(model, d, engine_orders, band):
     #    choose seeds (the peaks themselves are computed in double)
     sampled = _sampled_response(ms, pts, band)
     # 2. Newton from every sampled local maximum within SEED_MARGIN of its row's best
-    peak2, peak_s = _kernels.refine_peaks(
+    peak2, peak_s = kernels.refine_peaks(
         sampled,
         pts,
         ms.response,
@@ -404,8 +403,8 @@ def frequency_response(model, deviations, engine_order, frequencies) -> np.ndarr
     d, _ = as_deviations(deviations, model.n_blades)
     eos, _ = as_engine_orders(engine_order)
     ms = model.modal_system(d[:1], eos[:1])
-    coef = _kernels.modal_coefficients(ms.response, ms.modal_force)
+    coef = kernels.modal_coefficients(ms.response, ms.modal_force)
     z = ms.to_variable(np.asarray(frequencies, dtype=float))
-    h = _kernels.resolvent(ms.poles, z[None, :], np.complex128)  # (1, m, F)
+    h = kernels.resolvent(ms.poles, z[None, :], np.complex128)  # (1, m, F)
     x = np.abs(coef[0] @ h[0]).T  # (F, R)
     return x.reshape(len(z), -1, ms.n_response).max(axis=2)

@@ -44,7 +44,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import as_deviations, as_engine_orders
+from patopt.engine.checks import as_deviations, as_engine_orders
+from patopt.engine.response import forced_response
+from patopt.models import CyclicModel, FamilyModel, LumpedDisc
+from patopt.models.base import real_fourier_basis
 
 __all__ = [
     "Sensitivity",
@@ -136,7 +139,6 @@ def _cyclic_system(model, d, eos) -> DynamicSystem:
 
 
 def _family_system(model, d, eos) -> DynamicSystem:
-    from .models.base import real_fourier_basis
 
     n = model.n_blades
     basis, nd = real_fourier_basis(n)
@@ -186,7 +188,6 @@ def dynamic_system(model, deviations, engine_orders) -> DynamicSystem:
     -------
     DynamicSystem
     """
-    from .models import CyclicModel, FamilyModel, LumpedDisc
 
     d = np.atleast_2d(np.asarray(deviations, dtype=float))
     eos = np.asarray(engine_orders, dtype=int)
@@ -364,7 +365,6 @@ def sensitivity(model, deviations, engine_order, band=None) -> Sensitivity:
     >>> sens.gradient.shape, bool(sens.tied.any())
     ((7, 2), False)
     """
-    from .response import forced_response
 
     d, single = as_deviations(deviations, model.n_blades)
     eos, single_eo = as_engine_orders(engine_order)

@@ -1,0 +1,71 @@
+"""``patopt evaluate``: the forced response of given patterns (``evaluate.json``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from patopt.engine.checks import as_deviations, check_finite_result
+from patopt.engine.response import forced_response
+from patopt.io.files import read_patterns, write_json_atomic
+from patopt.jobs.common import check_out, guard_memory
+from patopt.jobs.contract import resolve
+
+
+def evaluate_result(cfg, names, d, res) -> dict:
+    """The ``evaluate`` result: what ``patopt evaluate --json`` writes."""
+    model = cfg.model
+    eos = [int(e) for e in cfg.engine_orders]
+    return {
+        "config": str(cfg.path) if cfg.path is not None else None,
+        "model": type(model).__name__,
+        "n_blades": model.n_blades,
+        "engine_orders": eos,
+        "tuned_peak": {str(e): float(v) for e, v in zip(eos, res.tuned_peak)},
+        "tuned_peak_frequency": {str(e): float(v) for e, v in zip(eos, res.tuned_peak_frequency)},
+        "patterns": [
+            {
+                "name": names[b],
+                "deviations": d[b].tolist(),
+                "amplification": {
+                    str(e): float(res.amplification[b, i]) for i, e in enumerate(eos)
+                },
+                "peak_frequency": {
+                    str(e): float(res.peak_frequency[b, i]) for i, e in enumerate(eos)
+                },
+                "blade_peaks": {
+                    str(e): res.blade_peaks[b, :, i].tolist() for i, e in enumerate(eos)
+                },
+                "band": res.band[b].tolist(),
+            }
+            for b in range(len(names))
+        ],
+    }
+
+
+def prepare(cfg, options, base_dir):
+
+    model = cfg.model
+
+    if options.get("deviations"):
+        names, d = read_patterns(resolve(base_dir, options["deviations"]), model.n_blades)
+    else:
+        names, d = ["tuned"], np.zeros((1, model.n_blades))
+    as_deviations(d, model.n_blades)  # finite, in (-1, MAX_DEVIATION]: fails before any work
+    guard_memory(model, len(d), len(cfg.engine_orders), "--deviations")
+
+    def run(job, out_dir, progress, cancel):
+
+        if out_dir is not None:
+            check_out(job, out_dir)
+        res = forced_response(model, d, cfg.engine_orders, band=cfg.band)
+        check_finite_result("response", res.blade_peaks, names)
+        result = evaluate_result(cfg, names, d, res)
+        if out_dir is not None:
+            out = Path(out_dir)
+            out.mkdir(parents=True, exist_ok=True)
+            write_json_atomic(out / "evaluate.json", result)
+        return result
+
+    return run
