@@ -2,6 +2,11 @@
 
 Errors in the input (config, CSV, arguments) end the command with exit code 2 and one
 line on standard error, ``patopt: error: ...``, never a traceback.
+
+The parser is built from the job table (:data:`patopt.jobs.COMMANDS` names the same
+commands). This module and the package root are the two places that import the layers
+below on first use, inside the command functions: ``patopt --help`` must not load numpy,
+scipy and numba (``import patopt.jobs`` alone takes about 0.7 s).
 """
 
 from __future__ import annotations
@@ -266,7 +271,44 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help=_DEBUG)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
+    for add in (
+        _add_evaluate,
+        _add_run,
+        _add_study,
+        _add_pareto,
+        _add_mc,
+        _add_campbell,
+        _add_sequence,
+        _add_sensitivity,
+        _add_tolerance,
+        _add_serve,
+    ):
+        add(sub)
+    return parser
 
+
+def _add_resume(cmd) -> None:
+    """``--new``: the commands that resume from a stored study or checkpoint."""
+    cmd.add_argument(
+        "--new",
+        action="store_true",
+        help="start again instead of resuming the stored study or checkpoint (needed "
+        "when the model, objective or pattern space changed since it was made)",
+    )
+
+
+def _add_scheduler(cmd) -> None:
+    """``--scheduler``: the commands that can evaluate on a Dask cluster."""
+    cmd.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="evaluate on a Dask cluster: 'local' or e.g. tcp://host:8786 (needs pip "
+        "install 'patopt[dask]'); the same numbers as a local run",
+    )
+
+
+def _add_evaluate(sub) -> None:
+    """``patopt evaluate``: amplification factors of given patterns."""
     ev = _command(
         sub,
         "evaluate",
@@ -291,7 +333,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.add_argument("--json", metavar="OUT", help="write the results to this JSON file")
 
-    run = _command(
+
+def _add_run(sub) -> None:
+    """``patopt run``: an optuna study over a pattern family."""
+    cmd = _command(
         sub,
         "run",
         func=_run,
@@ -308,19 +353,24 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         config_help="TOML config with [model], [excitation], [pattern], [objective], [search]",
     )
-    run.add_argument(
+    cmd.add_argument(
         "--workers",
         type=int,
         metavar="K",
         help="K processes on one storage (overrides [search] workers)",
     )
-    run.add_argument(
+    cmd.add_argument(
         "--n-trials",
         type=int,
         metavar="N",
         help="total finished trials wanted (overrides [search] n_trials)",
     )
 
+    _add_resume(cmd)
+
+
+def _add_study(sub) -> None:
+    """``patopt study``: named patterns under the robust objectives."""
     _command(
         sub,
         "study",
@@ -334,7 +384,10 @@ def build_parser() -> argparse.ArgumentParser:
         config_help="TOML config with [model], [excitation] and [study]",
     )
 
-    pa = _command(
+
+def _add_pareto(sub) -> None:
+    """``patopt pareto``: blade types against robust response."""
+    cmd = _command(
         sub,
         "pareto",
         func=_pareto,
@@ -348,9 +401,15 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         config_help="TOML config with [model], [excitation], [pareto]",
     )
-    pa.add_argument("--workers", type=int, metavar="K", help="evaluate in K local processes")
+    cmd.add_argument("--workers", type=int, metavar="K", help="evaluate in K local processes")
 
-    mc = _command(
+    _add_resume(cmd)
+    _add_scheduler(cmd)
+
+
+def _add_mc(sub) -> None:
+    """``patopt mc``: Monte-Carlo statistics."""
+    cmd = _command(
         sub,
         "mc",
         func=_mc,
@@ -365,6 +424,13 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         config_help="TOML config with [model], [excitation] and [mc]",
     )
+    cmd.add_argument("--workers", type=int, metavar="K", help="evaluate in K local processes")
+    _add_resume(cmd)
+    _add_scheduler(cmd)
+
+
+def _add_campbell(sub) -> None:
+    """``patopt campbell``: tuned frequencies against rotation speed."""
     cb = _command(
         sub,
         "campbell",
@@ -380,14 +446,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     cb.add_argument("--max-speed", type=float, metavar="OMEGA", help="highest speed, rad/s")
     cb.add_argument("--n-speeds", type=int, metavar="S", help="number of speeds (default 31)")
-    mc.add_argument("--workers", type=int, metavar="K", help="evaluate in K local processes")
-    for cmd in (run, pa, mc):
-        cmd.add_argument(
-            "--new",
-            action="store_true",
-            help="start again instead of resuming the stored study or checkpoint (needed "
-            "when the model, objective or pattern space changed since it was made)",
-        )
+
+
+def _add_sequence(sub) -> None:
+    """``patopt sequence``: blade-assembly sequencing."""
     seq = _command(
         sub,
         "sequence",
@@ -412,13 +474,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="spares (serial, frequency or deviation, moment_weight) for an assembled disc "
         "(every blade of --blades has a fixed_slot)",
     )
-    for cmd in (pa, mc):
-        cmd.add_argument(
-            "--scheduler",
-            metavar="ADDRESS",
-            help="evaluate on a Dask cluster: 'local' or e.g. tcp://host:8786 (needs pip "
-            "install 'patopt[dask]'); the same numbers as a local run",
-        )
+
+
+def _add_sensitivity(sub) -> None:
+    """``patopt sensitivity``: exact dAF/dd per slot."""
     sens = _command(
         sub,
         "sensitivity",
@@ -436,6 +495,10 @@ def build_parser() -> argparse.ArgumentParser:
     sens.add_argument(
         "--deviations", metavar="FILE.csv", help="patterns (as for evaluate); default tuned"
     )
+
+
+def _add_tolerance(sub) -> None:
+    """``patopt tolerance``: the widest manufacturing tolerance."""
     tol = _command(
         sub,
         "tolerance",
@@ -461,8 +524,6 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="P",
         help="random mistuning: allowed P(AF > target) (default 0.01)",
     )
-    _add_serve(sub)
-    return parser
 
 
 def _one_line(text) -> str:

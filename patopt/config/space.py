@@ -199,75 +199,87 @@ def parse_pattern(section, n_blades: int) -> PatternSpace:
     check_pattern_params(family, fixed, n_blades, "pattern.fixed")
     search_raw = section.get("search")
     if search_raw is None:
-        search = {k: v for k, v in cls.SPACE.items() if k not in fixed}
-        if "harmonic" in search:
-            search["harmonic"] = Parameter(1, n_blades // 2, "int")
-        if "first_position" in search:
-            search["first_position"] = Parameter(0, n_blades - 1, "int")
-        if "period" in search:
-            search["period"] = Parameter(2, min(13, n_blades), "int")
-        if "n_damaged" in search:
-            search["n_damaged"] = Parameter(1, min(3, n_blades), "int")
-        if "levels" in search:
-            search["levels"] = Parameter(1, min(8, n_blades), "int")
+        search = _default_search(cls, fixed, n_blades)
     else:
         if not isinstance(search_raw, dict):
             raise ConfigError("pattern", "search", search_raw, "a table of parameter ranges")
-        search = {}
-        for key, value in search_raw.items():
-            where = "pattern.search"
-            if key not in names:
-                raise ConfigError(
-                    where,
-                    key,
-                    value,
-                    f"parameters of {family!r}: {', '.join(names)}",
-                    problem="unknown parameter",
-                )
-            if key in fixed:
-                raise ConfigError(
-                    where,
-                    key,
-                    value,
-                    "a parameter either fixed or searched",
-                    problem="also fixed",
-                )
-            default = cls.SPACE.get(key, Parameter())
-            rule = PATTERN_RULES.get(key, Rule("any"))
-            if isinstance(value, dict):
-                choices = value.get("choices")
-                if set(value) != {"choices"} or not isinstance(choices, list) or not choices:
-                    raise ConfigError(where, key, value, "[low, high] or {choices = [v1, v2, ...]}")
-                for c in choices:
-                    if rule.problem(c, ctx) is not None:
-                        raise ConfigError(
-                            where,
-                            key,
-                            value,
-                            "choices each " + rule.describe(ctx),
-                            problem=f"choice {c!r} not allowed",
-                        )
-                search[key] = Parameter(kind="choice", choices=tuple(choices))
-                continue
-            kind = default.kind if default.kind in ("int", "float") else "float"
-            if rule.kind == "int":
-                kind = "int"
-            pair = Rule("pair", items=Rule(kind), allowed=None)
-            if pair.problem(value, ctx) is not None:
-                raise ConfigError(
-                    where,
-                    key,
-                    value,
-                    f"[low, high] with low <= high, both {rule.describe(ctx)}, or "
-                    "{choices = [...]}",
-                )
-            for v in value:
-                if rule.problem(v, ctx) is not None:
-                    raise ConfigError(where, key, value, f"[low, high], both {rule.describe(ctx)}")
-            lo, hi = value
-            search[key] = Parameter(lo, hi, kind)
+        search = {
+            key: _searched(family, cls, names, fixed, key, value, ctx)
+            for key, value in search_raw.items()
+        }
     space = PatternSpace(family, dict(fixed), search)
-    # build the corners of the space now, so a bad value fails before any work
+    _check_corners(space, family, n_blades)
+    return space
+
+
+def _default_search(cls, fixed, n_blades) -> dict:
+    """The family's default ranges for every parameter not fixed, bounded by N."""
+    search = {k: v for k, v in cls.SPACE.items() if k not in fixed}
+    bounds = {
+        "harmonic": (1, n_blades // 2),
+        "first_position": (0, n_blades - 1),
+        "period": (2, min(13, n_blades)),
+        "n_damaged": (1, min(3, n_blades)),
+        "levels": (1, min(8, n_blades)),
+    }
+    for key, (lo, hi) in bounds.items():
+        if key in search:
+            search[key] = Parameter(lo, hi, "int")
+    return search
+
+
+def _searched(family, cls, names, fixed, key, value, ctx) -> Parameter:
+    """One ``[pattern.search]`` entry: ``[low, high]`` or ``{choices = [...]}``, checked."""
+    where = "pattern.search"
+    if key not in names:
+        raise ConfigError(
+            where,
+            key,
+            value,
+            f"parameters of {family!r}: {', '.join(names)}",
+            problem="unknown parameter",
+        )
+    if key in fixed:
+        raise ConfigError(
+            where, key, value, "a parameter either fixed or searched", problem="also fixed"
+        )
+    default = cls.SPACE.get(key, Parameter())
+    rule = PATTERN_RULES.get(key, Rule("any"))
+    if isinstance(value, dict):
+        choices = value.get("choices")
+        if set(value) != {"choices"} or not isinstance(choices, list) or not choices:
+            raise ConfigError(where, key, value, "[low, high] or {choices = [v1, v2, ...]}")
+        for c in choices:
+            if rule.problem(c, ctx) is not None:
+                raise ConfigError(
+                    where,
+                    key,
+                    value,
+                    "choices each " + rule.describe(ctx),
+                    problem=f"choice {c!r} not allowed",
+                )
+        return Parameter(kind="choice", choices=tuple(choices))
+    kind = default.kind if default.kind in ("int", "float") else "float"
+    if rule.kind == "int":
+        kind = "int"
+    pair = Rule("pair", items=Rule(kind), allowed=None)
+    if pair.problem(value, ctx) is not None:
+        raise ConfigError(
+            where,
+            key,
+            value,
+            f"[low, high] with low <= high, both {rule.describe(ctx)}, or {{choices = [...]}}",
+        )
+    for v in value:
+        if rule.problem(v, ctx) is not None:
+            raise ConfigError(where, key, value, f"[low, high], both {rule.describe(ctx)}")
+    lo, hi = value
+    return Parameter(lo, hi, kind)
+
+
+def _check_corners(space, family, n_blades) -> None:
+    """Build the patterns at both corners of the space now, so a bad value fails before
+    any work."""
     for end in (0, 1):
         probe = {
             k: (
@@ -275,14 +287,13 @@ def parse_pattern(section, n_blades: int) -> PatternSpace:
                 if p.kind == "choice"
                 else (p.low, p.high)[end]
             )
-            for k, p in search.items()
+            for k, p in space.search.items()
         }
         try:
             d = space.build(probe).deviations(n_blades)
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"[pattern]: {family} {probe}: {exc}") from None
         check_deviations(d, "pattern", f"{family} with {probe}")
-    return space
 
 
 #: Most random draws an objective may take per candidate.
@@ -329,60 +340,66 @@ def parse_objective(section, default_seed: int = 0, where: str = "[objective]"):
                 f"{', '.join(sorted(allowed))}"
             )
     s = dict(section)
-    rules = {
-        "n": Rule("int", ge=1, le=MAX_DRAWS),
-        "range": Rule("float", ge=0.0, lt=1.0),
-        "statistic": Rule(choices=tuple(obj_mod.STATISTICS)),
-        "q": Rule("float", gt=0.0, le=1.0),
-        "seed": Rule("int", ge=0),
-        "aggregate": Rule(choices=tuple(obj_mod.AGGREGATES)),
-        "resolution": Rule("float", gt=0.0, lt=1.0),
-        "base": Rule(choices=("perturbed", "permuted")),
-        "mode": Rule(choices=("sum", "max")),
-        "weight": Rule("float"),
-        "starts": Rule("int", ge=1),
-        "budget": Rule("int", ge=0),
-    }
     section_name = where.strip("[]").split("]")[0]
     prefix = where[len(section_name) + 2 :].strip()
-    for key, rule in rules.items():
+    for key, rule in _OBJECTIVE_RULES.items():
         if key in s:
             check_value(section_name, (prefix + " " + key).strip(), s[key], rule)
-    seed = s.get("seed", default_seed)
+    if kind == "composite":
+        return _composite(s, default_seed, where)
+    return _single_objective(kind, s, s.get("seed", default_seed), where)
+
+
+#: The rules of the ``[objective]`` keys (which kind takes which: ``_OBJ_KEYS``).
+_OBJECTIVE_RULES = {
+    "n": Rule("int", ge=1, le=MAX_DRAWS),
+    "range": Rule("float", ge=0.0, lt=1.0),
+    "statistic": Rule(choices=tuple(obj_mod.STATISTICS)),
+    "q": Rule("float", gt=0.0, le=1.0),
+    "seed": Rule("int", ge=0),
+    "aggregate": Rule(choices=tuple(obj_mod.AGGREGATES)),
+    "resolution": Rule("float", gt=0.0, lt=1.0),
+    "base": Rule(choices=("perturbed", "permuted")),
+    "mode": Rule(choices=("sum", "max")),
+    "weight": Rule("float"),
+    "starts": Rule("int", ge=1),
+    "budget": Rule("int", ge=0),
+}
+
+
+def _single_objective(kind, s, seed, where):
+    """A non-composite objective of checked keys ``s``."""
     common = {k: s[k] for k in ("statistic", "q", "aggregate") if k in s}
+    n, rng = s.get("n", 100), s.get("range", 0.005)
     if kind == "nominal":
         return obj_mod.Nominal(**common)
     if kind == "perturbed":
-        return obj_mod.Perturbed(
-            n=s.get("n", 100), range=s.get("range", 0.005), seed=seed, **common
-        )
+        return obj_mod.Perturbed(n=n, range=rng, seed=seed, **common)
     if kind == "permuted":
-        return obj_mod.Permuted(n=s.get("n", 100), seed=seed, **common)
+        return obj_mod.Permuted(n=n, seed=seed, **common)
     if kind == "robustness":
         inner = {k: s[k] for k in ("statistic", "q") if k in s}
         if s.get("base", "perturbed") == "perturbed":
-            base = obj_mod.Perturbed(
-                n=s.get("n", 100), range=s.get("range", 0.005), seed=seed, **inner
-            )
+            base = obj_mod.Perturbed(n=n, range=rng, seed=seed, **inner)
         else:
-            base = obj_mod.Permuted(n=s.get("n", 100), seed=seed, **inner)
+            base = obj_mod.Permuted(n=n, seed=seed, **inner)
         return obj_mod.Robustness(base, aggregate=s.get("aggregate", "max"))
     if kind == "worst_case":
-        n, starts = s.get("n", 100), s.get("starts", 4)
+        starts = s.get("starts", 4)
         if starts > n:
             raise ConfigError(f"{where} starts: must be <= n ({n}), got {starts!r}")
         return obj_mod.WorstCase(
-            range=s.get("range", 0.005),
-            starts=starts,
-            budget=s.get("budget", 60),
-            n=n,
-            seed=seed,
-            **common,
+            range=rng, starts=starts, budget=s.get("budget", 60), n=n, seed=seed, **common
         )
     if kind == "blade_types":
         return obj_mod.BladeTypes(resolution=s.get("resolution", 1e-4))
     if kind == "tolerance_range":
         return obj_mod.ToleranceRange()
+    raise AssertionError(kind)  # pragma: no cover - OBJECTIVE_KINDS is checked above
+
+
+def _composite(s, default_seed, where):
+    """``kind = "composite"``: weighted components of distinct kinds."""
     comps = s.get("components")
     if not isinstance(comps, list) or not comps or not all(isinstance(c, dict) for c in comps):
         raise ConfigError(

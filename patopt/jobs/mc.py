@@ -335,69 +335,12 @@ def run_mc(
     if checkpoints is None:
         checkpoints = CheckpointStore(out_dir / ".checkpoints")
     _checkpoint(checkpoints, checkpoint_name, mc_fingerprint(cfg, settings), new)
-
-    def cancelled():
-        return cancel is not None and cancel.is_set()
-
-    runner = make_runner(settings.workers, settings.scheduler)
-
-    def map_batches(batches):
-        if cancelled():
-            raise _Cancelled
-        if not isinstance(runner, SerialRunner):  # processes or Dask: a range at a time
-            return runner.map(evaluate_batch, [(model, b, eos, cfg.band) for b in batches])
-        out = []
-        for b in batches:  # serially: stop between batches
-            if cancelled():
-                raise _Cancelled
-            out.append(evaluate_batch(model, b, eos, cfg.band))
-        return out
-
-    t0 = time.perf_counter()
     log(
         f"Monte Carlo: {settings.n_samples} discs x {len(settings.ranges)} ranges x "
         f"{len(eos)} EOs on {type(model).__name__} (N = {model.n_blades})"
     )
-    shape = (len(eos), settings.n_samples, model.n_blades)
-    done: dict = {}
-    computed = 0
-    fresh = set()  # ranges computed in this run (the others came from the checkpoint)
-    try:
-        for i, r in enumerate(settings.ranges):
-            key = f"{checkpoint_name}.range_{float(r)!r}"
-            af = _load_range(checkpoints, key, shape)
-            if af is not None:
-                log(f"  range {i + 1}/{len(settings.ranges)} taken from the checkpoint")
-            else:
-                if cancelled():
-                    break
-                try:
-                    res = monte_carlo(
-                        model,
-                        [r],
-                        eos,
-                        settings.n_samples,
-                        settings.seed,
-                        settings.distribution,
-                        cfg.band,
-                        settings.batch_size,
-                        map_batches=map_batches,
-                    )
-                except _Cancelled:
-                    break
-                af = res.blade_af[0]
-                checkpoints.save_arrays(key, range=np.float64(r), blade_af=af)
-                computed += 1
-                fresh.add(key)
-            done[i] = af
-            if key not in fresh:  # taken from the checkpoint (logged above)
-                continue
-            el = time.perf_counter() - t0
-            n_left = len(settings.ranges) - i - 1
-            eta = el / max(computed, 1) * n_left if computed else 0.0
-            log(f"  range {i + 1}/{len(settings.ranges)} done, {el:.1f} s elapsed, ETA {eta:.1f} s")
-    finally:
-        runner.close()
+    t0 = time.perf_counter()
+    done, computed = _compute_ranges(cfg, settings, checkpoints, checkpoint_name, log, cancel)
     t_mc = time.perf_counter() - t0
     finished = sorted(done)
     complete = len(finished) == len(settings.ranges)
@@ -423,42 +366,19 @@ def run_mc(
     stat_settings = settings if complete else replace(settings, fit=False)
     mom, fits, sizes, exc, best = _statistics(result, stat_settings)
     t_stats = time.perf_counter() - t1
-
-    n, nb = settings.n_samples, model.n_blades
-    samples = pd.DataFrame(
-        {
-            "range": np.repeat(result.ranges, len(result.engine_orders) * n),
-            "engine_order": np.tile(np.repeat(result.engine_orders, n), len(result.ranges)),
-            "disc": np.tile(np.arange(n), len(result.ranges) * len(result.engine_orders)),
-            "max": result.disc_max.ravel(),
-            "mean": result.disc_mean.ravel(),
-            "min": result.disc_min.ravel(),
-        }
+    tables = [
+        ("summary.csv", summary),
+        ("samples.csv", _samples_table(result)),
+        ("moments.csv", mom),
+    ]
+    if complete:
+        tables += [("fits.csv", fits), ("sample_size.csv", sizes), ("exceedance.csv", exc)]
+    plots = _write_set(
+        out_dir, cfg, settings, result, tables, summary_markdown(summary, red), best, complete
     )
-    blades = pd.DataFrame(result.blade_af.reshape(-1, nb), columns=[f"b_{j}" for j in range(nb)])
-    samples = pd.concat([samples, blades], axis=1)
-    outset = OutputSet(out_dir, "mc")
-    try:
-        tables = [("summary.csv", summary), ("samples.csv", samples), ("moments.csv", mom)]
-        if complete:
-            tables += [("fits.csv", fits), ("sample_size.csv", sizes), ("exceedance.csv", exc)]
-        for name, table in tables:
-            outset.text(name, table.to_csv(index=False))
-        outset.text("summary.md", summary_markdown(summary, red))
-        plots = mc_report.plots(result, best, outset) if complete else []
-        outset.commit(
-            complete=complete,
-            config_hash=config_hash(cfg),
-            seed=settings.seed,
-            ranges_finished=[float(r) for r in result.ranges],
-            ranges_wanted=[float(r) for r in settings.ranges],
-        )
-    except BaseException:
-        outset.discard()
-        raise
     if complete:
         checkpoints.clear_prefix(checkpoint_name + ".")
-        rate = n * computed * len(eos) / t_mc
+        rate = settings.n_samples * computed * len(eos) / t_mc
         log(
             f"forced response {t_mc:.1f} s ({rate:,.0f} pattern x EO evaluations/s), "
             f"statistics {t_stats:.1f} s; wrote {out_dir}"
@@ -485,6 +405,107 @@ def run_mc(
         "plots": plots,
         "seconds": t_mc,
     }
+
+
+def _compute_ranges(cfg, settings, checkpoints, checkpoint_name, log, cancel):
+    """Every range's blade AFs, (n_eo, n_samples, N) each, from the checkpoint where it
+    has them; stops at ``cancel``. Returns ``({range index: AFs}, ranges computed)``."""
+    model, eos = cfg.model, list(cfg.engine_orders)
+
+    def cancelled():
+        return cancel is not None and cancel.is_set()
+
+    runner = make_runner(settings.workers, settings.scheduler)
+
+    def map_batches(batches):
+        if cancelled():
+            raise _Cancelled
+        if not isinstance(runner, SerialRunner):  # processes or Dask: a range at a time
+            return runner.map(evaluate_batch, [(model, b, eos, cfg.band) for b in batches])
+        out = []
+        for b in batches:  # serially: stop between batches
+            if cancelled():
+                raise _Cancelled
+            out.append(evaluate_batch(model, b, eos, cfg.band))
+        return out
+
+    t0 = time.perf_counter()
+    shape = (len(eos), settings.n_samples, model.n_blades)
+    done: dict = {}
+    computed = 0
+    n_ranges = len(settings.ranges)
+    try:
+        for i, r in enumerate(settings.ranges):
+            key = f"{checkpoint_name}.range_{float(r)!r}"
+            af = _load_range(checkpoints, key, shape)
+            if af is not None:
+                log(f"  range {i + 1}/{n_ranges} taken from the checkpoint")
+                done[i] = af
+                continue
+            if cancelled():
+                break
+            try:
+                res = monte_carlo(
+                    model,
+                    [r],
+                    eos,
+                    settings.n_samples,
+                    settings.seed,
+                    settings.distribution,
+                    cfg.band,
+                    settings.batch_size,
+                    map_batches=map_batches,
+                )
+            except _Cancelled:
+                break
+            done[i] = res.blade_af[0]
+            checkpoints.save_arrays(key, range=np.float64(r), blade_af=done[i])
+            computed += 1
+            el = time.perf_counter() - t0
+            eta = el / computed * (n_ranges - i - 1)
+            log(f"  range {i + 1}/{n_ranges} done, {el:.1f} s elapsed, ETA {eta:.1f} s")
+    finally:
+        runner.close()
+    return done, computed
+
+
+def _samples_table(result) -> pd.DataFrame:
+    """``samples.csv``: one row per range, engine order and disc, with every blade's AF."""
+    n_r, n_e, n, nb = result.blade_af.shape
+    samples = pd.DataFrame(
+        {
+            "range": np.repeat(result.ranges, n_e * n),
+            "engine_order": np.tile(np.repeat(result.engine_orders, n), n_r),
+            "disc": np.tile(np.arange(n), n_r * n_e),
+            "max": result.disc_max.ravel(),
+            "mean": result.disc_mean.ravel(),
+            "min": result.disc_min.ravel(),
+        }
+    )
+    blades = pd.DataFrame(result.blade_af.reshape(-1, nb), columns=[f"b_{j}" for j in range(nb)])
+    return pd.concat([samples, blades], axis=1)
+
+
+def _write_set(out_dir, cfg, settings, result, tables, markdown, best, complete) -> list:
+    """Stage the tables, the Markdown summary and (when complete) the plots; commit the
+    manifest last. Returns the plot file names."""
+    outset = OutputSet(out_dir, "mc")
+    try:
+        for name, table in tables:
+            outset.text(name, table.to_csv(index=False))
+        outset.text("summary.md", markdown)
+        plots = mc_report.plots(result, best, outset) if complete else []
+        outset.commit(
+            complete=complete,
+            config_hash=config_hash(cfg),
+            seed=settings.seed,
+            ranges_finished=[float(r) for r in result.ranges],
+            ranges_wanted=[float(r) for r in settings.ranges],
+        )
+    except BaseException:
+        outset.discard()
+        raise
+    return plots
 
 
 # -- the job -----------------------------------------------------------------------------

@@ -123,59 +123,7 @@ def parse_pareto(raw: dict, n_blades: int) -> dict:
         required="needs pop_size, n_generations, seed",
     )
     sec = section(raw, "pareto", PARETO_KEYS, missing="needs pop_size, n_generations, seed")
-
-    def bad(key):
-        return ConfigError(f"[pareto] {key}: must be {PARETO_KEYS[key]}, got {sec[key]!r}")
-
-    fams = sec.get("families", ["pseudo_harmonic", "pseudo_linear", "n_periodic"])
-    if not (isinstance(fams, list) and fams and all(f in PARETO_FAMILIES for f in fams)):
-        raise ConfigError(f"[pareto] families: must be {PARETO_KEYS['families']}, got {fams!r}")
-    space_kw = {"families": tuple(dict.fromkeys(fams))}
-    amp = sec.get("amplitude", [0.005, 0.4])
-    if isinstance(amp, dict):
-        ch = amp.get("choices")
-        if set(amp) != {"choices"} or not (
-            isinstance(ch, list) and ch and all(is_number(c) and 0 <= c < 1 for c in ch)
-        ):
-            raise bad("amplitude")
-        space_kw.update(amplitude=tuple(float(c) for c in ch), amplitude_choices=True)
-    elif _pair(amp, low=0) and amp[1] < 1:
-        space_kw["amplitude"] = (float(amp[0]), float(amp[1]))
-    else:
-        raise bad("amplitude")
-    for key, ints, low in (
-        ("blade_types", True, 1),
-        ("harmonic", True, 1),
-        ("phase", False, None),
-        ("n_damaged", True, 1),
-    ):
-        if key in sec:
-            if not _pair(sec[key], ints, low):
-                raise bad(key)
-            space_kw[key] = tuple(sec[key])
-    if "harmonic" not in sec:
-        space_kw["harmonic"] = (1, n_blades // 2)
-    if "damaged_base" in sec:
-        if not (is_number(sec["damaged_base"]) and 0 <= sec["damaged_base"] < 1):
-            raise bad("damaged_base")
-        space_kw["damaged_base"] = float(sec["damaged_base"])
-    checks = {
-        "pop_size": lambda v: is_int(v, 4),
-        "n_generations": lambda v: is_int(v, 1),
-        "seed": lambda v: is_int(v, 0),
-        "maximize_tolerance_range": lambda v: isinstance(v, bool),
-        "max_nominal_af": lambda v: is_number(v) and v > 0,
-        "min_tolerance_range": lambda v: is_number(v) and v >= 0,
-        "hv_reference": lambda v: (
-            isinstance(v, list) and len(v) in (2, 3) and all(map(is_number, v))
-        ),
-        "random_reference_samples": lambda v: is_int(v, 1),
-        "workers": lambda v: is_int(v, 1),
-        "chunks": lambda v: is_int(v, 1),
-    }
-    for key, ok in checks.items():
-        if key in sec and not ok(sec[key]):
-            raise bad(key)
+    space_kw = _space_keywords(sec, n_blades)
     seed = sec.get("seed", 0)
     space_kw["seed"] = seed
     kw = {
@@ -205,6 +153,39 @@ def parse_pareto(raw: dict, n_blades: int) -> dict:
         # [pareto] workers, else the [compute] workers every command reads, else 1
         "workers": sec.get("workers", _compute_workers(raw)),
     }
+
+
+def _space_keywords(sec, n_blades) -> dict:
+    """The :class:`ParetoSpace` keywords of a ``[pareto]`` section that
+    :class:`ParetoSection` has checked (families, amplitude, the integer ranges)."""
+
+    def bad(key):
+        return ConfigError(f"[pareto] {key}: must be {PARETO_KEYS[key]}, got {sec[key]!r}")
+
+    fams = sec.get("families", ["pseudo_harmonic", "pseudo_linear", "n_periodic"])
+    space_kw = {"families": tuple(dict.fromkeys(fams))}
+    amp = sec.get("amplitude", [0.005, 0.4])
+    if isinstance(amp, dict):
+        space_kw.update(amplitude=tuple(float(c) for c in amp["choices"]), amplitude_choices=True)
+    elif _pair(amp, low=0) and amp[1] < 1:
+        space_kw["amplitude"] = (float(amp[0]), float(amp[1]))
+    else:
+        raise bad("amplitude")
+    for key, ints, low in (
+        ("blade_types", True, 1),
+        ("harmonic", True, 1),
+        ("phase", False, None),
+        ("n_damaged", True, 1),
+    ):
+        if key in sec:
+            if not _pair(sec[key], ints, low):
+                raise bad(key)
+            space_kw[key] = tuple(sec[key])
+    if "harmonic" not in sec:
+        space_kw["harmonic"] = (1, n_blades // 2)
+    if "damaged_base" in sec:
+        space_kw["damaged_base"] = float(sec["damaged_base"])
+    return space_kw
 
 
 def _compute_workers(raw) -> int:
@@ -325,16 +306,10 @@ def run_pareto(
     gen = state["generation"]
     if not len(res.front) and not res.complete:
         saved = "no generation finished (nothing written); rerun the same command to start again"
-        return {
-            "front": res.front,
-            "history": res.history,
-            "seconds": res.seconds,
-            "complete": False,
-            "saved": saved,
-        }
+        return _result(res.front, res, False, saved)
     front = res.front.copy()
-    if res.complete:
-        front["random_reference"] = random_reference(
+    front["random_reference"] = (
+        random_reference(
             cfg.model,
             cfg.engine_orders,
             front["tolerance_range"],
@@ -343,8 +318,42 @@ def run_pareto(
             cfg.band,
             getattr(objective, "range", 0.0),
         )
-    else:
-        front["random_reference"] = np.nan
+        if res.complete
+        else np.nan
+    )
+    _write_set(out, cfg, res, front, kw["seed"], gen, n_gen)
+    if not res.complete:
+        saved = (
+            f"{gen}/{n_gen} generations finished (checkpoint in {checkpoints.location}); "
+            "wrote their "
+            f"pareto.csv, history.csv and evaluations.csv (pareto.manifest.json: complete "
+            "false); rerun the same command to resume"
+        )
+        return _result(front, res, False, saved)
+    checkpoints.clear(CHECKPOINT)
+    n_eval = int(res.history["evaluations"].iloc[-1]) if len(res.history) else 0
+    designs = len(res.evaluations)
+    per_s = designs * getattr(objective, "n", 1) * len(cfg.engine_orders) / res.seconds
+    log(
+        f"{n_eval} evaluations ({designs} distinct designs) in {res.seconds:.1f} s: "
+        f"{designs / res.seconds:.1f} designs/s, {per_s:,.0f} pattern x EO evaluations/s; "
+        f"front of {len(front)}; wrote {out}"
+    )
+    return _result(front, res, True, f"all {gen} generations; wrote {out}")
+
+
+def _result(front, res, complete: bool, saved: str) -> dict:
+    return {
+        "front": front,
+        "history": res.history,
+        "seconds": res.seconds,
+        "complete": complete,
+        "saved": saved,
+    }
+
+
+def _write_set(out, cfg, res, front, seed, gen, n_gen) -> None:
+    """Stage the tables (and the plot when complete); commit the manifest last."""
     outset = OutputSet(out, "pareto")
     try:
         outset.text("pareto.csv", front.to_csv(index=False))
@@ -355,43 +364,13 @@ def run_pareto(
         outset.commit(
             complete=res.complete,
             config_hash=config_hash(cfg),
-            seed=kw["seed"],
+            seed=seed,
             generations_finished=gen,
             generations_wanted=n_gen,
         )
     except BaseException:
         outset.discard()
         raise
-    if not res.complete:
-        saved = (
-            f"{gen}/{n_gen} generations finished (checkpoint in {checkpoints.location}); "
-            "wrote their "
-            f"pareto.csv, history.csv and evaluations.csv (pareto.manifest.json: complete "
-            "false); rerun the same command to resume"
-        )
-        return {
-            "front": front,
-            "history": res.history,
-            "seconds": res.seconds,
-            "complete": False,
-            "saved": saved,
-        }
-    checkpoints.clear(CHECKPOINT)
-    n_eval = int(res.history["evaluations"].iloc[-1]) if len(res.history) else 0
-    designs = len(res.evaluations)
-    per_s = designs * getattr(objective, "n", 1) * len(cfg.engine_orders) / res.seconds
-    log(
-        f"{n_eval} evaluations ({designs} distinct designs) in {res.seconds:.1f} s: "
-        f"{designs / res.seconds:.1f} designs/s, {per_s:,.0f} pattern x EO evaluations/s; "
-        f"front of {len(front)}; wrote {out}"
-    )
-    return {
-        "front": front,
-        "history": res.history,
-        "seconds": res.seconds,
-        "complete": True,
-        "saved": f"all {gen} generations; wrote {out}",
-    }
 
 
 def front_table(front) -> str:

@@ -177,6 +177,20 @@ def _best_result(cfg, study, objective, space, search, storage_desc, n_done) -> 
     }
 
 
+def _search_settings(raw, workers, n_trials) -> SearchSettings:
+    """``[search]`` with the command line's overrides and ``[compute] workers``."""
+    search = parse_search(raw.get("search"))
+    compute = raw.get("compute") if isinstance(raw.get("compute"), dict) else {}
+    given = raw.get("search") if isinstance(raw.get("search"), dict) else {}
+    if workers is None and "workers" not in given and "workers" in compute:
+        workers = compute["workers"]  # [compute] workers, as in mc and pareto
+    if workers is not None:
+        search = SearchSettings(**{**search.__dict__, "workers": workers})
+    if n_trials is not None:
+        search = SearchSettings(**{**search.__dict__, "n_trials": n_trials})
+    return search
+
+
 def run_config(
     cfg,
     out_dir: Path | None = None,
@@ -219,15 +233,7 @@ def run_config(
     log = log or (lambda m: print(m, file=sys.stderr, flush=True))
     raw = cfg.raw
     model = cfg.model
-    search = parse_search(raw.get("search"))
-    compute = raw.get("compute") if isinstance(raw.get("compute"), dict) else {}
-    given = raw.get("search") if isinstance(raw.get("search"), dict) else {}
-    if workers is None and "workers" not in given and "workers" in compute:
-        workers = compute["workers"]  # [compute] workers, as in mc and pareto
-    if workers is not None:
-        search = SearchSettings(**{**search.__dict__, "workers": workers})
-    if n_trials is not None:
-        search = SearchSettings(**{**search.__dict__, "n_trials": n_trials})
+    search = _search_settings(raw, workers, n_trials)
     space = parse_pattern(raw.get("pattern"), model.n_blades)
     objective = parse_objective(raw.get("objective"), default_seed=search.seed)
     resolution = raw.get("pattern", {}).get("resolution", 1e-4)

@@ -25,6 +25,7 @@ from patopt.io.outputs import OutputSet, config_hash, recover
 from patopt.jobs.arrangements import arrangement_spec, resolve_arrangements
 from patopt.jobs.common import check_out, guard_memory, log_lines
 from patopt.patterns import FAMILIES, make_pattern
+from patopt.reports import study as study_report
 from patopt.sequencing.search import worst_arrangement
 
 #: Most random draws of ``[study] n``.
@@ -142,33 +143,9 @@ def study_config(cfg, out_dir: Path | None = None, log=None, cancel=None) -> pd.
 
     log = log or (lambda m: print(m, file=sys.stderr, flush=True))
     section = cfg.raw.get("study")
-    base = cfg.path.parent if cfg.path is not None else None
-    pats = parse_study(section, cfg.model.n_blades, base, cfg.raw)
-    specs = [p[1] for p in pats if not isinstance(p[1], np.ndarray)]
-    if specs:
-        resolved = iter(resolve_arrangements(specs, cfg, log))
-        pats = [(k, v if isinstance(v, np.ndarray) else next(resolved)) for k, v in pats]
-    n = section.get("n", 100)
-    rng_ = section.get("range", 0.005)
-    seed = section.get("seed", 0)
-    if not (is_int(n, 1) and is_number(rng_) and 0 <= rng_ < 1 and is_int(seed, 0)):
-        raise ConfigError(
-            f"[study]: n must be an integer >= 1, range in [0, 1), seed >= 0; got "
-            f"n={n!r}, range={rng_!r}, seed={seed!r}"
-        )
-    if not isinstance(section.get("worst_case", True), bool):
-        raise ConfigError(
-            f"[study] worst_case: must be true or false, got {section['worst_case']!r}"
-        )
-    starts, budget = section.get("starts", 4), section.get("budget", 60)
-    if not (is_int(starts, 1) and is_int(budget, 0)):
-        raise ConfigError(
-            f"[study]: starts must be an integer >= 1 and budget >= 0; got "
-            f"starts={starts!r}, budget={budget!r}"
-        )
+    names, d = _study_patterns(cfg, section, log)
+    n, rng_, seed, starts, budget = _study_numbers(section)
     eos = [int(e) for e in cfg.engine_orders]
-    names = [p[0] for p in pats]
-    d = np.array([p[1] for p in pats])
     t0 = time.perf_counter()
     nominal = obj_mod.Nominal().evaluate(cfg.model, d, eos, cfg.band).per_eo
     if cancelled():
@@ -196,48 +173,84 @@ def study_config(cfg, out_dir: Path | None = None, log=None, cancel=None) -> pd.
             cols[f"{e}EO searched worst"] = worst.worst[:, k]
             cols[f"{e}EO searched/sampled"] = worst.worst[:, k] / worst.sampled[:, k]
     if section.get("worst_case", True) and section.get("permutations", True):
-        # the worst rearrangement of each pattern's blades, searched from the worst
-        # of the same draws as the "permuted" column (sequencing's order search)
-
         budget_p = section.get("permutation_budget", 10 * cfg.model.n_blades)
+        searched = _worst_arrangements(cfg, d, eos, permuted, n, seed, starts, budget_p, cancelled)
+        if searched is None:
+            return None
         for k, e in enumerate(eos):
-            searched = []
-            for b in range(len(d)):
-                if cancelled():
-                    return None
-                w, _, _ = worst_arrangement(
-                    cfg.model,
-                    d[b],
-                    e,
-                    n=n,
-                    seed=seed,
-                    starts=min(starts, n),
-                    budget=budget_p,
-                    band=cfg.band,
-                )
-                searched.append(max(w, permuted[b, k]))
-            searched = np.array(searched)
-            cols[f"{e}EO permuted searched"] = searched
-            cols[f"{e}EO permuted searched/sampled"] = searched / permuted[:, k]
+            cols[f"{e}EO permuted searched"] = searched[:, k]
+            cols[f"{e}EO permuted searched/sampled"] = searched[:, k] / permuted[:, k]
     table = pd.DataFrame(cols)
     out = Path(out_dir) if out_dir is not None else cfg.output_directory
     out.mkdir(parents=True, exist_ok=True)
     recover(out, "study")
     outset = OutputSet(out, "study")
     outset.text("study.csv", table.to_csv(index=False))
-    md = ["| " + " | ".join(table.columns) + " |", "|---" * len(table.columns) + "|"]
-    for _, row in table.iterrows():
-        cells = [row["pattern"]] + [
-            f"{v:.1f}%" if "diff" in c else f"{v:.3f}" for c, v in row.items() if c != "pattern"
-        ]
-        md.append("| " + " | ".join(cells) + " |")
-    outset.text("study.md", "\n".join(md) + "\n")
+    outset.text("study.md", study_report.markdown(table))
     outset.commit(complete=True, config_hash=config_hash(cfg), seed=seed)
     log(
         f"{len(names)} patterns x {len(eos)} EOs, {n} draws each: {time.perf_counter() - t0:.1f} s;"
         f" wrote {out / 'study.csv'} and study.md"
     )
     return table
+
+
+def _study_patterns(cfg, section, log):
+    """The names and (n_patterns, N) deviations of ``[study] patterns``, with blade
+    arrangements (best, worst, listed orders of measured blades) resolved."""
+    base = cfg.path.parent if cfg.path is not None else None
+    pats = parse_study(section, cfg.model.n_blades, base, cfg.raw)
+    specs = [p[1] for p in pats if not isinstance(p[1], np.ndarray)]
+    if specs:
+        resolved = iter(resolve_arrangements(specs, cfg, log))
+        pats = [(k, v if isinstance(v, np.ndarray) else next(resolved)) for k, v in pats]
+    return [p[0] for p in pats], np.array([p[1] for p in pats])
+
+
+def _study_numbers(section):
+    """``n, range, seed, starts, budget`` of ``[study]``, checked."""
+    n = section.get("n", 100)
+    rng_ = section.get("range", 0.005)
+    seed = section.get("seed", 0)
+    if not (is_int(n, 1) and is_number(rng_) and 0 <= rng_ < 1 and is_int(seed, 0)):
+        raise ConfigError(
+            f"[study]: n must be an integer >= 1, range in [0, 1), seed >= 0; got "
+            f"n={n!r}, range={rng_!r}, seed={seed!r}"
+        )
+    if not isinstance(section.get("worst_case", True), bool):
+        raise ConfigError(
+            f"[study] worst_case: must be true or false, got {section['worst_case']!r}"
+        )
+    starts, budget = section.get("starts", 4), section.get("budget", 60)
+    if not (is_int(starts, 1) and is_int(budget, 0)):
+        raise ConfigError(
+            f"[study]: starts must be an integer >= 1 and budget >= 0; got "
+            f"starts={starts!r}, budget={budget!r}"
+        )
+    return n, rng_, seed, starts, budget
+
+
+def _worst_arrangements(cfg, d, eos, permuted, n, seed, starts, budget, cancelled):
+    """(n_patterns, n_eo): the worst rearrangement of each pattern's blades, searched
+    from the worst of the same draws as the "permuted" column (sequencing's order
+    search); None when cancelled."""
+    searched = np.empty((len(d), len(eos)))
+    for k, e in enumerate(eos):
+        for b in range(len(d)):
+            if cancelled():
+                return None
+            w, _, _ = worst_arrangement(
+                cfg.model,
+                d[b],
+                e,
+                n=n,
+                seed=seed,
+                starts=min(starts, n),
+                budget=budget,
+                band=cfg.band,
+            )
+            searched[b, k] = max(w, permuted[b, k])
+    return searched
 
 
 # -- the job -----------------------------------------------------------------------------

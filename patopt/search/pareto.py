@@ -274,169 +274,243 @@ def pareto_search(
 
     if objective is None:  # the thesis' robust objective; any Objective-like works
         objective = Perturbed(n=100, range=0.005, seed=seed)
-    runner = runner or SerialRunner()
-    eos = [int(e) for e in engine_orders]
-    n = model.n_blades
-    n_obj = 3 if maximize_tolerance_range else 2
-    constraints = [c for c in (max_nominal_af, min_tolerance_range) if c is not None]
-    cache: dict = {}
-    rows: list = []
-    replay = {}
-    for rec in resume or ():
-        d = np.array([rec[f"d_{b}"] for b in range(n)], dtype=float)
-        replay[np.round(d, 12).tobytes()] = rec
+    search = _ParetoRun(
+        model,
+        engine_orders,
+        space,
+        objective=objective,
+        n_obj=3 if maximize_tolerance_range else 2,
+        max_nominal_af=max_nominal_af,
+        min_tolerance_range=min_tolerance_range,
+        band=band,
+        runner=runner or SerialRunner(),
+        chunks=chunks,
+        resolution=resolution,
+        cancel=cancel,
+        resume=resume,
+    )
+    ref = np.array(
+        hv_reference
+        if hv_reference is not None
+        else [3.0, space.blade_types[1] + 1.0] + ([0.0] if search.n_obj == 3 else []),
+        float,
+    )
+    callback = _Progress(search, HV(ref_point=ref), n_generations, progress, on_generation)
+    algorithm = MixedVariableGA(pop_size=pop_size, survival=RankAndCrowdingSurvival())
+    complete = True
+    try:
+        minimize(
+            _Problem(search),
+            algorithm,
+            ("n_gen", n_generations),
+            seed=seed,
+            callback=callback,
+            verbose=False,
+        )
+    except _Cancelled:
+        complete = False
+    return search.result(callback.history, time.perf_counter() - callback.t0, complete)
 
-    class _Cancelled(Exception):
-        pass
 
-    def evaluate(designs):
-        if cancel is not None and cancel.is_set():
+class _Cancelled(Exception):
+    """Raised inside pymoo's loop when the caller's cancel event is set."""
+
+
+class _ParetoRun:
+    """The state of one Pareto search: the cache of scored designs (replayed from a
+    resumed run where it has them), the constraints, and the result tables."""
+
+    def __init__(
+        self,
+        model,
+        engine_orders,
+        space,
+        *,
+        objective,
+        n_obj,
+        max_nominal_af,
+        min_tolerance_range,
+        band,
+        runner,
+        chunks,
+        resolution,
+        cancel,
+        resume,
+    ):
+        self.model, self.space, self.objective = model, space, objective
+        self.eos = [int(e) for e in engine_orders]
+        self.n = model.n_blades
+        self.n_obj = n_obj
+        self.max_nominal_af, self.min_tolerance_range = max_nominal_af, min_tolerance_range
+        self.constraints = [c for c in (max_nominal_af, min_tolerance_range) if c is not None]
+        self.band, self.runner, self.chunks, self.resolution = band, runner, chunks, resolution
+        self.cancel = cancel
+        self.cache: dict = {}
+        self.rows: list = []
+        self.replay = {}
+        for rec in resume or ():
+            d = np.array([rec[f"d_{b}"] for b in range(self.n)], dtype=float)
+            self.replay[np.round(d, 12).tobytes()] = rec
+
+    def evaluate(self, designs) -> list:
+        """The records of ``designs``, computing only those neither cached nor replayed."""
+        if self.cancel is not None and self.cancel.is_set():
             raise _Cancelled
-        devs = [design_deviations(x, space, n) for x in designs]
+        devs = [design_deviations(x, self.space, self.n) for x in designs]
         keys = [np.round(d, 12).tobytes() for d in devs]
-        todo = [i for i, k in enumerate(keys) if k not in cache]
         uniq = {}
-        for i in todo:
-            uniq.setdefault(keys[i], i)
+        for i, k in enumerate(keys):
+            if k not in self.cache:
+                uniq.setdefault(k, i)
         idx = list(uniq.values())
-        fresh = [i for i in idx if keys[i] not in replay]
-        if fresh:
-            batch = np.array([devs[i] for i in fresh])
-            parts = np.array_split(np.arange(len(fresh)), min(chunks, len(fresh)))
-            out = runner.map(score_batch, [(model, objective, batch[p], eos, band) for p in parts])
-            value = np.concatenate([o[0] for o in out])
-            per_eo = np.concatenate([o[1] for o in out])
-            nominal = np.concatenate([o[2] for o in out])
-            computed = {}
-            for j, i in enumerate(fresh):
-                d = devs[i]
-                computed[i] = {
-                    **design_params(designs[i]),
-                    "blade_types": count_blade_types(d, resolution),
-                    "objective": float(value[j]),
-                    "tolerance_range": float(d.max() - d.min()),
-                    "nominal": float(nominal[j].max()),
-                    **{f"robust_{e}EO": float(per_eo[j, k]) for k, e in enumerate(eos)},
-                    **{f"nominal_{e}EO": float(nominal[j, k]) for k, e in enumerate(eos)},
-                    **{f"d_{b}": float(d[b]) for b in range(n)},
-                }
+        fresh = [i for i in idx if keys[i] not in self.replay]
+        computed = self._score(fresh, designs, devs) if fresh else {}
         for i in idx:  # in the order of a run from scratch, replayed or computed
-            rec = replay[keys[i]] if keys[i] not in cache and keys[i] in replay else computed[i]
-            cache[keys[i]] = rec
-            rows.append(rec)
-        return [cache[k] for k in keys]
+            rec = self.replay[keys[i]] if keys[i] in self.replay else computed[i]
+            self.cache[keys[i]] = rec
+            self.rows.append(rec)
+        return [self.cache[k] for k in keys]
 
-    def objectives_of(recs):
+    def _score(self, fresh, designs, devs) -> dict:
+        batch = np.array([devs[i] for i in fresh])
+        parts = np.array_split(np.arange(len(fresh)), min(self.chunks, len(fresh)))
+        tasks = [(self.model, self.objective, batch[p], self.eos, self.band) for p in parts]
+        out = self.runner.map(score_batch, tasks)
+        value = np.concatenate([o[0] for o in out])
+        per_eo = np.concatenate([o[1] for o in out])
+        nominal = np.concatenate([o[2] for o in out])
+        computed = {}
+        for j, i in enumerate(fresh):
+            d = devs[i]
+            computed[i] = {
+                **design_params(designs[i]),
+                "blade_types": count_blade_types(d, self.resolution),
+                "objective": float(value[j]),
+                "tolerance_range": float(d.max() - d.min()),
+                "nominal": float(nominal[j].max()),
+                **{f"robust_{e}EO": float(per_eo[j, k]) for k, e in enumerate(self.eos)},
+                **{f"nominal_{e}EO": float(nominal[j, k]) for k, e in enumerate(self.eos)},
+                **{f"d_{b}": float(d[b]) for b in range(self.n)},
+            }
+        return computed
+
+    def objectives_of(self, recs) -> np.ndarray:
+        """(len(recs), n_obj): robust response, blade types (and -tolerance range)."""
         return np.array(
             [
-                [r["objective"], r["blade_types"]] + ([-r["tolerance_range"]] if n_obj == 3 else [])
+                [r["objective"], r["blade_types"]]
+                + ([-r["tolerance_range"]] if self.n_obj == 3 else [])
                 for r in recs
             ],
             float,
         )
 
-    class _Problem(Problem):
-        def __init__(self):
-            super().__init__(vars=space.variables(n), n_obj=n_obj, n_ieq_constr=len(constraints))
+    def violations(self, recs) -> np.ndarray:
+        """(len(recs), n_constraints): pymoo's G (<= 0 is feasible)."""
+        g = []
+        for r in recs:
+            row = []
+            if self.max_nominal_af is not None:
+                row.append(r["nominal"] - self.max_nominal_af)
+            if self.min_tolerance_range is not None:
+                row.append(self.min_tolerance_range - r["tolerance_range"])
+            g.append(row)
+        return np.array(g, dtype=float)
 
-        def _evaluate(self, X, out, *args, **kwargs):
-            recs = evaluate(list(X))
-            out["F"] = objectives_of(recs)
-            if constraints:
-                G = []
-                for r in recs:
-                    g = []
-                    if max_nominal_af is not None:
-                        g.append(r["nominal"] - max_nominal_af)
-                    if min_tolerance_range is not None:
-                        g.append(min_tolerance_range - r["tolerance_range"])
-                    G.append(g)
-                out["G"] = np.array(G, dtype=float)
-
-    ref = np.array(
-        hv_reference
-        if hv_reference is not None
-        else [3.0, space.blade_types[1] + 1.0] + ([0.0] if n_obj == 3 else []),
-        float,
-    )
-    hv = HV(ref_point=ref)
-    history = []
-    t0 = time.perf_counter()
-
-    def feasible(r):
+    def feasible(self, r) -> bool:
         ok = True
-        if max_nominal_af is not None:
-            ok &= r["nominal"] <= max_nominal_af
-        if min_tolerance_range is not None:
-            ok &= r["tolerance_range"] >= min_tolerance_range
-        return ok
+        if self.max_nominal_af is not None:
+            ok &= r["nominal"] <= self.max_nominal_af
+        if self.min_tolerance_range is not None:
+            ok &= r["tolerance_range"] >= self.min_tolerance_range
+        return bool(ok)
 
-    class _Progress(Callback):
-        def notify(self, algorithm):
-            ok = [r for r in rows if feasible(r)]
-            F = objectives_of(ok) if ok else np.zeros((0, n_obj))
-            front = F[non_dominated(F)] if len(F) else F
-            vol = float(hv(front)) if len(front) else 0.0
-            history.append(
-                {
-                    "generation": algorithm.n_gen,
-                    "evaluations": algorithm.evaluator.n_eval,
-                    "distinct_designs": len(rows),
-                    "front_size": len(front),
-                    "hypervolume": vol,
-                    "best_objective": float(F[:, 0].min()) if len(F) else np.nan,
-                    "min_blade_types": float(F[:, 1].min()) if len(F) else np.nan,
-                }
+    def front_of_rows(self):
+        """The feasible records' objectives and their non-dominated front."""
+        ok = [r for r in self.rows if self.feasible(r)]
+        F = self.objectives_of(ok) if ok else np.zeros((0, self.n_obj))
+        return F, (F[non_dominated(F)] if len(F) else F)
+
+    def result(self, history, seconds, complete) -> ParetoResult:
+        if not self.rows:
+            return ParetoResult(
+                front=pd.DataFrame(),
+                history=pd.DataFrame(history),
+                evaluations=pd.DataFrame(),
+                seconds=seconds,
+                complete=complete,
             )
-            if on_generation is not None:
-                on_generation(algorithm.n_gen, rows)
-            if progress:
-                el = time.perf_counter() - t0
-                eta = el / algorithm.n_gen * (n_generations - algorithm.n_gen)
-                print(
-                    f"  generation {algorithm.n_gen}/{n_generations}: "
-                    f"{algorithm.evaluator.n_eval} evaluations, front {len(front)}, "
-                    f"hypervolume {vol:.4f}, ETA {eta:.0f} s",
-                    file=sys.stderr,
-                    flush=True,
-                )
-
-    algorithm = MixedVariableGA(pop_size=pop_size, survival=RankAndCrowdingSurvival())
-    complete = True
-    try:
-        minimize(
-            _Problem(),
-            algorithm,
-            ("n_gen", n_generations),
-            seed=seed,
-            callback=_Progress(),
-            verbose=False,
-        )
-    except _Cancelled:
-        complete = False
-    if not rows:
+        evals = pd.DataFrame(self.rows)
+        evals["feasible"] = [self.feasible(r) for r in self.rows]
+        ok = evals[evals["feasible"]].reset_index(drop=True)
+        F = self.objectives_of(ok.to_dict("records")) if len(ok) else np.zeros((0, self.n_obj))
+        front = ok.iloc[non_dominated(F)] if len(ok) else ok
+        front = front.sort_values(["blade_types", "objective"]).reset_index(drop=True)
+        lead = ["family", "blade_types", "objective", "tolerance_range", "nominal"]
+        cols = lead + [c for c in front.columns if c not in lead]
         return ParetoResult(
-            front=pd.DataFrame(),
+            front=front[cols],
             history=pd.DataFrame(history),
-            evaluations=pd.DataFrame(),
-            seconds=time.perf_counter() - t0,
+            evaluations=evals,
+            seconds=seconds,
             complete=complete,
         )
-    evals = pd.DataFrame(rows)
-    evals["feasible"] = [feasible(r) for r in rows]
-    ok = evals[evals["feasible"]].reset_index(drop=True)
-    F = objectives_of(ok.to_dict("records")) if len(ok) else np.zeros((0, n_obj))
-    front = ok.iloc[non_dominated(F)] if len(ok) else ok
-    front = front.sort_values(["blade_types", "objective"]).reset_index(drop=True)
-    lead = ["family", "blade_types", "objective", "tolerance_range", "nominal"]
-    cols = lead + [c for c in front.columns if c not in lead]
-    return ParetoResult(
-        front=front[cols],
-        history=pd.DataFrame(history),
-        evaluations=evals,
-        seconds=time.perf_counter() - t0,
-        complete=complete,
-    )
+
+
+class _Problem(Problem):
+    """pymoo's view of a :class:`_ParetoRun`."""
+
+    def __init__(self, search: _ParetoRun):
+        self.search = search
+        super().__init__(
+            vars=search.space.variables(search.n),
+            n_obj=search.n_obj,
+            n_ieq_constr=len(search.constraints),
+        )
+
+    def _evaluate(self, X, out, *args, **kwargs):
+        recs = self.search.evaluate(list(X))
+        out["F"] = self.search.objectives_of(recs)
+        if self.search.constraints:
+            out["G"] = self.search.violations(recs)
+
+
+class _Progress(Callback):
+    """After each generation: the history row, the checkpoint hook, a progress line."""
+
+    def __init__(self, search: _ParetoRun, hv, n_generations, progress, on_generation):
+        super().__init__()
+        self.search, self.hv, self.n_generations = search, hv, n_generations
+        self.progress, self.on_generation = progress, on_generation
+        self.history: list = []
+        self.t0 = time.perf_counter()
+
+    def notify(self, algorithm):
+        F, front = self.search.front_of_rows()
+        vol = float(self.hv(front)) if len(front) else 0.0
+        self.history.append(
+            {
+                "generation": algorithm.n_gen,
+                "evaluations": algorithm.evaluator.n_eval,
+                "distinct_designs": len(self.search.rows),
+                "front_size": len(front),
+                "hypervolume": vol,
+                "best_objective": float(F[:, 0].min()) if len(F) else np.nan,
+                "min_blade_types": float(F[:, 1].min()) if len(F) else np.nan,
+            }
+        )
+        if self.on_generation is not None:
+            self.on_generation(algorithm.n_gen, self.search.rows)
+        if self.progress:
+            el = time.perf_counter() - self.t0
+            eta = el / algorithm.n_gen * (self.n_generations - algorithm.n_gen)
+            print(
+                f"  generation {algorithm.n_gen}/{self.n_generations}: "
+                f"{algorithm.evaluator.n_eval} evaluations, front {len(front)}, "
+                f"hypervolume {vol:.4f}, ETA {eta:.0f} s",
+                file=sys.stderr,
+                flush=True,
+            )
 
 
 def random_reference(
