@@ -95,7 +95,8 @@ class ReducedModel(BladedDiscModel):
         Families the default excitation band targets (default: the source model's
         family if kept, else all families in ``band`` or all kept families).
     accurate_range : float
-        Largest |deviation| treated as accurate (default 0.40, see the README table).
+        Largest ``|deviation|`` treated as accurate (default 0.40, measured in the FE
+        guide of the documentation).
     load_shapes : int, optional
         Mistuning load shapes (``Mb phi`` or ``Kb phi`` of the kept modes, leading
         singular vectors) per kept family whose static residuals, N vectors each, augment

@@ -230,7 +230,7 @@ class SequenceResult:
     nominal_amplification : dict of str to float
         Nominal AF of the arranged measured deviations, keyed by EO.
     unbalance : float
-        Residual static unbalance |U| (moment-weight unit).
+        Residual static unbalance ``|U|`` (moment-weight unit).
     balance_limit : float or None
     baselines : dict
         ``as_listed``, ``balance_only`` (same figures) and ``random`` (distribution of
@@ -494,12 +494,12 @@ def sequence(
     band : (float, float), optional
         Excitation band (model frequency unit).
     balance_limit : float, optional
-        Hard limit on the residual unbalance |U| (moment-weight unit); default: none.
+        Hard limit on the residual unbalance ``|U|`` (moment-weight unit); default: none.
     disc_unbalance : (magnitude, angle_deg) or complex
         The disc's own unbalance, added to the blades'.
     moment_weight_uncertainty : float
         Relative error ``U(-u, u)`` of each measured moment weight; the search keeps
-        |U| below the limit less the 95 % margin of :func:`weight_margin`.
+        ``|U|`` below the limit less the 95 % margin of :func:`weight_margin`.
     seed : int
     effort : float
         Search budget: ``effort * EVALS_PER_BLADE * N`` order evaluations per search.
