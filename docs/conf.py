@@ -56,6 +56,8 @@ nb_execution_raise_on_error = True
 nb_execution_timeout = 600
 nb_execution_show_tb = True
 nb_merge_streams = True
+# progress lines and the kernel's own warnings (tqdm without ipywidgets) are not examples
+nb_output_stderr = "remove"
 
 # -- API reference ---------------------------------------------------------------------
 autosummary_generate = True

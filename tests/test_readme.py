@@ -1,17 +1,111 @@
-"""Every Python block of the README runs (so the documentation cannot rot)."""
+"""The README and the documentation cannot rot.
 
+Every plain ``python`` block of the README and of ``docs/guides/*.md`` runs here (from the
+repository root); the pages of ``docs/`` with ``{code-cell}`` blocks are executed by the
+documentation build instead (``sphinx-build -W``, in CI), so no other page of ``docs/`` may
+hold a Python example that nothing runs. The config reference is generated from the
+settings; the check below makes sure it knows every settings section there is.
+"""
+
+import dataclasses
+import importlib
+import importlib.util
+import pkgutil
 import re
 
 import pytest
 from conftest import ROOT
 
-BLOCKS = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)
+import patopt
+
+DOCS = ROOT / "docs"
+_PLAIN = re.compile(r"```python\n(.*?)```", flags=re.S)
+SOURCES = [ROOT / "README.md", *sorted((DOCS / "guides").glob("*.md"))]
+BLOCKS = [
+    (f"{path.relative_to(ROOT)} block {i}", code)
+    for path in SOURCES
+    for i, code in enumerate(_PLAIN.findall(path.read_text()))
+]
 
 
-def test_readme_has_python_examples():
-    assert len(BLOCKS) >= 2
+def _pages():
+    return [p for p in DOCS.rglob("*.md") if "_build" not in p.parts and "generated" not in p.parts]
 
 
-@pytest.mark.parametrize("index", range(len(BLOCKS)))
-def test_readme_python_block_runs(index):
-    exec(compile(BLOCKS[index], f"README block {index}", "exec"), {})
+def test_readme_has_a_python_example():
+    assert any(name.startswith("README.md") for name, _ in BLOCKS)
+
+
+@pytest.mark.parametrize("index", range(len(BLOCKS)), ids=[name for name, _ in BLOCKS])
+def test_python_block_runs(index, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    name, code = BLOCKS[index]
+    exec(compile(code, name, "exec"), {})
+
+
+def test_every_python_example_of_the_docs_is_executed():
+    """A page outside docs/guides/ with a plain python block would be shown, not run."""
+    unexecuted = [
+        str(p.relative_to(ROOT))
+        for p in _pages()
+        if p.parent != DOCS / "guides"
+        and _PLAIN.search(p.read_text())
+        and "file_format: mystnb" not in p.read_text()
+    ]
+    executed_without_cells = [
+        str(p.relative_to(ROOT))
+        for p in _pages()
+        if "file_format: mystnb" in p.read_text() and "```{code-cell}" not in p.read_text()
+    ]
+    assert not unexecuted and not executed_without_cells, (unexecuted, executed_without_cells)
+    for p in _pages():
+        if "file_format: mystnb" in p.read_text():
+            assert not _PLAIN.search(p.read_text()), f"{p}: a plain python block, not run"
+
+
+def test_readme_links_resolve():
+    text = (ROOT / "README.md").read_text()
+    links = re.findall(r"\]\((docs/[^)#]+)\)", text)
+    assert links
+    missing = [link for link in links if not (ROOT / link).exists()]
+    assert not missing, missing
+
+
+def _config_reference():
+    spec = importlib.util.spec_from_file_location(
+        "config_reference", DOCS / "_ext" / "config_reference.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_config_reference_covers_every_settings_section():
+    """Every dataclass of patopt whose fields carry a validation rule is in the reference,
+    and every key of it (and of every registered model) appears in the generated page."""
+    ref = _config_reference()
+    listed = {cls for _, cls, _ in ref.DECLARATIVE}
+    found = set()
+    for info in pkgutil.walk_packages(patopt.__path__, "patopt."):
+        if info.name.startswith("patopt.service") or info.name == "patopt.__main__":
+            continue  # the service's settings are flags, not config keys; __main__ runs
+        module = importlib.import_module(info.name)
+        for obj in vars(module).values():
+            if (
+                isinstance(obj, type)
+                and dataclasses.is_dataclass(obj)
+                and obj.__module__ == info.name
+                and any("rule" in f.metadata for f in dataclasses.fields(obj))
+            ):
+                found.add(obj)
+    assert found - listed == set(), f"settings missing from the config reference: {found - listed}"
+    text = ref.markdown()
+    for _, cls, _ in ref.DECLARATIVE:
+        for f in dataclasses.fields(cls):
+            assert f"`{f.name}`" in text
+    from patopt.models.registry import MODEL_TYPES, model_schema
+
+    for name in MODEL_TYPES:
+        assert f'`type = "{name}"`' in text
+        for key in model_schema(name).kinds:
+            assert f"| `{key}` |" in text
