@@ -109,3 +109,42 @@ def test_config_reference_covers_every_settings_section():
         assert f'`type = "{name}"`' in text
         for key in model_schema(name).kinds:
             assert f"| `{key}` |" in text
+
+
+_COMMAND = re.compile(
+    r"(?:\.venv/bin/)?patopt (evaluate|run|study|pareto|mc|sequence|sensitivity|tolerance|campbell)"
+    r" (configs/[^\s`]+)([^`\n#]*)"
+)
+COMMAND_LINES = sorted(
+    {
+        " ".join([m.group(1), m.group(2), *re.sub(r"[\\\[\]]", " ", m.group(3)).split()])
+        for path in [ROOT / "README.md", *_pages()]
+        for m in _COMMAND.finditer(path.read_text())
+    }
+)
+
+
+def test_the_docs_show_command_lines():
+    assert len(COMMAND_LINES) >= 10, COMMAND_LINES
+
+
+@pytest.mark.parametrize("line", COMMAND_LINES)
+def test_documented_command_line_validates(line, monkeypatch):
+    """Every `patopt COMMAND configs/...` line of the README and the docs names a shipped
+    config, real flags and files, and passes all the validation the CLI does before
+    computing (the job's execute is replaced by a stop)."""
+    from patopt.cli import main
+    from patopt.jobs.contract import Job
+
+    class Validated(SystemExit):
+        pass
+
+    def stop(self, *args, **kwargs):
+        raise Validated(0)
+
+    monkeypatch.chdir(ROOT)
+    monkeypatch.setattr(Job, "execute", stop)
+    argv = line.split()
+    with pytest.raises(Validated):
+        code = main(argv)
+        pytest.fail(f"{line!r} ended with exit code {code} before computing")
