@@ -14,8 +14,9 @@ from what ``patopt.jobs.prepare`` accepts:
 - ``[objective]``: the kinds and the keys each reads;
 - ``[sequence]``: the fields and defaults of its settings.
 
-Use as a Sphinx extension (it writes the tables to ``docs/reference/_generated_config.md``
-when a build starts) or call
+The command-line reference comes from the CLI's own parser the same way
+(:func:`cli_markdown`). Use as a Sphinx extension (it writes the generated text to
+``docs/reference/_generated_*.md`` when a build starts) or call
 :func:`markdown` directly (``python docs/_ext/config_reference.py`` prints the page).
 """
 
@@ -260,17 +261,51 @@ def markdown() -> str:
     return "\n".join(out)
 
 
-#: Where the build writes the generated tables (``{include}``d by reference/config.md).
-GENERATED = "reference/_generated_config.md"
+def cli_markdown() -> str:
+    """Every ``patopt`` command with its usage line and its options, from the CLI's own
+    parser (:func:`patopt.cli.build_parser`), as MyST Markdown (headings at level 3)."""
+    import argparse
+
+    from patopt.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    out = []
+    for name, command in sub.choices.items():
+        usage = " ".join(command.format_usage().split())
+        out += [f"### `patopt {name}`", "", "```text", usage, "```", ""]
+        if command.description:
+            out += [" ".join(command.description.split()).replace("%%", "%"), ""]
+        rows = []
+        for action in command._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            flag = ", ".join(action.option_strings) or action.dest.upper()
+            if action.option_strings and action.nargs != 0:
+                flag += f" {action.metavar or action.dest.upper()}"
+            text = " ".join((action.help or "").split()).replace("%%", "%")
+            if "%(default)" in text:
+                text = text.replace("%(default)s", str(action.default))
+            rows.append((f"`{flag}`", text))
+        out += _table(("argument", "what"), rows) + [""]
+    return "\n".join(out)
+
+
+#: Where the build writes the generated pages' text (``{include}``d by reference/).
+GENERATED = {
+    "reference/_generated_config.md": markdown,
+    "reference/_generated_cli.md": cli_markdown,
+}
 
 
 def _write(app):
     from pathlib import Path
 
-    path = Path(app.srcdir) / GENERATED
-    text = markdown() + "\n"
-    if not path.exists() or path.read_text() != text:  # unchanged: no rebuild
-        path.write_text(text)
+    for name, make in GENERATED.items():
+        path = Path(app.srcdir) / name
+        text = make() + "\n"
+        if not path.exists() or path.read_text() != text:  # unchanged: no rebuild
+            path.write_text(text)
 
 
 def setup(app):
@@ -280,3 +315,4 @@ def setup(app):
 
 if __name__ == "__main__":
     print(markdown())
+    print(cli_markdown())
