@@ -3,8 +3,10 @@
 Every plain ``python`` block of the README and of ``docs/guides/*.md`` runs here (from the
 repository root); the pages of ``docs/`` with ``{code-cell}`` blocks are executed by the
 documentation build instead (``sphinx-build -W``, in CI), so no other page of ``docs/`` may
-hold a Python example that nothing runs. The config reference is generated from the
-settings; the check below makes sure it knows every settings section there is.
+hold a Python example that nothing runs. Every ``patopt COMMAND configs/...`` line shown
+passes the CLI's validation, and the docstrings' ``>>>`` examples (rendered in the API
+reference) run as doctests. The config reference is generated from the settings; a check
+below makes sure it knows every settings section there is.
 """
 
 import dataclasses
@@ -148,3 +150,30 @@ def test_documented_command_line_validates(line, monkeypatch):
     with pytest.raises(Validated):
         code = main(argv)
         pytest.fail(f"{line!r} ended with exit code {code} before computing")
+
+
+def _modules_with_examples():
+    import objectives
+
+    names = []
+    for package in (patopt, objectives):
+        prefix = package.__name__ + "."
+        for info in pkgutil.walk_packages(package.__path__, prefix):
+            spec = importlib.util.find_spec(info.name)
+            if spec.origin and ">>> " in open(spec.origin, encoding="utf-8").read():
+                names.append(info.name)
+        if ">>> " in open(package.__file__, encoding="utf-8").read():
+            names.append(package.__name__)
+    return sorted(names)
+
+
+@pytest.mark.parametrize("name", _modules_with_examples())
+def test_docstring_examples_run(name, monkeypatch):
+    """The ``>>>`` examples of the docstrings (shown in the API reference) run as doctests."""
+    import doctest
+
+    monkeypatch.chdir(ROOT)
+    module = importlib.import_module(name)
+    flags = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
+    result = doctest.testmod(module, optionflags=flags, report=True)
+    assert result.failed == 0, result  # (io.outputs marks its sketch +SKIP)
