@@ -177,3 +177,22 @@ def test_docstring_examples_run(name, monkeypatch):
     flags = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
     result = doctest.testmod(module, optionflags=flags, report=True)
     assert result.failed == 0, result  # (io.outputs marks its sketch +SKIP)
+
+
+def test_api_reference_lists_every_public_name():
+    """A name added to ``patopt.__all__`` or ``objectives.__all__`` must be added to the
+    API reference page too (submodules and constants aside)."""
+    import types
+
+    import objectives
+
+    text = (DOCS / "reference" / "api.md").read_text()
+    missing = []
+    for package in (patopt, objectives):
+        for name in package.__all__:
+            obj = getattr(package, name)
+            if isinstance(obj, types.ModuleType) or not callable(obj):
+                continue
+            if f"   {package.__name__}.{name}\n" not in text:
+                missing.append(f"{package.__name__}.{name}")
+    assert not missing, missing
