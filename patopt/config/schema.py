@@ -19,6 +19,8 @@ from patopt import models as _models  # noqa: F401  (registers the model types)
 from patopt.config.settings import Rule, parse_compute, parse_output, parse_section, setting
 from patopt.engine.response import _check_band
 from patopt.errors import ConfigError, label, show
+from patopt.io.headers import check_matrix_header
+from patopt.io.resolver import resolver_for
 from patopt.models.registry import MODEL_TYPES, model_schema
 
 if sys.version_info >= (3, 11):
@@ -37,6 +39,8 @@ __all__ = [
     "is_number",
     "is_int",
     "section",
+    "loads_toml",
+    "check_nesting",
 ]
 
 
@@ -150,21 +154,20 @@ def read_matrix(value, base: Path | None, where: str) -> np.ndarray:
     """
     if isinstance(value, str):
         name, _, key = value.partition("#")
-        path = Path(name)
-        if not path.is_absolute() and base is not None:
-            path = base / path
-        if not path.exists():
-            raise ConfigError(f"{where}: file {str(path)!r} does not exist")
-        if path.suffix not in MATRIX_SUFFIXES:
+        files = resolver_for(base)
+        if Path(name).suffix not in MATRIX_SUFFIXES:
             raise ConfigError(
-                f"{where}: file {str(path)!r} must end in one of {', '.join(MATRIX_SUFFIXES)}"
+                f"{where}: file {name!r} must end in one of {', '.join(MATRIX_SUFFIXES)}"
             )
+        path = files.path(name, where)  # the sandbox, a regular file, the size limit
+        check_matrix_header(path, where, files.show(path))
         try:
             return _read_matrix_file(path, key, where)
         except ConfigError:
             raise
-        except (ValueError, OSError, KeyError, IndexError) as exc:
-            raise ConfigError(f"{where}: cannot read {str(path)!r}: {exc}") from None
+        except (ValueError, OSError, KeyError, IndexError, EOFError) as exc:
+            shown = files.show(path)
+            raise ConfigError(f"{where}: cannot read {shown!r}: {files.detail(exc)}") from None
     try:
         return np.array(value, dtype=float)
     except (TypeError, ValueError):
@@ -304,12 +307,13 @@ def _check_value(where: str, value, kind: str, base: Path | None):
 
 
 def _sub_model(where: str, value, base: Path | None):
-    """A model named inside another (a reduced model's ``source``)."""
+    """A model named inside another (a reduced model's ``source``), one level deeper."""
+    files = resolver_for(base)
     if isinstance(value, str):
-        path = Path(value)
-        if not path.is_absolute() and base is not None:
-            path = base / path
-        value, base = {"file": path.name}, path.parent
+        path = files.locate(value, where)
+        value, base = {"file": path.name}, files.child(path, where)
+    else:
+        base = files.child(files.base / "source", where)
     try:
         return build_model(value, base)
     except ConfigError as exc:
@@ -370,20 +374,15 @@ def _with_model_file(section: dict, base: Path | None) -> dict:
     name = section["file"]
     if not isinstance(name, str) or not name:
         raise ConfigError(f"[model] file: must be a TOML file name, got {name!r}")
-    path = Path(name)
-    if not path.is_absolute() and base is not None:
-        path = base / path
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"[model] file: cannot read {str(path)!r}: {exc.strerror}") from None
-    try:
-        table = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"[model] file: {str(path)!r} is not valid TOML: {exc}") from None
+    files = resolver_for(base)
+    text = files.read_text(name, "[model] file", "a TOML file")
+    shown = files.show(files.locate(name, "[model] file"))
+    table = loads_toml(text, f"[model] file: {shown!r}")
     table = table.get("model", table)
+    if not isinstance(table, dict):
+        raise ConfigError(f"[model] file: {shown!r} must hold a [model] table")
     if "file" in table:
-        raise ConfigError(f"[model] file: {str(path)!r} must not name another file")
+        raise ConfigError(f"[model] file: {shown!r} must not name another file")
     merged = {**table, **{k: v for k, v in section.items() if k != "file"}}
     return merged
 
@@ -476,19 +475,36 @@ def load_config(path, sections=SECTIONS) -> Config:
         A missing file, invalid TOML, or a bad key or value (the message names it).
     """
     path = Path(path)
-    if not path.exists():
-        raise ConfigError(f"config file {str(path)!r} does not exist")
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except OSError as exc:
-        reason = exc.strerror or str(exc)
-        raise ConfigError(f"config file {str(path)!r}: cannot read it: {reason}") from None
-    except UnicodeDecodeError as exc:
-        raise ConfigError(
-            f"config file {str(path)!r}: not UTF-8 text (byte {exc.start}); a config is TOML"
-        ) from None
+    files = resolver_for(None)
+    text = files.read_text(path, "config file", "a TOML config")
+    raw = loads_toml(text, f"config file {files.show(path)!r}")
+    return parse_config(raw, base=path.parent, sections=sections, path=path)
+
+
+#: the deepest nesting of tables and arrays a config may have
+MAX_NESTING = 32
+
+
+def loads_toml(text: str, where: str) -> dict:
+    """Parse TOML text; invalid or too deeply nested text is a ConfigError naming ``where``."""
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config file {path}: not valid TOML: {exc}") from None
-    return parse_config(raw, base=path.parent, sections=sections, path=path)
+        raise ConfigError(f"{where}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{where}: nested more than {MAX_NESTING} levels deep") from None
+    check_nesting(raw, where)
+    return raw
+
+
+def check_nesting(value, where: str, limit: int = MAX_NESTING) -> None:
+    """Refuse tables and arrays nested more than ``limit`` levels deep (iteratively)."""
+    stack = [(value, 0)]
+    while stack:
+        v, d = stack.pop()
+        if d > limit:
+            raise ConfigError(f"{where}: nested more than {limit} levels deep; allowed: {limit}")
+        if isinstance(v, dict):
+            stack.extend((x, d + 1) for x in v.values())
+        elif isinstance(v, list):
+            stack.extend((x, d + 1) for x in v)

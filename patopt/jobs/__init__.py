@@ -28,7 +28,14 @@ from patopt.jobs import (
     study,
     tolerance,
 )
-from patopt.jobs.contract import Job, check_options, read_config, resolve, stderr_progress
+from patopt.jobs.contract import (
+    Job,
+    check_config_counts,
+    check_options,
+    read_config,
+    resolve,
+    stderr_progress,
+)
 
 __all__ = ["COMMANDS", "Job", "prepare", "read_config", "resolve", "stderr_progress"]
 
@@ -68,11 +75,12 @@ def prepare(command: str, config, *, base_dir=None, options=None) -> Job:
     """
     if command not in COMMANDS:
         raise ConfigError(f"command: got {command!r}; allowed: {', '.join(sorted(COMMANDS))}")
+    options = dict(options or {})
+    check_options(options, command)
     cfg = read_config(config, base_dir)
+    check_config_counts(cfg.raw)
     if base_dir is None:
         base_dir = cfg.path.parent if cfg.path is not None else Path.cwd()
-    options = dict(options or {})
-    check_options(options)
     try:
         run_fn = COMMANDS[command].prepare(cfg, options, Path(base_dir))
     except ConfigError:

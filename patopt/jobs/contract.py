@@ -30,15 +30,28 @@ Contract (used by the CLI and the service)
 
 from __future__ import annotations
 
+import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from patopt.config import SECTIONS, Config, ConfigError, load_config, parse_config, tomllib
+from patopt.config import SECTIONS, Config, ConfigError, load_config, parse_config
+from patopt.config.schema import check_nesting, loads_toml
 from patopt.config.settings import Rule, check_value
+from patopt.errors import label
 from patopt.io.checkpoints import CheckpointStore
+from patopt.io.resolver import current_sandbox, resolver_for
 
-__all__ = ["Job", "read_config", "check_options", "resolve", "stderr_progress"]
+__all__ = [
+    "Job",
+    "read_config",
+    "check_options",
+    "check_config_counts",
+    "resolve",
+    "stderr_progress",
+    "COMMAND_OPTIONS",
+    "max_workers",
+]
 
 
 def read_config(config, base_dir=None) -> Config:
@@ -46,6 +59,7 @@ def read_config(config, base_dir=None) -> Config:
     if isinstance(config, Config):
         return config
     if isinstance(config, dict):
+        check_nesting(config, "config")
         base = Path(base_dir) if base_dir is not None else Path.cwd()
         return parse_config(config, base=base, sections=SECTIONS)
     if isinstance(config, Path) or (
@@ -58,10 +72,7 @@ def read_config(config, base_dir=None) -> Config:
             cfg = parse_config(cfg.raw, base=Path(base_dir), sections=SECTIONS, path=cfg.path)
         return cfg
     if isinstance(config, str):
-        try:
-            raw = tomllib.loads(config)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"config: not valid TOML: {exc}") from None
+        raw = loads_toml(config, "config")
         base = Path(base_dir) if base_dir is not None else Path.cwd()
         return parse_config(raw, base=base, sections=SECTIONS)
     raise ConfigError(f"config: must be a TOML file name, TOML text or a table, got {config!r}")
@@ -116,11 +127,42 @@ class Job:
         return self._run(self, out_dir, progress, cancel)
 
 
+#: The options each command accepts (the CLI's flags by name); anything else is refused.
+COMMAND_OPTIONS = {
+    "evaluate": ("deviations",),
+    "run": ("workers", "n_trials", "scheduler", "new"),
+    "study": ("new",),
+    "pareto": ("workers", "scheduler", "new"),
+    "mc": ("workers", "scheduler", "new"),
+    "sequence": ("blades", "spares", "worst", "new"),
+    "sensitivity": ("deviations",),
+    "tolerance": ("target", "deviations", "max_range", "exceedance"),
+    "campbell": ("max_speed", "n_speeds"),
+}
+#: the most trials one run may ask for
+MAX_TRIALS = 1_000_000
+#: the most speeds of one Campbell diagram
+MAX_SPEEDS = 10_000
+
+
+def max_workers() -> int:
+    """The most worker processes a job may ask for.
+
+    In the service (a :func:`~patopt.io.resolver.sandbox` is active) the server's cores;
+    on the command line four per core (the user's own machine).
+    """
+    cores = os.cpu_count() or 1
+    return cores if current_sandbox() is not None else 4 * cores
+
+
 def _option_rules():
 
     return {
-        "workers": Rule("int", ge=1),
-        "n_trials": Rule("int", ge=1),
+        "workers": Rule("int", ge=1, le=lambda _: max_workers()),
+        "n_trials": Rule("int", ge=1, le=MAX_TRIALS),
+        "n_speeds": Rule("int", ge=2, le=MAX_SPEEDS),
+        "new": Rule("bool"),
+        "worst": Rule("bool"),
         "scheduler": Rule(
             "str",
             nonempty=True,
@@ -129,18 +171,56 @@ def _option_rules():
     }
 
 
-def check_options(options: dict) -> None:
-    """Validate the shared options (named like the CLI flags in messages: ``--n-trials``).
+def _flag(key) -> str:
+    return "--" + str(key).replace("_", "-")
 
-    Options that a command adds for itself are left to its preparer.
+
+def check_options(options: dict, command: str | None = None) -> None:
+    """Validate the options (named like the CLI flags in messages: ``--n-trials``).
+
+    Parameters
+    ----------
+    options : dict
+        Option name -> value.
+    command : str, optional
+        With it, an option the command does not take is refused (a typo such as
+        ``n_trails`` is never ignored).
+
+    Options that a command adds for itself are checked by its preparer.
     """
-
+    if command is not None and command in COMMAND_OPTIONS:
+        allowed = COMMAND_OPTIONS[command]
+        for key in options:
+            if key not in allowed:
+                raise ConfigError(
+                    f"option {label(key)} ({_flag(key)}): unknown for {command!r}; allowed: "
+                    f"{', '.join(allowed) or 'none'}"
+                )
     for key, rule in _option_rules().items():
         if options.get(key) is not None:
-            check_value(None, "--" + key.replace("_", "-"), options[key], rule)
+            check_value(None, _flag(key), options[key], rule)
 
 
-def resolve(base_dir: Path, name) -> Path:
-    """A file option relative to the job's base directory."""
-    p = Path(name)
-    return p if p.is_absolute() else Path(base_dir) / p
+#: config sections whose ``workers`` key starts local processes
+WORKER_SECTIONS = ("compute", "search", "pareto", "mc")
+
+
+def check_config_counts(raw: dict) -> None:
+    """Refuse ``workers`` keys beyond :func:`max_workers` in any config section."""
+    limit = max_workers()
+    for name in WORKER_SECTIONS:
+        table = raw.get(name)
+        if isinstance(table, dict) and "workers" in table:
+            check_value(name, "workers", table["workers"], Rule("int", ge=1, le=limit))
+
+
+def resolve(base_dir: Path, name, where: str = "input file") -> Path:
+    """A file option relative to the job's base directory, checked by the file resolver.
+
+    Raises
+    ------
+    ConfigError
+        In the service, a name outside the job folder; anywhere, a file that is missing,
+        not a regular file or too large (see :mod:`patopt.io.resolver`).
+    """
+    return resolver_for(base_dir).path(name, where)

@@ -49,7 +49,9 @@ def prepare(cfg, options, base_dir):
     model = cfg.model
 
     if options.get("deviations"):
-        names, d = read_patterns(resolve(base_dir, options["deviations"]), model.n_blades)
+        names, d = read_patterns(
+            resolve(base_dir, options["deviations"], "--deviations"), model.n_blades
+        )
     else:
         names, d = ["tuned"], np.zeros((1, model.n_blades))
     as_deviations(d, model.n_blades)  # finite, in (-1, MAX_DEVIATION]: fails before any work

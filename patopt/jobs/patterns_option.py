@@ -18,7 +18,7 @@ def _patterns(cfg, options, base_dir, required=True):
 
     n = cfg.model.n_blades
     if options.get("deviations"):
-        return read_patterns(resolve(base_dir, options["deviations"]), n)
+        return read_patterns(resolve(base_dir, options["deviations"], "--deviations"), n)
     if not required:
         return None, None
     return ["tuned"], np.zeros((1, n))

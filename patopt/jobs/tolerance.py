@@ -4,16 +4,24 @@ under a target AF, or the ranges of random mistuning that meet it (``tolerance.j
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from patopt.config import ConfigError, is_int, is_number
+from patopt.config import ConfigError, is_number
+from patopt.config.settings import Rule, check_value
 from patopt.config.space import parse_objective, parse_pattern
 from patopt.engine.response import forced_response
+from patopt.errors import label, show
 from patopt.io.files import write_json_atomic, write_text_atomic
+from patopt.io.resolver import resolver_for
+from patopt.jobs.mc import McSection
 from patopt.jobs.patterns_option import _out, _patterns
+from patopt.jobs.run import parse_search
 from patopt.reports import tolerance as tolerance_report
 from patopt.search.tolerance import pattern_tolerance, random_tolerance
 
@@ -22,7 +30,7 @@ def _number_option(options, key, default, ok, what):
     value = options.get(key, default)
     if value is None:
         value = default
-    if not (is_number(value) and ok(value)):
+    if not (is_number(value) and math.isfinite(value) and ok(value)):
         raise ConfigError(f"--{key.replace('_', '-')}: must be {what}, got {value!r}")
     return float(value)
 
@@ -40,32 +48,77 @@ def _tolerance_pattern(cfg, options, base_dir):
     if not space.search:
         pattern = space.build({})
         return pattern.describe().split(":")[0], pattern.deviations(cfg.model.n_blades)
-    best = cfg.output_directory / "best.json"
-    if not best.exists():
+    return _best_pattern(cfg, space, base_dir)
+
+
+def _best_pattern(cfg, space, base_dir):
+    """The pattern ``patopt run`` left in ``best.json``, read through the file resolver.
+
+    On the command line: ``[output] directory``/best.json; in the service (a sandbox):
+    a ``best.json`` uploaded with the job.
+    """
+    files = resolver_for(base_dir)
+    name = "best.json" if files.root is not None else str(cfg.output_directory / "best.json")
+    if files.root is None and not Path(name).exists():
         raise ConfigError(
             f"[pattern]: family {space.family!r} has searched parameters; fix them all in "
-            f"[pattern.fixed], give --deviations, or run `patopt run` first to write {best}"
+            f"[pattern.fixed], give --deviations, or run `patopt run` first to write {name}"
         )
-    data = json.loads(best.read_text())
+    text = files.read_text(name, "best.json", "JSON written by patopt run")
+    best = files.show(files.locate(name, "best.json"))
+    try:
+        data = json.loads(text)
+    except (json.JSONDecodeError, RecursionError):
+        raise ConfigError(f"best.json: {best!r} is not valid JSON") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"best.json: {best!r} must hold a table with family and deviations")
     if data.get("family") != space.family:
         raise ConfigError(
-            f"[pattern] family: {space.family!r}, but {best} holds a {data.get('family')!r} pattern"
+            f"[pattern] family: {space.family!r}, but {best!r} holds a "
+            f"{show(data.get('family'))} pattern"
         )
-    d = np.asarray(data["deviations"], dtype=float)
-    if d.shape != (cfg.model.n_blades,):
-        raise ConfigError(f"{best}: deviations must hold {cfg.model.n_blades} values")
+    try:
+        d = np.asarray(data.get("deviations"), dtype=float)
+    except (TypeError, ValueError):
+        d = np.zeros(0)
+    if d.shape != (cfg.model.n_blades,) or not np.all(np.isfinite(d)):
+        raise ConfigError(
+            f"best.json: deviations of {best!r} must be {cfg.model.n_blades} finite numbers"
+        )
     return f"best {space.family} pattern of {best}", d
+
+
+#: the most discs per range of random-mode tolerance
+MAX_SAMPLES = 200_000
+
+
+def _mc_settings(raw, seed):
+    """``n_samples`` and ``seed`` of random mode from ``[mc]``: every key checked by the
+    rules of ``patopt mc`` (a typo or a bad value is refused, never defaulted)."""
+    table = raw.get("mc")
+    if table is None:
+        return 500, seed
+    if not isinstance(table, dict):
+        raise ConfigError("[mc]: must be a table")
+    rules = {f.name: f.metadata["rule"] for f in dataclasses.fields(McSection)}
+    for key, value in table.items():
+        if key not in rules:
+            raise ConfigError(f"[mc] {label(key)}: unknown key; allowed: {', '.join(rules)}")
+        check_value("mc", key, value, rules[key])
+    n_samples = table.get("n_samples", 500)
+    check_value("mc", "n_samples", n_samples, Rule("int", ge=10, le=MAX_SAMPLES))
+    return n_samples, table.get("seed", seed)
 
 
 def _worst_settings(cfg):
     """Draws, starts, budget and seed from a worst_case [objective] (or defaults)."""
 
-    seed = (cfg.raw.get("search") or {}).get("seed", 0)
+    seed = parse_search(cfg.raw.get("search")).seed  # [search] checked, never defaulted
     section = cfg.raw.get("objective")
     if isinstance(section, dict) and section.get("kind") == "worst_case":
         obj = parse_objective(section, default_seed=seed)
         return obj.n, obj.starts, obj.budget, obj.seed
-    return 100, 4, 60, seed if is_int(seed, 0) else 0
+    return 100, 4, 60, seed
 
 
 def prepare(cfg, options, base_dir):
@@ -87,9 +140,7 @@ def prepare(cfg, options, base_dir):
                 f"--target: {target:g} is below 1; random mistuning's AF tends to 1 as the "
                 "range goes to 0, and no range can meet it"
             )
-        mc = cfg.raw.get("mc") or {}
-        n_samples = mc.get("n_samples", 500) if is_int(mc.get("n_samples", 500), 2) else 500
-        mc_seed = mc.get("seed", seed) if is_int(mc.get("seed", seed), 0) else seed
+        n_samples, mc_seed = _mc_settings(cfg.raw, seed)
     else:
         name, d = picked
 
