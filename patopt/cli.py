@@ -176,6 +176,7 @@ def _serve(args) -> int:
         token_file=args.token_file,
         max_request_bytes=args.max_request_mb * 1_000_000,
         configs=args.configs,
+        allowed_hosts=args.allowed_host,
     )
 
 
@@ -211,6 +212,14 @@ def _add_serve(sub):
         "--max-request-mb", type=int, default=20, metavar="MB", help="request size limit"
     )
     sv.add_argument("--configs", metavar="DIR", help="example configs offered by the web page")
+    sv.add_argument(
+        "--allowed-host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a further host name clients may use in the Host header (repeatable; the bind "
+        "address and localhost are always allowed): the guard against DNS rebinding",
+    )
     sv.set_defaults(func=_serve)
 
 

@@ -234,8 +234,6 @@ NOT_YET_SPLIT = {
     "patopt.sequencing.replace.replace",
     "patopt.sequencing.search._search",
     "patopt.sequencing.search.sequence",
-    "patopt.service.app.create_app",
-    "patopt.service.worker.run_job",
     "patopt.testing.check_model",
 }
 

@@ -258,10 +258,12 @@ def read_tuned_frequencies(path, where: str = "tuned frequencies") -> np.ndarray
         0..max must be given exactly once.
     """
     path = Path(path)
+    files = resolver_for(path.parent)
     try:
         rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     except ValueError as exc:
-        raise ConfigError(f"{where}: cannot read {str(path)!r}: {exc}") from None
+        shown = files.show(path)
+        raise ConfigError(f"{where}: cannot read {shown!r}: {files.detail(exc)}") from None
     if rows.shape[1] != 3:
         raise ConfigError(
             f"{where}: {str(path)!r} must have 3 columns nodal_diameter, family, frequency"

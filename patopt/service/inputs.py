@@ -10,7 +10,8 @@ import base64
 import binascii
 from pathlib import Path
 
-from patopt.config import ConfigError, _with_model_file, tomllib
+from patopt.config import ConfigError, _with_model_file
+from patopt.config.schema import check_nesting, loads_toml
 
 #: the CLI's file flags and the fixed upload keys they map to
 FILE_OPTIONS = {
@@ -71,12 +72,10 @@ def decode_files(files) -> dict:
 def parse_config_input(config) -> dict:
     """TOML text or a table -> the parsed table (never a file name read from disk)."""
     if isinstance(config, str):
-        try:
-            config = tomllib.loads(config)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"config: not valid TOML: {exc}") from None
+        config = loads_toml(config, "config")
     if not isinstance(config, dict):
         raise ConfigError("config: must be TOML text or a table")
+    check_nesting(config, "config")
     return config
 
 
@@ -178,10 +177,7 @@ def server_config(name, configs_dir) -> tuple[dict, dict]:
     path = root / name if root else None
     if path is None or not path.is_file() or path.suffix != ".toml":
         raise ConfigError(f"server_config: no config {name!r} on this server")
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"server_config: {name!r} is not valid TOML: {exc}") from None
+    raw = loads_toml(path.read_text(), f"server_config: {name!r}")
     if isinstance(raw.get("model"), dict):
         raw["model"] = _with_model_file(raw["model"], root)
     files = {}

@@ -87,6 +87,24 @@ def read_token(token_file) -> str | None:
     return token
 
 
+def host_names(host: str, extra=()) -> frozenset:
+    """The names the Host header may carry: the bind address, localhost, ``extra``.
+
+    Bound to every interface (``0.0.0.0``, ``::``), also the machine's own name and
+    addresses.
+    """
+    names = {host.lower(), "localhost", "127.0.0.1", "::1"}
+    names.update(str(h).strip().lower() for h in extra or () if str(h).strip())
+    if host in ("0.0.0.0", "::", ""):
+        own = socket.gethostname()
+        names.add(own.lower())
+        try:
+            names.update(socket.gethostbyname_ex(own)[2])
+        except OSError:
+            pass
+    return frozenset(names)
+
+
 def default_configs_dir() -> Path | None:
     """The checkout's ``configs/`` (or ``./configs``): the configs the web page offers."""
     for d in (Path(__file__).resolve().parents[2] / "configs", Path.cwd() / "configs"):
@@ -105,6 +123,7 @@ def serve(
     token_file=None,
     max_request_bytes=20_000_000,
     configs=None,
+    allowed_hosts=(),
 ):
     """Run the service until interrupted (see ``patopt serve --help``)."""
     import uvicorn
@@ -129,6 +148,7 @@ def serve(
         max_request_bytes=max_request_bytes,
         configs_dir=configs_dir,
         workers=workers,
+        allowed_hosts=host_names(host, allowed_hosts),
     )
     app = create_app(settings)
     supervisor = Supervisor(engine, url_text, data_dir, workers, scheduler)

@@ -25,7 +25,9 @@ from pathlib import Path
 from sqlalchemy import select, update
 
 from patopt.config import ConfigError
+from patopt.io.resolver import sandbox
 from patopt.jobs import prepare
+from patopt.jobs.contract import COMMAND_OPTIONS
 from patopt.service.db import JOBS, N_LINES, RESUMABLE, claim, make_engine, to_json, worker_name
 
 #: seconds a job has to stop by itself after a cancel request
@@ -133,6 +135,89 @@ def job_paths(data_dir: Path, job_id: str):
     return root / "in", root / "out"
 
 
+def _monitor(engine, job_id, mine, progress, cancel, state):
+    """The monitor thread: progress and heartbeat to the database, cancel requests back."""
+    cancel_seen = None
+    while not state["done"]:
+        time.sleep(FLUSH_EVERY)
+        if state["done"]:
+            return
+        fraction, eta, lines = progress.snapshot()
+        try:
+            with engine.begin() as conn:
+                conn.execute(
+                    update(JOBS)
+                    .where(mine)
+                    .values(
+                        fraction=fraction,
+                        eta_seconds=eta,
+                        lines=json.dumps(lines),
+                        heartbeat=time.time(),
+                    )
+                )
+                flag = conn.execute(
+                    select(JOBS.c.cancel_requested).where(JOBS.c.id == job_id)
+                ).scalar()
+        except Exception:  # a busy database: try again at the next tick
+            continue
+        if flag and cancel_seen is None:
+            cancel_seen = time.time()
+            cancel.set()
+        if cancel_seen is not None and time.time() - cancel_seen > CANCEL_GRACE:
+            # the job does not stop by itself: mark it and leave
+            with engine.begin() as conn:
+                conn.execute(
+                    update(JOBS)
+                    .where(mine)
+                    .values(
+                        status="cancelled",
+                        finished_at=time.time(),
+                        lines=json.dumps(lines + ["cancelled"]),
+                    )
+                )
+            os._exit(0)
+
+
+def _execute(row, in_dir, out_dir, progress, cancel, scheduler, log):
+    """Run the job in its sandbox: ``(status, result, error)``."""
+    status, result, error = "failed", None, None
+    try:
+        options = json.loads(row["options"] or "{}")
+        if scheduler and "scheduler" in COMMAND_OPTIONS.get(row["command"], ()):
+            options["scheduler"] = scheduler
+        config = json.loads(row["config"])
+        with sandbox(in_dir):
+            job = prepare(row["command"], config, base_dir=in_dir, options=options)
+            result = job.execute(out_dir, progress=progress, cancel=cancel)
+        status = "cancelled" if cancel.is_set() else "succeeded"
+    except (ConfigError, ValueError) as exc:
+        error = _hide(str(exc), in_dir, out_dir).splitlines()[0]
+    except BaseException as exc:  # noqa: BLE001  (the job's failure is its result)
+        error = _hide(f"{type(exc).__name__}: {exc}", in_dir, out_dir).splitlines()[0]
+        log.write(traceback.format_exc())
+        if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+            raise
+    return status, result, error
+
+
+def _hide(text: str, in_dir: Path, out_dir: Path) -> str:
+    """``text`` with the job's folders as ``in`` and ``out`` (no server paths)."""
+    for folder, shown in ((out_dir, "out"), (in_dir, "in")):
+        for root in {str(folder), os.path.realpath(folder)}:
+            text = text.replace(root + os.sep, "" if shown == "in" else "out/")
+            text = text.replace(root, shown)
+    return text
+
+
+def _payload(result, in_dir, out_dir):
+    """The result as JSON text with job-relative paths only (``out/...``)."""
+    text = to_json(result)
+    for folder, shown in ((out_dir, "out"), (in_dir, "in")):
+        for root in {str(folder), os.path.realpath(folder)}:
+            text = text.replace(json.dumps(root)[1:-1], shown)
+    return text
+
+
 def run_job(engine, row, data_dir: Path, name: str, scheduler=None):
     """Run one claimed job to its end and store the outcome."""
 
@@ -145,80 +230,32 @@ def run_job(engine, row, data_dir: Path, name: str, scheduler=None):
     cancel = threading.Event()
     state = {"done": False}
     mine = (JOBS.c.id == job_id) & (JOBS.c.worker == name) & (JOBS.c.status == "running")
-
-    def monitor():
-        cancel_seen = None
-        while not state["done"]:
-            time.sleep(FLUSH_EVERY)
-            if state["done"]:
-                return
-            fraction, eta, lines = progress.snapshot()
-            try:
-                with engine.begin() as conn:
-                    conn.execute(
-                        update(JOBS)
-                        .where(mine)
-                        .values(
-                            fraction=fraction,
-                            eta_seconds=eta,
-                            lines=json.dumps(lines),
-                            heartbeat=time.time(),
-                        )
-                    )
-                    flag = conn.execute(
-                        select(JOBS.c.cancel_requested).where(JOBS.c.id == job_id)
-                    ).scalar()
-            except Exception:  # a busy database: try again at the next tick
-                continue
-            if flag and cancel_seen is None:
-                cancel_seen = time.time()
-                cancel.set()
-            if cancel_seen is not None and time.time() - cancel_seen > CANCEL_GRACE:
-                # the job does not stop by itself: mark it and leave
-                with engine.begin() as conn:
-                    conn.execute(
-                        update(JOBS)
-                        .where(mine)
-                        .values(
-                            status="cancelled",
-                            finished_at=time.time(),
-                            lines=json.dumps(lines + ["cancelled"]),
-                        )
-                    )
-                os._exit(0)
-
-    watcher = threading.Thread(target=monitor, daemon=True)
+    watcher = threading.Thread(
+        target=_monitor, args=(engine, job_id, mine, progress, cancel, state), daemon=True
+    )
     watcher.start()
     log = open(out_dir.parent / "log.txt", "a")
     old_stderr = sys.stderr
     sys.stderr = _StderrTee(progress, log)
-    status, result, error = "failed", None, None
     try:
-        options = json.loads(row["options"] or "{}")
-        if scheduler:
-            options["scheduler"] = scheduler
-        config = json.loads(row["config"])
-        job = prepare(row["command"], config, base_dir=in_dir, options=options)
-        result = job.execute(out_dir, progress=progress, cancel=cancel)
-        status = "cancelled" if cancel.is_set() else "succeeded"
-    except (ConfigError, ValueError) as exc:
-        error = str(exc).replace(str(in_dir) + os.sep, "")
-    except BaseException as exc:  # noqa: BLE001  (the job's failure is its result)
-        error = f"{type(exc).__name__}: {exc}".splitlines()[0]
-        log.write(traceback.format_exc())
-        if isinstance(exc, (KeyboardInterrupt, SystemExit)):
-            raise
+        status, result, error = _execute(row, in_dir, out_dir, progress, cancel, scheduler, log)
     finally:
         state["done"] = True
         sys.stderr = old_stderr
         log.close()
+    _store(engine, mine, progress, status, result, error, in_dir, out_dir)
+    watcher.join(timeout=2 * FLUSH_EVERY)
+
+
+def _store(engine, mine, progress, status, result, error, in_dir, out_dir):
+    """Write the job's outcome to its row."""
     fraction, eta, lines = progress.snapshot()
     if status == "succeeded":
         fraction, eta = 1.0, 0.0
     if error:
         lines.append(error)
     try:
-        payload = to_json(result) if result is not None else None
+        payload = _payload(result, in_dir, out_dir) if result is not None else None
     except (TypeError, ValueError) as exc:
         status, payload, error = "failed", None, f"result is not JSON: {exc}"
     with engine.begin() as conn:
@@ -236,4 +273,3 @@ def run_job(engine, row, data_dir: Path, name: str, scheduler=None):
                 heartbeat=time.time(),
             )
         )
-    watcher.join(timeout=2 * FLUSH_EVERY)
