@@ -222,8 +222,6 @@ NOT_YET_SPLIT = {
     "patopt.jobs.pareto.run_pareto",
     "patopt.jobs.run.run_config",
     "patopt.jobs.study.study_config",
-    "patopt.jobs.tolerance.prepare",
-    "patopt.jobs.tolerance.run",
     "patopt.models.cyclic.__post_init__",
     "patopt.models.gyroscopic.state_space_modal_system",
     "patopt.models.reduced.__post_init__",

@@ -116,7 +116,7 @@ def submitted(client):
 
 
 @pytest.mark.parametrize("command", COMMANDS + ["sequence"])
-def test_command_result_equals_the_cli(command, client, submitted, tmp_path):
+def test_command_result_equals_the_cli(command, client, submitted, tmp_path, server):
     assert _has_sequence(), "the sequence command must be registered"
     expected = clean(_local(command, tmp_path / "local"))
     job = wait_for(client, submitted[command])
@@ -125,14 +125,20 @@ def test_command_result_equals_the_cli(command, client, submitted, tmp_path):
     assert job["id"] == submitted[command] and job["command"] == command
     assert job["progress"]["fraction"] == 1.0
     assert _strip(command, job["result"]) == _strip(command, expected)
-    # every file the CLI writes is there, and the JSON ones hold the same numbers
+    # results hold job-relative paths only
+    assert str(server.data.resolve()) not in json.dumps(job), job
+    # every file the CLI writes is there (but locks and hidden staging), and the JSON ones
+    # hold the same numbers
     files = {f["name"] for f in client.get(f"/api/v1/jobs/{job['id']}/files").json()["files"]}
     local_files = {
         p.relative_to(tmp_path / "local").as_posix()
         for p in (tmp_path / "local").rglob("*")
-        if p.is_file() and not p.name.endswith((".db", ".db-wal", ".db-shm"))
+        if p.is_file()
+        and not p.name.endswith((".db", ".db-wal", ".db-shm", ".lock"))
+        and not any(part.startswith(".") for part in p.relative_to(tmp_path / "local").parts)
     }
     assert local_files <= files
+    assert not any(n.endswith(".lock") or "/." in "/" + n for n in files), files
     for name in sorted(n for n in files if n.endswith(".csv") and "trials" not in n):
         r = client.get(f"/api/v1/jobs/{job['id']}/files/{name}")
         assert r.status_code == 200
@@ -206,12 +212,14 @@ def test_token_required(server):
             ("get", "/api/v1/jobs"),
             ("post", "/api/v1/jobs"),
             ("get", "/api/v1/health"),
-            ("get", "/openapi.json"),
         ]:
             r = getattr(anon, method)(path)
             assert r.status_code == 401, (method, path)
             assert isinstance(r.json()["detail"], str)
         assert anon.get("/").status_code == 200  # the page holds no data; it asks for the token
+        # the API docs hold no data either: they load offline and ask for the token
+        assert anon.get("/docs").status_code == 200
+        assert "bearer" in anon.get("/openapi.json").json()["components"]["securitySchemes"]
     with server.client(token=TOKEN + "x") as wrong:
         assert wrong.get("/api/v1/jobs").status_code == 401
     with server.client(token=TOKEN[:-1]) as short:
@@ -290,7 +298,9 @@ def test_config_paths_outside_the_job_rejected(client):
         )
         assert r.status_code == 422
         assert r.json()["detail"].startswith("[model] file: ")
-        assert "outside the job directory" in r.json()["detail"]
+        assert (
+            "outside the job directory" in r.json()["detail"] or "not allowed" in r.json()["detail"]
+        )
     # a matrix file uploaded with the job is fine: read from the job's own directory
     m = np.eye(2)
     buf = io.BytesIO()

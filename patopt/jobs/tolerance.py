@@ -17,10 +17,9 @@ from patopt.config.settings import Rule, check_value
 from patopt.config.space import parse_objective, parse_pattern
 from patopt.engine.response import forced_response
 from patopt.errors import label, show
-from patopt.io.files import write_json_atomic, write_text_atomic
 from patopt.io.resolver import resolver_for
 from patopt.jobs.mc import McSection
-from patopt.jobs.patterns_option import _out, _patterns
+from patopt.jobs.patterns_option import _patterns, commit_set, output_folder
 from patopt.jobs.run import parse_search
 from patopt.reports import tolerance as tolerance_report
 from patopt.search.tolerance import pattern_tolerance, random_tolerance
@@ -121,7 +120,12 @@ def _worst_settings(cfg):
     return 100, 4, 60, seed
 
 
-def prepare(cfg, options, base_dir):
+class _Stopped(Exception):
+    """Ctrl-C during random mode (raised from its progress callback at a range's end)."""
+
+
+def _options(options) -> tuple[float, float, float]:
+    """``(target, max_range, exceedance)`` from the options, checked."""
     if options.get("target") is None:
         raise ConfigError("--target: required (the target AF, e.g. 1.45)")
     target = _number_option(options, "target", None, lambda v: v > 0, "a number > 0 (an AF)")
@@ -131,6 +135,11 @@ def prepare(cfg, options, base_dir):
     allowed = _number_option(
         options, "exceedance", 0.01, lambda v: 0 < v < 1, "a probability in (0, 1)"
     )
+    return target, max_range, allowed
+
+
+def prepare(cfg, options, base_dir):
+    target, max_range, allowed = _options(options)
     picked = _tolerance_pattern(cfg, options, base_dir)
     model, eos = cfg.model, [int(e) for e in cfg.engine_orders]
     n, starts, budget, seed = _worst_settings(cfg)
@@ -142,9 +151,7 @@ def prepare(cfg, options, base_dir):
             )
         n_samples, mc_seed = _mc_settings(cfg.raw, seed)
     else:
-        name, d = picked
-
-        nominal = float(forced_response(model, d, eos, band=cfg.band).amplification.max())
+        nominal = float(forced_response(model, picked[1], eos, band=cfg.band).amplification.max())
         if nominal > target:
             raise ConfigError(
                 f"--target: {target:g} is below the pattern's own AF {nominal:.4f}; no "
@@ -153,102 +160,137 @@ def prepare(cfg, options, base_dir):
 
     def run(job, out_dir, progress, cancel):
 
-        out = _out(job, out_dir, "tolerance")
-        out.mkdir(parents=True, exist_ok=True)
+        out = output_folder(job, out_dir, "tolerance")  # checked before computing
         if picked is None:
-            res = random_tolerance(
-                model,
-                eos,
-                target,
-                allowed=allowed,
-                n_samples=n_samples,
-                seed=mc_seed,
-                band=cfg.band,
-                progress=lambda i, k: progress(i / k, f"range {i}/{k}"),
-            )
-            table = pd.DataFrame(
-                {
-                    "range": res.ranges,
-                    "exceedance": res.exceedance,
-                    "max_af": res.max_af,
-                    "quantile_af": res.quantile_af,
-                    "meets": res.meets,
-                }
-            )
-            spans = ", ".join(f"{100 * a:.3g}-{100 * b:.3g} %" for a, b in res.intervals)
-            summary = (
-                f"random mistuning: ranges with P(AF > {target:g}) <= {allowed:g} "
-                f"({n_samples} discs per range): {spans or 'none on the grid'}"
-            )
-            result = {
-                "mode": "random",
-                "target": target,
-                "exceedance": allowed,
-                "n_samples": n_samples,
-                "intervals": [list(iv) for iv in res.intervals],
-                "table": table.to_dict("records"),
-            }
-            label = None
+            spec = {"target": target, "allowed": allowed, "n_samples": n_samples, "seed": mc_seed}
+            try:
+                res, table, result = _random(cfg, spec, progress, cancel)
+            except _Stopped as stop:
+                saved = f"nothing (stopped at {stop}); {out} is unchanged"
+                return {"mode": "random", "directory": str(out), "complete": False, "saved": saved}
+            label, complete, stopped, used_seed = None, True, "", mc_seed
         else:
-            res = pattern_tolerance(
-                model,
-                d,
-                eos,
-                target,
-                max_range=max_range,
-                n=n,
-                starts=starts,
-                budget=budget,
-                seed=seed,
-                band=cfg.band,
-                progress=progress,
-                cancel=cancel,
-            )
-            table = pd.DataFrame(
-                {
-                    "tolerance": res.ranges,
-                    "sampled_worst": res.sampled,
-                    "searched_worst": res.searched,
-                    "worst": res.worst,
-                }
-            )
-            for k, e in enumerate(eos):
-                table[f"{e}EO searched"] = res.per_eo[:, k]
-            if res.holds_to_max:
-                summary = (
-                    f"{name}: the worst case stays under AF {target:g} up to the largest "
-                    f"tolerance searched, +-{100 * max_range:.3g} % (worst {res.worst[-1]:.4f})"
-                )
-            else:
-                summary = (
-                    f"{name}: widest tolerance +-{100 * res.tolerance:.4g} % keeps the worst "
-                    f"case under AF {target:g} (nominal {res.nominal:.4f}; exceeded at "
-                    f"+-{100 * res.exceeded_at:.4g} %)"
-                )
-            result = {
-                "mode": "pattern",
-                "pattern": name,
-                "deviations": d.tolist(),
-                "target": target,
-                "tolerance": res.tolerance,
-                "holds_to_max": res.holds_to_max,
-                "exceeded_at": res.exceeded_at,
-                "max_range": max_range,
-                "nominal": res.nominal,
-                "draws": n,
-                "starts": starts,
-                "budget": budget,
-                "seed": seed,
-                "table": table.to_dict("records"),
-            }
-            label = name
-        write_text_atomic(out / "tolerance.csv", table.to_csv(index=False))
-        tolerance_report.plot(out / "tolerance.png", res, label)
-        result["summary"] = summary
-        result["directory"] = str(out)
-        result["complete"] = not (cancel is not None and cancel.is_set())
-        write_json_atomic(out / "tolerance.json", result)
-        progress(1.0, f"wrote {out / 'tolerance.json'}, tolerance.csv and tolerance.png")
-        return result
+            spec = {"target": target, "max_range": max_range, "n": n, "starts": starts}
+            spec.update(budget=budget, seed=seed)
+            res, table, result = _pattern(cfg, picked, spec, progress, cancel)
+            label, used_seed = picked[0], seed
+            complete = not (cancel is not None and cancel.is_set())
+            stopped = "interrupted during the tolerance search"
+
+        def write(outset):
+            outset.text("tolerance.csv", table.to_csv(index=False))
+            tolerance_report.plot(outset.path("tolerance.png"), res, label)
+            outset.json("tolerance.json", {**result, "directory": str(out), "complete": complete})
+            return ["tolerance.json", "tolerance.csv", "tolerance.png"]
+
+        saved = commit_set(
+            cfg, out, "tolerance", write, complete=complete, seed=used_seed, stopped=stopped
+        )
+        progress(1.0, f"wrote {saved}")
+        return {**result, "directory": str(out), "complete": complete, "saved": saved}
 
     return run
+
+
+def _random(cfg, spec, progress, cancel):
+    """Random mode: the ranges whose exceedance meets the target."""
+
+    def tick(i, k):
+        progress(i / k, f"range {i}/{k}")
+        if cancel is not None and cancel.is_set() and i < k:
+            raise _Stopped(f"range {i}/{k} of random mode")
+
+    target, allowed, n_samples = spec["target"], spec["allowed"], spec["n_samples"]
+    res = random_tolerance(
+        cfg.model,
+        [int(e) for e in cfg.engine_orders],
+        target,
+        allowed=allowed,
+        n_samples=n_samples,
+        seed=spec["seed"],
+        band=cfg.band,
+        progress=tick,
+    )
+    table = pd.DataFrame(
+        {
+            "range": res.ranges,
+            "exceedance": res.exceedance,
+            "max_af": res.max_af,
+            "quantile_af": res.quantile_af,
+            "meets": res.meets,
+        }
+    )
+    spans = ", ".join(f"{100 * a:.3g}-{100 * b:.3g} %" for a, b in res.intervals)
+    result = {
+        "mode": "random",
+        "target": target,
+        "exceedance": allowed,
+        "n_samples": n_samples,
+        "intervals": [list(iv) for iv in res.intervals],
+        "table": table.to_dict("records"),
+        "summary": (
+            f"random mistuning: ranges with P(AF > {target:g}) <= {allowed:g} "
+            f"({n_samples} discs per range): {spans or 'none on the grid'}"
+        ),
+    }
+    return res, table, result
+
+
+def _pattern(cfg, picked, spec, progress, cancel):
+    """Pattern mode: the widest tolerance keeping the pattern's worst case under target."""
+    name, d = picked
+    eos = [int(e) for e in cfg.engine_orders]
+    target, max_range = spec["target"], spec["max_range"]
+    res = pattern_tolerance(
+        cfg.model,
+        d,
+        eos,
+        target,
+        max_range=max_range,
+        n=spec["n"],
+        starts=spec["starts"],
+        budget=spec["budget"],
+        seed=spec["seed"],
+        band=cfg.band,
+        progress=progress,
+        cancel=cancel,
+    )
+    table = pd.DataFrame(
+        {
+            "tolerance": res.ranges,
+            "sampled_worst": res.sampled,
+            "searched_worst": res.searched,
+            "worst": res.worst,
+        }
+    )
+    for k, e in enumerate(eos):
+        table[f"{e}EO searched"] = res.per_eo[:, k]
+    if res.holds_to_max:
+        summary = (
+            f"{name}: the worst case stays under AF {target:g} up to the largest "
+            f"tolerance searched, +-{100 * max_range:.3g} % (worst {res.worst[-1]:.4f})"
+        )
+    else:
+        summary = (
+            f"{name}: widest tolerance +-{100 * res.tolerance:.4g} % keeps the worst "
+            f"case under AF {target:g} (nominal {res.nominal:.4f}; exceeded at "
+            f"+-{100 * res.exceeded_at:.4g} %)"
+        )
+    result = {
+        "mode": "pattern",
+        "pattern": name,
+        "deviations": d.tolist(),
+        "target": target,
+        "tolerance": res.tolerance,
+        "holds_to_max": res.holds_to_max,
+        "exceeded_at": res.exceeded_at,
+        "max_range": max_range,
+        "nominal": res.nominal,
+        "draws": spec["n"],
+        "starts": spec["starts"],
+        "budget": spec["budget"],
+        "seed": spec["seed"],
+        "table": table.to_dict("records"),
+        "summary": summary,
+    }
+    return res, table, result

@@ -56,6 +56,7 @@ __all__ = [
     "dynamic_system",
     "peak_gradients",
     "TIE_RTOL",
+    "rotation_problem",
 ]
 
 #: Two blade peaks within this relative distance of each other are tied.
@@ -173,6 +174,25 @@ def _family_system(model, d, eos) -> DynamicSystem:
     )
 
 
+def rotation_problem(model) -> str | None:
+    """Why :func:`sensitivity` refuses ``model`` (a rotating one), or None.
+
+    With Coriolis forces the dynamic stiffness ``K (1 + i eta) - w^2 M + i w Omega G(d)``
+    is not complex symmetric and ``G`` moves with the deviations: the exact adjoint needs
+    the left solution and ``dG/dd``, which are not implemented. A wrong number is never
+    returned: such models are refused.
+    """
+    inner = getattr(model, "cyclic", model)
+    if getattr(inner, "rotating", False) or getattr(model, "rotating", False):
+        omega = getattr(inner, "omega_rotation", getattr(model, "omega_rotation", None))
+        return (
+            f"omega_rotation: sensitivity does not support rotating models yet (omega_rotation "
+            f"= {omega:g} with Coriolis coupling: the exact adjoint of the non-symmetric "
+            "system is not implemented); allowed: omega_rotation = 0"
+        )
+    return None
+
+
 def dynamic_system(model, deviations, engine_orders) -> DynamicSystem:
     """Dense dynamic matrices of a batch and the derivatives of its mistuning.
 
@@ -191,6 +211,9 @@ def dynamic_system(model, deviations, engine_orders) -> DynamicSystem:
 
     d = np.atleast_2d(np.asarray(deviations, dtype=float))
     eos = np.asarray(engine_orders, dtype=int)
+    problem = rotation_problem(model)
+    if problem is not None:
+        raise ValueError(problem)
     if hasattr(model, "dynamic_system"):
         return model.dynamic_system(d, eos)
     if isinstance(model, (CyclicModel, LumpedDisc)) or isinstance(
