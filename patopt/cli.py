@@ -7,14 +7,15 @@ line on standard error, ``patopt: error: ...``, never a traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
-from pathlib import Path
 
 from patopt import __version__
 
 
 def _abs(path):
-    return None if path is None else str(Path(path).resolve())
+    # absolute, not resolved: a symlink loop is the file resolver's to report
+    return None if path is None else os.path.abspath(path)
 
 
 #: The cancel event main() passes to every job (set by its SIGINT handler).
