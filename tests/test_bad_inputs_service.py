@@ -617,3 +617,32 @@ def test_docs_work_offline_and_with_a_token(tmp_path):
     assert client.get("/api/v1/jobs").status_code == 401
     ok = client.get("/api/v1/jobs", headers={"Authorization": "Bearer a-long-token"})
     assert ok.status_code == 200
+
+
+def test_log_route_and_no_lock_files(world):
+    client, data = world["client"], world["data"]
+    body = {"command": "evaluate", "config": {"model": LUMPED, "excitation": EXCITATION}}
+    job_id = client.post("/api/v1/jobs", json=body).json()["id"]
+    root = data / "jobs" / job_id
+    (root / "out" / ".checkpoints").mkdir(parents=True)
+    (root / "out" / "evaluate.json").write_text("{}")
+    (root / "out" / ".evaluate.lock").write_text("")
+    (root / "out" / "study.lock").write_text("")
+    (root / "out" / ".checkpoints" / "x.json").write_text("{}")
+    (root / "log.txt").write_text(f"reading {root / 'in'}/m.toml\nwrote {root / 'out'}/x.csv\n")
+    names = [f["name"] for f in client.get(f"/api/v1/jobs/{job_id}/files").json()["files"]]
+    assert names == ["evaluate.json"]
+    for name in (".evaluate.lock", "study.lock", ".checkpoints/x.json"):
+        assert client.get(f"/api/v1/jobs/{job_id}/files/{name}").status_code in (404, 422)
+    log = client.get(f"/api/v1/jobs/{job_id}/log")
+    assert log.status_code == 200
+    assert "m.toml" in log.text and "out/x.csv" in log.text and str(data) not in log.text
+    assert client.get("/api/v1/jobs/nope/log").status_code == 404
+
+
+def test_host_names_of_the_bind_address():
+    from patopt.service.server import host_names
+
+    assert host_names("127.0.0.1") >= {"127.0.0.1", "localhost", "::1"}
+    assert "lab.example" in host_names("127.0.0.1", ["lab.example"])
+    assert "evil.example" not in host_names("0.0.0.0")
