@@ -15,7 +15,7 @@ import threading
 
 import numpy as np
 import pytest
-from conftest import ROOT, SMALL_LUMPED
+from conftest import SMALL_LUMPED
 
 from patopt.cli import main
 
@@ -144,13 +144,6 @@ def _sensitivity_cases():
         ("{tmp}/empty.csv", ["deviations"]),
     ]:
         cases.append((base, ["--deviations", name], words))
-    coriolis = (ROOT / "configs" / "coriolis24.toml").read_text()
-    cases.append((coriolis, [], ["omega_rotation"]))
-    for omega in ["1.0", "100.0", "1e-3"]:
-        text = coriolis.replace("[model]", f"[model]\nomega_rotation = {omega}", 1)
-        if "omega_rotation" in coriolis.split("[excitation]")[0]:
-            continue
-        cases.append((text, [], ["omega_rotation"]))
     for key, value in [
         ("loss_factor", "-1"),
         ("n_blades", "0"),
@@ -306,7 +299,7 @@ def test_sensitivity_bad_inputs(tmp_path, capsys):
     cases = _with_inputs(tmp_path, _sensitivity_cases())
     problems = _check_prepared(tmp_path, capsys, cases, "sensitivity")
     assert not problems, "\n".join(problems)
-    assert len(cases) >= 18
+    assert len(cases) >= 17
 
 
 def test_fe_file_bad_inputs(tmp_path, capsys):

@@ -221,7 +221,7 @@ def _limit_cases():
         "mc": [{"workers": 100_000}, {"n_samples": 5}, {"new": 1}],
         "pareto": [{"workers": 10**6}, {"pop_size": 4}],
         "study": [{"workers": 2}, {"n_trials": 4}],
-        "campbell": [{"n_speeds": 10**7}, {"n_speeds": 1}, {"max_speeds": 3}, {"n_speeds": "a"}],
+        "campbell": [{"n_speeds": 10**7}, {"n_speeds": 2.5}, {"max_speeds": 3}, {"n_speeds": "a"}],
         "sensitivity": [{"target": 1}, {"worst": True}],
         "tolerance": [
             {"target": -1},

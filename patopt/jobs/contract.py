@@ -160,7 +160,7 @@ def _option_rules():
     return {
         "workers": Rule("int", ge=1, le=lambda _: max_workers()),
         "n_trials": Rule("int", ge=1, le=MAX_TRIALS),
-        "n_speeds": Rule("int", ge=2, le=MAX_SPEEDS),
+        "n_speeds": Rule("int", le=MAX_SPEEDS),  # the lower bound: campbell names it
         "new": Rule("bool"),
         "worst": Rule("bool"),
         "scheduler": Rule(

@@ -29,6 +29,14 @@ The engine's peak frequency ``w*`` is refined by a few Newton steps on ``|x_r(w)
 (the engine stops within 1 % of a half-power width; the gradient's error is first order
 in that offset), so the gradient is the exact one of the peak the engine found.
 
+Rotating models. With Coriolis forces (a :class:`~patopt.CyclicModel` with
+``omega_rotation`` and ``sector_gyroscopic``, such as :class:`~patopt.CoriolisDisc`) the
+dynamic stiffness ``Z = K (1 + i eta) - w^2 M + i w Omega G(d)`` is not symmetric
+(``G`` is skew): the adjoint is the left solve ``a = Z^-T R_r^T``, and with mass
+mistuning ``dZ/dd_j`` holds ``i w* Omega u'(d_j) Gb_j`` too (the blade's gyroscopic block
+scales with its mass). The peak frequency is refined by Newton's method in ``w``.
+Checked against central differences of the engine to 1e-5.
+
 Ties. For the tuned disc and for periodic patterns several blades (or response DOFs)
 attain the same peak: the AF is then the max of several smooth functions and has no
 gradient, only one-sided derivatives. :func:`sensitivity` returns the gradient of the
@@ -48,6 +56,7 @@ from patopt.engine.checks import as_deviations, as_engine_orders
 from patopt.engine.response import forced_response
 from patopt.models import CyclicModel, FamilyModel, LumpedDisc
 from patopt.models.base import real_fourier_basis
+from patopt.models.gyroscopic import assembled_gyroscopic
 
 __all__ = [
     "Sensitivity",
@@ -81,7 +90,12 @@ class DynamicSystem:
         Response rows, blade by blade: ``x_r = response[r] @ x``.
     n_response : int
     loss_factor : float
-    dstiffness, dmass : callable or None
+    gyroscopic : ndarray, shape (B, n, n), optional
+        Rotating models: the skew-symmetric ``G`` per unit rotation speed, so that
+        ``Z = K (1 + i eta) - w^2 M + i w Omega G``.
+    omega_rotation : float
+        ``Omega``, rad/s (0: not rotating).
+    dstiffness, dmass, dgyroscopic : callable or None
         ``f(a, x, p) -> ndarray (T, N)``: ``a^T (dK/dd_j) x`` (resp. ``dM/dd_j``) for
         every blade j, for complex vectors ``a``, ``x`` of shape (T, n) that belong to
         the patterns ``p`` (int array, shape (T,), indices into the batch).
@@ -95,6 +109,9 @@ class DynamicSystem:
     loss_factor: float
     dstiffness: object = None
     dmass: object = None
+    gyroscopic: np.ndarray | None = None
+    omega_rotation: float = 0.0
+    dgyroscopic: object = None
 
 
 def _slope(model, d):
@@ -134,8 +151,25 @@ def _cyclic_system(model, d, eos) -> DynamicSystem:
 
     dk = block_form(cyc.blade_stiffness_matrix) if cyc.mistuning == "stiffness" else None
     dm = block_form(cyc.blade_mass_matrix) if cyc.mistuning == "mass" else None
+    rotating = {}
+    if getattr(cyc, "rotating", False):  # G_j = G0 + u_j Gb: moves with mass mistuning
+        rotating = {
+            "gyroscopic": assembled_gyroscopic(cyc, d),
+            "omega_rotation": float(cyc.omega_rotation),
+            "dgyroscopic": (
+                block_form(cyc.blade_gyroscopic_matrix) if cyc.mistuning == "mass" else None
+            ),
+        }
     return DynamicSystem(
-        k, m, cyc._force(eos), resp, cyc.n_response, cyc.loss_factor, dstiffness=dk, dmass=dm
+        k,
+        m,
+        cyc._force(eos),
+        resp,
+        cyc.n_response,
+        cyc.loss_factor,
+        dstiffness=dk,
+        dmass=dm,
+        **rotating,
     )
 
 
@@ -177,12 +211,13 @@ def _family_system(model, d, eos) -> DynamicSystem:
 def rotation_problem(model) -> str | None:
     """Why :func:`sensitivity` refuses ``model`` (a rotating one), or None.
 
-    With Coriolis forces the dynamic stiffness ``K (1 + i eta) - w^2 M + i w Omega G(d)``
-    is not complex symmetric and ``G`` moves with the deviations: the exact adjoint needs
-    the left solution and ``dG/dd``, which are not implemented. A wrong number is never
-    returned: such models are refused.
+    Rotating cyclic models (and their wrappers) have the exact left-solve adjoint. Any
+    other model that reports ``rotating`` (a reduced or family model of a rotating disc)
+    has no dense gyroscopic matrices here and is refused: never a wrong number.
     """
     inner = getattr(model, "cyclic", model)
+    if isinstance(inner, CyclicModel) and not hasattr(model, "dynamic_system"):
+        return None  # rotating cyclic models: the exact adjoint with the left solve
     if getattr(inner, "rotating", False) or getattr(model, "rotating", False):
         omega = getattr(inner, "omega_rotation", getattr(model, "omega_rotation", None))
         return (
@@ -295,6 +330,8 @@ def peak_gradients(sysm, pattern, blade, eo_index, frequency):
     dof_tied : ndarray of bool, shape (T,)
         Two response DOFs of the blade attain the peak.
     """
+    if sysm.gyroscopic is not None and sysm.omega_rotation != 0:
+        return _rotating_peak_gradients(sysm, pattern, blade, eo_index, frequency)
     eta, nr = sysm.loss_factor, sysm.n_response
     t = len(pattern)
     n_b = sysm.response.shape[0] // nr
@@ -333,6 +370,65 @@ def peak_gradients(sysm, pattern, blade, eo_index, frequency):
         dz -= s[:, None] * sysm.dmass(a, x, pattern)
     grad = np.real(np.conj(xr)[:, None] * -dz) / np.abs(xr)[:, None]
     return grad, np.abs(xr), np.sqrt(s), dof_tied
+
+
+def _select_row(sysm, pattern, blade, x):
+    """The response row of each peak's attaining DOF, and whether two DOFs tie."""
+    nr = sysm.n_response
+    n_b = sysm.response.shape[0] // nr
+    rows = sysm.response.reshape(n_b, nr, -1)[blade]  # (T, nr, n)
+    xr_all = np.abs(np.einsum("brn,bn->br", rows, x))
+    r_sel = xr_all.argmax(axis=1)
+    dof_tied = np.zeros(len(pattern), dtype=bool)
+    if nr > 1:
+        srt = np.sort(xr_all, axis=1)
+        dof_tied = srt[:, -2] >= srt[:, -1] * (1.0 - TIE_RTOL)
+    return rows[np.arange(len(pattern)), r_sel], dof_tied
+
+
+def _rotating_peak_gradients(sysm, pattern, blade, eo_index, frequency):
+    """:func:`peak_gradients` of a rotating system: ``Z(w) = K (1 + i eta) - w^2 M +
+    i w Omega G`` is not symmetric, so the adjoint is the left solve ``a = Z^-T r``
+    (``dx_r = -a^T dZ x``), and ``dZ/dd_j`` holds ``i w Omega dG/dd_j``."""
+    eta, omega = sysm.loss_factor, sysm.omega_rotation
+    n_b = sysm.response.shape[0] // sysm.n_response
+    zk = sysm.stiffness[pattern] * (1.0 + 1j * eta)
+    mass, gyro = sysm.mass[pattern], 1j * omega * sysm.gyroscopic[pattern]
+    f = sysm.force[:, eo_index].T  # (T, n)
+    w = np.asarray(frequency, dtype=float).copy()
+
+    def z_of(w):
+        return zk - (w**2)[:, None, None] * mass + w[:, None, None] * gyro
+
+    z = z_of(w)
+    x = _solve(z, f)
+    row, dof_tied = _select_row(sysm, pattern, blade, x)
+    width = eta * w
+    for _ in range(PEAK_NEWTON):  # Newton on |x_r(w)|^2 in w: Z' = -2 w M + i Omega G
+        dz = -2.0 * w[:, None, None] * mass + gyro
+        x1 = -_solve(z, np.einsum("bij,bj->bi", dz, x))
+        x2 = -_solve(
+            z, 2.0 * np.einsum("bij,bj->bi", dz, x1) - 2.0 * np.einsum("bij,bj->bi", mass, x)
+        )
+        xr, xr1, xr2 = (np.einsum("bn,bn->b", row, v) for v in (x, x1, x2))
+        g1 = 2.0 * np.real(np.conj(xr) * xr1)
+        g2 = 2.0 * (np.abs(xr1) ** 2 + np.real(np.conj(xr) * xr2))
+        step = np.where(g2 < 0, -g1 / np.where(g2 < 0, g2, 1.0), 0.0)
+        step = np.where(np.abs(step) < 0.5 * width, step, 0.0)
+        w = w + step
+        z = z_of(w)
+        x = _solve(z, f)
+    a = _solve(np.swapaxes(z, 1, 2), row.astype(complex))  # the left solution
+    xr = np.einsum("bn,bn->b", row, x)
+    dzd = np.zeros((len(pattern), n_b), dtype=complex)
+    if sysm.dstiffness is not None:
+        dzd += (1.0 + 1j * eta) * sysm.dstiffness(a, x, pattern)
+    if sysm.dmass is not None:
+        dzd -= (w**2)[:, None] * sysm.dmass(a, x, pattern)
+    if sysm.dgyroscopic is not None:
+        dzd += (1j * omega * w)[:, None] * sysm.dgyroscopic(a, x, pattern)
+    grad = np.real(np.conj(xr)[:, None] * -dzd) / np.abs(xr)[:, None]
+    return grad, np.abs(xr), w, dof_tied
 
 
 def _gradients(model, d, eos, res):
