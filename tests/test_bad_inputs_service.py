@@ -254,6 +254,8 @@ def _limit_cases():
         ("excitation", "engine_order", [1]),
         ("model", "n_blade", 6),
         ("output", "directorie", "x"),
+        ("search", "n_trials", 10**12),
+        ("objective", "n", 10**9),
     ]:
         cfg = json.loads(json.dumps(base))
         cfg.setdefault(section, {})[key] = value

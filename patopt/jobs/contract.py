@@ -205,13 +205,30 @@ def check_options(options: dict, command: str | None = None) -> None:
 WORKER_SECTIONS = ("compute", "search", "pareto", "mc")
 
 
+#: upper bounds of the counts a config may ask for, checked before any section parser
+COUNT_LIMITS = {
+    ("search", "n_trials"): MAX_TRIALS,
+    ("pareto", "pop_size"): 100_000,
+    ("pareto", "n_generations"): 100_000,
+    ("mc", "n_samples"): 10_000_000,
+    ("objective", "n"): 1_000_000,
+    ("study", "n"): 1_000_000,
+}
+
+
 def check_config_counts(raw: dict) -> None:
-    """Refuse ``workers`` keys beyond :func:`max_workers` in any config section."""
+    """Refuse ``workers`` beyond :func:`max_workers` in any section, and counts beyond
+    :data:`COUNT_LIMITS` (a value of the wrong kind is left to the section's parser)."""
     limit = max_workers()
     for name in WORKER_SECTIONS:
         table = raw.get(name)
         if isinstance(table, dict) and "workers" in table:
             check_value(name, "workers", table["workers"], Rule("int", ge=1, le=limit))
+    for (name, key), most in COUNT_LIMITS.items():
+        table = raw.get(name)
+        value = table.get(key) if isinstance(table, dict) else None
+        if isinstance(value, int) and not isinstance(value, bool) and value > most:
+            check_value(name, key, value, Rule("int", le=most))
 
 
 def resolve(base_dir: Path, name, where: str = "input file") -> Path:
