@@ -416,3 +416,26 @@ def test_tolerance_random_mode_honours_ctrl_c(tmp_path):
     manifest = json.loads((out / "tolerance.manifest.json").read_text())
     assert manifest["complete"] is True and res["complete"] is True
     assert set(manifest["files"]) == {"tolerance.json", "tolerance.csv", "tolerance.png"}
+
+
+@pytest.mark.parametrize("kind", ["fifo", "loop", "directory", "zero", "latin1", "deep"])
+@pytest.mark.parametrize("command", ["evaluate", "sensitivity", "tolerance"])
+def test_config_file_that_is_not_one(tmp_path, capsys, kind, command):
+    """The config itself: refused before reading (a FIFO would hang the command)."""
+    path = tmp_path / "c.toml"
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "loop":
+        os.symlink(path, path)
+    elif kind == "directory":
+        path.mkdir()
+    elif kind == "latin1":
+        path.write_bytes("[model]\ntype = 'é'\n".encode("latin-1"))
+    elif kind == "deep":
+        path.write_text("x = " + "[" * 30_000 + "]" * 30_000 + "\n")
+    else:
+        path = "/dev/zero"
+    argv = [command, str(path)] + (["--target", "2"] if command == "tolerance" else [])
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("patopt: error: config"), err
