@@ -12,14 +12,15 @@ scipy and numba (``import patopt.jobs`` alone takes about 0.7 s).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
-from pathlib import Path
 
 from patopt import __version__
 
 
 def _abs(path):
-    return None if path is None else str(Path(path).resolve())
+    # absolute, not resolved: a symlink loop is the file resolver's to report
+    return None if path is None else os.path.abspath(path)
 
 
 #: The cancel event main() passes to every job (set by its SIGINT handler).
@@ -181,6 +182,7 @@ def _serve(args) -> int:
         token_file=args.token_file,
         max_request_bytes=args.max_request_mb * 1_000_000,
         configs=args.configs,
+        allowed_hosts=args.allowed_host,
     )
 
 
@@ -216,6 +218,14 @@ def _add_serve(sub):
         "--max-request-mb", type=int, default=20, metavar="MB", help="request size limit"
     )
     sv.add_argument("--configs", metavar="DIR", help="example configs offered by the web page")
+    sv.add_argument(
+        "--allowed-host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a further host name clients may use in the Host header (repeatable; the bind "
+        "address and localhost are always allowed): the guard against DNS rebinding",
+    )
     sv.set_defaults(func=_serve)
 
 
