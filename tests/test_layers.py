@@ -225,7 +225,6 @@ NOT_YET_SPLIT = {
     "patopt.jobs.tolerance.prepare",
     "patopt.jobs.tolerance.run",
     "patopt.models.cyclic.__post_init__",
-    "patopt.models.gyroscopic.state_space_modal_system",
     "patopt.models.reduced.__post_init__",
     "patopt.search.optuna_run.run_study",
     "patopt.search.pareto.pareto_search",

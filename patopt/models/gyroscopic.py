@@ -77,6 +77,54 @@ def _mass_factor(mass: np.ndarray):
     return None, np.linalg.inv(np.linalg.cholesky(mass))
 
 
+def _state_space_eig(k, mass, g, omega_rotation, loss_factor):
+    """Sorted poles and the right / left vectors in x of the state-space form.
+
+    Parameters
+    ----------
+    k, mass, g : ndarray, shape (B, n, n)
+        Stiffness, mass and gyroscopic matrices (per unit rotation speed).
+    omega_rotation, loss_factor : float
+
+    Returns
+    -------
+    poles : ndarray, shape (B, 2n), complex
+        Sorted by real part.
+    x_right : ndarray, shape (B, n, 2n)
+        Right vectors in the physical coordinates x.
+    x_left : ndarray, shape (B, 2n, n)
+        Left vectors (rows of the inverse right-vector matrix, the y-part, divided by
+        the frequency scale), in x: ``x(w) = x_right diag(1 / (p - w)) x_left f``.
+    """
+    b, n, _ = k.shape
+    scale, linv = _mass_factor(mass)
+    if scale is not None:
+        kt = k * (scale[:, :, None] * scale[:, None, :])
+        gt = g * (scale[:, :, None] * scale[:, None, :])
+    else:
+        lt = np.swapaxes(linv, 1, 2)
+        kt = linv @ k @ lt
+        gt = linv @ g @ lt
+    # frequency scale for conditioning: the rms of the undamped frequencies
+    c = np.sqrt(np.maximum(np.trace(kt, axis1=1, axis2=2) / n, 1e-300))  # (B,)
+    ci = c[:, None, None]
+    a = np.zeros((b, 2 * n, 2 * n), dtype=complex)
+    a[:, :n, n:] = ci * np.eye(n)
+    a[:, n:, :n] = kt * ((1.0 + 1j * loss_factor) / ci)
+    a[:, n:, n:] = (1j * omega_rotation) * gt
+    poles, right = np.linalg.eig(a)
+    left = np.linalg.inv(right)
+    order = np.argsort(poles.real, axis=1, kind="stable")
+    poles = np.take_along_axis(poles, order, axis=1)
+    right = np.take_along_axis(right, order[:, None, :], axis=2)
+    left = np.take_along_axis(left, order[:, :, None], axis=1)
+    ru = right[:, :n, :]  # (B, n, 2n): u-part of the right vectors
+    lw = left[:, :, n:] / ci  # (B, 2n, n): y-part of the left vectors, / c
+    if scale is not None:
+        return poles, scale[:, :, None] * ru, lw * scale[:, None, :]
+    return poles, np.swapaxes(linv, 1, 2) @ ru, lw @ linv
+
+
 def state_space_modal_system(
     stiffness,
     mass,
@@ -118,38 +166,12 @@ def state_space_modal_system(
         ``variable = "w"``, 2n poles sorted by real part (n negative, n positive).
     """
     k = np.asarray(stiffness, dtype=float)
-    b, n, _ = k.shape
-    scale, linv = _mass_factor(np.asarray(mass, dtype=float))
-    g = np.asarray(gyroscopic, dtype=float)
+    n = k.shape[1]
     f = np.asarray(force, dtype=complex)
-    if scale is not None:
-        kt = k * (scale[:, :, None] * scale[:, None, :])
-        gt = g * (scale[:, :, None] * scale[:, None, :])
-    else:
-        lt = np.swapaxes(linv, 1, 2)
-        kt = linv @ k @ lt
-        gt = linv @ g @ lt
-    # frequency scale for conditioning: the rms of the undamped frequencies
-    c = np.sqrt(np.maximum(np.trace(kt, axis1=1, axis2=2) / n, 1e-300))  # (B,)
-    ci = c[:, None, None]
-    a = np.zeros((b, 2 * n, 2 * n), dtype=complex)
-    a[:, :n, n:] = ci * np.eye(n)
-    a[:, n:, :n] = kt * ((1.0 + 1j * loss_factor) / ci)
-    a[:, n:, n:] = (1j * omega_rotation) * gt
-    poles, right = np.linalg.eig(a)
-    left = np.linalg.inv(right)
-    order = np.argsort(poles.real, axis=1, kind="stable")
-    poles = np.take_along_axis(poles, order, axis=1)
-    right = np.take_along_axis(right, order[:, None, :], axis=2)
-    left = np.take_along_axis(left, order[:, :, None], axis=1)
-    ru = right[:, :n, :]  # (B, n, 2n): u-part of the right vectors
-    lw = left[:, :, n:] / ci  # (B, 2n, n): y-part of the left vectors, / c
-    if scale is not None:
-        x_right = scale[:, :, None] * ru
-        x_left = lw * scale[:, None, :]
-    else:
-        x_right = np.swapaxes(linv, 1, 2) @ ru
-        x_left = lw @ linv
+    poles, x_right, x_left = _state_space_eig(
+        k, np.asarray(mass, dtype=float), np.asarray(gyroscopic, dtype=float),
+        omega_rotation, loss_factor,
+    )  # fmt: skip
     if np.any(poles[:, n - 1].real >= 0) or np.any(poles[:, n].real <= 0):
         raise ValueError(
             "the rotating system has a pole on the imaginary axis (a rigid-body mode or an "
