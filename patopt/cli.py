@@ -124,13 +124,22 @@ def _pareto(args) -> int:
 
 
 def _campbell(args) -> int:
-    job = _job("campbell", args, max_speed=args.max_speed, n_speeds=args.n_speeds)
+    job = _job(
+        "campbell", args, min_speed=args.min_speed, max_speed=args.max_speed, n_speeds=args.n_speeds
+    )
     res = job.execute(args.output)
     print(f"tuned family at omega_rotation = {res['omega_rotation']:g} rad/s (rotating frame)")
     print("ND  backward   forward   split %")
     for r in res["at_model_speed"]:
         b, f, s = r["backward"], r["forward"], r["split_percent"]
         print(f"{r['nodal_diameter']:2d}  {b:9.3f}  {f:9.3f}  {s:7.3f}")
+    excited = [c for c in res["crossings"] if c["excited"]]
+    print(f"{len(res['crossings'])} crossings ({len(excited)} excited) in crossings.csv")
+    for c in excited:
+        print(
+            f"  {c['engine_order']}EO x {c['nodal_diameter']}ND family {c['family']} "
+            f"{c['branch']}: {c['speed']:.3f} rad/s, {c['frequency']:.3f} rad/s"
+        )
     return 0
 
 
@@ -373,11 +382,13 @@ def build_parser() -> argparse.ArgumentParser:
         description=(
             'For a rotating cyclic model (sector_gyroscopic, e.g. type = "coriolis"): the '
             "tuned backward (+ND) and forward (-ND) frequencies of every nodal diameter and "
-            "family from 0 to --max-speed; writes campbell.csv and campbell.png into [output] "
-            "directory."
+            "family from --min-speed (0) to --max-speed, and every crossing of an "
+            "engine-order line with a branch; writes campbell.csv, crossings.csv, "
+            "campbell.png and interference.png into [output] directory."
         ),
         config_help="TOML config with a rotating [model] and [excitation]",
     )
+    cb.add_argument("--min-speed", type=float, metavar="OMEGA", help="lowest speed, rad/s")
     cb.add_argument("--max-speed", type=float, metavar="OMEGA", help="highest speed, rad/s")
     cb.add_argument("--n-speeds", type=int, metavar="S", help="number of speeds (default 31)")
     mc.add_argument("--workers", type=int, metavar="K", help="evaluate in K local processes")

@@ -7,12 +7,23 @@ the backward wave (``+n``, the one engine order ``+n`` excites) and the forward 
 
 - ``campbell.csv``: ``omega_rotation, nodal_diameter, family, backward, forward,
   split_percent`` (frequencies in rad/s; the split relative to the pair's mean);
+- ``crossings.csv``: every crossing of an engine-order line ``w = |e| Omega`` of
+  ``[excitation] engine_orders`` with a family's backward or forward branch of the
+  nodal diameter ``e`` excites, in the speed range: ``speed, engine_order,
+  nodal_diameter, family, branch, frequency, excited`` (rad/s; ``excited`` is true on
+  the wave the engine order forces, see :func:`patopt.models.gyroscopic.
+  campbell_crossings`);
 - ``campbell.png``: the targeted family's frequencies against speed, one colour per
   nodal diameter (backward solid, forward dashed), with the engine-order lines
-  ``w = e * Omega`` of ``[excitation] engine_orders`` and the model's own speed.
+  ``w = e * Omega`` of ``[excitation] engine_orders``, the model's own speed and the
+  crossings (filled: excited);
+- ``interference.png``: the interference (ZZENF / SAFE) diagram: every family's
+  backward and forward frequencies against nodal diameter at the top speed, the
+  engine orders folded onto nodal diameters ``0..N/2`` (bars: ``|e| Omega`` over the
+  speed range) and the crossings.
 
-Options: ``max_speed`` (default 1.5 times the model's speed, or 300 rad/s at rest),
-``n_speeds`` (default 31).
+Options: ``min_speed`` (default 0), ``max_speed`` (default 1.5 times the model's
+speed, or 300 rad/s at rest), ``n_speeds`` (default 31), all rad/s.
 """
 
 from __future__ import annotations
@@ -23,10 +34,14 @@ from pathlib import Path
 import numpy as np
 
 from patopt.config import ConfigError
-from patopt.models.gyroscopic import campbell_table
+from patopt.models.gyroscopic import campbell_crossings, campbell_table
 from patopt.reports import campbell as campbell_report
 
-__all__ = ["campbell_table"]
+__all__ = ["campbell_table", "campbell_crossings", "prepare"]
+
+CROSSING_FIELDS = (
+    "speed", "engine_order", "nodal_diameter", "family", "branch", "frequency", "excited",
+)  # fmt: skip
 
 
 def _option(options, name, default, kind, minimum):
@@ -42,6 +57,13 @@ def _option(options, name, default, kind, minimum):
     return kind(value)
 
 
+def _write_csv(path, fields, rows):
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(fields))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
 def prepare(cfg, options, base_dir):
     model = cfg.model
     if getattr(model, "sector_gyroscopic", None) is None:
@@ -51,27 +73,36 @@ def prepare(cfg, options, base_dir):
         )
     default_max = 1.5 * model.omega_rotation if model.omega_rotation > 0 else 300.0
     max_speed = _option(options, "max_speed", default_max, float, 0.0)
+    min_speed = _option(options, "min_speed", 0.0, float, 0.0)
+    if min_speed >= max_speed:
+        raise ConfigError(
+            f"campbell min_speed: must be < max_speed = {max_speed:g} rad/s, got {min_speed:g}"
+        )
     n_speeds = _option(options, "n_speeds", 31, int, 2)
 
     def run(job, out_dir, progress, cancel):
 
         out = Path(out_dir) if out_dir is not None else cfg.output_directory
         out.mkdir(parents=True, exist_ok=True)
-        speeds = np.linspace(0.0, max_speed, n_speeds)
+        speeds = np.linspace(min_speed, max_speed, n_speeds)
         progress(0.0, f"campbell: {n_speeds} speeds x {model.n_blades // 2 + 1} nodal diameters")
         rows = campbell_table(model, speeds)
-        with open(out / "campbell.csv", "w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
-        campbell_report.plot(rows, model, cfg.engine_orders, out / "campbell.png")
-        progress(1.0, f"wrote {out / 'campbell.csv'} and campbell.png")
+        crossings = campbell_crossings(model, speeds, cfg.engine_orders)
+        _write_csv(out / "campbell.csv", list(rows[0]), rows)
+        _write_csv(out / "crossings.csv", CROSSING_FIELDS, crossings)
+        eos = cfg.engine_orders
+        campbell_report.plot(rows, model, eos, out / "campbell.png", crossings)
+        campbell_report.plot_interference(
+            rows, model, eos, (min_speed, max_speed), out / "interference.png", crossings
+        )
+        progress(1.0, f"wrote {out / 'campbell.csv'}, crossings.csv and the plots")
         at_speed = campbell_table(model, [model.omega_rotation])
         return {
             "model": type(model).__name__,
             "omega_rotation": model.omega_rotation,
             "speeds": speeds.tolist(),
-            "files": ["campbell.csv", "campbell.png"],
+            "files": ["campbell.csv", "crossings.csv", "campbell.png", "interference.png"],
+            "crossings": crossings,
             "at_model_speed": [r for r in at_speed if r["family"] == model.family],
             "complete": True,
         }

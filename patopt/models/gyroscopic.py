@@ -26,6 +26,7 @@ kept; the positive-frequency ones have positive imaginary parts (``eta > 0``).
 from __future__ import annotations
 
 import numpy as np
+import scipy.optimize
 
 from patopt.engine.checks import as_deviations, as_engine_orders
 from patopt.engine.modal import ModalSystem
@@ -35,6 +36,9 @@ __all__ = [
     "rotating_modal_system",
     "state_space_modal_system",
     "sector_frequencies",
+    "campbell_table",
+    "campbell_crossings",
+    "excited_wave",
     "evaluate",
 ]
 
@@ -328,4 +332,102 @@ def campbell_table(model, speeds) -> list[dict]:
                         "split_percent": float(200.0 * abs(b - f) / (b + f)),
                     }
                 )
+    return rows
+
+
+def excited_wave(engine_order: int, n_blades: int) -> tuple[int, int, str]:
+    """The travelling wave an engine order excites.
+
+    Parameters
+    ----------
+    engine_order : int
+        Signed (blade j forced by ``exp(i 2 pi e j / N)``).
+    n_blades : int
+
+    Returns
+    -------
+    wave : int
+        The signed wave index ``+n`` (backward, as :func:`sector_frequencies`) or ``-n``
+        (forward).
+    nodal_diameter : int
+        ``n`` in ``0..N/2``: ``e mod N`` folded.
+    branch : {"backward", "forward", "standing"}
+        ``"standing"`` for nodal diameter 0 and N/2 (no travelling pair).
+    """
+    r = int(engine_order) % n_blades
+    nd = min(r, n_blades - r)
+    if nd == 0 or 2 * nd == n_blades:
+        return nd, nd, "standing"
+    return (nd, nd, "backward") if r == nd else (-nd, nd, "forward")
+
+
+def _branch_roots(model, wave, family, slope, speeds, table):
+    """Speeds in ``speeds`` where family ``family`` of wave ``wave`` meets ``slope * Omega``."""
+    h = table[:, family] - slope * speeds
+    roots = [float(speeds[i]) for i in np.flatnonzero(h == 0.0)]
+
+    def gap(omega):
+        return sector_frequencies(model, wave, omega)[family] - slope * omega
+
+    for i in np.flatnonzero(h[:-1] * h[1:] < 0):
+        roots.append(float(scipy.optimize.brentq(gap, speeds[i], speeds[i + 1], xtol=1e-13)))
+    return sorted(roots)
+
+
+def campbell_crossings(model, speeds, engine_orders) -> list[dict]:
+    """Every crossing of an engine-order line with a tuned branch of the same diameter.
+
+    The engine-order line of ``e`` is ``w = |e| Omega`` (rotating frame). It meets the
+    families of nodal diameter ``n = e mod N`` (folded to ``0..N/2``) on the backward
+    (wave ``+n``) and on the forward (wave ``-n``) branch; ``excited`` says which of the
+    two the engine order forces (:func:`excited_wave`): a positive ``e <= N/2`` forces
+    the backward wave, its aliases above N/2 the forward one. Sign changes of
+    ``w_branch(Omega) - |e| Omega`` on the speed grid are refined by Brent's method on
+    the exact tuned frequencies (to 1e-13 rad/s); a branch that touches the line
+    without crossing it between two grid speeds is missed.
+
+    Parameters
+    ----------
+    model : CyclicModel
+        With ``sector_gyroscopic``.
+    speeds : array_like, shape (S,)
+        Ascending rotation speeds spanning the range, rad/s (S >= 2).
+    engine_orders : sequence of int
+        Engine orders (0 is skipped: its line is w = 0).
+
+    Returns
+    -------
+    list of dict
+        One row per crossing, by engine order then speed: ``speed`` (rad/s),
+        ``engine_order``, ``nodal_diameter``, ``family``, ``branch``
+        (``"backward"``, ``"forward"`` or ``"standing"``), ``frequency`` (rad/s, the
+        rotating frame: ``|e| * speed``) and ``excited`` (bool).
+    """
+    speeds = np.asarray(speeds, dtype=float)
+    nb = model.n_blades
+    tables = {}
+    rows = []
+    for e in engine_orders:
+        if int(e) == 0:
+            continue
+        wave, nd, branch = excited_wave(e, nb)
+        waves = [(wave, branch)] if branch == "standing" else [(nd, "backward"), (-nd, "forward")]
+        for w_index, name in waves:
+            if w_index not in tables:
+                tables[w_index] = np.array([sector_frequencies(model, w_index, o) for o in speeds])
+            table = tables[w_index]
+            for fam in range(table.shape[1]):
+                for omega in _branch_roots(model, w_index, fam, abs(int(e)), speeds, table):
+                    rows.append(
+                        {
+                            "speed": omega,
+                            "engine_order": int(e),
+                            "nodal_diameter": nd,
+                            "family": fam,
+                            "branch": name,
+                            "frequency": abs(int(e)) * omega,
+                            "excited": name in ("standing", branch),
+                        }
+                    )
+    rows.sort(key=lambda r: (r["engine_order"], r["speed"]))
     return rows
