@@ -141,3 +141,210 @@ def test_cli_campbell_writes_crossings_and_interference(tmp_path, capsys):
     bad = ["campbell", str(cfg), "--output", str(out), "--min-speed", "4", "--max-speed", "3"]
     assert main(bad) == 2
     assert "min_speed" in capsys.readouterr().err
+
+
+# -- speed-dependent stiffness: K(Omega) = K_e + Omega^2 (K_g - K_s) ----------------------
+def cantilever(n_el=16, hub=0.0):
+    """Uniform Euler-Bernoulli cantilever (EI = rho A = L = 1), root clamped at radius
+    ``hub``: elastic K, consistent M and the centrifugal geometric stiffness per unit
+    speed squared (tension T / Omega^2 = (hub (1 - x) + (1 - x^2) / 2), 4-point Gauss)."""
+    h = 1.0 / n_el
+    n = 2 * (n_el + 1)
+    K, M, KG = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
+    ke = (
+        np.array(
+            [
+                [12, 6 * h, -12, 6 * h],
+                [6 * h, 4 * h * h, -6 * h, 2 * h * h],
+                [-12, -6 * h, 12, -6 * h],
+                [6 * h, 2 * h * h, -6 * h, 4 * h * h],
+            ]
+        )
+        / h**3
+    )
+    me = np.array(
+        [
+            [156, 22 * h, 54, -13 * h],
+            [22 * h, 4 * h * h, 13 * h, -3 * h * h],
+            [54, 13 * h, 156, -22 * h],
+            [-13 * h, -3 * h * h, -22 * h, 4 * h * h],
+        ]
+    )
+    me = me * h / 420.0  # fmt: skip
+    xi, wq = np.polynomial.legendre.leggauss(4)
+    xi, wq = (xi + 1) / 2, wq / 2
+    for el in range(n_el):
+        kg = np.zeros((4, 4))
+        for s, w in zip(xi, wq):
+            x = (el + s) * h
+            dn = np.array([-6 * s + 6 * s * s, h * (1 - 4 * s + 3 * s * s),
+                           6 * s - 6 * s * s, h * (-2 * s + 3 * s * s)]) / h  # fmt: skip
+            kg += w * h * (hub * (1 - x) + (1 - x * x) / 2) * np.outer(dn, dn)
+        i = slice(2 * el, 2 * el + 4)
+        K[i, i] += ke
+        M[i, i] += me
+        KG[i, i] += kg
+    free = slice(2, n)
+    return K[free, free], M[free, free], KG[free, free]
+
+
+def rayleigh_southwell(hub):
+    """d(w^2)/d(Omega^2) at rest, the Rayleigh quotient of T with the exact first mode."""
+    import scipy.integrate
+
+    b = 1.8751040687119611
+    s = (math.cosh(b) + math.cos(b)) / (math.sinh(b) + math.sin(b))
+
+    def phi(x):
+        return math.cosh(b * x) - math.cos(b * x) - s * (math.sinh(b * x) - math.sin(b * x))
+
+    def dphi(x):
+        return b * (math.sinh(b * x) + math.sin(b * x) - s * (math.cosh(b * x) - math.cos(b * x)))
+
+    num = scipy.integrate.quad(lambda x: (hub * (1 - x) + (1 - x * x) / 2) * dphi(x) ** 2, 0, 1)
+    return num[0] / scipy.integrate.quad(lambda x: phi(x) ** 2, 0, 1)[0]
+
+
+def blade_row(k, m, kg, ks=None, omega=0.0):
+    n = k.shape[0]
+    return patopt.CyclicModel(
+        n_blades=3,
+        sector_mass=m,
+        sector_stiffness=k,
+        sector_coupling=np.zeros((n, n)),
+        sector_gyroscopic=np.zeros((n, n)),
+        sector_geometric_stiffness=kg,
+        sector_spin_softening=ks,
+        omega_rotation=omega,
+        blade_dofs=list(range(n)),
+        force_dofs=[n - 2],
+        response_dofs=[n - 2],
+        loss_factor=0.003,
+    )
+
+
+@pytest.mark.parametrize("hub", [0.0, 1.0])
+def test_spinning_cantilever_southwell_coefficient(hub):
+    """Flap (no spin softening): 1.1933 at hub 0 (Southwell's uniform blade); lead-lag
+    (K_s = M): one less."""
+    k, m, kg = cantilever(hub=hub)
+    w0 = 1.8751040687119611**2  # the first cantilever frequency, rad/s
+    want = rayleigh_southwell(hub)
+    if hub == 0.0:
+        assert want == pytest.approx(1.1933, abs=1e-4)
+    omega = 0.01 * w0
+    for ks, shift in ((None, 0.0), (m, 1.0)):
+        model = blade_row(k, m, kg, ks)
+        at_rest = sector_frequencies(model, 0, 0.0)[0]
+        spun = sector_frequencies(model, 0, omega)[0]
+        assert at_rest == pytest.approx(w0, rel=1e-6)
+        slope = (spun**2 - at_rest**2) / omega**2
+        assert slope == pytest.approx(want - shift, rel=2e-4)
+
+
+def test_stiffness_at_speed_survives_replace_and_reaches_the_forced_response():
+    from patopt.models.speed import at_speed
+
+    k, m, kg = cantilever(n_el=6)
+    model = blade_row(k, m, kg, m, omega=0.0)
+    fast = at_speed(model, 2.0)
+    assert np.allclose(fast.sector_stiffness, k + 4.0 * (kg - m), rtol=0, atol=1e-12)
+    back = at_speed(at_speed(fast, 5.0), 0.0)
+    assert np.allclose(back.sector_stiffness, k, rtol=0, atol=1e-12)
+    assert np.allclose(fast.blade_stiffness_matrix, fast.sector_stiffness)
+    # the forced response at speed: its peak is the resonance of K(Omega), M
+    res = patopt.forced_response(fast, np.zeros(3), 0)
+    lam = np.linalg.eigvals(np.linalg.solve(m, k + 4.0 * (kg - m))).real.min()
+    assert res.tuned_peak_frequency == pytest.approx(math.sqrt(lam), rel=1e-5)
+
+
+def test_coriolis_disc_speed_terms_against_a_dense_solve():
+    """The thesis disc with spin softening and blade stiffening, against matrices
+    assembled link by link (test_coriolis.thesis_matrices) plus the hand-added terms."""
+    from test_coriolis import direct, thesis_matrices
+
+    n, omega, kgb = 24, 250.0, 3.0 * 4.0
+    rng = np.random.default_rng(3)
+    d = rng.uniform(-0.05, 0.05, n)
+    model = patopt.CoriolisDisc(
+        gamma=0.062, omega_rotation=omega, blade_geometric_stiffness=kgb, spin_softening=True
+    )
+    K, M, G = thesis_matrices(0.062, np.zeros(n))
+    _, Mj, Gj = thesis_matrices(0.062, d)
+    K = K - omega**2 * M  # spin softening of the (tuned) masses, both directions
+    for j in range(n):
+        for a, b, sign in ((0, 0, 1), (2, 2, 1), (0, 2, -1), (2, 0, -1)):
+            K[4 * j + a, 4 * j + b] += sign * kgb * omega**2
+    res = patopt.forced_response(model, d, 2)
+    w = float(res.peak_frequency)
+    x = np.abs(direct(K, Mj, Gj, omega, 0.003, 2, w))
+    xt_w = float(res.tuned_peak_frequency)
+    K0, M0, G0 = thesis_matrices(0.062, np.zeros(n))
+    K0 = K0 - omega**2 * M0
+    for j in range(n):
+        for a, b, sign in ((0, 0, 1), (2, 2, 1), (0, 2, -1), (2, 0, -1)):
+            K0[4 * j + a, 4 * j + b] += sign * kgb * omega**2
+    xt = np.abs(direct(K0, M0, G0, omega, 0.003, 2, xt_w)).max()
+    assert x.max() / xt == pytest.approx(float(res.amplification), rel=1e-7)
+    for dw in (-1e-3, 1e-3):  # a peak: the dense response is lower either side
+        assert np.abs(direct(K, Mj, Gj, omega, 0.003, 2, w * (1 + dw))).max() < x.max()
+    plain = patopt.forced_response(patopt.CoriolisDisc(gamma=0.062), d, 2)
+    assert abs(float(plain.tuned_peak_frequency) - xt_w) > 1.0  # the terms matter
+
+
+def test_full_sector_speed_terms_fold_like_the_stiffness(tmp_path):
+    """FE form (low/high DOFs, matrices from .npy files) equals the pre-folded form."""
+    from patopt.config import build_model
+
+    # a chain sector: DOFs (low, blade, high); springs low-blade (1), low-high (1.5),
+    # low-ground (4)
+    k = np.array([[6.5, -1.0, -1.5], [-1.0, 1.0, 0.0], [-1.5, 0.0, 1.5]])
+    m = np.diag([0.5, 0.5, 0.5])
+    kg = np.array([[0.2, -0.1, -0.1], [-0.1, 0.1, 0.0], [-0.1, 0.0, 0.1]])
+    for name, a in (("k", k), ("m", m), ("kg", kg), ("ks", 0.5 * m)):
+        np.save(tmp_path / f"{name}.npy", a)
+    table = {
+        "type": "cyclic", "n_blades": 5, "sector_stiffness": "k.npy", "sector_mass": "m.npy",
+        "sector_geometric_stiffness": "kg.npy", "sector_spin_softening": "ks.npy",
+        "low_dofs": [0], "high_dofs": [2], "blade_dofs": [1], "force_dofs": [1],
+        "response_dofs": [1], "loss_factor": 0.003, "omega_rotation": 1.5,
+        "sector_gyroscopic": [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]],
+    }  # fmt: skip
+    with pytest.raises(patopt.config.ConfigError, match="sector_gyroscopic"):
+        build_model(table, tmp_path)  # G0 is in the kept numbering (not folded)
+    table["sector_gyroscopic"] = [[0.0, 0.0], [0.0, 0.0]]
+    full = build_model(table, tmp_path)
+    ke = k + 1.5**2 * (kg - 0.5 * m)
+    k0 = ke[:2, :2].copy()
+    k0[0, 0] += ke[2, 2]
+    k1 = np.zeros((2, 2))
+    k1[:, 0] = ke[:2, 2]
+    assert np.allclose(full.sector_stiffness, k0) and np.allclose(full.sector_coupling, k1)
+    from patopt.models.speed import at_speed
+
+    still = at_speed(full, 0.0)
+    k0e = k[:2, :2].copy()
+    k0e[0, 0] += k[2, 2]
+    assert np.allclose(still.sector_stiffness, k0e)
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"sector_geometric_stiffness": np.ones((3, 3))}, "shape"),
+        ({"sector_spin_softening": np.array([[1.0, 2.0], [0.0, 1.0]])}, "symmetric"),
+        ({"sector_geometric_stiffness": [[np.inf, 0], [0, 1]]}, "finite"),
+    ],
+)
+def test_bad_speed_terms_are_refused(kw, match):
+    base = {"sector_geometric_stiffness": None, "sector_spin_softening": None, **kw}
+    with pytest.raises(ValueError, match=match):
+        patopt.CyclicModel(
+            n_blades=4, sector_mass=np.eye(2), sector_stiffness=2 * np.eye(2),
+            sector_coupling=-0.1 * np.eye(2), blade_dofs=[0], force_dofs=[0],
+            response_dofs=[0], loss_factor=0.003, **base,
+        )  # fmt: skip
+    with pytest.raises(ValueError, match="blade_geometric_stiffness"):
+        patopt.CoriolisDisc(blade_geometric_stiffness=-1.0)
+    with pytest.raises(ValueError, match="spin_softening"):
+        patopt.CoriolisDisc(spin_softening="yes")

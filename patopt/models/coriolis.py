@@ -91,6 +91,15 @@ class CoriolisDisc(CyclicModel):
         ``"mass"`` (the thesis): blade mass ``m_b / (1 + d)^2``, its Coriolis block too.
     family : int
         Targeted mode family (0: the first, tangential one).
+    blade_geometric_stiffness : float
+        Centrifugal (geometric) stiffening of each blade per unit rotation speed
+        squared, ``k_g`` (default 0): a tangential spring ``k_g Omega^2`` between the
+        blade and its disc mass (for a pendulum blade of length L hinged at radius R,
+        ``k_g = m_b (R + L) / L``). It enters ``sector_geometric_stiffness``.
+    spin_softening : bool
+        Centrifugal softening ``-m Omega^2`` of every mass in both in-plane directions
+        (``sector_spin_softening = M0``; default False, as the thesis). The stiffness
+        at speed is ``K(Omega) = K_e + Omega^2 (K_g - K_s)`` (:mod:`patopt.models.speed`).
 
     Notes
     -----
@@ -113,6 +122,11 @@ class CoriolisDisc(CyclicModel):
     loss_factor: float = 0.003
     mistuning: str = "mass"
     family: int = 0
+    blade_geometric_stiffness: float = 0.0
+    spin_softening: bool = False
+    sector_geometric_stiffness: np.ndarray = field(init=False, repr=False)
+    sector_spin_softening: np.ndarray = field(init=False, repr=False)
+    _speed_terms: dict | None = field(init=False, default=None, repr=False)
     sector_mass: np.ndarray = field(init=False, repr=False)
     sector_stiffness: np.ndarray = field(init=False, repr=False)
     sector_coupling: np.ndarray = field(init=False, repr=False)
@@ -132,6 +146,12 @@ class CoriolisDisc(CyclicModel):
             "stiffness_ratio",
         ):
             s(self, name, check_magnitude(name, getattr(self, name)))
+        kg = check_magnitude(
+            "blade_geometric_stiffness", self.blade_geometric_stiffness, allow_zero=True
+        )
+        s(self, "blade_geometric_stiffness", kg)
+        if not isinstance(self.spin_softening, (bool, np.bool_)):
+            raise ValueError(f"spin_softening must be true or false, got {self.spin_softening!r}")
         for name in ("disc_disc_cross", "blade_disc_cross", "gamma"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -172,6 +192,11 @@ class CoriolisDisc(CyclicModel):
         s(self, "sector_stiffness", k0)
         s(self, "sector_coupling", k1)
         s(self, "sector_gyroscopic", g0)
+        geo = np.zeros((4, 4))
+        geo[np.ix_([0, 2], [0, 2])] = kg * np.array([[1.0, -1.0], [-1.0, 1.0]])
+        s(self, "sector_geometric_stiffness", geo if kg > 0 else None)
+        s(self, "sector_spin_softening", np.diag([md, md, mb, mb]) if self.spin_softening else None)
+        s(self, "_speed_terms", None)
         s(self, "blade_dofs", (2, 3))
         s(self, "blade_mass_matrix", None)
         s(self, "blade_stiffness_matrix", None)

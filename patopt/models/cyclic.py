@@ -21,6 +21,7 @@ from patopt.models import _fastpath
 from patopt.models.base import MISTUNING_KINDS, BladedDiscModel, freeze
 from patopt.models.gyroscopic import assembled_gyroscopic, rotating_modal_system
 from patopt.models.registry import register_model
+from patopt.models.speed import apply_speed_stiffness
 
 
 def _as_square(name: str, value, n: int | None = None) -> np.ndarray:
@@ -216,6 +217,13 @@ class CyclicModel(BladedDiscModel):
     fast_path : bool
         Solve non-diagonal-mass systems in the tuned modal basis (:mod:`._fastpath`,
         default True); False forces the direct per-pattern Cholesky path (for checks).
+    sector_geometric_stiffness, sector_spin_softening : array_like, shape (n, n), optional
+        ``K_g`` and ``K_s``: the geometric (centrifugal stress) and spin-softening
+        stiffness per unit rotation speed squared (N/m per (rad/s)^2), symmetric, in
+        the numbering of ``sector_stiffness`` (full sector matrices with
+        ``low_dofs``/``high_dofs``). The model is then the disc at ``omega_rotation``:
+        ``sector_stiffness`` and ``sector_coupling`` hold ``K(Omega) = K_e +
+        Omega^2 (K_g - K_s)`` after construction (:mod:`patopt.models.speed`).
 
     Notes
     -----
@@ -240,12 +248,16 @@ class CyclicModel(BladedDiscModel):
     low_dofs: np.ndarray | None = None
     high_dofs: np.ndarray | None = None
     fast_path: bool = True
+    sector_geometric_stiffness: np.ndarray | None = None
+    sector_spin_softening: np.ndarray | None = None
+    _speed_terms: dict | None = field(default=None, repr=False)
     _cache: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
         s = object.__setattr__
         n_blades = check_int("n_blades", self.n_blades, minimum=3)
         s(self, "n_blades", n_blades)
+        apply_speed_stiffness(self)  # K(Omega) = K_e + Omega^2 (K_g - K_s): models/speed.py
         if not isinstance(self.fast_path, (bool, np.bool_)):
             raise ValueError(f"fast_path must be true or false, got {self.fast_path!r}")
         if self.low_dofs is not None or self.high_dofs is not None:

@@ -30,6 +30,7 @@ import scipy.optimize
 
 from patopt.engine.checks import as_deviations, as_engine_orders
 from patopt.engine.modal import ModalSystem
+from patopt.models.speed import sector_stiffness_at_speed
 
 __all__ = [
     "assembled_gyroscopic",
@@ -276,7 +277,8 @@ def sector_frequencies(model, nodal_diameter: int, omega_rotation: float | None 
         Signed: ``n`` is the wave ``exp(i 2 pi n j / N)`` that engine order ``e = n``
         excites; ``-n`` travels the other way.
     omega_rotation : float, optional
-        Rotation speed (rad/s); default the model's.
+        Rotation speed (rad/s); default the model's. The Coriolis term and, when the
+        model has speed terms, the stiffness ``K(Omega)`` are evaluated at it.
 
     Returns
     -------
@@ -284,12 +286,13 @@ def sector_frequencies(model, nodal_diameter: int, omega_rotation: float | None 
         Positive frequencies (rad/s), ascending: one per mode family.
     """
     omega = model.omega_rotation if omega_rotation is None else float(omega_rotation)
-    kn = model.sector_stiffness_at(nodal_diameter)
+    kn = sector_stiffness_at_speed(model, nodal_diameter, omega)
     n = model.n_sector_dofs
     g0 = np.zeros((n, n)) if model.sector_gyroscopic is None else model.sector_gyroscopic
-    linv = np.linalg.inv(np.linalg.cholesky(model.sector_mass))
-    kt = linv @ kn @ linv.T
-    gt = linv @ g0 @ linv.T
+    # the sector mass at this wave (M0 + M1 e^{i theta} + c.c.: FE sectors couple masses)
+    linv = np.linalg.inv(np.linalg.cholesky(model.sector_mass_at(nodal_diameter)))
+    kt = linv @ kn @ linv.conj().T
+    gt = linv @ g0 @ linv.conj().T
     c = np.sqrt(np.trace(kt).real / n)
     a = np.zeros((2 * n, 2 * n), dtype=complex)
     a[:n, n:] = c * np.eye(n)
