@@ -16,6 +16,17 @@ from patopt.cli import main
 from patopt.models.gyroscopic import campbell_crossings, excited_wave, sector_frequencies
 
 J = np.array([[0.0, -1.0], [1.0, 0.0]])
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_blas_thread():
+    """Small dense eigenproblems: one BLAS thread (the engine does the same)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
+
+
 #: The isotropic rotor: one in-plane mass per sector, ground springs k0, a coupling
 #: K1 = -kc I + ks J to the next sector (ks breaks the +n / -n symmetry).
 ROTOR = {"n": 8, "m": 1.0, "k0": 10.0, "kc": 2.0, "ks": 0.8}
@@ -348,3 +359,133 @@ def test_bad_speed_terms_are_refused(kw, match):
         patopt.CoriolisDisc(blade_geometric_stiffness=-1.0)
     with pytest.raises(ValueError, match="spin_softening"):
         patopt.CoriolisDisc(spin_softening="yes")
+
+
+# -- order tracking: the forced response through a speed range ---------------------------
+def dense_tracking(model, d, e, speeds):
+    """Blade responses (S, N) of (K(W) (1 + i eta) - (e W)^2 M + i |e| W^2 G) x = f by
+    dense solves; K(W) from the model rebuilt at 0 and at 100 rad/s (K is quadratic in W
+    by definition, checked above against hand-assembled matrices)."""
+    from patopt.models.gyroscopic import assembled_gyroscopic
+    from patopt.models.speed import at_speed
+
+    rows = model._dof_rows(model.response_dofs)
+    f = model._force(np.array([e]))[:, 0]
+    dd = np.atleast_2d(d)
+    k0, m = at_speed(model, 0.0).matrices(dd)
+    k100 = at_speed(model, 100.0).matrices(dd)[0]
+    g = assembled_gyroscopic(model, dd)[0]
+    w = np.asarray(speeds, dtype=float)[:, None, None]
+    k = k0[0] + (w / 100.0) ** 2 * (k100[0] - k0[0])
+    a = k * (1 + 1j * model.loss_factor) - (e * w) ** 2 * m[0] + 1j * abs(e) * w * w * g
+    x = np.linalg.solve(a, np.broadcast_to(f, (len(w), len(f)))[..., None])[..., 0]
+    return np.abs(x[:, rows])
+
+
+def spinning_disc():
+    return patopt.CoriolisDisc(gamma=0.031, blade_geometric_stiffness=6.0, spin_softening=True)
+
+
+@pytest.mark.parametrize("make", [lambda: patopt.CoriolisDisc(gamma=0.062), spinning_disc])
+def test_zero_width_speed_range_is_the_fixed_speed_response(make):
+    from patopt.models.speed import at_speed
+    from patopt.models.tracking import SpeedSweep
+
+    model = make()
+    d = np.random.default_rng(5).uniform(-0.05, 0.05, (3, 24))
+    for omega, e in ((230.0, 2), (241.0, 5), (120.0, -3)):
+        res = patopt.forced_response(SpeedSweep(model, (omega, omega)), d, [e])
+        fixed = at_speed(model, omega)
+        tuned = patopt.frequency_response(fixed, np.zeros(24), e, [abs(e) * omega]).max()
+        assert res.tuned_peak[0] == pytest.approx(tuned, rel=1e-9)
+        for b in range(3):
+            x = patopt.frequency_response(fixed, d[b], e, [abs(e) * omega])[0]
+            assert np.allclose(res.blade_peaks[b, :, 0] * tuned, x, rtol=1e-9, atol=0)
+            assert np.all(res.blade_peak_frequency[b] == omega)
+        assert np.allclose(res.amplification[:, 0], res.blade_peaks[:, :, 0].max(axis=1))
+
+
+def test_speed_sweep_peaks_against_a_dense_grid():
+    from patopt.models.tracking import SpeedSweep
+
+    model = spinning_disc()
+    d = np.random.default_rng(11).uniform(-0.05, 0.05, 24)
+    lo, hi, e = 200.0, 260.0, 2
+    res = patopt.forced_response(SpeedSweep(model, (lo, hi)), d, e)
+    tuned_ref = dense_tracking(model, np.zeros(24), e, [float(res.tuned_peak_frequency)]).max()
+    assert float(res.tuned_peak) == pytest.approx(tuned_ref, rel=1e-9)
+    grid = np.linspace(lo, hi, 1201)
+    x = dense_tracking(model, d, e, grid)  # (S, N)
+    for j in range(24):
+        i = int(np.clip(x[:, j].argmax(), 1, len(grid) - 2))
+        fine = np.linspace(grid[i - 1], grid[i + 1], 201)
+        best = dense_tracking(model, d, e, fine)[:, j].max()
+        peak = res.blade_peaks[j] * float(res.tuned_peak)
+        assert peak == pytest.approx(best, rel=2e-6)  # the grid can only be lower
+        assert peak >= best * (1 - 1e-9)
+        at = dense_tracking(model, d, e, [res.blade_peak_frequency[j]])[0, j]
+        assert at == pytest.approx(peak, rel=1e-9)
+
+
+def test_tuned_sweep_peaks_at_the_campbell_crossing():
+    """Lightly damped: the tuned peak speed is the crossing of the excited branch."""
+    from patopt.models.tracking import SpeedSweep
+
+    model = spinning_disc()
+    speeds = np.linspace(0.0, 400.0, 41)
+    for e in (2, 5):
+        cross = [c for c in campbell_crossings(model, speeds, [e]) if c["excited"]]
+        c = min(cross, key=lambda c: c["family"])
+        res = patopt.forced_response(SpeedSweep(model, (0.8 * c["speed"], 1.2 * c["speed"])),
+                                     np.zeros(24), e)  # fmt: skip
+        assert float(res.tuned_peak_frequency) == pytest.approx(c["speed"], rel=2e-3)
+
+
+SWEEP_TOML = """
+[model]
+type = "coriolis"
+gamma = 0.062
+spin_softening = true
+blade_geometric_stiffness = 6.0
+[excitation]
+engine_orders = [2]
+sweep = "speed"
+speed_range = [1900.0, 2480.0]
+speed_unit = "rpm"
+[output]
+directory = "out"
+"""
+
+
+def test_config_sweep_runs_evaluate_and_refuses_bad_keys(tmp_path, capsys):
+    import json
+
+    from patopt.models.tracking import RPM, SpeedSweep
+
+    cfg = tmp_path / "sweep.toml"
+    cfg.write_text(SWEEP_TOML)
+    d = np.random.default_rng(2).uniform(-0.05, 0.05, 24)
+    np.savetxt(tmp_path / "d.csv", d[None, :], delimiter=",")
+    out = tmp_path / "res"
+    argv = ["evaluate", str(cfg), "--deviations", str(tmp_path / "d.csv"), "--json",
+            str(out / "e.json")]  # fmt: skip
+    assert main(argv) == 0
+    got = json.loads((out / "e.json").read_text())["patterns"][0]
+    model = patopt.CoriolisDisc(gamma=0.062, spin_softening=True, blade_geometric_stiffness=6.0)
+    want = patopt.forced_response(SpeedSweep(model, (1900.0 * RPM, 2480.0 * RPM)), d, [2])
+    assert got["amplification"]["2"] == pytest.approx(float(want.amplification[0]), rel=1e-12)
+    speed = got["peak_frequency"]["2"]  # a speed, rad/s
+    assert 1900.0 * RPM <= speed <= 2480.0 * RPM
+    capsys.readouterr()
+    for bad, match in (
+        ('sweep = "speed"\nspeed_range = [1.0, 2.0]\nband = [1.0, 2.0]', "band"),
+        ('sweep = "frequency"', "sweep"),
+        ("speed_range = [1.0, 2.0]", "speed_range"),
+        ('sweep = "speed"', "speed_range: missing"),
+        ('sweep = "speed"\nspeed_range = [3.0, 2.0]', "speed_range"),
+        ('sweep = "speed"\nspeed_range = [1.0, 2.0]\nspeed_unit = "hz"', "speed_unit"),
+    ):
+        text = SWEEP_TOML.split("[excitation]")[0] + f"[excitation]\nengine_orders = [2]\n{bad}\n"
+        cfg.write_text(text)
+        assert main(["evaluate", str(cfg), "--deviations", str(tmp_path / "d.csv")]) == 2
+        assert match in capsys.readouterr().err

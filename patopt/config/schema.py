@@ -20,6 +20,7 @@ from patopt.config.settings import Rule, parse_compute, parse_output, parse_sect
 from patopt.engine.response import _check_band
 from patopt.errors import ConfigError, label, show
 from patopt.models.registry import MODEL_TYPES, model_schema
+from patopt.models.tracking import SpeedSweep
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -388,10 +389,22 @@ def _with_model_file(section: dict, base: Path | None) -> dict:
     return merged
 
 
-def _parse_excitation(section) -> tuple[list, tuple | None]:
+def _parse_excitation(section) -> tuple[list, tuple | None, tuple | None]:
     ex = parse_section(ExcitationSettings, section, "excitation", required="needs engine_orders")
     band = None if ex.band is None else (float(ex.band[0]), float(ex.band[1]))
-    return list(ex.engine_orders), band
+    if ex.sweep is None:
+        for key in ("speed_range", "speed_unit"):
+            if getattr(ex, key) is not None:
+                raise ConfigError(f'[excitation] {key}: only with sweep = "speed"')
+        return list(ex.engine_orders), band, None
+    if ex.speed_range is None:
+        raise ConfigError('[excitation] speed_range: missing (needed by sweep = "speed")')
+    if band is not None:
+        raise ConfigError('[excitation] band: not with sweep = "speed" (speed_range is the band)')
+    if 0 in ex.engine_orders:
+        raise ConfigError('[excitation] engine_orders: sweep = "speed" needs non-zero orders')
+    unit = 1.0 if ex.speed_unit in (None, "rad/s") else 2.0 * np.pi / 60.0
+    return list(ex.engine_orders), None, (unit * ex.speed_range[0], unit * ex.speed_range[1])
 
 
 def _positive_band(value, context):
@@ -400,7 +413,9 @@ def _positive_band(value, context):
 
 @dataclass(frozen=True)
 class ExcitationSettings:
-    """``[excitation]``: engine orders (any integers; e and e mod N excite alike) and band."""
+    """``[excitation]``: engine orders (any integers; e and e mod N excite alike) and band,
+    or ``sweep = "speed"`` with ``speed_range`` (``speed_unit`` "rad/s", the default, or
+    "rpm"): order tracking (:mod:`patopt.models.tracking`)."""
 
     engine_orders: list = setting(
         kind="list",
@@ -415,6 +430,23 @@ class ExcitationSettings:
         optional=True,
         check=_positive_band,
         allowed="[low, high], two finite numbers with 0 < low < high (model frequency unit)",
+    )
+    sweep: str | None = setting(
+        None,
+        kind="str",
+        optional=True,
+        choices=("speed",),
+        allowed='"speed": order tracking through speed_range (w = |e| Omega)',
+    )
+    speed_range: list | None = setting(
+        None,
+        kind="pair",
+        optional=True,
+        ge=0,
+        allowed="[low, high], two finite numbers with 0 <= low <= high (speed_unit)",
+    )
+    speed_unit: str | None = setting(
+        None, kind="str", optional=True, choices=("rad/s", "rpm"), allowed='"rad/s" or "rpm"'
     )
 
 
@@ -438,7 +470,12 @@ def parse_config(raw: dict, base: Path | None = None, sections=SECTIONS, path=No
     if "excitation" not in raw:
         raise ConfigError("[excitation]: missing section")
     model = build_model(raw["model"], base)
-    eos, band = _parse_excitation(raw["excitation"])
+    eos, band, speed_range = _parse_excitation(raw["excitation"])
+    if speed_range is not None:
+        try:
+            model = SpeedSweep(model, speed_range)
+        except ValueError as exc:
+            raise ConfigError(f"[excitation] {exc}") from None
     directory = Path(parse_output(raw).directory)
     parse_compute(raw)
     if band is not None:

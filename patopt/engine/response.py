@@ -38,7 +38,7 @@ from patopt.engine import kernels
 from patopt.engine.checks import as_deviations, as_engine_orders
 from patopt.engine.modal import ModalSystem
 
-__all__ = ["ForcedResponse", "forced_response", "frequency_response"]
+__all__ = ["ForcedResponse", "forced_response", "frequency_response", "modal_peaks"]
 
 #: Default band half-padding, in units of the half-power bandwidth ``eta * w``.
 BAND_PADDING = 5.0
@@ -227,8 +227,31 @@ def _matmul_two_threads(a, b, out=None):
 
 
 def _peaks_chunk(model, d, engine_orders, band):
-    ms = _modal_system(model, d, engine_orders)
-    n_e = len(engine_orders)
+    return modal_peaks(_modal_system(model, d, engine_orders), band)
+
+
+def modal_peaks(ms: ModalSystem, band=None):
+    """Every blade's exact peak of a :class:`ModalSystem` over its band (the engine's search).
+
+    Parameters
+    ----------
+    ms : ModalSystem
+        B patterns, E engine orders.
+    band : (float, float), optional
+        ``[low, high]`` in the frequency ``ms.to_frequency(z)`` (``low == high`` is one
+        point); default from ``ms.band_modes`` as :func:`forced_response`.
+
+    Returns
+    -------
+    peak : ndarray, shape (B, N, E)
+        Each blade's peak amplitude (largest over its response DOFs).
+    peak_w : ndarray, shape (B, N, E)
+        Where it is, in the frequency unit.
+    band_w : ndarray, shape (B, 2)
+        The band searched.
+    """
+    b = ms.n_patterns
+    n_e = ms.modal_force.shape[2]
     s_lo, s_hi, pts = _band_and_seeds(ms, band)
     # 1. the response at the sorted sample points, in single precision: plenty to
     #    choose seeds (the peaks themselves are computed in double)
@@ -247,7 +270,6 @@ def _peaks_chunk(model, d, engine_orders, band):
         NEWTON_TOL,
         MAX_NEWTON,
     )
-    b = d.shape[0]
     if ms.n_response == 1:
         peak = np.sqrt(peak2).reshape(b, -1, n_e)
         peak_w = ms.to_frequency(peak_s.reshape(b, -1, n_e))
@@ -346,6 +368,8 @@ def forced_response(model, deviations, engine_order, band=None) -> ForcedRespons
     >>> np.allclose(res.amplification, 1.0)
     True
     """
+    if hasattr(model, "order_tracking_response"):  # a speed sweep (models.tracking)
+        return model.order_tracking_response(deviations, engine_order, band)
     d, single = as_deviations(deviations, model.n_blades)
     eos, single_eo = as_engine_orders(engine_order)
     band = _check_band(model, band)
