@@ -489,3 +489,31 @@ def test_config_sweep_runs_evaluate_and_refuses_bad_keys(tmp_path, capsys):
         cfg.write_text(text)
         assert main(["evaluate", str(cfg), "--deviations", str(tmp_path / "d.csv")]) == 2
         assert match in capsys.readouterr().err
+
+
+def test_sweep_drives_mc_study_and_run(tmp_path):
+    """mc (with and without Coriolis), study and run take the sweep like a fixed speed."""
+    from patopt.jobs import prepare
+    from patopt.models.tracking import SpeedSweep
+
+    base = SWEEP_TOML.replace('directory = "out"', f'directory = "{tmp_path / "out"}"')
+    mc = base + '[mc]\nranges = [0.05]\nn_samples = 12\nseed = 4\ncoriolis = "both"\n'
+    res = prepare("mc", mc, base_dir=tmp_path).execute(tmp_path / "mc", progress=lambda f, m: None)
+    assert (tmp_path / "mc" / "coriolis_comparison.csv").exists(), res
+    study = base + (
+        "[study]\nn = 4\nrange = 0.005\nseed = 3\nworst_case = false\n"
+        '[[study.patterns]]\nname = "h"\nfamily = "harmonic"\nharmonic = 2\namplitude = 0.05\n'
+    )
+    out = prepare("study", study, base_dir=tmp_path).execute(
+        tmp_path / "st", progress=lambda f, m: None
+    )
+    model = patopt.CoriolisDisc(gamma=0.062, spin_softening=True, blade_geometric_stiffness=6.0)
+    from patopt.models.tracking import RPM
+
+    sweep = SpeedSweep(model, (1900.0 * RPM, 2480.0 * RPM))
+    d = 0.05 * np.sin(2 * np.pi * 2 * np.arange(24) / 24)  # families.Harmonic
+    nominal = float(patopt.forced_response(sweep, d, 2).amplification)
+    assert nominal == pytest.approx(out["patterns"][0]["2EO nominal"], rel=1e-9)
+    with pytest.raises(ValueError, match="fixed speed"):  # gradients: at one speed only
+        bad = study.replace("worst_case = false\n", "")
+        prepare("study", bad, base_dir=tmp_path).execute(tmp_path / "st2", progress=print)

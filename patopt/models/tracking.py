@@ -162,9 +162,26 @@ class SpeedSweep:
         return getattr(self.model, name)
 
     def modal_system(self, deviations, engine_orders, blade_vectors=False):
+        """The order-tracking pole sum of one engine order in ``z = Omega^2``.
+
+        What :func:`patopt.frequency_response` evaluates: on a sweep its "frequencies"
+        are speeds (rad/s). Sensitivities (``blade_vectors``) need a fixed speed.
+        """
+        eos, _ = as_engine_orders(engine_orders)
+        if blade_vectors or len(eos) != 1:
+            raise ValueError(
+                "sweep = 'speed': sensitivities and gradients need a fixed speed (run them on "
+                "the model at one omega_rotation); the pole sum is per engine order"
+            )
+        d, _ = as_deviations(deviations, self.model.n_blades)
+        return tracking_modal_system(self.model, d, int(eos[0]), self.rotating)
+
+    def dynamic_system(self, *args, **kwargs):
+        """Gradients (worst-case search, sensitivities) need a fixed speed."""
         raise ValueError(
-            "sweep = 'speed': sensitivities and gradients need a fixed speed; run them on the "
-            "model at one omega_rotation"
+            "sweep = 'speed': gradients (sensitivity, the worst-case search, [study] "
+            "worst_case) need a fixed speed; set worst_case = false or run them on the model "
+            "at one omega_rotation"
         )
 
     def blade_peaks(self, deviations, engine_orders):
