@@ -4,7 +4,10 @@ The thesis' 24-sector, 4-DOF-per-sector disc (CoriolisDisc, gamma = 0.062): the
 non-rotating engine does one real symmetric 96 x 96 eigen-decomposition per pattern;
 the rotating one a complex 192 x 192 non-symmetric one (state space, damping included)
 and the inverse of its right-vector matrix. Prints evaluations per second back to back
-(the same random patterns, two engine orders) and where the rotating time goes.
+(the same random patterns, two engine orders) and where the rotating time goes; then
+the order-tracking speed sweep (``[excitation] sweep = "speed"``, one complex 96 x 96
+eigenproblem per pattern and engine order, peaks over the speed range by the same
+search) against the fixed-speed rotating engine, same patterns, same process.
 
     PYTHONPATH=. python benchmarks/bench_coriolis.py [n_patterns]
 """
@@ -104,6 +107,24 @@ def main(n_patterns=256):
     print(f"  rotating modal_system alone: {1e3 * t_ms / n_patterns:.2f} ms/pattern (1 thread)")
     for key, val in parts.items():
         print(f"    {key:28s} {1e3 * val:7.3f} ms/pattern")
+    sweep_cost(rotating, d, eos, t_rot)
+
+
+def sweep_cost(rotating, d, eos, t_rot):
+    """The speed sweep's cost per pattern against the fixed-speed rotating engine."""
+    from patopt.models.tracking import SpeedSweep
+
+    n = len(d)
+    spinning = patopt.CoriolisDisc(gamma=0.062, blade_geometric_stiffness=6.0, spin_softening=True)
+    for name, model in (("Coriolis only", rotating), ("+ K_g, K_s", spinning)):
+        sweep = SpeedSweep(model, (200.0, 260.0))
+        patopt.forced_response(sweep, d[:8], eos)  # warm up, tuned reference
+        t_sweep = best_of(lambda sweep=sweep: patopt.forced_response(sweep, d, eos), 3)
+        print(
+            f"  speed sweep 200-260 rad/s ({name}): {n / t_sweep:8.1f} evaluations/s, "
+            f"{1e3 * t_sweep / n:6.2f} ms/pattern; sweep / fixed-speed time "
+            f"{t_sweep / t_rot:.2f}x"
+        )
 
 
 if __name__ == "__main__":
