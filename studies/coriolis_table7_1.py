@@ -16,12 +16,20 @@ Two peak searches: ``--method engine`` (``patopt.forced_response``, needs the en
 of relative spacing eta/8 over the band, then a parabolic step and one exact evaluation).
 
     PYTHONPATH=. python studies/coriolis_table7_1.py [--patterns 500] [--method engine]
+
+Issue 20's findings (docs/guides/rotating.md): ``--ranges 0.025 0.05 0.1 0.15 0.2``
+repeats every case at each mistuning strength (the sign of the Coriolis effect
+changes with it; at +-20 % the levels come closest to the thesis table: the rms of
+the relative differences is printed per strength); ``--only 2 0.062 0.003`` runs one
+case (EO, gamma, loss factor); ``--sweep LOW HIGH`` adds the order-tracking response
+(``[excitation] sweep = "speed"``, rad/s) with and without Coriolis forces.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -119,9 +127,50 @@ def case_engine(model, d, eo):
     return float(res.amplification.max()) * float(res.tuned_peak), float(res.tuned_peak)
 
 
+def case_sweep(model, d, eo, speed_range):
+    """The engine's max AF over the speed sweep (order tracking), and the tuned peak."""
+    from patopt.models.tracking import SpeedSweep
+
+    res = patopt.forced_response(SpeedSweep(model, speed_range), d, eo)
+    return float(res.amplification.max()) * float(res.tuned_peak), float(res.tuned_peak)
+
+
+def one_case(run, args, d, eo, gamma, eta, k):
+    spin = patopt.CoriolisDisc(gamma=gamma, loss_factor=eta)
+    still = patopt.CoriolisDisc(gamma=gamma, loss_factor=eta, omega_rotation=0.0)
+    wc, tc = run(spin, d, args.sign * eo)
+    wn, tn = run(still, d, args.sign * eo)
+    th_c, th_n = THESIS[(eo, gamma)][k]
+    row = {
+        "engine_order": args.sign * eo,
+        "gamma": gamma,
+        "loss_factor": eta,
+        "with_C": wc / tc,
+        "without_C": wn / tn,
+        "with_C_over_tuned_without_C": wc / tn,
+        "coriolis_effect_percent": 100.0 * (wc / tc / (wn / tn) - 1.0),
+        "thesis_with_C": th_c,
+        "thesis_without_C": th_n,
+        "thesis_effect_percent": 100.0 * (th_c / th_n - 1.0),
+    }
+    if args.sweep is not None:
+        from patopt.models.tracking import SpeedSweep
+
+        sc, stc = case_sweep(spin, d, args.sign * eo, tuple(args.sweep))
+
+        off = dataclasses.replace(SpeedSweep(spin, tuple(args.sweep)), omega_rotation=0.0)
+        res = patopt.forced_response(off, d, args.sign * eo)
+        row["sweep_with_C"] = sc / stc
+        row["sweep_without_C"] = float(res.amplification.max())
+    return row
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--patterns", type=int, default=500)
+    p.add_argument("--ranges", type=float, nargs="+", default=[0.05])
+    p.add_argument("--only", type=float, nargs=3, metavar=("EO", "GAMMA", "ETA"))
+    p.add_argument("--sweep", type=float, nargs=2, metavar=("LOW", "HIGH"))
     p.add_argument("--seed", type=int, default=2026)
     p.add_argument("--method", choices=("engine", "grid"), default="engine")
     p.add_argument(
@@ -135,39 +184,44 @@ def main(argv=None):
     args = p.parse_args(argv)
     if args.method == "engine" and not hasattr(BladedDiscModel, "modal_system"):
         sys.exit("the engine does not use model.modal_system yet: use --method grid")
-    rng = np.random.default_rng(np.random.SeedSequence(args.seed))
-    d = rng.uniform(-0.05, 0.05, (args.patterns, 24))
     run = case_engine if args.method == "engine" else case_grid
     rows = []
     t0 = time.perf_counter()
     with threadpool_limits(limits=1, user_api="blas"):
-        for eo, gamma in CASES:
-            for k, eta in enumerate(DAMPING):
-                spin = patopt.CoriolisDisc(gamma=gamma, loss_factor=eta)
-                still = patopt.CoriolisDisc(gamma=gamma, loss_factor=eta, omega_rotation=0.0)
-                wc, tc = run(spin, d, args.sign * eo)
-                wn, tn = run(still, d, args.sign * eo)
-                th_c, th_n = THESIS[(eo, gamma)][k]
-                rows.append(
-                    {
-                        "engine_order": args.sign * eo,
-                        "gamma": gamma,
-                        "loss_factor": eta,
-                        "with_C": wc / tc,
-                        "without_C": wn / tn,
-                        "with_C_over_tuned_without_C": wc / tn,
-                        "thesis_with_C": th_c,
-                        "thesis_without_C": th_n,
-                    }
-                )
-                r = rows[-1]
-                print(
-                    f"{args.sign * eo}EO gamma={gamma:<5} eta={eta:<5}: with C {r['with_C']:.3f} "
-                    f"(thesis {th_c:.3f}), without C {r['without_C']:.3f} (thesis {th_n:.3f}), "
-                    f"with C / tuned without C {r['with_C_over_tuned_without_C']:.3f}  "
-                    f"[{time.perf_counter() - t0:.0f} s]",
-                    flush=True,
-                )
+        for strength in args.ranges:
+            # the same uniform draws for every case, scaled to each strength
+            rng = np.random.default_rng(np.random.SeedSequence(args.seed))
+            d = strength * rng.uniform(-1.0, 1.0, (args.patterns, 24))
+            for eo, gamma in CASES:
+                for k, eta in enumerate(DAMPING):
+                    if args.only and (eo, gamma, eta) != tuple(
+                        [int(args.only[0])] + list(args.only[1:])
+                    ):
+                        continue
+                    r = one_case(run, args, d, eo, gamma, eta, k)
+                    r["range"] = strength
+                    rows.append(r)
+                    print(
+                        f"+-{100 * strength:g}% {r['engine_order']}EO gamma={gamma:<5} "
+                        f"eta={eta:<5}: with C {r['with_C']:.3f} (thesis "
+                        f"{r['thesis_with_C']:.3f}), without C {r['without_C']:.3f} (thesis "
+                        f"{r['thesis_without_C']:.3f}), effect {r['coriolis_effect_percent']:+.1f} "
+                        f"% (thesis {r['thesis_effect_percent']:+.1f} %)"
+                        + (
+                            f", sweep with C {r['sweep_with_C']:.3f} without "
+                            f"{r['sweep_without_C']:.3f}"
+                            if "sweep_with_C" in r
+                            else ""
+                        )
+                        + f"  [{time.perf_counter() - t0:.0f} s]",
+                        flush=True,
+                    )
+            sel = [r for r in rows if r["range"] == strength]
+            rel = [r[a] / r["thesis_" + a] - 1.0 for r in sel for a in ("with_C", "without_C")]
+            print(
+                f"+-{100 * strength:g}%: rms difference to the thesis levels "
+                f"{100 * np.sqrt(np.mean(np.square(rel))):.1f} % over {len(rel)} levels"
+            )
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     name = f"table7_1_{args.method}{'' if args.sign > 0 else '_forward'}.csv"

@@ -517,3 +517,23 @@ def test_sweep_drives_mc_study_and_run(tmp_path):
     with pytest.raises(ValueError, match="fixed speed"):  # gradients: at one speed only
         bad = study.replace("worst_case = false\n", "")
         prepare("study", bad, base_dir=tmp_path).execute(tmp_path / "st2", progress=print)
+
+
+def test_sweep_without_coriolis_is_a_frequency_sweep_of_the_resting_disc():
+    """No speed terms, Coriolis off: the response at speed W is the resting disc's at
+    w = |e| W, so the sweep's peaks are the fixed-speed engine's over [|e| lo, |e| hi]."""
+    import dataclasses
+
+    from patopt.models.tracking import SpeedSweep
+
+    model = patopt.CoriolisDisc(gamma=0.005)
+    d = np.random.default_rng(8).uniform(-0.05, 0.05, (4, 24))
+    for e, (lo, hi) in ((2, (225.0, 275.0)), (-5, (110.0, 150.0))):
+        off = dataclasses.replace(SpeedSweep(model, (lo, hi)), omega_rotation=0.0)
+        assert not off.rotating
+        sweep = patopt.forced_response(off, d, e)
+        still = dataclasses.replace(model, omega_rotation=0.0)
+        fixed = patopt.forced_response(still, d, e, band=(abs(e) * lo, abs(e) * hi))
+        assert np.allclose(sweep.blade_peaks, fixed.blade_peaks, rtol=1e-7, atol=0)
+        assert np.allclose(abs(e) * sweep.blade_peak_frequency, fixed.blade_peak_frequency,
+                           rtol=1e-6)  # fmt: skip
