@@ -537,3 +537,36 @@ def test_sweep_without_coriolis_is_a_frequency_sweep_of_the_resting_disc():
         assert np.allclose(sweep.blade_peaks, fixed.blade_peaks, rtol=1e-7, atol=0)
         assert np.allclose(abs(e) * sweep.blade_peak_frequency, fixed.blade_peak_frequency,
                            rtol=1e-6)  # fmt: skip
+
+
+# -- rotating reduced models --------------------------------------------------------------
+@pytest.mark.parametrize("mistuning", ["mass", "stiffness"])
+def test_rotating_reduced_model_on_every_family_is_the_exact_model(mistuning):
+    from patopt.models.rotating_reduced import RotatingReducedModel
+
+    model = patopt.CoriolisDisc(gamma=0.062, mistuning=mistuning, spin_softening=True,
+                                blade_geometric_stiffness=6.0)  # fmt: skip
+    d = np.random.default_rng(21).uniform(-0.05, 0.05, (6, 24))
+    exact = patopt.forced_response(model, d, [2, -5])
+    full = patopt.forced_response(RotatingReducedModel.from_cyclic(model, [0, 1, 2, 3]), d, [2, -5])
+    assert np.allclose(full.blade_peaks, exact.blade_peaks, rtol=1e-9, atol=0)
+    assert np.allclose(full.tuned_peak_frequency, exact.tuned_peak_frequency, rtol=1e-10)
+
+
+def test_rotating_reduced_model_accuracy_by_families():
+    """Measured on patterns and a gamma the basis was not chosen for: one family within
+    5 % of the exact rotating amplification, three within 0.1 %."""
+    from patopt.models.rotating_reduced import RotatingReducedModel
+
+    model = patopt.CoriolisDisc(gamma=0.031)
+    d = np.random.default_rng(99).uniform(-0.05, 0.05, (16, 24))
+    exact = patopt.forced_response(model, d, [2, 5]).amplification
+    for fams, tol in (([0], 0.05), ([0, 1, 2], 1e-3)):
+        red = patopt.forced_response(RotatingReducedModel.from_cyclic(model, fams), d, [2, 5])
+        assert np.abs(red.amplification / exact - 1).max() < tol, fams
+    with pytest.raises(ValueError, match="family 0"):
+        RotatingReducedModel.from_cyclic(model, [1, 2])
+    with pytest.raises(ValueError, match="sector_gyroscopic"):
+        RotatingReducedModel.from_cyclic(patopt.LumpedDisc(
+            n_blades=6, blade_mass=1.0, disc_mass=1.0, blade_stiffness=1.0, disc_stiffness=1.0,
+            coupling_stiffness=0.05, loss_factor=0.003))  # fmt: skip
