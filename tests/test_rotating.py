@@ -570,3 +570,20 @@ def test_rotating_reduced_model_accuracy_by_families():
         RotatingReducedModel.from_cyclic(patopt.LumpedDisc(
             n_blades=6, blade_mass=1.0, disc_mass=1.0, blade_stiffness=1.0, disc_stiffness=1.0,
             coupling_stiffness=0.05, loss_factor=0.003))  # fmt: skip
+
+
+def test_shipped_sweep_config_runs_campbell_and_evaluate(tmp_path):
+    from conftest import ROOT
+
+    from patopt.jobs import prepare
+
+    cfg = str(ROOT / "configs" / "coriolis24_sweep.toml")
+    res = prepare("evaluate", cfg).execute(None, progress=lambda f, m: None)
+    assert res["patterns"][0]["amplification"]["2"] == pytest.approx(1.0, rel=1e-12)
+    lo, hi = (v * 2 * math.pi / 60 for v in (1900.0, 2600.0))
+    assert lo <= res["tuned_peak_frequency"]["2"] <= hi
+    out = prepare("campbell", cfg, options={"n_speeds": 11}).execute(
+        tmp_path, progress=lambda f, m: None
+    )
+    excited = [c for c in out["crossings"] if c["excited"] and c["engine_order"] == 2]
+    assert any(abs(c["speed"] - res["tuned_peak_frequency"]["2"]) < 1.0 for c in excited)
