@@ -23,7 +23,8 @@ the backward wave (``+n``, the one engine order ``+n`` excites) and the forward 
   speed range) and the crossings.
 
 Options: ``min_speed`` (default 0), ``max_speed`` (default 1.5 times the model's
-speed, or 300 rad/s at rest), ``n_speeds`` (default 31), all rad/s.
+speed, or 300 rad/s at rest; with ``[excitation] sweep = "speed"`` both default to its
+``speed_range``), ``n_speeds`` (default 31), all rad/s.
 """
 
 from __future__ import annotations
@@ -71,9 +72,15 @@ def prepare(cfg, options, base_dir):
             f"[model] type: campbell needs a rotating cyclic model (sector_gyroscopic), got "
             f'{type(model).__name__}; use type = "coriolis" or give sector_gyroscopic'
         )
-    default_max = 1.5 * model.omega_rotation if model.omega_rotation > 0 else 300.0
+    default_min, default_max = (
+        0.0,
+        (1.5 * model.omega_rotation if model.omega_rotation > 0 else 300.0),
+    )
+    sweep = getattr(model, "speed_range", None)  # [excitation] sweep = "speed"
+    if sweep is not None and sweep[1] > sweep[0]:
+        default_min, default_max = sweep
     max_speed = _option(options, "max_speed", default_max, float, 0.0)
-    min_speed = _option(options, "min_speed", 0.0, float, 0.0)
+    min_speed = _option(options, "min_speed", default_min, float, 0.0)
     if min_speed >= max_speed:
         raise ConfigError(
             f"campbell min_speed: must be < max_speed = {max_speed:g} rad/s, got {min_speed:g}"
