@@ -26,15 +26,20 @@ kept; the positive-frequency ones have positive imaginary parts (``eta > 0``).
 from __future__ import annotations
 
 import numpy as np
+import scipy.optimize
 
 from patopt.engine.checks import as_deviations, as_engine_orders
 from patopt.engine.modal import ModalSystem
+from patopt.models.speed import sector_stiffness_at_speed
 
 __all__ = [
     "assembled_gyroscopic",
     "rotating_modal_system",
     "state_space_modal_system",
     "sector_frequencies",
+    "campbell_table",
+    "campbell_crossings",
+    "excited_wave",
     "evaluate",
 ]
 
@@ -75,6 +80,54 @@ def _mass_factor(mass: np.ndarray):
     if np.count_nonzero(mass - diag[:, :, None] * np.eye(mass.shape[1])) == 0:
         return 1.0 / np.sqrt(diag), None
     return None, np.linalg.inv(np.linalg.cholesky(mass))
+
+
+def _state_space_eig(k, mass, g, omega_rotation, loss_factor):
+    """Sorted poles and the right / left vectors in x of the state-space form.
+
+    Parameters
+    ----------
+    k, mass, g : ndarray, shape (B, n, n)
+        Stiffness, mass and gyroscopic matrices (per unit rotation speed).
+    omega_rotation, loss_factor : float
+
+    Returns
+    -------
+    poles : ndarray, shape (B, 2n), complex
+        Sorted by real part.
+    x_right : ndarray, shape (B, n, 2n)
+        Right vectors in the physical coordinates x.
+    x_left : ndarray, shape (B, 2n, n)
+        Left vectors (rows of the inverse right-vector matrix, the y-part, divided by
+        the frequency scale), in x: ``x(w) = x_right diag(1 / (p - w)) x_left f``.
+    """
+    b, n, _ = k.shape
+    scale, linv = _mass_factor(mass)
+    if scale is not None:
+        kt = k * (scale[:, :, None] * scale[:, None, :])
+        gt = g * (scale[:, :, None] * scale[:, None, :])
+    else:
+        lt = np.swapaxes(linv, 1, 2)
+        kt = linv @ k @ lt
+        gt = linv @ g @ lt
+    # frequency scale for conditioning: the rms of the undamped frequencies
+    c = np.sqrt(np.maximum(np.trace(kt, axis1=1, axis2=2) / n, 1e-300))  # (B,)
+    ci = c[:, None, None]
+    a = np.zeros((b, 2 * n, 2 * n), dtype=complex)
+    a[:, :n, n:] = ci * np.eye(n)
+    a[:, n:, :n] = kt * ((1.0 + 1j * loss_factor) / ci)
+    a[:, n:, n:] = (1j * omega_rotation) * gt
+    poles, right = np.linalg.eig(a)
+    left = np.linalg.inv(right)
+    order = np.argsort(poles.real, axis=1, kind="stable")
+    poles = np.take_along_axis(poles, order, axis=1)
+    right = np.take_along_axis(right, order[:, None, :], axis=2)
+    left = np.take_along_axis(left, order[:, :, None], axis=1)
+    ru = right[:, :n, :]  # (B, n, 2n): u-part of the right vectors
+    lw = left[:, :, n:] / ci  # (B, 2n, n): y-part of the left vectors, / c
+    if scale is not None:
+        return poles, scale[:, :, None] * ru, lw * scale[:, None, :]
+    return poles, np.swapaxes(linv, 1, 2) @ ru, lw @ linv
 
 
 def state_space_modal_system(
@@ -118,38 +171,12 @@ def state_space_modal_system(
         ``variable = "w"``, 2n poles sorted by real part (n negative, n positive).
     """
     k = np.asarray(stiffness, dtype=float)
-    b, n, _ = k.shape
-    scale, linv = _mass_factor(np.asarray(mass, dtype=float))
-    g = np.asarray(gyroscopic, dtype=float)
+    n = k.shape[1]
     f = np.asarray(force, dtype=complex)
-    if scale is not None:
-        kt = k * (scale[:, :, None] * scale[:, None, :])
-        gt = g * (scale[:, :, None] * scale[:, None, :])
-    else:
-        lt = np.swapaxes(linv, 1, 2)
-        kt = linv @ k @ lt
-        gt = linv @ g @ lt
-    # frequency scale for conditioning: the rms of the undamped frequencies
-    c = np.sqrt(np.maximum(np.trace(kt, axis1=1, axis2=2) / n, 1e-300))  # (B,)
-    ci = c[:, None, None]
-    a = np.zeros((b, 2 * n, 2 * n), dtype=complex)
-    a[:, :n, n:] = ci * np.eye(n)
-    a[:, n:, :n] = kt * ((1.0 + 1j * loss_factor) / ci)
-    a[:, n:, n:] = (1j * omega_rotation) * gt
-    poles, right = np.linalg.eig(a)
-    left = np.linalg.inv(right)
-    order = np.argsort(poles.real, axis=1, kind="stable")
-    poles = np.take_along_axis(poles, order, axis=1)
-    right = np.take_along_axis(right, order[:, None, :], axis=2)
-    left = np.take_along_axis(left, order[:, :, None], axis=1)
-    ru = right[:, :n, :]  # (B, n, 2n): u-part of the right vectors
-    lw = left[:, :, n:] / ci  # (B, 2n, n): y-part of the left vectors, / c
-    if scale is not None:
-        x_right = scale[:, :, None] * ru
-        x_left = lw * scale[:, None, :]
-    else:
-        x_right = np.swapaxes(linv, 1, 2) @ ru
-        x_left = lw @ linv
+    poles, x_right, x_left = _state_space_eig(
+        k, np.asarray(mass, dtype=float), np.asarray(gyroscopic, dtype=float),
+        omega_rotation, loss_factor,
+    )  # fmt: skip
     if np.any(poles[:, n - 1].real >= 0) or np.any(poles[:, n].real <= 0):
         raise ValueError(
             "the rotating system has a pole on the imaginary axis (a rigid-body mode or an "
@@ -250,7 +277,8 @@ def sector_frequencies(model, nodal_diameter: int, omega_rotation: float | None 
         Signed: ``n`` is the wave ``exp(i 2 pi n j / N)`` that engine order ``e = n``
         excites; ``-n`` travels the other way.
     omega_rotation : float, optional
-        Rotation speed (rad/s); default the model's.
+        Rotation speed (rad/s); default the model's. The Coriolis term and, when the
+        model has speed terms, the stiffness ``K(Omega)`` are evaluated at it.
 
     Returns
     -------
@@ -258,12 +286,13 @@ def sector_frequencies(model, nodal_diameter: int, omega_rotation: float | None 
         Positive frequencies (rad/s), ascending: one per mode family.
     """
     omega = model.omega_rotation if omega_rotation is None else float(omega_rotation)
-    kn = model.sector_stiffness_at(nodal_diameter)
+    kn = sector_stiffness_at_speed(model, nodal_diameter, omega)
     n = model.n_sector_dofs
     g0 = np.zeros((n, n)) if model.sector_gyroscopic is None else model.sector_gyroscopic
-    linv = np.linalg.inv(np.linalg.cholesky(model.sector_mass))
-    kt = linv @ kn @ linv.T
-    gt = linv @ g0 @ linv.T
+    # the sector mass at this wave (M0 + M1 e^{i theta} + c.c.: FE sectors couple masses)
+    linv = np.linalg.inv(np.linalg.cholesky(model.sector_mass_at(nodal_diameter)))
+    kt = linv @ kn @ linv.conj().T
+    gt = linv @ g0 @ linv.conj().T
     c = np.sqrt(np.trace(kt).real / n)
     a = np.zeros((2 * n, 2 * n), dtype=complex)
     a[:n, n:] = c * np.eye(n)
@@ -306,4 +335,102 @@ def campbell_table(model, speeds) -> list[dict]:
                         "split_percent": float(200.0 * abs(b - f) / (b + f)),
                     }
                 )
+    return rows
+
+
+def excited_wave(engine_order: int, n_blades: int) -> tuple[int, int, str]:
+    """The travelling wave an engine order excites.
+
+    Parameters
+    ----------
+    engine_order : int
+        Signed (blade j forced by ``exp(i 2 pi e j / N)``).
+    n_blades : int
+
+    Returns
+    -------
+    wave : int
+        The signed wave index ``+n`` (backward, as :func:`sector_frequencies`) or ``-n``
+        (forward).
+    nodal_diameter : int
+        ``n`` in ``0..N/2``: ``e mod N`` folded.
+    branch : {"backward", "forward", "standing"}
+        ``"standing"`` for nodal diameter 0 and N/2 (no travelling pair).
+    """
+    r = int(engine_order) % n_blades
+    nd = min(r, n_blades - r)
+    if nd == 0 or 2 * nd == n_blades:
+        return nd, nd, "standing"
+    return (nd, nd, "backward") if r == nd else (-nd, nd, "forward")
+
+
+def _branch_roots(model, wave, family, slope, speeds, table):
+    """Speeds in ``speeds`` where family ``family`` of wave ``wave`` meets ``slope * Omega``."""
+    h = table[:, family] - slope * speeds
+    roots = [float(speeds[i]) for i in np.flatnonzero(h == 0.0)]
+
+    def gap(omega):
+        return sector_frequencies(model, wave, omega)[family] - slope * omega
+
+    for i in np.flatnonzero(h[:-1] * h[1:] < 0):
+        roots.append(float(scipy.optimize.brentq(gap, speeds[i], speeds[i + 1], xtol=1e-13)))
+    return sorted(roots)
+
+
+def campbell_crossings(model, speeds, engine_orders) -> list[dict]:
+    """Every crossing of an engine-order line with a tuned branch of the same diameter.
+
+    The engine-order line of ``e`` is ``w = |e| Omega`` (rotating frame). It meets the
+    families of nodal diameter ``n = e mod N`` (folded to ``0..N/2``) on the backward
+    (wave ``+n``) and on the forward (wave ``-n``) branch; ``excited`` says which of the
+    two the engine order forces (:func:`excited_wave`): a positive ``e <= N/2`` forces
+    the backward wave, its aliases above N/2 the forward one. Sign changes of
+    ``w_branch(Omega) - |e| Omega`` on the speed grid are refined by Brent's method on
+    the exact tuned frequencies (to 1e-13 rad/s); a branch that touches the line
+    without crossing it between two grid speeds is missed.
+
+    Parameters
+    ----------
+    model : CyclicModel
+        With ``sector_gyroscopic``.
+    speeds : array_like, shape (S,)
+        Ascending rotation speeds spanning the range, rad/s (S >= 2).
+    engine_orders : sequence of int
+        Engine orders (0 is skipped: its line is w = 0).
+
+    Returns
+    -------
+    list of dict
+        One row per crossing, by engine order then speed: ``speed`` (rad/s),
+        ``engine_order``, ``nodal_diameter``, ``family``, ``branch``
+        (``"backward"``, ``"forward"`` or ``"standing"``), ``frequency`` (rad/s, the
+        rotating frame: ``|e| * speed``) and ``excited`` (bool).
+    """
+    speeds = np.asarray(speeds, dtype=float)
+    nb = model.n_blades
+    tables = {}
+    rows = []
+    for e in engine_orders:
+        if int(e) == 0:
+            continue
+        wave, nd, branch = excited_wave(e, nb)
+        waves = [(wave, branch)] if branch == "standing" else [(nd, "backward"), (-nd, "forward")]
+        for w_index, name in waves:
+            if w_index not in tables:
+                tables[w_index] = np.array([sector_frequencies(model, w_index, o) for o in speeds])
+            table = tables[w_index]
+            for fam in range(table.shape[1]):
+                for omega in _branch_roots(model, w_index, fam, abs(int(e)), speeds, table):
+                    rows.append(
+                        {
+                            "speed": omega,
+                            "engine_order": int(e),
+                            "nodal_diameter": nd,
+                            "family": fam,
+                            "branch": name,
+                            "frequency": abs(int(e)) * omega,
+                            "excited": name in ("standing", branch),
+                        }
+                    )
+    rows.sort(key=lambda r: (r["engine_order"], r["speed"]))
     return rows
