@@ -136,19 +136,7 @@ def check_model(
         return forced_response(model, dev, e, band=band)
 
     if "modal" in checks:
-        ms = model.modal_system(d[None, :], np.array([e % n for e in eos]))
-        try:
-            ms.check()
-        except ValueError as exc:
-            _fail(model, "modal", str(exc))
-        res = fr(d, eos[0])
-        w = np.linspace(*res.band, 7)
-        z = ms.to_variable(w)
-        coef = ms.coefficients()[0].reshape(-1, len(eos), ms.poles.shape[1])[:, 0, :]
-        pole_sum = coef @ (1.0 / (ms.poles[0][:, None] - z[None, :]))
-        direct = model.direct_response(d, eos[0], w).T
-        _close(model, "modal", np.abs(pole_sum), np.abs(direct), 1e-8, 1e-12 * np.abs(direct).max())
-        report["modal"] = "passed"
+        report["modal"] = _check_modal(model, fr, d, eos)
     if "tuned" in checks:
         tuned_eos = sorted({0, 1, 2, n // 2, n + 1, -2} | set(eos))
         res = fr(np.zeros(n), tuned_eos)
@@ -156,47 +144,81 @@ def check_model(
         _close(model, "tuned", res.blade_peaks, np.ones_like(res.blade_peaks), 0, 1e-9)
         report["tuned"] = "passed"
     base = fr(d, eos)
-    if "rotation" in checks:
-        for k in (1, n // 2, n - 1):
-            rot = fr(np.roll(d, k), eos)
-            _close(model, "rotation", rot.amplification, base.amplification, 1e-9)
-            _close(model, "rotation", rot.blade_peaks, np.roll(base.blade_peaks, k, axis=0), 1e-8)
-        report["rotation"] = "passed"
-    if "reversal" in checks:
-        if "reflection" in model.symmetries():
-            rev = fr(d[::-1], [-e for e in eos])
-            _close(model, "reversal", rev.amplification, base.amplification, 1e-9)
-            report["reversal"] = "passed"
-        else:
-            report["reversal"] = "not a symmetry (tag: no 'reflection' in symmetries())"
-    if "aliasing" in checks:
-        ali = fr(d, [e + n * (1 + i % 2) * (-1) ** i for i, e in enumerate(eos)])
-        _close(model, "aliasing", ali.amplification, base.amplification, 1e-9)
-        report["aliasing"] = "passed"
-    if "batch" in checks:
-        batch = fr(np.stack([d, np.roll(d, 2), -d]), eos)
-        if batch.amplification.shape != (3, len(eos)) or batch.blade_peaks.shape != (
-            3,
-            n,
-            len(eos),
-        ):
-            _fail(model, "batch", f"shapes {batch.amplification.shape}, {batch.blade_peaks.shape}")
-        single = fr(-d, eos[-1])
-        _close(model, "batch", single.amplification, batch.amplification[2, -1], 1e-12)
-        report["batch"] = "passed"
+    for name, check in (
+        ("rotation", _check_rotation),
+        ("reversal", _check_reversal),
+        ("aliasing", _check_aliasing),
+        ("batch", _check_batch),
+    ):
+        if name in checks:
+            report[name] = check(model, fr, d, eos, base)
     if "dense" in checks:
-        e = eos[0]
-        res, tuned = fr(d, e), fr(np.zeros(n), e)
-        nr = len(res.blade_peaks) and model.modal_system(d[None], np.array([e % n])).n_response
-
-        def amp_of(dev):
-            return lambda w: (
-                np.abs(model.direct_response(dev, e, w)).reshape(len(w), n, nr).max(axis=2)
-            )
-
-        tuned_ref = dense_peaks(amp_of(np.zeros(n)), tuned.band).max()
-        ref = dense_peaks(amp_of(d), res.band) / tuned_ref
-        _close(model, "dense", res.blade_peaks, ref, rtol)
-        _close(model, "dense", res.tuned_peak, tuned_ref, rtol)
-        report["dense"] = "passed"
+        report["dense"] = _check_dense(model, fr, d, eos, rtol)
     return report
+
+
+def _check_modal(model, fr, d, eos) -> str:
+    n = model.n_blades
+    ms = model.modal_system(d[None, :], np.array([e % n for e in eos]))
+    try:
+        ms.check()
+    except ValueError as exc:
+        _fail(model, "modal", str(exc))
+    res = fr(d, eos[0])
+    w = np.linspace(*res.band, 7)
+    z = ms.to_variable(w)
+    coef = ms.coefficients()[0].reshape(-1, len(eos), ms.poles.shape[1])[:, 0, :]
+    pole_sum = coef @ (1.0 / (ms.poles[0][:, None] - z[None, :]))
+    direct = model.direct_response(d, eos[0], w).T
+    _close(model, "modal", np.abs(pole_sum), np.abs(direct), 1e-8, 1e-12 * np.abs(direct).max())
+    return "passed"
+
+
+def _check_rotation(model, fr, d, eos, base) -> str:
+    n = model.n_blades
+    for k in (1, n // 2, n - 1):
+        rot = fr(np.roll(d, k), eos)
+        _close(model, "rotation", rot.amplification, base.amplification, 1e-9)
+        _close(model, "rotation", rot.blade_peaks, np.roll(base.blade_peaks, k, axis=0), 1e-8)
+    return "passed"
+
+
+def _check_reversal(model, fr, d, eos, base) -> str:
+    if "reflection" not in model.symmetries():
+        return "not a symmetry (tag: no 'reflection' in symmetries())"
+    rev = fr(d[::-1], [-e for e in eos])
+    _close(model, "reversal", rev.amplification, base.amplification, 1e-9)
+    return "passed"
+
+
+def _check_aliasing(model, fr, d, eos, base) -> str:
+    n = model.n_blades
+    ali = fr(d, [e + n * (1 + i % 2) * (-1) ** i for i, e in enumerate(eos)])
+    _close(model, "aliasing", ali.amplification, base.amplification, 1e-9)
+    return "passed"
+
+
+def _check_batch(model, fr, d, eos, base) -> str:
+    n = model.n_blades
+    batch = fr(np.stack([d, np.roll(d, 2), -d]), eos)
+    if batch.amplification.shape != (3, len(eos)) or batch.blade_peaks.shape != (3, n, len(eos)):
+        _fail(model, "batch", f"shapes {batch.amplification.shape}, {batch.blade_peaks.shape}")
+    single = fr(-d, eos[-1])
+    _close(model, "batch", single.amplification, batch.amplification[2, -1], 1e-12)
+    return "passed"
+
+
+def _check_dense(model, fr, d, eos, rtol) -> str:
+    n = model.n_blades
+    e = eos[0]
+    res, tuned = fr(d, e), fr(np.zeros(n), e)
+    nr = len(res.blade_peaks) and model.modal_system(d[None], np.array([e % n])).n_response
+
+    def amp_of(dev):
+        return lambda w: np.abs(model.direct_response(dev, e, w)).reshape(len(w), n, nr).max(axis=2)
+
+    tuned_ref = dense_peaks(amp_of(np.zeros(n)), tuned.band).max()
+    ref = dense_peaks(amp_of(d), res.band) / tuned_ref
+    _close(model, "dense", res.blade_peaks, ref, rtol)
+    _close(model, "dense", res.tuned_peak, tuned_ref, rtol)
+    return "passed"

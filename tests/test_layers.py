@@ -224,9 +224,7 @@ NOT_YET_SPLIT = {
     "patopt.jobs.study.study_config",
     "patopt.jobs.tolerance.prepare",
     "patopt.jobs.tolerance.run",
-    "patopt.models.cyclic.__post_init__",
     "patopt.models.gyroscopic.state_space_modal_system",
-    "patopt.models.reduced.__post_init__",
     "patopt.search.optuna_run.run_study",
     "patopt.search.pareto.pareto_search",
     "patopt.search.tolerance.pattern_tolerance",
@@ -236,7 +234,6 @@ NOT_YET_SPLIT = {
     "patopt.sequencing.search.sequence",
     "patopt.service.app.create_app",
     "patopt.service.worker.run_job",
-    "patopt.testing.check_model",
 }
 
 

@@ -255,6 +255,33 @@ class CyclicModel(BladedDiscModel):
                 "sector_coupling missing: give K1 (sector j to j+1) or the full sector "
                 "matrices with low_dofs and high_dofs"
             )
+        m0, k0, k1 = self._check_sector_matrices()
+        n = m0.shape[0]
+        s(self, "loss_factor", check_loss_factor(self.loss_factor))
+        check_choice("mistuning", self.mistuning, MISTUNING_KINDS)
+        s(self, "family", check_int("family", self.family, minimum=0))
+        if self.family >= n:
+            raise ValueError(f"family must be < {n} (the sector has {n} DOFs), got {self.family}")
+        blade = _as_dofs("blade_dofs", self.blade_dofs, n)
+        s(self, "force_dofs", _as_dofs("force_dofs", self.force_dofs, n))
+        s(self, "response_dofs", _as_dofs("response_dofs", self.response_dofs, n))
+        s(self, "blade_dofs", blade)
+        mb, kb = self._blade_blocks(m0, k0, blade)
+        check_memory(
+            "n_blades",
+            dense_bytes(n_blades * n),
+            f"one pattern of {n_blades} blades x {n} DOFs (dense {n_blades * n} x "
+            f"{n_blades * n} matrices)",
+        )
+        for name, a in (("sector_mass", m0), ("sector_stiffness", k0), ("sector_coupling", k1)):
+            s(self, name, freeze(a))
+        s(self, "blade_mass_matrix", freeze(mb))
+        s(self, "blade_stiffness_matrix", freeze(kb))
+        self._check_rotation(n)
+        self._check_tuned_assembly()
+
+    def _check_sector_matrices(self):
+        """``M0``, ``K0``, ``K1`` checked (``M1`` frozen in place), shape (n, n) each."""
         m0 = _as_square("sector_mass", self.sector_mass)
         n = m0.shape[0]
         k0 = _as_square("sector_stiffness", self.sector_stiffness, n)
@@ -268,16 +295,12 @@ class CyclicModel(BladedDiscModel):
         _check_symmetric("sector_stiffness", k0)
         if np.linalg.eigvalsh(m0).min() <= 0:
             raise ValueError("sector_mass must be positive definite (all masses > 0)")
-        s(self, "sector_mass_coupling", freeze(m1))
-        s(self, "loss_factor", check_loss_factor(self.loss_factor))
-        check_choice("mistuning", self.mistuning, MISTUNING_KINDS)
-        s(self, "family", check_int("family", self.family, minimum=0))
-        if self.family >= n:
-            raise ValueError(f"family must be < {n} (the sector has {n} DOFs), got {self.family}")
-        blade = _as_dofs("blade_dofs", self.blade_dofs, n)
-        s(self, "force_dofs", _as_dofs("force_dofs", self.force_dofs, n))
-        s(self, "response_dofs", _as_dofs("response_dofs", self.response_dofs, n))
-        s(self, "blade_dofs", blade)
+        object.__setattr__(self, "sector_mass_coupling", freeze(m1))
+        return m0, k0, k1
+
+    def _blade_blocks(self, m0, k0, blade):
+        """The blade's mass and stiffness blocks ``Mb``, ``Kb`` (given or by default)."""
+        n = m0.shape[0]
         mask = np.zeros((n, n), dtype=bool)
         mask[np.ix_(blade, blade)] = True
         mb = (
@@ -308,16 +331,11 @@ class CyclicModel(BladedDiscModel):
                 "blade_stiffness_matrix must not be all zero with mistuning = 'stiffness' "
                 "(stiffness mistuning scales the blade stiffness; give the blade's block)"
             )
-        check_memory(
-            "n_blades",
-            dense_bytes(n_blades * n),
-            f"one pattern of {n_blades} blades x {n} DOFs (dense {n_blades * n} x "
-            f"{n_blades * n} matrices)",
-        )
-        for name, a in (("sector_mass", m0), ("sector_stiffness", k0), ("sector_coupling", k1)):
-            s(self, name, freeze(a))
-        s(self, "blade_mass_matrix", freeze(mb))
-        s(self, "blade_stiffness_matrix", freeze(kb))
+        return mb, kb
+
+    def _check_rotation(self, n: int) -> None:
+        """``omega_rotation`` and ``sector_gyroscopic`` (skew-symmetric), checked."""
+        s = object.__setattr__
         s(
             self,
             "omega_rotation",
@@ -337,6 +355,8 @@ class CyclicModel(BladedDiscModel):
                 f"omega_rotation = {self.omega_rotation:g} needs sector_gyroscopic (the "
                 "sector's Coriolis matrix per unit rotation speed); give it, or omega_rotation = 0"
             )
+
+    def _check_tuned_assembly(self) -> None:
         try:
             freqs = self._nodal_diameter_eigenvalues()
         except np.linalg.LinAlgError:

@@ -135,48 +135,62 @@ class ReducedModel(BladedDiscModel):
         s(self, "n_blades", cyc.n_blades)
         s(self, "loss_factor", cyc.loss_factor)
         s(self, "mistuning", cyc.mistuning)
-        nb, n = cyc.n_blades, cyc.n_sector_dofs
-        nds = range(nb // 2 + 1)
-        eig = [_nd_modes(cyc, nd) for nd in nds]
+        eig = [_nd_modes(cyc, nd) for nd in range(cyc.n_blades // 2 + 1)]
         freqs = np.sqrt(np.array([w for w, _ in eig]))  # (N//2+1, n)
         families, target = self._choose_families(cyc, freqs)
         if self.tuned_frequencies is not None:
             self._check_reference(freqs, families)
         s(self, "families", np.array(families))
         s(self, "target", np.array(target))
-        # reduced basis: kept family modes, then the static residuals per harmonic of the
-        # force and of the mistuning load shapes
+        # the left-out modes can be treated as quasi-static only when every family below
+        # the targeted ones is kept
+        static = all(f in families for f in range(target[0]))
+        cols, uncoupled = self._basis_columns(cyc, eig, families, target, static)
+        t, lam = self._ritz(cyc, np.column_stack(cols))
+        self._build_operators(cyc, t, lam, freqs, target, static, uncoupled)
+
+    def _blade_matrix(self, cyc):
+        return cyc.blade_mass_matrix if self.mistuning == "mass" else cyc.blade_stiffness_matrix
+
+    def _basis_columns(self, cyc, eig, families, target, static):
+        """The reduced basis: kept family modes, then the static residuals per harmonic
+        of the force and of the mistuning load shapes; and the force residuals kept
+        uncoupled (assembled real vectors, lists of ndarray of shape (N*n,))."""
+        nb = cyc.n_blades
+        nds = range(nb // 2 + 1)
         cols = []
         for f in families:
             for nd in nds:
                 cols += _assembled(eig[nd][1][:, f], nd, nb)
-        blade = cyc.blade_mass_matrix if self.mistuning == "mass" else cyc.blade_stiffness_matrix
         uncoupled = []
-        # the left-out modes can be treated as quasi-static only when every family below
-        # the targeted ones is kept
-        static = all(f in families for f in range(target[0]))
-        if self.residual:
-            loads = self._load_shapes(cyc, eig, target, blade, self.load_shapes)
-            for i, load in enumerate(loads):
-                vecs = []
-                for nd in nds:
-                    w, v = eig[nd]
-                    k = cyc.sector_stiffness_at(nd)
-                    k = k.real if nd == 0 or 2 * nd == nb else k
-                    kept = v[:, families]
-                    full = np.linalg.solve(k, load)
-                    r = full - kept @ ((kept.conj().T @ load) / w[families])
-                    if np.linalg.norm(r) > 1e-8 * np.linalg.norm(full):  # else nothing left out
-                        vecs += _assembled(r, nd, nb)
-                # mass mistuning leaves the static response K^-1 f unchanged: the force
-                # residual then needs no coupling to the blades (a much smaller eigh)
-                if not vecs:
-                    continue
-                if i == 0 and static and (self.mistuning == "stiffness" or len(loads) == 1):
-                    uncoupled = vecs
-                else:
-                    cols += vecs
-        t, lam = self._ritz(cyc, np.column_stack(cols))
+        if not self.residual:
+            return cols, uncoupled
+        loads = self._load_shapes(cyc, eig, target, self._blade_matrix(cyc), self.load_shapes)
+        for i, load in enumerate(loads):
+            vecs = []
+            for nd in nds:
+                w, v = eig[nd]
+                k = cyc.sector_stiffness_at(nd)
+                k = k.real if nd == 0 or 2 * nd == nb else k
+                kept = v[:, families]
+                full = np.linalg.solve(k, load)
+                r = full - kept @ ((kept.conj().T @ load) / w[families])
+                if np.linalg.norm(r) > 1e-8 * np.linalg.norm(full):  # else nothing left out
+                    vecs += _assembled(r, nd, nb)
+            # mass mistuning leaves the static response K^-1 f unchanged: the force
+            # residual then needs no coupling to the blades (a much smaller eigh)
+            if not vecs:
+                continue
+            if i == 0 and static and (self.mistuning == "stiffness" or len(loads) == 1):
+                uncoupled = vecs
+            else:
+                cols += vecs
+        return cols, uncoupled
+
+    def _build_operators(self, cyc, t, lam, freqs, target, static, uncoupled) -> None:
+        """The tuned basis, the uncoupled residual modes and the per-pattern tables."""
+        nb, n = cyc.n_blades, cyc.n_sector_dofs
+        blade = self._blade_matrix(cyc)
         root = flex = None
         if self.residual and static:  # the blade-local static correction
             lam_ref = float(np.median(freqs[:, target] ** 2))
