@@ -82,6 +82,7 @@ def test_matrix_files_round_trip(tmp_path):
     (tmp_path / "a.rsa").write_text("".join(lines))
     for name in ("a.npy", "one.npz", "two.npz#K", "sp.npz", "a.mtx", "dense.mm", "a.rua", "a.rsa"):
         got = read_matrix(name, tmp_path, "[model] sector_stiffness")
+        got = got.toarray() if scipy.sparse.issparse(got) else got
         np.testing.assert_allclose(got, a, rtol=1e-12, err_msg=name)
     np.testing.assert_allclose(read_matrix("two.npz#M", tmp_path, "x"), 2 * a)
 
@@ -117,6 +118,8 @@ def test_ansys_full_file():
         pytest.skip("ansys-mapdl-reader ships no examples/file.full")
     k = read_matrix(f"{path}#K", None, "k")
     m = read_matrix(f"{path}#M", None, "m")
+    assert scipy.sparse.issparse(k) and scipy.sparse.issparse(m)  # sparse from the file on
+    k, m = k.toarray(), m.toarray()
     assert k.shape == m.shape and k.shape[0] > 0
     np.testing.assert_allclose(k, k.T, atol=1e-9 * np.abs(k).max())
     assert np.linalg.eigvalsh(m).min() > -1e-9 * np.abs(m).max()

@@ -145,8 +145,10 @@ def read_matrix(value, base: Path | None, where: str) -> np.ndarray:
     header ``nodal_diameter, family, frequency``: see :func:`read_tuned_frequencies`);
     Matrix Market ``.mtx``/``.mm``; Harwell-Boeing ``.rua``/``.rsa``/``.hb`` (what
     ANSYS ``HBMAT`` writes; symmetric files are expanded); ANSYS ``.full`` with
-    ``#K`` or ``#M`` (needs ``pip install "patopt[fe]"``). Sparse matrices are returned
-    dense, a stored triangle of a symmetric matrix mirrored.
+    ``#K`` or ``#M`` (needs ``pip install "patopt[fe]"``). Sparse files (Matrix Market
+    coordinate, Harwell-Boeing, sparse ``.npz``, ``.full``) stay sparse: a
+    ``scipy.sparse.csr_array`` (a stored triangle of a symmetric matrix mirrored, still
+    sparse); nothing here forms a dense copy of them.
     """
     if isinstance(value, str):
         name, _, key = value.partition("#")
@@ -171,10 +173,14 @@ def read_matrix(value, base: Path | None, where: str) -> np.ndarray:
         raise ConfigError(f"{where}: must be numbers, got {value!r}") from None
 
 
-def _dense(a) -> np.ndarray:
-    """Dense float array; a sparse matrix stored as one triangle is mirrored."""
-    if hasattr(a, "toarray"):
-        a = a.toarray()
+def _dense(a):
+    """A float matrix; a matrix stored as one triangle is mirrored.
+
+    Sparse input stays sparse (``csr_array``, mirrored without densifying); dense
+    input stays a dense ndarray.
+    """
+    if scipy.sparse.issparse(a):
+        return _mirrored_sparse(a)
     a = np.asarray(a, dtype=float)
     if a.ndim == 2 and a.shape[0] == a.shape[1] and a.shape[0] > 1:
         lower, upper = np.tril(a, -1), np.triu(a, 1)
@@ -183,6 +189,21 @@ def _dense(a) -> np.ndarray:
         elif not np.any(lower) and np.any(upper):
             a = a + upper.T
     return a
+
+
+def _mirrored_sparse(a):
+    """``csr_array`` of a sparse matrix, a stored triangle mirrored (sparse throughout)."""
+    a = scipy.sparse.csr_array(a, dtype=float)
+    a.sum_duplicates()
+    if a.ndim != 2 or a.shape[0] != a.shape[1] or a.shape[0] < 2:
+        return a
+    lower = scipy.sparse.tril(a, -1, format="csr")
+    upper = scipy.sparse.triu(a, 1, format="csr")
+    if upper.count_nonzero() == 0 and lower.count_nonzero():
+        a = a + lower.T
+    elif lower.count_nonzero() == 0 and upper.count_nonzero():
+        a = a + upper.T
+    return scipy.sparse.csr_array(a)
 
 
 def _read_matrix_file(path: Path, key: str, where: str) -> np.ndarray:

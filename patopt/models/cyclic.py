@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
+import scipy.sparse
 
 from patopt.engine.checks import (
     MAX_MAGNITUDE,
@@ -24,6 +25,8 @@ from patopt.models.registry import register_model
 
 
 def _as_square(name: str, value, n: int | None = None) -> np.ndarray:
+    if scipy.sparse.issparse(value):  # after the memory guard (_check_dense_memory)
+        value = value.toarray()
     try:
         a = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -52,6 +55,36 @@ DENSE_COPIES = 6
 def dense_bytes(n_dofs: int) -> int:
     """Bytes of the dense matrices one pattern of an ``n_dofs``-DOF model needs (exact ints)."""
     return DENSE_COPIES * 8 * int(n_dofs) ** 2
+
+
+#: Dense (n, n) sector matrices alive at once while a CyclicModel is built from full
+#: sector matrices (K, M, Kb, Mb given; K0, K1, M0, M1 and the blade blocks folded;
+#: the per-ND complex Hermitian copies and eigh workspace).
+SECTOR_COPIES = 16
+
+
+def _check_dense_memory(model) -> None:
+    """Refuse, before any dense allocation, a dense model too large for this machine.
+
+    Counts the dense sector copies of the build (``SECTOR_COPIES`` float64 (n, n),
+    n = DOFs of the full sector as given, sparse or not) and the assembled dense
+    matrices of one pattern (:func:`dense_bytes`); sparse big sectors belong in
+    :class:`patopt.models.cmm.CMMModel`, which never forms them.
+    """
+    shape = getattr(model.sector_mass, "shape", None)
+    if shape is None or len(shape) != 2:
+        return  # not a matrix: _as_square names the problem
+    n_full = int(shape[0])
+    nb = check_int("n_blades", model.n_blades, minimum=3)
+    n = n_full - (0 if model.high_dofs is None else len(np.atleast_1d(model.high_dofs)))
+    need = SECTOR_COPIES * 8 * n_full**2 + dense_bytes(nb * n)
+    check_memory(
+        "sector_mass",
+        need,
+        f"the dense exact model of {nb} sectors x {n_full} DOFs ({SECTOR_COPIES} dense "
+        f"{n_full} x {n_full} sector copies and dense {nb * n} x {nb * n} disc matrices; "
+        'for a big sector use [model] type = "cmm", which stays sparse)',
+    )
 
 
 def _check_symmetric(name: str, a: np.ndarray) -> None:
@@ -246,6 +279,7 @@ class CyclicModel(BladedDiscModel):
         s = object.__setattr__
         n_blades = check_int("n_blades", self.n_blades, minimum=3)
         s(self, "n_blades", n_blades)
+        _check_dense_memory(self)
         if not isinstance(self.fast_path, (bool, np.bool_)):
             raise ValueError(f"fast_path must be true or false, got {self.fast_path!r}")
         if self.low_dofs is not None or self.high_dofs is not None:
@@ -484,14 +518,10 @@ class CyclicModel(BladedDiscModel):
             The other :class:`CyclicModel` fields (``blade_dofs``, ``force_dofs``,
             ``response_dofs``, ``loss_factor``, ...), DOF indices in the full numbering.
         """
-
-        def dense(a):
-            return a.toarray() if hasattr(a, "toarray") else a
-
-        return cls(
+        return cls(  # sparse input is densified only after the memory guard
             n_blades=n_blades,
-            sector_stiffness=dense(stiffness),
-            sector_mass=dense(mass),
+            sector_stiffness=stiffness,
+            sector_mass=mass,
             low_dofs=low_dofs,
             high_dofs=high_dofs,
             **kwargs,
