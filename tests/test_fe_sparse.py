@@ -103,3 +103,87 @@ def test_memory_guard_refuses_a_big_sparse_sector_before_allocating():
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     assert peak < 50e6
+
+
+# -- sparse tuned modes per nodal diameter ---------------------------------------------
+def test_sparse_tuned_modes_equal_the_dense_ones():
+    """Shift-invert Lanczos per ND (sparse LU) against the dense eigh of the folded sector
+    (CyclicModel): frequencies to 1e-8, MAC > 0.9999, on two small sectors."""
+    from patopt.models.cyclic import _nd_modes
+    from patopt.models.sparse_sector import SparseSector, mac
+
+    for over in (dict(n_blades=8, blade_elements=3), dict(n_blades=9, blade_elements=5)):
+        s = MES.example_sector(**over)
+        sec = SparseSector(
+            scipy.sparse.csr_array(s["stiffness"]),
+            scipy.sparse.csr_array(s["mass"]),
+            s["low_dofs"],
+            s["high_dofs"],
+            s["n_blades"],
+        )
+        cyc = MES.example_model(**over)
+        for nd in range(s["n_blades"] // 2 + 1):
+            lam, vec = sec.modes(nd, 5)
+            w, v = _nd_modes(cyc, nd)
+            np.testing.assert_allclose(lam, w[:5], rtol=1e-8)
+            m = cyc.sector_mass_at(nd)
+            assert np.abs(vec.conj().T @ m @ vec - np.eye(5)).max() < 1e-9
+            assert np.diag(mac(vec, v[:, :5], sec.at(0)[1])).min() > 0.9999
+
+
+def crossing_sector(coupling=0.0, n_ring=4, n_blade=4):
+    """A ring family whose frequency rises with ND and a blade family that does not.
+
+    Ring: ``n_ring`` elements of springs along the circumference per sector, each node on
+    a ground spring; blade: a fixed-free spring chain of ``n_blade`` DOFs at ring node 1,
+    coupled to it by ``coupling`` (0: the families cross exactly). Full sector DOFs:
+    ring nodes 0..n_ring (node n_ring is the next sector's node 0), then the blade.
+    """
+    n = n_ring + 1 + n_blade
+    k = np.zeros((n, n))
+    m = np.zeros((n, n))
+    for e in range(n_ring):
+        k[np.ix_([e, e + 1], [e, e + 1])] += 4.0e4 * np.array([[1, -1], [-1, 1]])
+    for i in range(n_ring):
+        k[i, i] += 1.0e4
+        m[i, i] = 1.0
+    b0 = n_ring + 1
+    ks = 2.0e5
+    for i in range(n_blade):  # chain: ground - b0 - b1 - ... (fixed-free)
+        a = b0 + i
+        m[a, a] = 1.0
+        if i == 0:
+            k[a, a] += ks
+        else:
+            k[np.ix_([a - 1, a], [a - 1, a])] += ks * np.array([[1, -1], [-1, 1]])
+    if coupling:
+        c = [1, b0 + n_blade - 1]
+        k[np.ix_(c, c)] += coupling * np.array([[1, -1], [-1, 1]])
+    return k, m, [0], [n_ring]
+
+
+def test_families_are_tracked_by_mode_shape_across_a_crossing():
+    from patopt.models.sparse_sector import SparseSector, mac
+
+    nb = 24
+    k, m, low, high = crossing_sector()
+    sec = SparseSector(k, m, low, high, nb)
+    lam, vecs = sec.tuned_families(2)
+    ring = np.arange(0, 4)
+    blade = np.arange(4, 8)  # kept numbering (the high DOF 4 is eliminated)
+    sorted_low = np.array([sec.modes(nd, 2)[0][0] for nd in range(nb // 2 + 1)])
+    # family 0 (the ring at ND 0) stays the ring mode: no blade motion at any ND
+    for nd in range(nb // 2 + 1):
+        v = vecs[nd]
+        assert np.abs(v[blade, 0]).max() < 1e-8 * np.abs(v[ring, 0]).max()
+        assert np.abs(v[ring, 1]).max() < 1e-8 * np.abs(v[blade, 1]).max()
+    assert np.ptp(lam[:, 1]) < 1e-6 * lam[0, 1]  # the blade family is flat
+    assert lam[-1, 0] > lam[-1, 1]  # they cross ...
+    assert not np.allclose(lam[:, 0], sorted_low)  # ... so sort order would mix them
+    # a weak coupling turns the crossing into a veering; far from it, family 0 is still
+    # the ring mode at the highest ND
+    k2, *_ = crossing_sector(coupling=300.0)
+    sec2 = SparseSector(k2, m, low, high, nb)
+    lam2, vecs2 = sec2.tuned_families(2)
+    score = mac(vecs2[-1], vecs[-1], sec.at(0)[1])
+    assert score[0, 0] > 0.99 and score[1, 1] > 0.99

@@ -1,0 +1,268 @@
+"""A sparse FE sector: cyclic boundaries, sparse tuned modes per nodal diameter, families.
+
+Nothing here forms a dense matrix of the sector or of the disc. The full sector
+matrices ``K`` and ``M`` (both cyclic boundaries, ``high_dofs[i]`` of sector j is
+``low_dofs[i]`` of sector j+1) become, at nodal diameter n (``theta = 2 pi n / N``),
+
+    K(n) = T(n)^H K T(n),   M(n) = T(n)^H M T(n)
+
+with ``T(n)`` the sparse map from the kept DOFs (every DOF but the high ones) that sets
+``x[high] = e^{i theta} x[low]``: complex Hermitian, real at ND 0 and N/2. The boundary
+DOFs must be given in the sector's cylindrical frame (the same components on both
+faces); Cartesian boundary DOFs would need a rotation of their 3x3 node blocks, not done
+here. Their lowest modes come from shift-invert Lanczos
+(``scipy.sparse.linalg.eigsh``), one sparse LU of ``K(n) - sigma M(n)`` per nodal
+diameter and shift, and mode families are followed from ND to ND by mode-shape
+correlation (MAC), not by sort order, so two families that cross keep their names.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.optimize
+import scipy.sparse
+import scipy.sparse.linalg
+
+from patopt.engine.checks import check_int
+
+__all__ = ["SparseSector", "as_sparse", "track_families", "mac"]
+
+#: Extra modes solved per nodal diameter beyond the families asked (for MAC tracking).
+EXTRA_MODES = 3
+
+
+def as_sparse(name: str, value, n: int | None = None) -> scipy.sparse.csr_array:
+    """A sparse square float matrix (``csr_array``); dense input is converted."""
+    try:
+        a = scipy.sparse.csr_array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a square matrix of numbers") from exc
+    if a.ndim != 2 or a.shape[0] != a.shape[1]:
+        raise ValueError(f"{name} must be a square matrix, got shape {a.shape}")
+    if n is not None and a.shape != (n, n):
+        raise ValueError(f"{name} must have shape ({n}, {n}) like sector_mass, got {a.shape}")
+    if not np.all(np.isfinite(a.data)):
+        raise ValueError(f"{name} must hold finite numbers")
+    scale = max(float(np.abs(a.data).max()) if a.nnz else 0.0, 1e-300)
+    asym = a - a.T
+    if asym.nnz and np.abs(asym.data).max() > 1e-10 * scale:
+        raise ValueError(f"{name} must be symmetric")
+    return a
+
+
+def _dofs(name: str, value, n: int) -> np.ndarray:
+    dofs = np.atleast_1d(np.asarray(value))
+    if dofs.size == 0 or dofs.ndim != 1 or not np.issubdtype(dofs.dtype, np.integer):
+        raise ValueError(f"{name} must be a non-empty list of integer DOF indices, got {value!r}")
+    if dofs.min() < 0 or dofs.max() >= n:
+        raise ValueError(f"{name} must be sector DOF indices in 0..{n - 1}, got {value!r}")
+    if len(np.unique(dofs)) != len(dofs):
+        raise ValueError(f"{name} must not repeat a DOF, got {value!r}")
+    return dofs.astype(int)
+
+
+@dataclass(frozen=True, eq=False)
+class SparseSector:
+    """One FE sector with both cyclic boundaries, kept sparse.
+
+    Parameters
+    ----------
+    stiffness, mass : sparse matrix or array_like, shape (n_full, n_full)
+        Full sector stiffness (N/m) and mass (kg), symmetric.
+    low_dofs, high_dofs : sequence of int
+        Paired boundary DOFs (full numbering), in the cylindrical frame.
+    n_blades : int
+        Sectors N.
+    """
+
+    stiffness: object
+    mass: object
+    low_dofs: object
+    high_dofs: object
+    n_blades: int
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        s(self, "n_blades", check_int("n_blades", self.n_blades, minimum=3))
+        m = as_sparse("sector_mass", self.mass)
+        n = m.shape[0]
+        s(self, "mass", m)
+        s(self, "stiffness", as_sparse("sector_stiffness", self.stiffness, n))
+        low = _dofs("low_dofs", self.low_dofs, n)
+        high = _dofs("high_dofs", self.high_dofs, n)
+        if len(low) != len(high):
+            raise ValueError(
+                f"low_dofs and high_dofs must pair up one to one, got {len(low)} low and "
+                f"{len(high)} high DOFs"
+            )
+        both = np.intersect1d(low, high)
+        if both.size:
+            raise ValueError(f"high_dofs must not also be low_dofs, got {both.tolist()} in both")
+        s(self, "low_dofs", low)
+        s(self, "high_dofs", high)
+        keep = np.setdiff1d(np.arange(n), high)
+        self._cache.update(keep=keep, pos=np.searchsorted(keep, low))
+
+    @property
+    def n_full(self) -> int:
+        """DOFs of the full sector as given (both boundaries)."""
+        return self.mass.shape[0]
+
+    @property
+    def n_dofs(self) -> int:
+        """DOFs per sector once the high boundary is eliminated, n."""
+        return len(self._cache["keep"])
+
+    def kept(self, name: str, dofs) -> np.ndarray:
+        """Full-numbering DOF indices -> kept numbering (high DOFs refused)."""
+        dofs = _dofs(name, dofs, self.n_full)
+        bad = np.intersect1d(dofs, self.high_dofs)
+        if bad.size:
+            raise ValueError(
+                f"{name} must not hold high_dofs (they belong to the next sector), "
+                f"got {bad.tolist()}; name their low_dofs partners"
+            )
+        return np.searchsorted(self._cache["keep"], dofs)
+
+    def restrict(self, name: str, matrix) -> scipy.sparse.csr_array:
+        """A full-numbering sector matrix (zero at the high DOFs) on the kept DOFs."""
+        a = as_sparse(name, matrix, self.n_full)
+        high = self.high_dofs
+        if a[high].count_nonzero() or a[:, high].count_nonzero():
+            raise ValueError(f"{name} must be zero at the high_dofs")
+        keep = self._cache["keep"]
+        return scipy.sparse.csr_array(a[keep][:, keep])
+
+    def transform(self, nodal_diameter: int) -> scipy.sparse.csr_array:
+        """``T(n)``, shape (n_full, n): kept DOFs to the full sector at ND n."""
+        keep, pos = self._cache["keep"], self._cache["pos"]
+        phase = np.exp(2j * np.pi * nodal_diameter / self.n_blades)
+        rows = np.concatenate([keep, self.high_dofs])
+        cols = np.concatenate([np.arange(len(keep)), pos])
+        vals = np.concatenate([np.ones(len(keep)), np.full(len(pos), phase)])
+        t = scipy.sparse.csr_array((vals, (rows, cols)), shape=(self.n_full, len(keep)))
+        return t.real.astype(float) if self.is_real(nodal_diameter) else t
+
+    def is_real(self, nodal_diameter: int) -> bool:
+        """ND 0 and N/2 have real sector matrices and modes."""
+        return nodal_diameter == 0 or 2 * nodal_diameter == self.n_blades
+
+    def at(self, nodal_diameter: int):
+        """Sector stiffness and mass at one ND (sparse, Hermitian), shape (n, n) each."""
+        key = ("at", nodal_diameter)
+        if key not in self._cache:
+            t = self.transform(nodal_diameter)
+            th = t.conj().T
+            k = scipy.sparse.csc_array(th @ self.stiffness @ t)
+            m = scipy.sparse.csc_array(th @ self.mass @ t)
+            self._cache[key] = (k, m)
+        return self._cache[key]
+
+    def factor(self, nodal_diameter: int, shift: float = 0.0):
+        """Sparse LU of ``K(n) - shift M(n)`` (one per ND and shift, cached)."""
+        key = ("lu", nodal_diameter, float(shift))
+        if key not in self._cache:
+            k, m = self.at(nodal_diameter)
+            self._cache[key] = scipy.sparse.linalg.splu(scipy.sparse.csc_array(k - shift * m))
+        return self._cache[key]
+
+    def modes(self, nodal_diameter: int, count: int, shift: float = 0.0):
+        """The ``count`` sector eigenpairs nearest above ``shift`` by shift-invert Lanczos.
+
+        Returns
+        -------
+        lam : ndarray, shape (count,)
+            Squared frequencies, (rad/s)^2, ascending.
+        vec : ndarray, shape (n, count)
+            Mass-normalised (``vec^H M(n) vec = I``); real at ND 0 and N/2.
+        """
+        k, m = self.at(nodal_diameter)
+        n = k.shape[0]
+        count = min(int(count), n - 1)
+        lu = self.factor(nodal_diameter, shift)
+        dtype = float if self.is_real(nodal_diameter) else complex
+        op = scipy.sparse.linalg.LinearOperator((n, n), matvec=lu.solve, dtype=dtype)
+        lam, vec = scipy.sparse.linalg.eigsh(k, count, m, sigma=shift, OPinv=op, which="LM")
+        order = np.argsort(lam)
+        lam, vec = lam[order], vec[:, order]
+        norm = np.sqrt(np.real(np.einsum("ik,ik->k", vec.conj(), m @ vec)))
+        return lam, vec / norm[None, :]
+
+    def solve(self, nodal_diameter: int, rhs, shift: float = 0.0) -> np.ndarray:
+        """``(K(n) - shift M(n))^-1 rhs`` with the cached factorisation, shape of rhs."""
+        lu = self.factor(nodal_diameter, shift)
+        rhs = np.asarray(rhs)
+        if self.is_real(nodal_diameter) and np.iscomplexobj(rhs):
+            return lu.solve(np.ascontiguousarray(rhs.real)) + 1j * lu.solve(
+                np.ascontiguousarray(rhs.imag)
+            )
+        dtype = float if self.is_real(nodal_diameter) else complex
+        return lu.solve(np.ascontiguousarray(rhs, dtype=dtype))
+
+    def coupling(self, a) -> scipy.sparse.csr_array:
+        """The folded sector-to-next-sector block (``K1`` of :class:`CyclicModel`), sparse."""
+        keep, pos = self._cache["keep"], self._cache["pos"]
+        block = scipy.sparse.csc_array(a[keep][:, self.high_dofs]).tocoo()
+        return scipy.sparse.csr_array(
+            (block.data, (block.row, pos[block.col])), shape=(len(keep), len(keep))
+        )
+
+    def tuned_families(self, n_families: int, shift: float = 0.0):
+        """Tuned modes of the lowest ``n_families`` families at every ND, tracked by MAC.
+
+        Returns
+        -------
+        lam : ndarray, shape (N//2 + 1, n_families)
+            Squared frequencies per ND (row) and family (column, numbered at ND 0 by
+            frequency).
+        vecs : list of ndarray, shape (n, n_families) each
+            Mass-normalised sector modes, in family order.
+        """
+        key = ("families", n_families, float(shift))
+        if key not in self._cache:
+            solved = [
+                self.modes(nd, n_families + EXTRA_MODES, shift)
+                for nd in range(self.n_blades // 2 + 1)
+            ]
+            self._cache[key] = track_families(solved, n_families, self.at(0)[1])
+        return self._cache[key]
+
+
+def mac(a: np.ndarray, b: np.ndarray, weight) -> np.ndarray:
+    """Modal assurance criterion ``|a_i^H W b_j|^2 / (a_i^H W a_i)(b_j^H W b_j)``, (p, q)."""
+    wb = weight @ b
+    wa = weight @ a
+    cross = np.abs(a.conj().T @ wb) ** 2
+    na = np.real(np.einsum("ik,ik->k", a.conj(), wa))
+    nb = np.real(np.einsum("ik,ik->k", b.conj(), wb))
+    return cross / np.outer(na, nb)
+
+
+def track_families(solved, n_families: int, weight):
+    """Families followed from ND to ND by the best MAC assignment (not sort order).
+
+    Parameters
+    ----------
+    solved : list of (lam, vec)
+        Per ND (0, 1, ...): ascending eigenvalues (k,) and modes (n, k), k >= n_families.
+    n_families : int
+    weight : sparse matrix, shape (n, n)
+        The MAC weight (the real ND-0 sector mass).
+
+    Returns
+    -------
+    lam : ndarray, shape (n_nd, n_families)
+    vecs : list of ndarray, shape (n, n_families)
+    """
+    lam0, vec0 = solved[0]
+    lams, vecs = [lam0[:n_families]], [vec0[:, :n_families]]
+    for lam, vec in solved[1:]:
+        score = mac(vecs[-1], vec, weight)  # (families, candidates)
+        rows, cols = scipy.optimize.linear_sum_assignment(-score)
+        pick = cols[np.argsort(rows)]
+        lams.append(lam[pick])
+        vecs.append(vec[:, pick])
+    return np.array(lams), vecs
