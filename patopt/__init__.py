@@ -16,6 +16,7 @@ import importlib
 #: and ``patopt --help`` stay fast and no layer imports a layer above it.
 _LAZY = {
     "BladedDiscModel": "patopt.models",
+    "CMMModel": "patopt.models",
     "CoriolisDisc": "patopt.models",
     "CyclicModel": "patopt.models",
     "FamilyModel": "patopt.models",
@@ -68,6 +69,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "BladedDiscModel",
+    "CMMModel",
     "CoriolisDisc",
     "CyclicModel",
     "FamilyModel",

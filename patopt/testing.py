@@ -35,10 +35,12 @@ Every check raises ``AssertionError`` naming the model, the check and the number
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse
+import scipy.sparse.linalg
 
 from patopt.engine.response import forced_response
 
-__all__ = ["CHECKS", "check_model", "dense_peaks"]
+__all__ = ["CHECKS", "check_model", "dense_peaks", "sparse_exact_response", "sparse_reference"]
 
 CHECKS = ("modal", "tuned", "rotation", "reversal", "aliasing", "batch", "dense")
 
@@ -222,3 +224,125 @@ def _check_dense(model, fr, d, eos, rtol) -> str:
     _close(model, "dense", res.blade_peaks, ref, rtol)
     _close(model, "dense", res.tuned_peak, tuned_ref, rtol)
     return "passed"
+
+
+# -- the exact reference at scale ------------------------------------------------------
+def _sparse_disc(model, deviations):
+    """The whole mistuned disc of a :class:`~patopt.models.cmm.CMMModel`, sparse.
+
+    Returns stiffness and mass, shape (N n, N n), and the sector object.
+    """
+    sector = model._ops["sector"]
+    d = np.asarray(deviations, dtype=float).ravel()
+    k = sector.disc(sector.stiffness)
+    m = sector.disc(sector.mass)
+    bm = model._ops["blade_matrix"]
+    if model.mistuning == "mass":
+        m = m + sector.blade_blocks(bm, (1.0 + d) ** -2 - 1.0)
+    else:
+        k = k + sector.blade_blocks(bm, (1.0 + d) ** 2 - 1.0)
+    return scipy.sparse.csc_array(k), scipy.sparse.csc_array(m), sector
+
+
+def sparse_exact_response(model, deviations, engine_order: int, frequencies) -> np.ndarray:
+    """Blade responses of the whole mistuned disc by sparse LU, no eigenvectors.
+
+    ``x(w) = (K (1 + i eta) - w^2 M)^-1 f`` with the disc assembled sparse from the
+    model's FE sector (one sparse LU per frequency).
+
+    Parameters
+    ----------
+    model : CMMModel
+    deviations : array_like, shape (N,)
+    engine_order : int
+    frequencies : array_like, shape (F,), rad/s
+
+    Returns
+    -------
+    ndarray, shape (F, N * n_response), complex
+    """
+    k, m, sector = _sparse_disc(model, deviations)
+    nb, n = model.n_blades, sector.n_dofs
+    dofs = model._ops["dofs"]
+    f = np.zeros(nb * n, dtype=complex)
+    phase = np.exp(2j * np.pi * ((np.arange(nb) * int(engine_order)) % nb) / nb)
+    for dof in dofs["force_dofs"]:
+        f[np.arange(nb) * n + dof] += phase
+    rows = (np.arange(nb)[:, None] * n + dofs["response_dofs"][None, :]).ravel()
+    kd = k * (1.0 + 1j * model.loss_factor)
+    out = []
+    for w in np.atleast_1d(np.asarray(frequencies, dtype=float)):
+        lu = scipy.sparse.linalg.splu(scipy.sparse.csc_array(kd - w**2 * m))
+        out.append(lu.solve(f)[rows])
+    return np.array(out)
+
+
+def _golden_max(fn, lo, hi, n_iter=40):
+    """Maximum of a unimodal ``fn`` on [lo, hi] by golden sections: (argmax, max)."""
+    gr = (np.sqrt(5.0) - 1.0) / 2.0
+    c1, c2 = hi - gr * (hi - lo), lo + gr * (hi - lo)
+    f1, f2 = fn(c1), fn(c2)
+    for _ in range(n_iter):
+        if f1 > f2:
+            hi, c2, f2 = c2, c1, f1
+            c1 = hi - gr * (hi - lo)
+            f1 = fn(c1)
+        else:
+            lo, c1, f1 = c1, c2, f2
+            c2 = lo + gr * (hi - lo)
+            f2 = fn(c2)
+    return (c1, f1) if f1 > f2 else (c2, f2)
+
+
+def _sparse_peak(model, deviations, engine_order, band, n_candidates=3):
+    """Largest blade response amplitude in ``band`` by sparse LU, refined at the peaks.
+
+    The mistuned natural frequencies in the band (shift-invert Lanczos on the sparse
+    disc, one factorisation) are the candidate peaks; the response is solved there, and
+    the ``n_candidates`` largest are refined by golden sections within a half-power
+    width on each side.
+    """
+    lo, hi = band
+    k, m, _ = _sparse_disc(model, deviations)
+    count = min(model.n_blades * (len(model.target) + 2), k.shape[0] - 2)
+    sigma = (0.5 * (lo + hi)) ** 2
+    lam = scipy.sparse.linalg.eigsh(k, count, m, sigma=sigma, return_eigenvectors=False)
+    w = np.sqrt(lam[lam > 0])
+    w = np.sort(w[(w >= lo) & (w <= hi)])
+    eta = model.loss_factor
+
+    def amp(x):
+        return np.abs(sparse_exact_response(model, deviations, engine_order, [x])[0]).max()
+
+    cand = np.concatenate([w, [lo, hi]])
+    vals = np.array([amp(x) for x in cand])
+    best = float(vals.max())
+    for i in np.argsort(-vals)[:n_candidates]:
+        x0 = cand[i]
+        a, b = max(lo, x0 * (1 - eta)), min(hi, x0 * (1 + eta))
+        best = max(best, _golden_max(amp, a, b)[1])
+    return best
+
+
+def sparse_reference(model, deviations, engine_order: int, band=None) -> float:
+    """Amplification factor of one pattern by the sparse exact reference.
+
+    The whole mistuned disc by sparse LU (:func:`sparse_exact_response`) at the
+    mistuned resonances in the band, refined at the peaks; normalised by the tuned
+    disc's peak found the same way. Independent of the model's reduced basis: only its
+    FE sector, blade matrix, DOFs and damping are used. For checks on big sectors where
+    the dense exact model cannot go.
+
+    Parameters
+    ----------
+    model : CMMModel
+    deviations : array_like, shape (N,)
+    engine_order : int
+    band : (float, float), optional
+        Excitation band, rad/s (default: the engine's band for this model).
+    """
+    d = np.asarray(deviations, dtype=float).ravel()
+    if band is None:
+        band = forced_response(model, d, int(engine_order)).band
+    tuned = _sparse_peak(model, np.zeros_like(d), engine_order, band)
+    return _sparse_peak(model, d, engine_order, band) / tuned

@@ -1,6 +1,7 @@
 """Bladed-disc models: cyclic sector matrices, the lumped disc, one mode family."""
 
 from patopt.models.base import BladedDiscModel
+from patopt.models.cmm import CMMModel
 from patopt.models.coriolis import CoriolisDisc
 from patopt.models.cyclic import CyclicModel
 from patopt.models.family import FamilyModel
@@ -10,6 +11,7 @@ from patopt.models.reduced import ReducedModel
 
 __all__ = [
     "BladedDiscModel",
+    "CMMModel",
     "CoriolisDisc",
     "CyclicModel",
     "FamilyModel",

@@ -43,6 +43,179 @@ def _circulant_apply(a0, a1, x, n_blades):
     return out.reshape(x.shape)
 
 
+class ReducedOperators(BladedDiscModel):
+    """The per-pattern side of a reduced model, shared by :class:`ReducedModel` and
+    :class:`patopt.models.cmm.CMMModel`: everything works from ``self._ops`` (the
+    :class:`~patopt.models._fastpath.TunedBasis`, the tuned eigenvalues, the force and
+    response rows, the targeted modes) and ``mistuning``, ``loss_factor``,
+    ``n_blades``, ``accurate_range``.
+    """
+
+    _ops: dict
+
+    @property
+    def n_reduced(self) -> int:
+        """Reduced DOFs (kept modes plus residual vectors)."""
+        return self._ops["lam"].size
+
+    def tuned_family_frequencies(self) -> np.ndarray:
+        t = self._ops["tuned"]
+        return np.array(t[:, 0] if t.shape[1] == 1 else t)
+
+    def _check_range(self, d) -> None:
+        worst = float(np.abs(d).max()) if d.size else 0.0
+        if worst > self.accurate_range and not self._ops["warned"]:
+            self._ops["warned"] = True
+            warnings.warn(
+                f"reduced model used at deviations up to {worst:.1%}, beyond its accurate "
+                f"range +-{self.accurate_range:.0%} (AF errors grow past 1 %); use the exact "
+                'model ([model] type = "cyclic") there',
+                ReducedRangeWarning,
+                stacklevel=3,
+            )
+
+    def _values(self, d):
+        d = np.asarray(d, dtype=float)
+        self._check_range(d)
+        return (1.0 + d) ** -2 - 1.0 if self.mistuning == "mass" else (1.0 + d) ** 2 - 1.0
+
+    def _eig(self, deviations):
+        lam, coords = _fastpath.eig_coordinates(self._ops["basis"], self._values(deviations))
+        if lam[:, 0].min() <= 0:
+            raise ValueError("the mistuned reduced stiffness is not positive definite")
+        static = self._ops["static_lam"]
+        if static.size:  # uncoupled static-residual modes
+            b, mc = lam.shape
+            m = mc + static.size
+            full = np.zeros((b, m, m))
+            full[:, :mc, :mc] = coords
+            full[:, np.arange(mc, m), np.arange(mc, m)] = 1.0
+            lam = np.concatenate([lam, np.broadcast_to(static, (b, static.size))], axis=1)
+            order = np.argsort(lam, axis=1, kind="stable")
+            lam = np.take_along_axis(lam, order, axis=1)
+            coords = np.take_along_axis(full, order[:, None, :], axis=2)
+        return lam, coords
+
+    def _force(self, engine_orders):
+        nb = self.n_blades
+        phase = np.exp(2j * np.pi * np.outer(np.arange(nb), engine_orders) / nb)
+        return self._ops["force_rows"].T @ phase
+
+    @property
+    def n_response(self) -> int:
+        return self._ops["n_response"]
+
+    def _response(self, modes):
+        return self._ops["response"] @ modes
+
+    def _family_modes(self) -> slice:
+        return self._ops["family_slice"]
+
+    def modal_system(self, deviations, engine_orders, blade_vectors: bool = False):
+        """The :class:`~patopt.engine.modal.ModalSystem` (``z = w^2``) of a batch of patterns.
+
+        The coupled modes come from the per-pattern eigenproblem; the uncoupled static
+        residual modes (tuned, identity coordinates) are appended as they are, without
+        forming the full coordinate matrix, and merged by frequency only if they
+        interleave with the coupled ones.
+        """
+
+        d = np.atleast_2d(np.asarray(deviations, dtype=float))
+        lam, coords = _fastpath.eig_coordinates(self._ops["basis"], self._values(d))
+        if lam[:, 0].min() <= 0:
+            raise ValueError("the mistuned reduced stiffness is not positive definite")
+        force = self._force(np.atleast_1d(np.asarray(engine_orders)))  # (m_all, E)
+        mc = lam.shape[1]
+        ct = np.swapaxes(coords, 1, 2)
+        fc = force[:mc]
+        modal_force = (ct @ fc.real) + 1j * (ct @ fc.imag)
+        resp_all = self._ops["response"]
+        response = resp_all[:, :mc] @ coords
+        if blade_vectors and self._ops["blade"] is None:
+            raise ValueError(
+                f"{type(self).__name__} keeps no mode shapes at the blade DOFs "
+                "(blade_vectors, for sensitivities): use the exact or the reduced model"
+            )
+        right = self._ops["blade"][:, :mc] @ coords if blade_vectors else None
+        static = self._ops["static_lam"]
+        if static.size:
+            b, ms = len(d), static.size
+            lam = np.concatenate([lam, np.broadcast_to(static, (b, ms))], axis=1)
+            modal_force = np.concatenate(
+                [modal_force, np.broadcast_to(force[mc:], (b,) + force[mc:].shape)], axis=1
+            )
+            response = np.concatenate(
+                [response, np.broadcast_to(resp_all[:, mc:], (b,) + resp_all[:, mc:].shape)],
+                axis=2,
+            )
+            if right is not None:
+                blade = self._ops["blade"][:, mc:]
+                right = np.concatenate([right, np.broadcast_to(blade, (b,) + blade.shape)], 2)
+            if static.min() <= lam[:, mc - 1].max():  # interleaved: sort by frequency
+                order = np.argsort(lam, axis=1, kind="stable")
+                lam = np.take_along_axis(lam, order, axis=1)
+                modal_force = np.take_along_axis(modal_force, order[:, :, None], axis=1)
+                response = np.take_along_axis(response, order[:, None, :], axis=2)
+                if right is not None:
+                    right = np.take_along_axis(right, order[:, None, :], axis=2)
+        left = None if right is None else np.swapaxes(right, 1, 2)
+        return ModalSystem(
+            poles=lam * (1.0 + 1j * self.loss_factor),
+            response=np.ascontiguousarray(response),
+            modal_force=np.ascontiguousarray(modal_force),
+            variable="w2",
+            band_modes=self._family_modes(),
+            loss_factor=self.loss_factor,
+            n_response=self.n_response,
+            blade_right=right,
+            blade_left=left,
+        )
+
+    def reduced_matrices(self, deviations):
+        """Mistuned reduced stiffness and mass, shape (n_reduced, n_reduced) each.
+
+        In the reduced coordinates ``q`` (physical DOFs ``x = T q``, ``T^T M_t T = I``),
+        with the residual-corrected blade mistuning values.
+        """
+        basis = self._ops["basis"]
+        v = self._values(np.asarray(deviations, dtype=float).reshape(1, -1))[0][:, None]
+        if basis.flex is not None:
+            v = v / (1.0 + v * basis.flex[None, :])
+        w = (v * basis.sign[None, :]).ravel()
+        g = basis.factor * (np.sqrt(basis.lam)[None, :] if self.mistuning == "mass" else 1.0)
+        lam = self._ops["lam"]
+        update = np.zeros((lam.size, lam.size))
+        mc = basis.lam.size
+        update[:mc, :mc] = g.T @ (w[:, None] * g)
+        k, m = np.diag(lam), np.eye(lam.size)
+        if self.mistuning == "mass":
+            return k, m + update
+        return k + update, m
+
+    def direct_response(self, deviations, engine_order: int, frequencies) -> np.ndarray:
+        """Blade responses by a dense solve of the reduced matrices (for checks).
+
+        Returns
+        -------
+        ndarray, shape (F, N * n_response), complex
+        """
+        k, m = self.reduced_matrices(deviations)
+        scale = self._ops["scale"]
+        f = self._force(np.array([int(engine_order) % self.n_blades]))[:, 0] * scale
+        w = np.asarray(frequencies, dtype=float)
+        a = k[None] * (1 + 1j * self.loss_factor) - (w**2)[:, None, None] * m[None]
+        q = np.linalg.solve(a, np.broadcast_to(f, (len(w), len(f)))[..., None])[..., 0]
+        return q @ (self._ops["response"] * scale).T
+
+    def _check_band_overlap(self) -> None:
+        lam = np.sort(self._ops["lam"])
+        fam = self._ops["family_slice"]
+        if fam.start > 0 and lam[fam.start - 1] >= lam[fam.start]:
+            raise ValueError("the targeted families overlap the modes below; give a band")
+        if fam.stop < lam.size and lam[fam.stop] <= lam[fam.stop - 1]:
+            raise ValueError("the targeted families overlap the modes above; give a band")
+
+
 @register_model(
     "reduced",
     kinds={
@@ -54,7 +227,7 @@ def _circulant_apply(a0, a1, x, n_blades):
     },
 )
 @dataclass(frozen=True, kw_only=True, eq=False)
-class ReducedModel(BladedDiscModel):
+class ReducedModel(ReducedOperators):
     r"""Several mode families of a cyclic sector: subset of nominal modes with residual.
 
     The tuned modes of the chosen families (N per family, from the sector at every
@@ -363,164 +536,8 @@ class ReducedModel(BladedDiscModel):
         return cls(source=model, families=families, band=band, residual=residual, **kwargs)
 
     # -- model hooks ----------------------------------------------------------------
-    @property
-    def n_reduced(self) -> int:
-        """Reduced DOFs (kept modes plus residual vectors)."""
-        return self._ops["lam"].size
-
-    def tuned_family_frequencies(self) -> np.ndarray:
-        t = self._ops["tuned"]
-        return np.array(t[:, 0] if t.shape[1] == 1 else t)
-
-    def _check_range(self, d) -> None:
-        worst = float(np.abs(d).max()) if d.size else 0.0
-        if worst > self.accurate_range and not self._ops["warned"]:
-            self._ops["warned"] = True
-            warnings.warn(
-                f"reduced model used at deviations up to {worst:.1%}, beyond its accurate "
-                f"range +-{self.accurate_range:.0%} (AF errors grow past 1 %); use the exact "
-                'model ([model] type = "cyclic") there',
-                ReducedRangeWarning,
-                stacklevel=3,
-            )
-
-    def _values(self, d):
-        d = np.asarray(d, dtype=float)
-        self._check_range(d)
-        return (1.0 + d) ** -2 - 1.0 if self.mistuning == "mass" else (1.0 + d) ** 2 - 1.0
-
-    def _eig(self, deviations):
-        lam, coords = _fastpath.eig_coordinates(self._ops["basis"], self._values(deviations))
-        if lam[:, 0].min() <= 0:
-            raise ValueError("the mistuned reduced stiffness is not positive definite")
-        static = self._ops["static_lam"]
-        if static.size:  # uncoupled static-residual modes
-            b, mc = lam.shape
-            m = mc + static.size
-            full = np.zeros((b, m, m))
-            full[:, :mc, :mc] = coords
-            full[:, np.arange(mc, m), np.arange(mc, m)] = 1.0
-            lam = np.concatenate([lam, np.broadcast_to(static, (b, static.size))], axis=1)
-            order = np.argsort(lam, axis=1, kind="stable")
-            lam = np.take_along_axis(lam, order, axis=1)
-            coords = np.take_along_axis(full, order[:, None, :], axis=2)
-        return lam, coords
-
-    def _force(self, engine_orders):
-        nb = self.n_blades
-        phase = np.exp(2j * np.pi * np.outer(np.arange(nb), engine_orders) / nb)
-        return self._ops["force_rows"].T @ phase
-
-    @property
-    def n_response(self) -> int:
-        return self._ops["n_response"]
-
-    def _response(self, modes):
-        return self._ops["response"] @ modes
-
-    def _family_modes(self) -> slice:
-        return self._ops["family_slice"]
 
     def symmetries(self) -> frozenset:
         """The source model's symmetries (a projection onto its tuned modes keeps them)."""
         own = getattr(self.source, "symmetries", None)
         return own() if own is not None else frozenset({"rotation", "reflection"})
-
-    def modal_system(self, deviations, engine_orders, blade_vectors: bool = False):
-        """The :class:`~patopt.engine.modal.ModalSystem` (``z = w^2``) of a batch of patterns.
-
-        The coupled modes come from the per-pattern eigenproblem; the uncoupled static
-        residual modes (tuned, identity coordinates) are appended as they are, without
-        forming the full coordinate matrix, and merged by frequency only if they
-        interleave with the coupled ones.
-        """
-
-        d = np.atleast_2d(np.asarray(deviations, dtype=float))
-        lam, coords = _fastpath.eig_coordinates(self._ops["basis"], self._values(d))
-        if lam[:, 0].min() <= 0:
-            raise ValueError("the mistuned reduced stiffness is not positive definite")
-        force = self._force(np.atleast_1d(np.asarray(engine_orders)))  # (m_all, E)
-        mc = lam.shape[1]
-        ct = np.swapaxes(coords, 1, 2)
-        fc = force[:mc]
-        modal_force = (ct @ fc.real) + 1j * (ct @ fc.imag)
-        resp_all = self._ops["response"]
-        response = resp_all[:, :mc] @ coords
-        right = self._ops["blade"][:, :mc] @ coords if blade_vectors else None
-        static = self._ops["static_lam"]
-        if static.size:
-            b, ms = len(d), static.size
-            lam = np.concatenate([lam, np.broadcast_to(static, (b, ms))], axis=1)
-            modal_force = np.concatenate(
-                [modal_force, np.broadcast_to(force[mc:], (b,) + force[mc:].shape)], axis=1
-            )
-            response = np.concatenate(
-                [response, np.broadcast_to(resp_all[:, mc:], (b,) + resp_all[:, mc:].shape)],
-                axis=2,
-            )
-            if right is not None:
-                blade = self._ops["blade"][:, mc:]
-                right = np.concatenate([right, np.broadcast_to(blade, (b,) + blade.shape)], 2)
-            if static.min() <= lam[:, mc - 1].max():  # interleaved: sort by frequency
-                order = np.argsort(lam, axis=1, kind="stable")
-                lam = np.take_along_axis(lam, order, axis=1)
-                modal_force = np.take_along_axis(modal_force, order[:, :, None], axis=1)
-                response = np.take_along_axis(response, order[:, None, :], axis=2)
-                if right is not None:
-                    right = np.take_along_axis(right, order[:, None, :], axis=2)
-        left = None if right is None else np.swapaxes(right, 1, 2)
-        return ModalSystem(
-            poles=lam * (1.0 + 1j * self.loss_factor),
-            response=np.ascontiguousarray(response),
-            modal_force=np.ascontiguousarray(modal_force),
-            variable="w2",
-            band_modes=self._family_modes(),
-            loss_factor=self.loss_factor,
-            n_response=self.n_response,
-            blade_right=right,
-            blade_left=left,
-        )
-
-    def reduced_matrices(self, deviations):
-        """Mistuned reduced stiffness and mass, shape (n_reduced, n_reduced) each.
-
-        In the reduced coordinates ``q`` (physical DOFs ``x = T q``, ``T^T M_t T = I``),
-        with the residual-corrected blade mistuning values.
-        """
-        basis = self._ops["basis"]
-        v = self._values(np.asarray(deviations, dtype=float).reshape(1, -1))[0][:, None]
-        if basis.flex is not None:
-            v = v / (1.0 + v * basis.flex[None, :])
-        w = (v * basis.sign[None, :]).ravel()
-        g = basis.factor * (np.sqrt(basis.lam)[None, :] if self.mistuning == "mass" else 1.0)
-        lam = self._ops["lam"]
-        update = np.zeros((lam.size, lam.size))
-        mc = basis.lam.size
-        update[:mc, :mc] = g.T @ (w[:, None] * g)
-        k, m = np.diag(lam), np.eye(lam.size)
-        if self.mistuning == "mass":
-            return k, m + update
-        return k + update, m
-
-    def direct_response(self, deviations, engine_order: int, frequencies) -> np.ndarray:
-        """Blade responses by a dense solve of the reduced matrices (for checks).
-
-        Returns
-        -------
-        ndarray, shape (F, N * n_response), complex
-        """
-        k, m = self.reduced_matrices(deviations)
-        scale = self._ops["scale"]
-        f = self._force(np.array([int(engine_order) % self.n_blades]))[:, 0] * scale
-        w = np.asarray(frequencies, dtype=float)
-        a = k[None] * (1 + 1j * self.loss_factor) - (w**2)[:, None, None] * m[None]
-        q = np.linalg.solve(a, np.broadcast_to(f, (len(w), len(f)))[..., None])[..., 0]
-        return q @ (self._ops["response"] * scale).T
-
-    def _check_band_overlap(self) -> None:
-        lam = np.sort(self._ops["lam"])
-        fam = self._ops["family_slice"]
-        if fam.start > 0 and lam[fam.start - 1] >= lam[fam.start]:
-            raise ValueError("the targeted families overlap the modes below; give a band")
-        if fam.stop < lam.size and lam[fam.stop] <= lam[fam.stop - 1]:
-            raise ValueError("the targeted families overlap the modes above; give a band")

@@ -223,12 +223,47 @@ class SparseSector:
         """
         key = ("families", n_families, float(shift))
         if key not in self._cache:
-            solved = [
+            solved = self.solved_modes(n_families, shift)
+            self._cache[key] = track_families(solved, n_families, self.at(0)[1])
+        return self._cache[key]
+
+    def solved_modes(self, n_families: int, shift: float = 0.0) -> list:
+        """``(lam, vec)`` per ND: the ``n_families + EXTRA_MODES`` modes above the shift."""
+        key = ("solved", n_families, float(shift))
+        if key not in self._cache:
+            self._cache[key] = [
                 self.modes(nd, n_families + EXTRA_MODES, shift)
                 for nd in range(self.n_blades // 2 + 1)
             ]
-            self._cache[key] = track_families(solved, n_families, self.at(0)[1])
         return self._cache[key]
+
+    def disc(self, full) -> scipy.sparse.csr_array:
+        """A full-sector matrix (with both boundaries) around the whole disc, sparse.
+
+        Sector j's kept DOF i is disc DOF ``j n + i``; its high DOF k is sector j+1's
+        low partner. Returns shape (N n, N n).
+        """
+        a = scipy.sparse.coo_array(as_sparse("matrix", full, self.n_full))
+        keep, pos = self._cache["keep"], self._cache["pos"]
+        n, nb = self.n_dofs, self.n_blades
+        map0 = np.empty(self.n_full, dtype=np.int64)
+        map0[keep] = np.arange(n)
+        map0[self.high_dofs] = n + pos
+        j = np.arange(nb)[:, None] * n
+        rows = ((map0[a.row][None, :] + j) % (nb * n)).ravel()
+        cols = ((map0[a.col][None, :] + j) % (nb * n)).ravel()
+        data = np.broadcast_to(a.data, (nb, a.nnz)).ravel()
+        return scipy.sparse.csr_array((data, (rows, cols)), shape=(nb * n, nb * n))
+
+    def blade_blocks(self, blade, values) -> scipy.sparse.csr_array:
+        """``sum_j values_j Bm_j``: a kept-numbering blade matrix on every sector, sparse."""
+        b = scipy.sparse.coo_array(blade)
+        n, nb = self.n_dofs, self.n_blades
+        j = np.arange(nb)[:, None] * n
+        rows = (b.row[None, :] + j).ravel()
+        cols = (b.col[None, :] + j).ravel()
+        data = (np.asarray(values, dtype=float)[:, None] * b.data[None, :]).ravel()
+        return scipy.sparse.csr_array((data, (rows, cols)), shape=(nb * n, nb * n))
 
 
 def mac(a: np.ndarray, b: np.ndarray, weight) -> np.ndarray:

@@ -1,0 +1,325 @@
+"""Component-mode mistuning (CMM): a reduced model of a sparse FE sector.
+
+The per-pattern cost does not depend on the mesh. Built once, from the sparse sector
+(:mod:`patopt.models.sparse_sector`, nothing dense of the sector or the disc):
+
+1. the tuned system modes of the kept families at every nodal diameter, by shift-invert
+   Lanczos, families tracked across NDs by MAC (any mode interleaved below the highest
+   kept one at an ND is kept too, so no resonance inside the band is left out);
+2. the static residual correction: per ND, ``(K(n) - sigma M(n))^-1 l`` minus its
+   kept-mode part for the engine-order force ``l`` and for the mistuning loads of the
+   cantilevered blade's own modes (``Mb psi`` or ``Kb psi``, ``load_modes`` of them),
+   then Rayleigh-Ritz in that span;
+3. the blade mistuning projected once onto a blade component basis: the cantilevered
+   blade motion of every reduced basis vector, ``Bm``-orthonormalised and compressed
+   (``Bm`` the blade's mass or stiffness matrix); blade j's mistuning ``v_j Bm`` is then
+   ``v_j G_j^T G_j`` in the reduced coordinates with ``G_j`` of size (r, m), exact for
+   the reduced basis. With ``v_j = (1 + d_j)^-2 - 1`` (mass) or ``(1 + d_j)^2 - 1``
+   (stiffness) every cantilevered blade frequency moves by exactly ``1 + d_j``: the
+   thesis' blade frequency deviations (blade density or Young's modulus).
+
+Per pattern, the ``m = N x (modes + residuals per ND)`` reduced eigenproblem is solved by
+:mod:`patopt.models._fastpath` from per-blade tables (``O(N m^2)`` plus one ``eigh``),
+whatever the sector's size.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse
+import scipy.sparse.linalg
+
+from patopt.engine.checks import (
+    check_choice,
+    check_int,
+    check_loss_factor,
+    check_positive,
+)
+from patopt.models import _fastpath
+from patopt.models.base import MISTUNING_KINDS, freeze
+from patopt.models.reduced import ACCURATE_RANGE, LOAD_SHAPES, RANK_TOL, ReducedOperators
+from patopt.models.registry import register_model
+from patopt.models.sparse_sector import SparseSector, as_sparse
+
+__all__ = ["CMMModel"]
+
+#: Relative Bm-energy below which a direction of the blade component basis is dropped.
+BLADE_TOL = 1e-13
+
+
+def _wave_rows(rows: np.ndarray, nd: int, n_blades: int) -> np.ndarray:
+    """Rows of the real assembled vectors of sector vectors at ND ``nd``, every blade.
+
+    Parameters
+    ----------
+    rows : ndarray, shape (d, m)
+        Sector vectors (or linear images of them) at some rows.
+
+    Returns
+    -------
+    ndarray, shape (N, d, m) for ND 0 and N/2, else (N, d, 2m): the cosine vectors then
+    the sine vectors (:func:`patopt.models.cyclic._assembled`).
+    """
+    j = np.arange(n_blades)
+    phase = np.exp(2j * np.pi * nd * j / n_blades)[:, None, None] / np.sqrt(n_blades)
+    wave = phase * rows[None, :, :]
+    if nd == 0 or 2 * nd == n_blades:
+        return wave.real
+    return np.sqrt(2.0) * np.concatenate([wave.real, wave.imag], axis=2)
+
+
+def _ritz(k, m, z: np.ndarray):
+    """M-orthonormal Ritz vectors of the span of z (dependent columns dropped).
+
+    Returns
+    -------
+    x : ndarray, shape (n, q)
+    theta : ndarray, shape (q,), ascending
+    """
+    kz, mz = z.conj().T @ (k @ z), z.conj().T @ (m @ z)
+    c = 1.0 / np.sqrt(np.real(np.diag(mz)))
+    kz, mz = kz * np.outer(c, c), mz * np.outer(c, c)
+    sv, u = np.linalg.eigh((mz + mz.conj().T) / 2)
+    keep = sv > RANK_TOL * sv.max()
+    y = u[:, keep] / np.sqrt(sv[keep])
+    theta, q = np.linalg.eigh(y.conj().T @ ((kz + kz.conj().T) / 2) @ y)
+    return (z * c[None, :]) @ (y @ q), theta
+
+
+@register_model(
+    "cmm",
+    kinds={
+        "blade_dofs": "ints",
+        "force_dofs": "ints",
+        "response_dofs": "ints",
+        "low_dofs": "ints",
+        "high_dofs": "ints",
+        "families": "ints",
+        "target": "ints",
+    },
+)
+@dataclass(frozen=True, kw_only=True, eq=False)
+class CMMModel(ReducedOperators):
+    r"""Component-mode mistuning reduced model of a (big, sparse) FE sector.
+
+    Parameters
+    ----------
+    n_blades : int
+    sector_stiffness, sector_mass : sparse matrix or array_like, shape (n_full, n_full)
+        The full FE sector (both cyclic boundaries), N/m and kg; kept sparse.
+    low_dofs, high_dofs : sequence of int
+        Paired cyclic boundary DOFs, in the sector's cylindrical frame.
+    blade_dofs, force_dofs, response_dofs : sequence of int
+        Full-numbering DOFs: the cantilevered blade (all blade DOFs above the root), the
+        engine-order force, the blade response.
+    loss_factor : float
+    mistuning : {"mass", "stiffness"}
+        Blade frequency deviations realised by the blade density or Young's modulus.
+    families : sequence of int, optional
+        Mode families kept (numbered by frequency at ND 0, tracked by MAC); default
+        ``[0, 1]``.
+    target : sequence of int, optional
+        Families the default band targets (consecutive; default the lowest kept).
+    blade_mass_matrix, blade_stiffness_matrix : sparse matrix, optional
+        ``Mb``/``Kb`` in the full numbering, zero at the high DOFs (default: the sector
+        matrix on the blade DOFs, i.e. the cantilevered blade).
+    shift : float
+        Shift ``sigma`` of the sparse factorisations, (rad/s)^2 (default 0).
+    residual : bool
+        Static residual correction (default True).
+    load_modes : int, optional
+        Cantilevered blade modes whose mistuning loads get residual vectors (default
+        0 for mass, 1 for stiffness mistuning).
+    accurate_range : float
+        Largest |deviation| treated as accurate (warned beyond).
+    """
+
+    n_blades: int
+    sector_stiffness: object
+    sector_mass: object
+    low_dofs: object
+    high_dofs: object
+    blade_dofs: object
+    force_dofs: object
+    response_dofs: object
+    loss_factor: float
+    mistuning: str = "mass"
+    families: object = None
+    target: object = None
+    blade_mass_matrix: object = None
+    blade_stiffness_matrix: object = None
+    shift: float = 0.0
+    residual: bool = True
+    load_modes: int | None = None
+    accurate_range: float = ACCURATE_RANGE
+    _ops: dict = field(default_factory=dict, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        sector = SparseSector(
+            self.sector_stiffness, self.sector_mass, self.low_dofs, self.high_dofs, self.n_blades
+        )
+        s(self, "n_blades", sector.n_blades)
+        s(self, "sector_stiffness", sector.stiffness)
+        s(self, "sector_mass", sector.mass)
+        s(self, "loss_factor", check_loss_factor(self.loss_factor))
+        check_choice("mistuning", self.mistuning, MISTUNING_KINDS)
+        if not isinstance(self.residual, (bool, np.bool_)):
+            raise ValueError(f"residual must be true or false, got {self.residual!r}")
+        s(self, "accurate_range", check_positive("accurate_range", self.accurate_range))
+        shift = float(self.shift)
+        if not np.isfinite(shift) or shift < 0:
+            raise ValueError(f"shift must be a number >= 0 ((rad/s)^2), got {self.shift!r}")
+        s(self, "shift", shift)
+        loads = LOAD_SHAPES[self.mistuning] if self.load_modes is None else self.load_modes
+        s(self, "load_modes", check_int("load_modes", loads, minimum=0))
+        families, target = self._families(sector.n_dofs)
+        s(self, "families", np.array(families))
+        s(self, "target", np.array(target))
+        dofs = {k: sector.kept(k, getattr(self, k)) for k in ("blade_dofs", "force_dofs")}
+        dofs["response_dofs"] = sector.kept("response_dofs", self.response_dofs)
+        bm = self._blade_matrix(sector, dofs["blade_dofs"])
+        self._ops.update(sector=sector, blade_matrix=bm, dofs=dofs)
+        per_nd, tuned = self._nd_bases(sector, families, target, dofs, bm)
+        self._assemble(per_nd, tuned, target, dofs, bm)
+
+    def _families(self, n: int):
+        fams = [0, 1] if self.families is None else self.families
+        fams = np.atleast_1d(np.asarray(fams))
+        if fams.size == 0 or not np.issubdtype(fams.dtype, np.integer):
+            raise ValueError(f"families must be a list of family indices, got {self.families!r}")
+        if fams.min() < 0 or fams.max() >= n - 4:
+            raise ValueError(f"families must be in 0..{n - 5}, got {fams.tolist()}")
+        if len(np.unique(fams)) != fams.size:
+            raise ValueError(f"families must not repeat, got {fams.tolist()}")
+        families = sorted(int(f) for f in fams)
+        if self.target is None:
+            target = families[:1]
+        else:
+            target = sorted(int(check_int("target", int(t), minimum=0)) for t in self.target)
+            if not target or not set(target) <= set(families):
+                raise ValueError(f"target must be among families {families}, got {target}")
+        if target != list(range(target[0], target[-1] + 1)):
+            raise ValueError(f"target families must be consecutive, got {target}")
+        return families, target
+
+    def _blade_matrix(self, sector: SparseSector, blade: np.ndarray):
+        """``Bm`` (kept numbering, sparse): given, or the sector's blade-DOF block."""
+        name = "blade_mass_matrix" if self.mistuning == "mass" else "blade_stiffness_matrix"
+        given = getattr(self, name)
+        if given is not None:
+            bm = sector.restrict(name, given)
+        else:
+            whole = sector.at(0)[1 if self.mistuning == "mass" else 0]
+            sub = scipy.sparse.coo_array(whole[blade][:, blade])
+            n = sector.n_dofs
+            bm = scipy.sparse.csr_array((sub.data, (blade[sub.row], blade[sub.col])), shape=(n, n))
+        if bm.count_nonzero() == 0:
+            raise ValueError(f"{name} must not be all zero (it carries the mistuning)")
+        return as_sparse(name, bm)
+
+    def _loads(self, sector: SparseSector, dofs, bm) -> np.ndarray:
+        """Load shapes for the residual vectors (n, p): the force, the blade-mode loads."""
+        n = sector.n_dofs
+        force = np.zeros((n, 1))
+        force[dofs["force_dofs"], 0] = 1.0
+        if not self.load_modes:
+            return force
+        blade = dofs["blade_dofs"]
+        k0, m0 = sector.at(0)
+        kbb = scipy.sparse.csc_array(k0[blade][:, blade])
+        mbb = scipy.sparse.csc_array(m0[blade][:, blade])
+        count = min(self.load_modes, len(blade) - 1)
+        _, psi = scipy.sparse.linalg.eigsh(kbb, count, mbb, sigma=0.0, which="LM")
+        full = np.zeros((n, count))
+        full[blade] = psi
+        return np.column_stack([force, bm @ full])
+
+    def _nd_bases(self, sector: SparseSector, families, target, dofs, bm):
+        """Per ND: Ritz vectors (n, q) and values (q,) of the kept modes + residuals."""
+        nf = max(families) + 1
+        lam_t, vec_t = sector.tuned_families(nf, self.shift)
+        solved = sector.solved_modes(nf, self.shift)
+        loads = self._loads(sector, dofs, bm) if self.residual else None
+        out = []
+        for nd, (lam, vec) in enumerate(solved):
+            top = lam_t[nd, families].max() * (1 + 1e-9)
+            y = np.column_stack([vec_t[nd][:, families], vec[:, lam <= top]])
+            k, m = sector.at(nd)
+            x, theta = _ritz(k, m, y)  # the kept modes, M-orthonormal, deduplicated
+            if loads is not None:
+                full = sector.solve(nd, loads, self.shift)
+                r = full - x @ ((x.conj().T @ loads) / (theta - self.shift)[:, None])
+                x, theta = _ritz(k, m, np.column_stack([x, r]))
+            out.append((x, theta))
+        return out, np.sqrt(lam_t[:, target])
+
+    def _blade_basis(self, per_nd, support, bs) -> np.ndarray:
+        """The blade component basis B (s, r), ``B^T Bs B = I``, spanning the blade
+        motion of every Ritz vector (real and imaginary parts), compressed."""
+        parts = [p for x, _ in per_nd for p in (x[support].real, x[support].imag)]
+        s_mat = np.column_stack(parts)
+        gram = s_mat.T @ (bs @ s_mat)
+        e, u = np.linalg.eigh((gram + gram.T) / 2)
+        keep = e > BLADE_TOL * e.max()
+        return s_mat @ (u[:, keep] / np.sqrt(e[keep]))
+
+    def _assemble(self, per_nd, tuned, target, dofs, bm) -> None:
+        """Real assembled reduced basis at the force/response rows and the blade factor."""
+        nb = self.n_blades
+        support = np.flatnonzero(np.asarray(abs(bm).sum(axis=0)).ravel() > 0)
+        bs = scipy.sparse.csr_array(bm[support][:, support])
+        b = self._blade_basis(per_nd, support, bs)
+        lam, force, resp, factor = [], [], [], []
+        for nd, (x, theta) in enumerate(per_nd):
+            real = nd == 0 or 2 * nd == nb
+            lam.append(theta if real else np.concatenate([theta, theta]))
+            fr = x[dofs["force_dofs"]].sum(axis=0, keepdims=True)
+            force.append(_wave_rows(fr, nd, nb)[:, 0, :])  # (N, q)
+            resp.append(_wave_rows(x[dofs["response_dofs"]], nd, nb))
+            factor.append(_wave_rows(b.T @ (bs @ x[support]), nd, nb))
+        lam = np.concatenate(lam)
+        order = np.argsort(lam, kind="stable")
+        lam = lam[order]
+        if lam[0] <= 0:
+            raise ValueError("the tuned sector must be positive definite (a rigid-body mode?)")
+        force = np.concatenate(force, axis=1)[:, order]
+        resp = np.concatenate(resp, axis=2)[:, :, order].reshape(-1, lam.size)
+        factor = np.concatenate(factor, axis=2)[:, :, order].reshape(-1, lam.size)
+        scale = np.sqrt(lam) if self.mistuning == "mass" else np.ones_like(lam)
+        basis = _fastpath.TunedBasis(
+            self.mistuning,
+            lam,
+            np.ascontiguousarray(factor / scale[None, :]),
+            np.ones(b.shape[1]),
+            np.zeros((0, lam.size)),
+        )
+        lo = float(tuned.min()) ** 2
+        first = int(np.searchsorted(lam, lo * (1 - 1e-9)))
+        self._ops.update(
+            basis=basis,
+            static_lam=np.zeros(0),
+            lam=lam,
+            scale=scale,
+            family_slice=slice(first, first + nb * len(target)),
+            force_rows=force / scale[None, :],
+            response=np.ascontiguousarray(resp / scale[None, :]),
+            blade=None,
+            n_response=len(dofs["response_dofs"]),
+            tuned=freeze(tuned),
+            warned=False,
+            blade_rank=b.shape[1],
+        )
+
+    def symmetries(self) -> frozenset:
+        """Rotation always; reflection (EO reversal) when the sector coupling is symmetric."""
+        sector = self._ops["sector"]
+        ok = True
+        for a in (sector.stiffness, sector.mass):
+            c = sector.coupling(a)
+            d = c - c.T
+            scale = max(float(abs(c).max()), 1e-300)
+            ok = ok and (d.nnz == 0 or float(abs(d).max()) <= 1e-12 * scale)
+        return frozenset({"rotation", "reflection"} if ok else {"rotation"})

@@ -1,0 +1,134 @@
+"""Component-mode mistuning (issue 22): CMMModel against the exact models, the sparse
+exact reference against the dense exact path, configs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.io
+import scipy.sparse
+from test_fe_sparse import MES
+
+import patopt
+from patopt.config import load_config
+from patopt.testing import check_model, sparse_exact_response, sparse_reference
+
+KEYS = ("low_dofs", "high_dofs", "blade_dofs", "force_dofs", "response_dofs")
+
+
+def _pair(kind, loss_factor=0.003, cmm_kw=None, **over):
+    """(CMMModel, dense exact CyclicModel) of one example sector, same mistuning."""
+    s = MES.example_sector(**over)
+    kw = dict(
+        n_blades=s["n_blades"],
+        loss_factor=loss_factor,
+        mistuning=kind,
+        blade_mass_matrix=s["blade_mass"],
+        blade_stiffness_matrix=s["blade_stiffness"],
+        **{k: s[k] for k in KEYS},
+    )
+    cmm = patopt.CMMModel(
+        sector_stiffness=scipy.sparse.csr_array(s["stiffness"]),
+        sector_mass=scipy.sparse.csr_array(s["mass"]),
+        **kw,
+        **(cmm_kw or {}),
+    )
+    return cmm, patopt.CyclicModel.from_sector(s["stiffness"], s["mass"], **kw)
+
+
+@pytest.mark.parametrize("kind", ["mass", "stiffness"])
+def test_sparse_reference_equals_the_dense_exact_path(kind):
+    cmm, exact = _pair(kind, loss_factor=0.004, n_blades=8, blade_elements=3)
+    d = np.random.default_rng(np.random.SeedSequence(7)).uniform(-0.05, 0.05, 8)
+    w = np.linspace(1500.0, 3200.0, 5)
+    np.testing.assert_allclose(
+        np.abs(sparse_exact_response(cmm, d, 2, w)),
+        np.abs(exact.direct_response(d, 2, w)),
+        rtol=1e-9,
+    )
+    for eo in (1, 3):
+        ref = sparse_reference(cmm, d, eo)
+        af = patopt.forced_response(exact, d, eo).amplification
+        assert abs(ref / af - 1) < 1e-7, (eo, ref, af)
+
+
+def _errors(cmm, exact, d, eos, band=None):
+    a = patopt.forced_response(cmm, d, eos, band=band).amplification
+    b = patopt.forced_response(exact, d, eos, band=band).amplification
+    return np.abs(a / b - 1)
+
+
+# the shipped example sector, and two sectors the model was not tuned for: a soft disc
+# web (families 0 and 1 overlap in frequency at low ND: two close families) and a thin
+# rim (a disc-dominated first family)
+SECTORS = {
+    "example": dict(),
+    "close families": dict(web_stiffness=4.0e5),
+    "thin rim": dict(ring_section=(0.030, 0.006)),
+}
+
+
+@pytest.mark.parametrize("name", list(SECTORS))
+@pytest.mark.parametrize("kind", ["mass", "stiffness"])
+def test_cmm_accuracy_at_5_percent(kind, name):
+    """Worst AF error <= 0.5 %, mean <= 0.1 % at +-5 % against the exact model."""
+    over = SECTORS[name]
+    target = [0, 1] if name == "close families" else None
+    cmm, exact = _pair(kind, cmm_kw={"target": target}, **over)
+    d = np.random.default_rng(np.random.SeedSequence([3, len(name)])).uniform(-0.05, 0.05, (24, 26))
+    band = None
+    if target:  # overlapping families: one explicit band over both
+        f = cmm.tuned_family_frequencies()
+        band = (0.9 * f.min(), 1.1 * f.max())
+    err = _errors(cmm, exact, d, [3, 6, 13], band)
+    assert err.max() <= 5e-3 and err.mean() <= 1e-3, (err.max(), err.mean())
+
+
+def test_cmm_conforms():
+    cmm, exact = _pair("mass", loss_factor=0.004, n_blades=8, blade_elements=3)
+    assert cmm.symmetries() == exact.symmetries()
+    report = check_model(cmm, engine_orders=(1, 2, 3), rtol=1e-6)
+    assert all(v == "passed" for k, v in report.items() if k != "reversal"), report
+    assert (report["reversal"] == "passed") == ("reflection" in cmm.symmetries())
+
+
+def test_cmm_cost_does_not_grow_with_the_mesh():
+    """The reduced size and the blade factor rank stay put when the blade mesh is 6x
+    finer (the per-pattern cost is O(N m^2) in the reduced size m)."""
+    sizes = []
+    for elements in (7, 42):
+        cmm, _ = _pair("mass", blade_elements=elements)
+        sizes.append((cmm.n_reduced, cmm._ops["basis"].factor.shape))
+    assert sizes[0] == sizes[1]
+
+
+def test_cmm_config_from_matrix_market_files(tmp_path):
+    s = MES.example_sector(n_blades=8, blade_elements=3)
+    for name, key in (("K", "stiffness"), ("M", "mass")):
+        scipy.io.mmwrite(
+            tmp_path / f"{name}.mtx", scipy.sparse.coo_array(s[key]), symmetry="symmetric"
+        )
+    dofs = "\n".join(f"{k} = {s[k]}" for k in KEYS)
+    (tmp_path / "c.toml").write_text(
+        f'[model]\ntype = "cmm"\nn_blades = 8\nsector_stiffness = "K.mtx"\n'
+        f'sector_mass = "M.mtx"\n{dofs}\nloss_factor = 0.004\nfamilies = [0, 1]\n'
+        "[excitation]\nengine_orders = [1, 2]\n"
+    )
+    model = load_config(tmp_path / "c.toml").model
+    assert isinstance(model, patopt.CMMModel)
+    assert scipy.sparse.issparse(model.sector_stiffness)
+    cmm = patopt.CMMModel(
+        sector_stiffness=s["stiffness"],
+        sector_mass=s["mass"],
+        n_blades=8,
+        loss_factor=0.004,
+        **{k: s[k] for k in KEYS},
+    )
+    d = np.linspace(-0.05, 0.05, 8)
+    a = patopt.forced_response(model, d, [1, 2]).amplification
+    np.testing.assert_allclose(a, patopt.forced_response(cmm, d, [1, 2]).amplification)
+    with pytest.raises(patopt.config.ConfigError, match="families"):
+        (tmp_path / "bad.toml").write_text(
+            (tmp_path / "c.toml").read_text().replace("[0, 1]", "[0, 0]")
+        )
+        load_config(tmp_path / "bad.toml")
