@@ -14,10 +14,20 @@ mistuning, prints
    no eigen-decomposition) on a few patterns; the reduced model's AF error against the
    exact engine on random patterns at several ranges.
 
+With ``--sizes`` it measures the sparse path at scale instead: for each sector size
+(the example generator refined, a grillage blade of ``size // 200`` strips of 100
+elements; 26 sectors) the component-mode-mistuning model (:class:`patopt.CMMModel`,
+families 0 and 1, mass mistuning): its build time and peak memory (each size in its own
+process, ``ru_maxrss``), the per-pattern cost (ms per pattern and engine order, and its
+ratio to the smallest size's in the same run), and the AF error at +-5 % against the
+sparse exact reference (:func:`patopt.testing.sparse_reference`: sparse LU of the whole
+mistuned disc, refined at the peaks).
+
 Usage::
 
     python benchmarks/bench_fe.py                 # 1,000 patterns at +-5 %, 200 elsewhere
     python benchmarks/bench_fe.py --n-target 200 --n 50 --quick
+    python benchmarks/bench_fe.py --sizes 200,2000,20000 --n-reference 2
 """
 
 from __future__ import annotations
@@ -25,6 +35,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib.util
+import json
+import resource
+import subprocess
 import sys
 import time
 import warnings
@@ -79,8 +92,93 @@ def reference_errors(fast, slow, n):
     return out
 
 
+def _example_module():
+    spec = importlib.util.spec_from_file_location(
+        "make_example_sector", ROOT / "studies/make_example_sector.py"
+    )
+    mes = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mes)
+    return mes
+
+
+def one_size(size: int, n_reference: int, n_patterns: int = 64) -> dict:
+    """Build, time and check the CMM model of one sector size (run in its own process)."""
+    from patopt.testing import sparse_reference
+
+    mes = _example_module()
+    strips, elements = (1, max(1, (size - 6) // 2)) if size < 400 else (size // 200, 100)
+    t = time.perf_counter()
+    s = mes.example_sector(sparse=True, blade_elements=elements, blade_strips=strips)
+    t_sector = time.perf_counter() - t
+    keys = ("low_dofs", "high_dofs", "blade_dofs", "force_dofs", "response_dofs")
+    t = time.perf_counter()
+    model = patopt.CMMModel(
+        n_blades=26,
+        sector_stiffness=s["stiffness"],
+        sector_mass=s["mass"],
+        loss_factor=0.003,
+        blade_mass_matrix=s["blade_mass"],
+        families=[0, 1],
+        **{k: s[k] for k in keys},
+    )
+    t_build = time.perf_counter() - t
+    d = patterns(n_patterns, 0.05, 5)
+    patopt.forced_response(model, d[:4], EOS)  # warm
+    t = time.perf_counter()
+    res = patopt.forced_response(model, d, EOS)
+    per = (time.perf_counter() - t) / (len(d) * len(EOS))
+    errors = []
+    for i in range(n_reference):
+        e = EOS[i % len(EOS)]
+        tuned = patopt.forced_response(model, np.zeros(26), e)
+        ms = model.modal_system(np.vstack([np.zeros(26), d[i]]), np.array([e]))
+        w = np.sqrt(ms.poles.real)  # where to look only; amplitudes are the sparse solve's
+        ref = sparse_reference(model, d[i], e, band=tuned.band, candidates=(w[0], w[1]))
+        errors.append(abs(res.amplification[i, i % len(EOS)] / ref - 1))
+    return dict(
+        size=int(s["stiffness"].shape[0] - 3),
+        sector_s=t_sector,
+        build_s=t_build,
+        peak_gb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
+        ms_per_pattern_eo=1e3 * per,
+        n_reduced=model.n_reduced,
+        af_err_max=max(errors) if errors else float("nan"),
+        af_err_mean=float(np.mean(errors)) if errors else float("nan"),
+        n_reference=n_reference,
+    )
+
+
+def sizes_table(sizes, n_reference: int) -> None:
+    """One process per size (its own peak memory), then the table."""
+    rows = []
+    for size in sizes:
+        out = subprocess.run(
+            [sys.executable, __file__, "--one-size", str(size), "--n-reference", str(n_reference)],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        print(json.dumps(rows[-1]), flush=True)
+    base = rows[0]["ms_per_pattern_eo"]
+    print(
+        "\n| sector DOFs | whole disc | reduced DOFs | build | peak memory | per pattern x EO |"
+        " vs smallest | AF error max / mean (patterns) |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(
+            f"| {r['size']:,} | {26 * r['size']:,} | {r['n_reduced']} | {r['build_s']:.1f} s | "
+            f"{r['peak_gb']:.2f} GB | {r['ms_per_pattern_eo']:.2f} ms | "
+            f"{r['ms_per_pattern_eo'] / base:.2f}x | {r['af_err_max']:.1e} / "
+            f"{r['af_err_mean']:.1e} ({r['n_reference']}) |"
+        )
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--sizes", help="sector sizes (DOFs) for the sparse CMM table, e.g. 200,2000")
+    ap.add_argument("--one-size", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--n-target", type=int, default=1000, help="patterns at +-5 %%")
     ap.add_argument("--n", type=int, default=200, help="patterns at the other ranges")
     ap.add_argument("--n-speed", type=int, default=64, help="patterns for the exact timing")
@@ -90,6 +188,12 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="speed only for mass mistuning")
     ap.add_argument("--kinds", default="mass,stiffness", help="mistuning kinds to run")
     args = ap.parse_args(argv)
+    if args.one_size:
+        print(json.dumps(one_size(args.one_size, args.n_reference)))
+        return
+    if args.sizes:
+        sizes_table([int(v) for v in args.sizes.split(",")], args.n_reference)
+        return
     ranges = [float(r) for r in args.ranges.split(",")]
     warnings.simplefilter("ignore", patopt.models.reduced.ReducedRangeWarning)
     from threadpoolctl import threadpool_limits

@@ -294,21 +294,23 @@ def _golden_max(fn, lo, hi, n_iter=40):
     return (c1, f1) if f1 > f2 else (c2, f2)
 
 
-def _sparse_peak(model, deviations, engine_order, band, n_candidates=3):
+def _sparse_peak(model, deviations, engine_order, band, candidates=None, n_candidates=3):
     """Largest blade response amplitude in ``band`` by sparse LU, refined at the peaks.
 
     The mistuned natural frequencies in the band (shift-invert Lanczos on the sparse
-    disc, one factorisation) are the candidate peaks; the response is solved there, and
-    the ``n_candidates`` largest are refined by golden sections within a half-power
-    width on each side.
+    disc, one factorisation; or ``candidates``, rad/s) are the candidate peaks; the
+    response is solved there, and the ``n_candidates`` largest are refined by golden
+    sections within ``w (1 +- eta)`` (a half-power width on each side, twice).
     """
     lo, hi = band
-    k, m, _ = _sparse_disc(model, deviations)
-    count = min(model.n_blades * (len(model.target) + 2), k.shape[0] - 2)
-    sigma = (0.5 * (lo + hi)) ** 2
-    lam = scipy.sparse.linalg.eigsh(k, count, m, sigma=sigma, return_eigenvectors=False)
-    w = np.sqrt(lam[lam > 0])
-    w = np.sort(w[(w >= lo) & (w <= hi)])
+    if candidates is None:
+        k, m, _ = _sparse_disc(model, deviations)
+        count = min(model.n_blades * (len(model.target) + 2), k.shape[0] - 2)
+        sigma = (0.5 * (lo + hi)) ** 2
+        lam = scipy.sparse.linalg.eigsh(k, count, m, sigma=sigma, return_eigenvectors=False)
+        candidates = np.sqrt(lam[lam > 0])
+    w = np.sort(np.asarray(candidates, dtype=float))
+    w = w[(w >= lo) & (w <= hi)]
     eta = model.loss_factor
 
     def amp(x):
@@ -320,11 +322,13 @@ def _sparse_peak(model, deviations, engine_order, band, n_candidates=3):
     for i in np.argsort(-vals)[:n_candidates]:
         x0 = cand[i]
         a, b = max(lo, x0 * (1 - eta)), min(hi, x0 * (1 + eta))
-        best = max(best, _golden_max(amp, a, b)[1])
+        best = max(best, _golden_max(amp, a, b, n_iter=30)[1])
     return best
 
 
-def sparse_reference(model, deviations, engine_order: int, band=None) -> float:
+def sparse_reference(
+    model, deviations, engine_order: int, band=None, candidates=None, n_candidates: int = 3
+) -> float:
     """Amplification factor of one pattern by the sparse exact reference.
 
     The whole mistuned disc by sparse LU (:func:`sparse_exact_response`) at the
@@ -340,9 +344,16 @@ def sparse_reference(model, deviations, engine_order: int, band=None) -> float:
     engine_order : int
     band : (float, float), optional
         Excitation band, rad/s (default: the engine's band for this model).
+    candidates : (array_like, array_like), optional
+        Tuned and mistuned peak frequency candidates, rad/s, instead of a Lanczos solve
+        of the whole disc (on very big discs; only where to look: the amplitudes and the
+        refined peaks are the sparse solve's).
+    n_candidates : int
+        Candidate peaks refined.
     """
     d = np.asarray(deviations, dtype=float).ravel()
     if band is None:
         band = forced_response(model, d, int(engine_order)).band
-    tuned = _sparse_peak(model, np.zeros_like(d), engine_order, band)
-    return _sparse_peak(model, d, engine_order, band) / tuned
+    c0, c1 = (None, None) if candidates is None else candidates
+    tuned = _sparse_peak(model, np.zeros_like(d), engine_order, band, c0, n_candidates)
+    return _sparse_peak(model, d, engine_order, band, c1, n_candidates) / tuned

@@ -50,6 +50,8 @@ DEFAULTS = dict(
     ring_section=(0.030, 0.012),
     web_stiffness=4.0e6,
     web_twist_stiffness=2.0e3,
+    blade_strips=1,
+    chord_coupling=8.0,
 )
 
 
@@ -75,13 +77,44 @@ def beam_element(length, ei, rho_a):
     return k, m
 
 
-def example_sector(**overrides) -> dict:
+class _Assembly:
+    """COO triplets of an FE matrix: ``add(dofs, block)``, then dense or sparse."""
+
+    def __init__(self):
+        self.rows, self.cols, self.vals = [], [], []
+
+    def add(self, dofs, block):
+        dofs = np.asarray(dofs)
+        block = np.asarray(block, dtype=float)
+        self.rows.append(np.repeat(dofs, len(dofs)))
+        self.cols.append(np.tile(dofs, len(dofs)))
+        self.vals.append(block.ravel())
+
+    def matrix(self, n, sparse):
+        a = scipy.sparse.csr_array(
+            (np.concatenate(self.vals), (np.concatenate(self.rows), np.concatenate(self.cols))),
+            shape=(n, n),
+        )
+        return a if sparse else a.toarray()
+
+
+def example_sector(sparse: bool = False, **overrides) -> dict:
     """Full sector matrices (with both cyclic boundaries) and their DOF lists.
+
+    Parameters
+    ----------
+    sparse : bool
+        Return the matrices as ``scipy.sparse.csr_array`` (for big sectors) instead of
+        dense arrays.
+    **overrides
+        Any of :data:`DEFAULTS`; ``blade_strips`` > 1 makes the blade a grillage of
+        parallel strips tied chordwise (``chord_coupling`` sets how far the first
+        chordwise mode lies above the first bending one, as a squared-frequency ratio).
 
     Returns
     -------
     dict
-        ``stiffness``, ``mass`` (ndarray, shape (n, n), N/m and kg), ``blade_stiffness``
+        ``stiffness``, ``mass`` (shape (n, n), N/m and kg), ``blade_stiffness``
         and ``blade_mass`` (the blade's own element matrices, root DOFs included:
         what stiffness or mass mistuning scales; the rest of the sector, the disc, stays
         positive semi-definite), ``low_dofs``,
@@ -90,12 +123,14 @@ def example_sector(**overrides) -> dict:
     """
     p = {**DEFAULTS, **overrides}
     nb, nr, ne = p["n_blades"], p["ring_elements"], p["blade_elements"]
+    strips = int(p["blade_strips"])
     if nr % 2:
         raise ValueError("ring_elements must be even (the blade sits on the middle node)")
+    if strips < 1:
+        raise ValueError("blade_strips must be >= 1")
     n_ring = 3 * (nr + 1)
-    n = n_ring + 2 * ne
-    K = np.zeros((n, n))
-    M = np.zeros((n, n))
+    n = n_ring + 2 * ne * strips
+    K, M, Kb, Mb = _Assembly(), _Assembly(), _Assembly(), _Assembly()
     E, G, rho = p["young"], p["shear"], p["density"]
     # ring: bending (w, slope) and torsion (twist) elements
     b, h = p["ring_section"]
@@ -109,34 +144,46 @@ def example_sector(**overrides) -> dict:
     for e in range(nr):
         a, c = 3 * e, 3 * (e + 1)
         bend = [a, a + 1, c, c + 1]
-        K[np.ix_(bend, bend)] += kb_
-        M[np.ix_(bend, bend)] += mb_
+        K.add(bend, kb_)
+        M.add(bend, mb_)
         tw = [a + 2, c + 2]
-        K[np.ix_(tw, tw)] += kt
-        M[np.ix_(tw, tw)] += mt
+        K.add(tw, kt)
+        M.add(tw, mt)
         for node, share in ((a, 0.5), (c, 0.5)):  # the web, per unit length of rim
-            K[node, node] += share * p["web_stiffness"] * le
-            K[node + 2, node + 2] += share * p["web_twist_stiffness"] * le
-    # blade: bending elements from the root (ring middle node: w, twist) to the tip
+            K.add([node], [[share * p["web_stiffness"] * le]])
+            K.add([node + 2], [[share * p["web_twist_stiffness"] * le]])
+    # blade: bending elements from the root (ring middle node: w, twist) to the tip; with
+    # blade_strips > 1 the blade is a grillage of parallel strips (each 1/strips of the
+    # section) whose nodes are tied chordwise by shear springs: a plate-like blade whose
+    # first bending family is the single beam's and whose chordwise modes lie above it
     b, h = p["blade_section"]
-    kb_, mb_ = beam_element(p["blade_length"] / ne, E * b * h**3 / 12.0, rho * b * h)
+    le_b = p["blade_length"] / ne
+    ei, rho_a = E * b * h**3 / 12.0 / strips, rho * b * h / strips
+    kb_, mb_ = beam_element(le_b, ei, rho_a)
     root = 3 * (nr // 2)
-    nodes = [(root, root + 2)] + [(n_ring + 2 * i, n_ring + 2 * i + 1) for i in range(ne)]
-    Kb = np.zeros((n, n))
-    Mb = np.zeros((n, n))
-    for e in range(ne):
-        dofs = [*nodes[e], *nodes[e + 1]]
-        K[np.ix_(dofs, dofs)] += kb_
-        Kb[np.ix_(dofs, dofs)] += kb_
-        M[np.ix_(dofs, dofs)] += mb_
-        Mb[np.ix_(dofs, dofs)] += mb_
-    tip = n - 2
+    for st in range(strips):
+        first = n_ring + 2 * ne * st
+        nodes = [(root, root + 2)] + [(first + 2 * i, first + 2 * i + 1) for i in range(ne)]
+        for e in range(ne):
+            dofs = [*nodes[e], *nodes[e + 1]]
+            for a, add in ((K, kb_), (Kb, kb_), (M, mb_), (Mb, mb_)):
+                a.add(dofs, add)
+    if strips > 1:  # chordwise springs between neighbouring strips' deflections
+        w_b = 1.875**2 * np.sqrt(ei / (rho_a * p["blade_length"] ** 4))
+        k_c = p["chord_coupling"] * w_b**2 * rho_a * le_b * strips**2 / np.pi**2
+        spring = k_c * np.array([[1.0, -1.0], [-1.0, 1.0]])
+        for st in range(strips - 1):
+            for i in range(ne):
+                pair = [n_ring + 2 * ne * st + 2 * i, n_ring + 2 * ne * (st + 1) + 2 * i]
+                K.add(pair, spring)
+                Kb.add(pair, spring)
+    tip = n_ring + 2 * (ne - 1)  # the tip deflection of the first strip
     return dict(
         n_blades=nb,
-        stiffness=K,
-        mass=M,
-        blade_stiffness=Kb,
-        blade_mass=Mb,
+        stiffness=K.matrix(n, sparse),
+        mass=M.matrix(n, sparse),
+        blade_stiffness=Kb.matrix(n, sparse),
+        blade_mass=Mb.matrix(n, sparse),
         low_dofs=[0, 1, 2],
         high_dofs=[n_ring - 3, n_ring - 2, n_ring - 1],
         blade_dofs=list(range(n_ring, n)),
@@ -217,11 +264,19 @@ def main(argv=None):
     ap.add_argument("--blade-elements", type=int, default=DEFAULTS["blade_elements"])
     ap.add_argument("--ring-elements", type=int, default=DEFAULTS["ring_elements"])
     ap.add_argument("--n-blades", type=int, default=DEFAULTS["n_blades"])
+    ap.add_argument("--blade-strips", type=int, default=DEFAULTS["blade_strips"])
+    ap.add_argument("--web-stiffness", type=float, default=DEFAULTS["web_stiffness"])
+    ap.add_argument(
+        "--ring-thickness", type=float, default=DEFAULTS["ring_section"][1], help="rim, m"
+    )
     args = ap.parse_args(argv)
     sector = example_sector(
         n_blades=args.n_blades,
         blade_elements=args.blade_elements,
         ring_elements=args.ring_elements,
+        blade_strips=args.blade_strips,
+        web_stiffness=args.web_stiffness,
+        ring_section=(DEFAULTS["ring_section"][0], args.ring_thickness),
     )
     write(Path(args.out), sector)
     n = sector["stiffness"].shape[0] - len(sector["high_dofs"])
