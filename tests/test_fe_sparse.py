@@ -180,10 +180,10 @@ def test_families_are_tracked_by_mode_shape_across_a_crossing():
     assert np.ptp(lam[:, 1]) < 1e-6 * lam[0, 1]  # the blade family is flat
     assert lam[-1, 0] > lam[-1, 1]  # they cross ...
     assert not np.allclose(lam[:, 0], sorted_low)  # ... so sort order would mix them
-    # a weak coupling turns the crossing into a veering; far from it, family 0 is still
-    # the ring mode at the highest ND
-    k2, *_ = crossing_sector(coupling=300.0)
+    # a weak coupling turns the crossing (between ND 9 and 10) into a veering; past it,
+    # at ND 11 (ND 12's ring modes are a degenerate pair), family 0 is still the ring mode
+    k2, *_ = crossing_sector(coupling=30.0)
     sec2 = SparseSector(k2, m, low, high, nb)
     lam2, vecs2 = sec2.tuned_families(2)
-    score = mac(vecs2[-1], vecs[-1], sec.at(0)[1])
+    score = mac(vecs2[11], vecs[11], sec.at(0)[1])
     assert score[0, 0] > 0.99 and score[1, 1] > 0.99
