@@ -132,3 +132,24 @@ def test_cmm_config_from_matrix_market_files(tmp_path):
             (tmp_path / "c.toml").read_text().replace("[0, 1]", "[0, 0]")
         )
         load_config(tmp_path / "bad.toml")
+
+
+def test_shipped_cmm_config_through_the_cli(tmp_path):
+    """configs/fe_cmm.toml evaluated by the CLI equals the exact fe_sector.toml to 0.5 %."""
+    import json
+    from pathlib import Path
+
+    from patopt.cli import main
+
+    root = Path(__file__).resolve().parents[1]
+    d = np.random.default_rng(np.random.SeedSequence(11)).uniform(-0.05, 0.05, 26)
+    csv = tmp_path / "p.csv"
+    csv.write_text("p," + ",".join(f"{v:.6f}" for v in d) + "\n")
+    af = []
+    for name in ("fe_cmm.toml", "fe_sector.toml"):
+        dest = tmp_path / f"{name}.json"
+        cfg = str(root / "configs" / name)
+        assert main(["evaluate", cfg, "--deviations", str(csv), "--json", str(dest)]) == 0
+        amp = json.loads(dest.read_text())["patterns"][0]["amplification"]
+        af.append(np.array(list(amp.values()) if isinstance(amp, dict) else amp, dtype=float))
+    assert np.abs(af[0] / af[1] - 1).max() < 5e-3

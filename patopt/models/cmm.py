@@ -41,7 +41,7 @@ from patopt.models import _fastpath
 from patopt.models.base import MISTUNING_KINDS, freeze
 from patopt.models.reduced import ACCURATE_RANGE, LOAD_SHAPES, RANK_TOL, ReducedOperators
 from patopt.models.registry import register_model
-from patopt.models.sparse_sector import SparseSector, as_sparse
+from patopt.models.sparse_sector import SparseSector, as_sparse, ritz
 
 __all__ = ["CMMModel"]
 
@@ -71,21 +71,7 @@ def _wave_rows(rows: np.ndarray, nd: int, n_blades: int) -> np.ndarray:
 
 
 def _ritz(k, m, z: np.ndarray):
-    """M-orthonormal Ritz vectors of the span of z (dependent columns dropped).
-
-    Returns
-    -------
-    x : ndarray, shape (n, q)
-    theta : ndarray, shape (q,), ascending
-    """
-    kz, mz = z.conj().T @ (k @ z), z.conj().T @ (m @ z)
-    c = 1.0 / np.sqrt(np.real(np.diag(mz)))
-    kz, mz = kz * np.outer(c, c), mz * np.outer(c, c)
-    sv, u = np.linalg.eigh((mz + mz.conj().T) / 2)
-    keep = sv > RANK_TOL * sv.max()
-    y = u[:, keep] / np.sqrt(sv[keep])
-    theta, q = np.linalg.eigh(y.conj().T @ ((kz + kz.conj().T) / 2) @ y)
-    return (z * c[None, :]) @ (y @ q), theta
+    return ritz(k, m, z, RANK_TOL)
 
 
 @register_model(

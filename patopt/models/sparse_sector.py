@@ -27,7 +27,7 @@ import scipy.sparse.linalg
 
 from patopt.engine.checks import check_int
 
-__all__ = ["SparseSector", "as_sparse", "track_families", "mac"]
+__all__ = ["SparseSector", "as_sparse", "track_families", "mac", "ritz"]
 
 #: Extra modes solved per nodal diameter beyond the families asked (for MAC tracking).
 EXTRA_MODES = 3
@@ -161,16 +161,35 @@ class SparseSector:
             self._cache[key] = (k, m)
         return self._cache[key]
 
+    def doubled(self, nodal_diameter: int):
+        """The real symmetric form of the ND's Hermitian pair, shape (2n, 2n) each:
+        ``[[Re A, -Im A], [Im A, Re A]]`` (every eigenvalue twice: ``(x_r, x_i)`` and
+        ``(-x_i, x_r)`` for ``x = x_r + i x_i``); the ND's own pair at ND 0 and N/2."""
+        k, m = self.at(nodal_diameter)
+        if self.is_real(nodal_diameter):
+            return k, m
+
+        def dbl(a):
+            return scipy.sparse.csc_array(
+                scipy.sparse.block_array([[a.real, -a.imag], [a.imag, a.real]])
+            )
+
+        return dbl(k), dbl(m)
+
     def factor(self, nodal_diameter: int, shift: float = 0.0):
-        """Sparse LU of ``K(n) - shift M(n)`` (one per ND and shift, cached)."""
+        """Sparse LU of the (real, doubled) ``K(n) - shift M(n)``: one per ND and shift."""
         key = ("lu", nodal_diameter, float(shift))
         if key not in self._cache:
-            k, m = self.at(nodal_diameter)
+            k, m = self.doubled(nodal_diameter)
             self._cache[key] = scipy.sparse.linalg.splu(scipy.sparse.csc_array(k - shift * m))
         return self._cache[key]
 
     def modes(self, nodal_diameter: int, count: int, shift: float = 0.0):
         """The ``count`` sector eigenpairs nearest above ``shift`` by shift-invert Lanczos.
+
+        Real symmetric Lanczos on the doubled form (:meth:`doubled`) with its sparse LU;
+        the complex modes follow from the doubled ones by a Rayleigh-Ritz step in their
+        complex span (each pair spans one complex mode).
 
         Returns
         -------
@@ -179,14 +198,21 @@ class SparseSector:
         vec : ndarray, shape (n, count)
             Mass-normalised (``vec^H M(n) vec = I``); real at ND 0 and N/2.
         """
-        k, m = self.at(nodal_diameter)
-        n = k.shape[0]
+        k2, m2 = self.doubled(nodal_diameter)
+        n = self.n_dofs
+        real = self.is_real(nodal_diameter)
         count = min(int(count), n - 1)
+        want = count if real else min(2 * count, 2 * n - 1)
         lu = self.factor(nodal_diameter, shift)
-        dtype = float if self.is_real(nodal_diameter) else complex
-        op = scipy.sparse.linalg.LinearOperator((n, n), matvec=lu.solve, dtype=dtype)
-        lam, vec = scipy.sparse.linalg.eigsh(k, count, m, sigma=shift, OPinv=op, which="LM")
-        order = np.argsort(lam)
+        op = scipy.sparse.linalg.LinearOperator(k2.shape, matvec=lu.solve, dtype=float)
+        ncv = min(k2.shape[0], max(2 * want + 1, 20))
+        lam, vec = scipy.sparse.linalg.eigsh(
+            k2, want, m2, sigma=shift, OPinv=op, which="LM", ncv=ncv
+        )
+        k, m = self.at(nodal_diameter)
+        if not real:
+            vec, lam = ritz(k, m, vec[:n] + 1j * vec[n:], rank_tol=1e-8)
+        order = np.argsort(lam)[:count]
         lam, vec = lam[order], vec[:, order]
         norm = np.sqrt(np.real(np.einsum("ik,ik->k", vec.conj(), m @ vec)))
         return lam, vec / norm[None, :]
@@ -195,12 +221,15 @@ class SparseSector:
         """``(K(n) - shift M(n))^-1 rhs`` with the cached factorisation, shape of rhs."""
         lu = self.factor(nodal_diameter, shift)
         rhs = np.asarray(rhs)
-        if self.is_real(nodal_diameter) and np.iscomplexobj(rhs):
-            return lu.solve(np.ascontiguousarray(rhs.real)) + 1j * lu.solve(
-                np.ascontiguousarray(rhs.imag)
-            )
-        dtype = float if self.is_real(nodal_diameter) else complex
-        return lu.solve(np.ascontiguousarray(rhs, dtype=dtype))
+        if self.is_real(nodal_diameter):
+            if np.iscomplexobj(rhs):
+                return lu.solve(np.ascontiguousarray(rhs.real)) + 1j * lu.solve(
+                    np.ascontiguousarray(rhs.imag)
+                )
+            return lu.solve(np.ascontiguousarray(rhs, dtype=float))
+        n = self.n_dofs
+        x = lu.solve(np.ascontiguousarray(np.concatenate([rhs.real, rhs.imag]), dtype=float))
+        return x[:n] + 1j * x[n:]
 
     def coupling(self, a) -> scipy.sparse.csr_array:
         """The folded sector-to-next-sector block (``K1`` of :class:`CyclicModel`), sparse."""
@@ -264,6 +293,24 @@ class SparseSector:
         cols = (b.col[None, :] + j).ravel()
         data = (np.asarray(values, dtype=float)[:, None] * b.data[None, :]).ravel()
         return scipy.sparse.csr_array((data, (rows, cols)), shape=(nb * n, nb * n))
+
+
+def ritz(k, m, z: np.ndarray, rank_tol: float = 1e-12):
+    """M-orthonormal Ritz vectors of the span of z (dependent columns dropped).
+
+    Returns
+    -------
+    x : ndarray, shape (n, q)
+    theta : ndarray, shape (q,), ascending
+    """
+    kz, mz = z.conj().T @ (k @ z), z.conj().T @ (m @ z)
+    c = 1.0 / np.sqrt(np.real(np.diag(mz)))
+    kz, mz = kz * np.outer(c, c), mz * np.outer(c, c)
+    sv, u = np.linalg.eigh((mz + mz.conj().T) / 2)
+    keep = sv > rank_tol * sv.max()
+    y = u[:, keep] / np.sqrt(sv[keep])
+    theta, q = np.linalg.eigh(y.conj().T @ ((kz + kz.conj().T) / 2) @ y)
+    return (z * c[None, :]) @ (y @ q), theta
 
 
 def mac(a: np.ndarray, b: np.ndarray, weight) -> np.ndarray:
