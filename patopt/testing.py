@@ -238,9 +238,9 @@ def _sparse_disc(model, deviations):
     m = sector.disc(sector.mass)
     bm = model._ops["blade_matrix"]
     if model.mistuning == "mass":
-        m = m + sector.blade_blocks(bm, (1.0 + d) ** -2 - 1.0)
+        m = m + sector.disc(bm, (1.0 + d) ** -2 - 1.0)
     else:
-        k = k + sector.blade_blocks(bm, (1.0 + d) ** 2 - 1.0)
+        k = k + sector.disc(bm, (1.0 + d) ** 2 - 1.0)
     return scipy.sparse.csc_array(k), scipy.sparse.csc_array(m), sector
 
 

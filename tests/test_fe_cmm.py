@@ -153,3 +153,31 @@ def test_shipped_cmm_config_through_the_cli(tmp_path):
         amp = json.loads(dest.read_text())["patterns"][0]["amplification"]
         af.append(np.array(list(amp.values()) if isinstance(amp, dict) else amp, dtype=float))
     assert np.abs(af[0] / af[1] - 1).max() < 5e-3
+
+
+def test_stiffness_mistuning_of_a_blade_region_touching_both_cyclic_faces():
+    """A blade region that includes rim elements at both cyclic faces (as real blade
+    roots and shrouds do): the dense model refuses it, CMM splits it between the
+    neighbouring sectors as the assembly of K does, and matches the sparse exact
+    reference (which assembles sector j's share at its high DOFs onto sector j+1)."""
+    s = MES.example_sector(n_blades=8, blade_elements=3)
+    n_ring = 9  # ring nodes 0, 1, 2 (w, slope, twist); node 2 is the high face
+    region = np.zeros_like(s["stiffness"])
+    region[:n_ring, :n_ring] = s["stiffness"][:n_ring, :n_ring] * 0.5  # half the rim
+    kb = s["blade_stiffness"] + region
+    assert np.any(kb[s["high_dofs"]]) and np.any(kb[s["low_dofs"]])
+    kw = dict(n_blades=8, loss_factor=0.004, mistuning="stiffness", **{k: s[k] for k in KEYS})
+    with pytest.raises(ValueError, match="zero at the high_dofs"):
+        patopt.CyclicModel.from_sector(s["stiffness"], s["mass"], blade_stiffness_matrix=kb, **kw)
+    cmm = patopt.CMMModel(
+        sector_stiffness=s["stiffness"],
+        sector_mass=s["mass"],
+        blade_stiffness_matrix=scipy.sparse.csr_array(kb),
+        **kw,
+    )
+    d = np.random.default_rng(np.random.SeedSequence(5)).uniform(-0.05, 0.05, 8)
+    for eo in (1, 3):
+        af = patopt.forced_response(cmm, d, eo).amplification
+        ref = sparse_reference(cmm, d, eo)
+        # (dropping the high-face share of the region moves these AFs by 2.5-3 %)
+        assert abs(af / ref - 1) < 2e-3, (eo, af, ref)

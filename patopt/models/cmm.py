@@ -166,7 +166,8 @@ class CMMModel(ReducedOperators):
         s(self, "target", np.array(target))
         dofs = {k: sector.kept(k, getattr(self, k)) for k in ("blade_dofs", "force_dofs")}
         dofs["response_dofs"] = sector.kept("response_dofs", self.response_dofs)
-        bm = self._blade_matrix(sector, dofs["blade_dofs"])
+        dofs["blade_full"] = np.asarray(self.blade_dofs, dtype=int)
+        bm = self._blade_matrix(sector, dofs["blade_full"])
         self._ops.update(sector=sector, blade_matrix=bm, dofs=dofs)
         per_nd, tuned = self._nd_bases(sector, families, target, dofs, bm)
         self._assemble(per_nd, tuned, target, dofs, bm)
@@ -192,36 +193,38 @@ class CMMModel(ReducedOperators):
         return families, target
 
     def _blade_matrix(self, sector: SparseSector, blade: np.ndarray):
-        """``Bm`` (kept numbering, sparse): given, or the sector's blade-DOF block."""
+        """``Bm`` in the full sector numbering (sparse): given, or the sector matrix on
+        the blade DOFs. A given one may touch both cyclic faces: sector j's share at its
+        high DOFs acts on sector j+1's low DOFs, as in the assembly of K."""
         name = "blade_mass_matrix" if self.mistuning == "mass" else "blade_stiffness_matrix"
         given = getattr(self, name)
         if given is not None:
-            bm = sector.restrict(name, given)
+            bm = as_sparse(name, given, sector.n_full)
         else:
-            whole = sector.at(0)[1 if self.mistuning == "mass" else 0]
+            whole = sector.mass if self.mistuning == "mass" else sector.stiffness
             sub = scipy.sparse.coo_array(whole[blade][:, blade])
-            n = sector.n_dofs
+            n = sector.n_full
             bm = scipy.sparse.csr_array((sub.data, (blade[sub.row], blade[sub.col])), shape=(n, n))
         if bm.count_nonzero() == 0:
             raise ValueError(f"{name} must not be all zero (it carries the mistuning)")
         return as_sparse(name, bm)
 
     def _loads(self, sector: SparseSector, dofs, bm) -> np.ndarray:
-        """Load shapes for the residual vectors (n, p): the force, the blade-mode loads."""
+        """Load shapes for the residual vectors (n, p): the force, the blade-mode loads
+        (``Bm psi`` of the cantilevered blade's modes, folded onto the kept DOFs)."""
         n = sector.n_dofs
         force = np.zeros((n, 1))
         force[dofs["force_dofs"], 0] = 1.0
         if not self.load_modes:
             return force
-        blade = dofs["blade_dofs"]
-        k0, m0 = sector.at(0)
-        kbb = scipy.sparse.csc_array(k0[blade][:, blade])
-        mbb = scipy.sparse.csc_array(m0[blade][:, blade])
+        blade = dofs["blade_full"]
+        kbb = scipy.sparse.csc_array(sector.stiffness[blade][:, blade])
+        mbb = scipy.sparse.csc_array(sector.mass[blade][:, blade])
         count = min(self.load_modes, len(blade) - 1)
         _, psi = scipy.sparse.linalg.eigsh(kbb, count, mbb, sigma=0.0, which="LM")
-        full = np.zeros((n, count))
+        full = np.zeros((sector.n_full, count))
         full[blade] = psi
-        return np.column_stack([force, bm @ full])
+        return np.column_stack([force, sector.transform(0).T @ (bm @ full)])
 
     def _nd_bases(self, sector: SparseSector, families, target, dofs, bm):
         """Per ND: Ritz vectors (n, q) and values (q,) of the kept modes + residuals."""
@@ -242,10 +245,11 @@ class CMMModel(ReducedOperators):
             out.append((x, theta))
         return out, np.sqrt(lam_t[:, target])
 
-    def _blade_basis(self, per_nd, support, bs) -> np.ndarray:
+    def _blade_basis(self, full, bs) -> np.ndarray:
         """The blade component basis B (s, r), ``B^T Bs B = I``, spanning the blade
-        motion of every Ritz vector (real and imaginary parts), compressed."""
-        parts = [p for x, _ in per_nd for p in (x[support].real, x[support].imag)]
+        motion (full-sector rows of the blade support) of every Ritz vector, real and
+        imaginary parts, compressed."""
+        parts = [p for x in full for p in (x.real, x.imag)]
         s_mat = np.column_stack(parts)
         gram = s_mat.T @ (bs @ s_mat)
         e, u = np.linalg.eigh((gram + gram.T) / 2)
@@ -257,7 +261,9 @@ class CMMModel(ReducedOperators):
         nb = self.n_blades
         support = np.flatnonzero(np.asarray(abs(bm).sum(axis=0)).ravel() > 0)
         bs = scipy.sparse.csr_array(bm[support][:, support])
-        b = self._blade_basis(per_nd, support, bs)
+        sector = self._ops["sector"]
+        full = [(sector.transform(nd) @ x)[support] for nd, (x, _) in enumerate(per_nd)]
+        b = self._blade_basis(full, bs)
         lam, force, resp, factor = [], [], [], []
         for nd, (x, theta) in enumerate(per_nd):
             real = nd == 0 or 2 * nd == nb
@@ -265,7 +271,7 @@ class CMMModel(ReducedOperators):
             fr = x[dofs["force_dofs"]].sum(axis=0, keepdims=True)
             force.append(_wave_rows(fr, nd, nb)[:, 0, :])  # (N, q)
             resp.append(_wave_rows(x[dofs["response_dofs"]], nd, nb))
-            factor.append(_wave_rows(b.T @ (bs @ x[support]), nd, nb))
+            factor.append(_wave_rows(b.T @ (bs @ full[nd]), nd, nb))
         lam = np.concatenate(lam)
         order = np.argsort(lam, kind="stable")
         lam = lam[order]

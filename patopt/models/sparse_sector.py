@@ -266,11 +266,12 @@ class SparseSector:
             ]
         return self._cache[key]
 
-    def disc(self, full) -> scipy.sparse.csr_array:
+    def disc(self, full, values=None) -> scipy.sparse.csr_array:
         """A full-sector matrix (with both boundaries) around the whole disc, sparse.
 
         Sector j's kept DOF i is disc DOF ``j n + i``; its high DOF k is sector j+1's
-        low partner. Returns shape (N n, N n).
+        low partner. With ``values`` (N,), sector j's copy is scaled by ``values[j]``.
+        Returns shape (N n, N n).
         """
         a = scipy.sparse.coo_array(as_sparse("matrix", full, self.n_full))
         keep, pos = self._cache["keep"], self._cache["pos"]
@@ -281,17 +282,8 @@ class SparseSector:
         j = np.arange(nb)[:, None] * n
         rows = ((map0[a.row][None, :] + j) % (nb * n)).ravel()
         cols = ((map0[a.col][None, :] + j) % (nb * n)).ravel()
-        data = np.broadcast_to(a.data, (nb, a.nnz)).ravel()
-        return scipy.sparse.csr_array((data, (rows, cols)), shape=(nb * n, nb * n))
-
-    def blade_blocks(self, blade, values) -> scipy.sparse.csr_array:
-        """``sum_j values_j Bm_j``: a kept-numbering blade matrix on every sector, sparse."""
-        b = scipy.sparse.coo_array(blade)
-        n, nb = self.n_dofs, self.n_blades
-        j = np.arange(nb)[:, None] * n
-        rows = (b.row[None, :] + j).ravel()
-        cols = (b.col[None, :] + j).ravel()
-        data = (np.asarray(values, dtype=float)[:, None] * b.data[None, :]).ravel()
+        scale = np.ones(nb) if values is None else np.asarray(values, dtype=float)
+        data = (scale[:, None] * a.data[None, :]).ravel()
         return scipy.sparse.csr_array((data, (rows, cols)), shape=(nb * n, nb * n))
 
 
