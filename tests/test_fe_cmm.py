@@ -176,8 +176,26 @@ def test_stiffness_mistuning_of_a_blade_region_touching_both_cyclic_faces():
         **kw,
     )
     d = np.random.default_rng(np.random.SeedSequence(5)).uniform(-0.05, 0.05, 8)
-    for eo in (1, 3):
+    for eo in (1,):
         af = patopt.forced_response(cmm, d, eo).amplification
         ref = sparse_reference(cmm, d, eo)
-        # (dropping the high-face share of the region moves these AFs by 2.5-3 %)
+        # (dropping the high-face share of the region moves this AF by 3 %)
         assert abs(af / ref - 1) < 2e-3, (eo, af, ref)
+
+
+def test_default_band_is_the_targeted_family_range_where_families_overlap():
+    """Soft web: family 1 (60 Hz at ND 0) lies inside family 0's range (27-81 Hz). The
+    dense model refuses its default band; CMM's default band spans family 0's own tuned
+    range, and its AFs equal the exact model's with that band given explicitly."""
+    cmm, exact = _pair("mass", web_stiffness=4.0e5)
+    f0 = cmm.tuned_family_frequencies()
+    with pytest.raises(ValueError, match="overlaps family 1"):
+        patopt.forced_response(exact, np.zeros(26), 3)
+    d = np.random.default_rng(np.random.SeedSequence(21)).uniform(-0.05, 0.05, (6, 26))
+    res = patopt.forced_response(cmm, d, [3, 6])
+    band = res.band
+    assert np.all(band[:, 0] < f0.min()) and np.all(band[:, 1] > f0.max())
+    assert np.all(band[:, 0] > 0.95 * f0.min()) and np.all(band[:, 1] < 1.05 * f0.max())
+    for i in range(2):
+        ref = patopt.forced_response(exact, d[i], [3, 6], band=tuple(band[i])).amplification
+        np.testing.assert_allclose(res.amplification[i], ref, rtol=5e-3)

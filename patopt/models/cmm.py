@@ -288,14 +288,18 @@ class CMMModel(ReducedOperators):
             np.ones(b.shape[1]),
             np.zeros((0, lam.size)),
         )
-        lo = float(tuned.min()) ** 2
+        # the targeted modes: every tuned mode within the targeted families' frequency
+        # range (N per family where families do not overlap; more where another family
+        # crosses into that range, so the default band is the families' own range)
+        lo, hi = float(tuned.min()) ** 2, float(tuned.max()) ** 2
         first = int(np.searchsorted(lam, lo * (1 - 1e-9)))
+        last = int(np.searchsorted(lam, hi * (1 + 1e-9), side="right"))
         self._ops.update(
             basis=basis,
             static_lam=np.zeros(0),
             lam=lam,
             scale=scale,
-            family_slice=slice(first, first + nb * len(target)),
+            family_slice=slice(first, max(last, first + 1)),
             force_rows=force / scale[None, :],
             response=np.ascontiguousarray(resp / scale[None, :]),
             blade=None,
