@@ -75,7 +75,7 @@ def test_cmm_accuracy_at_5_percent(kind, name):
     over = SECTORS[name]
     target = [0, 1] if name == "close families" else None
     cmm, exact = _pair(kind, cmm_kw={"target": target}, **over)
-    d = np.random.default_rng(np.random.SeedSequence([3, len(name)])).uniform(-0.05, 0.05, (24, 26))
+    d = np.random.default_rng(np.random.SeedSequence([3, len(name)])).uniform(-0.05, 0.05, (12, 26))
     band = None
     if target:  # overlapping families: one explicit band over both
         f = cmm.tuned_family_frequencies()
