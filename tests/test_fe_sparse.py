@@ -187,3 +187,86 @@ def test_families_are_tracked_by_mode_shape_across_a_crossing():
     lam2, vecs2 = sec2.tuned_families(2)
     score = mac(vecs2[11], vecs[11], sec.at(0)[1])
     assert score[0, 0] > 0.99 and score[1, 1] > 0.99
+
+
+def _rot(phi):
+    c, s = np.cos(phi), np.sin(phi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _spring(k, m, pos, i, j, stiffness):
+    """An axial spring between nodes i and j (3 Cartesian DOFs each) into k."""
+    e = pos[j] - pos[i]
+    e = e / np.linalg.norm(e)
+    block = stiffness * np.outer(e, e)
+    di, dj = slice(3 * i, 3 * i + 3), slice(3 * j, 3 * j + 3)
+    k[di, di] += block
+    k[dj, dj] += block
+    k[di, dj] -= block
+    k[dj, di] -= block
+
+
+def cartesian_disc(nb=6):
+    """A 3-D spring disc in global Cartesian DOFs: per sector a rim node A_j at angle
+    j alpha, a rim node D_j and a blade node C_j at j alpha + alpha/2. Returns the sector-0
+    full matrices (nodes A0, D0, C0, A1) and the whole disc's matrices."""
+    a = 2 * np.pi / nb
+
+    def node(kind, j):
+        r, phi = {"A": (1.0, j * a), "D": (1.0, j * a + a / 2), "C": (1.6, j * a + a / 2)}[kind]
+        return np.array([r * np.cos(phi), r * np.sin(phi), 0.3 * (kind == "C")])
+
+    elements = [
+        ("A", 0, "D", 0, 3e4),
+        ("D", 0, "A", 1, 3e4),
+        ("D", 0, "C", 0, 2e4),
+        ("A", 0, "C", 0, 5e3),
+        ("C", 0, "A", 1, 8e3),
+    ]
+    # the sector: A0 = 0, D0 = 1, C0 = 2, A1 = 3 (the high face)
+    ids = {("A", 0): 0, ("D", 0): 1, ("C", 0): 2, ("A", 1): 3}
+    pos = [node("A", 0), node("D", 0), node("C", 0), node("A", 1)]
+    ks, ms = np.zeros((12, 12)), np.zeros((12, 12))
+    for p, jp, q, jq, st in elements:
+        _spring(ks, ms, pos, ids[(p, jp)], ids[(q, jq)], st)
+    for i, (g, mass) in enumerate(((0.5e3, 0.5), (1e3, 1.0), (0.0, 0.7), (0.5e3, 0.5))):
+        ks[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] += g * np.eye(3)
+        ms[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] += mass * np.eye(3)
+    # the whole disc: node (kind, j) -> index
+    idx = {(kind, j): 3 * j + n for j in range(nb) for n, kind in enumerate("ADC")}
+    gpos = [None] * (3 * nb)
+    for (kind, j), i in idx.items():
+        gpos[i] = node(kind, j)
+    kd, md = np.zeros((9 * nb, 9 * nb)), np.zeros((9 * nb, 9 * nb))
+    for j in range(nb):
+        for p, jp, q, jq, st in elements:
+            _spring(kd, md, gpos, idx[(p, (j + jp) % nb)], idx[(q, (j + jq) % nb)], st)
+        for kind, g, mass in (("A", 1e3, 1.0), ("D", 1e3, 1.0), ("C", 0.0, 0.7)):
+            i = idx[(kind, j)]
+            kd[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] += g * np.eye(3)
+            md[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] += mass * np.eye(3)
+    return ks, ms, kd, md
+
+
+def test_cartesian_boundary_frame_gives_the_whole_disc_frequencies():
+    """boundary_frame = "cartesian" rotates the high face's node blocks: the sector's
+    frequencies at every ND are the whole Cartesian disc's (an independent dense solve),
+    and the cylindrical default on Cartesian DOFs is not."""
+    import scipy.linalg
+
+    from patopt.models.sparse_sector import SparseSector
+
+    nb = 6
+    ks, ms, kd, md = cartesian_disc(nb)
+    disc = np.sort(scipy.linalg.eigh(kd, md, eigvals_only=True))
+    for frame, ok in (("cartesian", True), ("cylindrical", False)):
+        sec = SparseSector(ks, ms, [0, 1, 2], [9, 10, 11], nb, frame)
+        lam = []
+        for nd in range(nb // 2 + 1):
+            k, m = (a.toarray() for a in sec.at(nd))
+            w = scipy.linalg.eigh(k, m, eigvals_only=True)
+            lam += list(w) * (1 if sec.is_real(nd) else 2)
+            if ok:  # and the sparse Lanczos path
+                np.testing.assert_allclose(sec.modes(nd, 4)[0], w[:4], rtol=1e-8)
+        close = np.allclose(np.sort(lam), disc, rtol=1e-9)
+        assert close == ok, frame

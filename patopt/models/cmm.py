@@ -120,6 +120,9 @@ class CMMModel(ReducedOperators):
         0 for mass, 1 for stiffness mistuning).
     accurate_range : float
         Largest |deviation| treated as accurate (warned beyond).
+    boundary_frame : {"cylindrical", "cartesian"}
+        Frame of the cyclic boundary DOFs (:class:`~patopt.models.sparse_sector.SparseSector`);
+        Cartesian boundary DOFs are (x, y, z) node triples, disc axis z.
     """
 
     n_blades: int
@@ -140,12 +143,18 @@ class CMMModel(ReducedOperators):
     residual: bool = True
     load_modes: int | None = None
     accurate_range: float = ACCURATE_RANGE
+    boundary_frame: str = "cylindrical"
     _ops: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
         s = object.__setattr__
         sector = SparseSector(
-            self.sector_stiffness, self.sector_mass, self.low_dofs, self.high_dofs, self.n_blades
+            self.sector_stiffness,
+            self.sector_mass,
+            self.low_dofs,
+            self.high_dofs,
+            self.n_blades,
+            self.boundary_frame,
         )
         s(self, "n_blades", sector.n_blades)
         s(self, "sector_stiffness", sector.stiffness)
@@ -199,7 +208,7 @@ class CMMModel(ReducedOperators):
         name = "blade_mass_matrix" if self.mistuning == "mass" else "blade_stiffness_matrix"
         given = getattr(self, name)
         if given is not None:
-            bm = as_sparse(name, given, sector.n_full)
+            bm = sector.to_frame(as_sparse(name, given, sector.n_full))
         else:
             whole = sector.mass if self.mistuning == "mass" else sector.stiffness
             sub = scipy.sparse.coo_array(whole[blade][:, blade])

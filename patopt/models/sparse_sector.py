@@ -75,6 +75,13 @@ class SparseSector:
         Paired boundary DOFs (full numbering), in the cylindrical frame.
     n_blades : int
         Sectors N.
+    boundary_frame : {"cylindrical", "cartesian"}
+        The frame of the boundary DOFs. ``"cylindrical"``: the same components on both
+        faces. ``"cartesian"``: global Cartesian (x, y, z) node triples (``low_dofs``
+        and ``high_dofs`` listed node by node, x, y, z), the disc axis along z and
+        sector j+1 the sector j rotated by ``+2 pi / N``; the high face's 3x3 node
+        blocks are then rotated into the next sector's frame once, ``K' = Q^T K Q``
+        (likewise ``M`` and the blade matrices, :meth:`to_frame`).
     """
 
     stiffness: object
@@ -82,6 +89,7 @@ class SparseSector:
     low_dofs: object
     high_dofs: object
     n_blades: int
+    boundary_frame: str = "cylindrical"
     _cache: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -105,6 +113,45 @@ class SparseSector:
         s(self, "high_dofs", high)
         keep = np.setdiff1d(np.arange(n), high)
         self._cache.update(keep=keep, pos=np.searchsorted(keep, low))
+        self._set_frame()
+
+    def _set_frame(self) -> None:
+        """The rotation ``Q`` of the high face's Cartesian node blocks (or none)."""
+        frames = ("cylindrical", "cartesian")
+        if self.boundary_frame not in frames:
+            raise ValueError(f"boundary_frame must be one of {frames}, got {self.boundary_frame!r}")
+        if self.boundary_frame == "cylindrical":
+            self._cache["frame"] = None
+            return
+        high = self.high_dofs
+        if len(high) % 3:
+            raise ValueError(
+                'boundary_frame = "cartesian" needs high_dofs as (x, y, z) node triples, '
+                f"got {len(high)} DOFs"
+            )
+        a = 2.0 * np.pi / self.n_blades
+        rot = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0, 0, 1]])
+        n = self.n_full
+        rest = np.setdiff1d(np.arange(n), high)
+        rows, cols, vals = [rest], [rest], [np.ones(len(rest))]
+        for t in high.reshape(-1, 3):
+            rows.append(np.repeat(t, 3))
+            cols.append(np.tile(t, 3))
+            vals.append(rot.ravel())
+        q = scipy.sparse.csr_array(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+        )
+        self._cache["frame"] = q
+        object.__setattr__(self, "stiffness", self.to_frame(self.stiffness))
+        object.__setattr__(self, "mass", self.to_frame(self.mass))
+
+    def to_frame(self, full) -> scipy.sparse.csr_array:
+        """A full-sector matrix with the high face in the next sector's frame, ``Q^T A Q``
+        (unchanged for cylindrical boundaries)."""
+        q = self._cache["frame"]
+        if q is None:
+            return full
+        return scipy.sparse.csr_array(q.T @ full @ q)
 
     @property
     def n_full(self) -> int:
