@@ -88,7 +88,7 @@ def test_memory_guard_refuses_a_big_sparse_sector_before_allocating():
     )
     m = scipy.sparse.eye_array(n, format="csr")
     tracemalloc.start()
-    with pytest.raises(ValueError, match=r"sector_mass too large.*type = \"cmm\""):
+    with pytest.raises(ValueError, match=r"(n_blades|sector_mass) too large.*type = \"cmm\""):
         patopt.CyclicModel.from_sector(
             k,
             m,

@@ -77,10 +77,10 @@ def _check_dense_memory(model) -> None:
     n_full = int(shape[0])
     nb = check_int("n_blades", model.n_blades, minimum=3)
     n = n_full - (0 if model.high_dofs is None else len(np.atleast_1d(model.high_dofs)))
-    need = SECTOR_COPIES * 8 * n_full**2 + dense_bytes(nb * n)
+    sector, disc = SECTOR_COPIES * 8 * n_full**2, dense_bytes(nb * n)
     check_memory(
-        "sector_mass",
-        need,
+        "sector_mass" if sector >= disc else "n_blades",  # the field that makes it big
+        sector + disc,
         f"the dense exact model of {nb} sectors x {n_full} DOFs ({SECTOR_COPIES} dense "
         f"{n_full} x {n_full} sector copies and dense {nb * n} x {nb * n} disc matrices; "
         'for a big sector use [model] type = "cmm", which stays sparse)',
