@@ -101,18 +101,11 @@ def _example_module():
     return mes
 
 
-def one_size(size: int, n_reference: int, n_patterns: int = 64) -> dict:
-    """Build, time and check the CMM model of one sector size (run in its own process)."""
-    from patopt.testing import sparse_reference
-
-    mes = _example_module()
+def _cmm_of_size(mes, size: int):
     strips, elements = (1, max(1, (size - 6) // 2)) if size < 400 else (size // 200, 100)
-    t = time.perf_counter()
     s = mes.example_sector(sparse=True, blade_elements=elements, blade_strips=strips)
-    t_sector = time.perf_counter() - t
     keys = ("low_dofs", "high_dofs", "blade_dofs", "force_dofs", "response_dofs")
-    t = time.perf_counter()
-    model = patopt.CMMModel(
+    return patopt.CMMModel(
         n_blades=26,
         sector_stiffness=s["stiffness"],
         sector_mass=s["mass"],
@@ -121,6 +114,15 @@ def one_size(size: int, n_reference: int, n_patterns: int = 64) -> dict:
         families=[0, 1],
         **{k: s[k] for k in keys},
     )
+
+
+def one_size(size: int, n_reference: int, n_patterns: int = 64) -> dict:
+    """Build, time and check the CMM model of one sector size (run in its own process)."""
+    from patopt.testing import sparse_reference
+
+    mes = _example_module()
+    t = time.perf_counter()
+    model = _cmm_of_size(mes, size)  # the sector's assembly included
     t_build = time.perf_counter() - t
     d = patterns(n_patterns, 0.05, 5)
     patopt.forced_response(model, d[:4], EOS)  # warm
@@ -136,8 +138,7 @@ def one_size(size: int, n_reference: int, n_patterns: int = 64) -> dict:
         ref = sparse_reference(model, d[i], e, band=tuned.band, candidates=(w[0], w[1]))
         errors.append(abs(res.amplification[i, i % len(EOS)] / ref - 1))
     return dict(
-        size=int(s["stiffness"].shape[0] - 3),
-        sector_s=t_sector,
+        size=int(model._ops["sector"].n_dofs),
         build_s=t_build,
         peak_gb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
         ms_per_pattern_eo=1e3 * per,
@@ -146,6 +147,28 @@ def one_size(size: int, n_reference: int, n_patterns: int = 64) -> dict:
         af_err_mean=float(np.mean(errors)) if errors else float("nan"),
         n_reference=n_reference,
     )
+
+
+def interleaved(sizes, repeat: int = 3) -> None:
+    """Per-pattern cost of several sizes in one process, interleaved, best of ``repeat``
+    (a loaded machine slows them alike): the mesh-independence ratio."""
+    mes = _example_module()
+    models = {size: _cmm_of_size(mes, size) for size in sizes}
+    d = patterns(64, 0.05, 5)
+    best = dict.fromkeys(models, np.inf)
+    for m in models.values():
+        patopt.forced_response(m, d[:4], EOS)
+    for _ in range(repeat):
+        for size, m in models.items():
+            t = time.perf_counter()
+            patopt.forced_response(m, d, EOS)
+            best[size] = min(best[size], (time.perf_counter() - t) / (len(d) * len(EOS)))
+    base = best[sizes[0]]
+    for size, m in models.items():
+        print(
+            f"{size:>7,} DOFs: reduced {m.n_reduced}, {1e3 * best[size]:.2f} ms per pattern x EO, "
+            f"{best[size] / base:.2f}x the first"
+        )
 
 
 def sizes_table(sizes, n_reference: int) -> None:
@@ -179,6 +202,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", help="sector sizes (DOFs) for the sparse CMM table, e.g. 200,2000")
     ap.add_argument("--one-size", type=int, help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--interleaved", help="sizes whose per-pattern cost is timed in one process, e.g. 200,2000"
+    )
     ap.add_argument("--n-target", type=int, default=1000, help="patterns at +-5 %%")
     ap.add_argument("--n", type=int, default=200, help="patterns at the other ranges")
     ap.add_argument("--n-speed", type=int, default=64, help="patterns for the exact timing")
@@ -193,6 +219,9 @@ def main(argv=None):
         return
     if args.sizes:
         sizes_table([int(v) for v in args.sizes.split(",")], args.n_reference)
+        return
+    if args.interleaved:
+        interleaved([int(v) for v in args.interleaved.split(",")])
         return
     ranges = [float(r) for r in args.ranges.split(",")]
     warnings.simplefilter("ignore", patopt.models.reduced.ReducedRangeWarning)
