@@ -199,3 +199,30 @@ def test_default_band_is_the_targeted_family_range_where_families_overlap():
     for i in range(2):
         ref = patopt.forced_response(exact, d[i], [3, 6], band=tuple(band[i])).amplification
         np.testing.assert_allclose(res.amplification[i], ref, rtol=5e-3)
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"shift": -1.0}, "shift must be a number >= 0"),
+        ({"families": [0, 40]}, "families must be in"),
+        ({"target": [2]}, "target must be among families"),
+        ({"mistuning": "both"}, "mistuning"),
+        ({"boundary_frame": "polar"}, "boundary_frame must be one of"),
+        ({"high_dofs": [6, 7]}, "pair up one to one"),
+        ({"force_dofs": [7]}, "force_dofs must not hold high_dofs"),
+    ],
+)
+def test_cmm_bad_inputs_name_the_field(change, match):
+    s = MES.example_sector(n_blades=8, blade_elements=3)
+    kw = dict(
+        n_blades=8,
+        sector_stiffness=s["stiffness"],
+        sector_mass=s["mass"],
+        loss_factor=0.004,
+        families=[0, 1],
+        **{k: s[k] for k in KEYS},
+    )
+    kw.update(change)
+    with pytest.raises(ValueError, match=match):
+        patopt.CMMModel(**kw)

@@ -164,7 +164,10 @@ class CMMModel(ReducedOperators):
         if not isinstance(self.residual, (bool, np.bool_)):
             raise ValueError(f"residual must be true or false, got {self.residual!r}")
         s(self, "accurate_range", check_positive("accurate_range", self.accurate_range))
-        shift = float(self.shift)
+        try:
+            shift = float(self.shift)
+        except (TypeError, ValueError):
+            shift = -1.0
         if not np.isfinite(shift) or shift < 0:
             raise ValueError(f"shift must be a number >= 0 ((rad/s)^2), got {self.shift!r}")
         s(self, "shift", shift)
