@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
+import scipy.sparse
 
 from patopt.engine.checks import (
     MAX_MAGNITUDE,
@@ -25,6 +26,8 @@ from patopt.models.speed import apply_speed_stiffness
 
 
 def _as_square(name: str, value, n: int | None = None) -> np.ndarray:
+    if scipy.sparse.issparse(value):  # after the memory guard (_check_dense_memory)
+        value = value.toarray()
     try:
         a = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -53,6 +56,36 @@ DENSE_COPIES = 6
 def dense_bytes(n_dofs: int) -> int:
     """Bytes of the dense matrices one pattern of an ``n_dofs``-DOF model needs (exact ints)."""
     return DENSE_COPIES * 8 * int(n_dofs) ** 2
+
+
+#: Dense (n, n) sector matrices alive at once while a CyclicModel is built from full
+#: sector matrices (K, M, Kb, Mb given; K0, K1, M0, M1 and the blade blocks folded;
+#: the per-ND complex Hermitian copies and eigh workspace).
+SECTOR_COPIES = 16
+
+
+def _check_dense_memory(model) -> None:
+    """Refuse, before any dense allocation, a dense model too large for this machine.
+
+    Counts the dense sector copies of the build (``SECTOR_COPIES`` float64 (n, n),
+    n = DOFs of the full sector as given, sparse or not) and the assembled dense
+    matrices of one pattern (:func:`dense_bytes`); sparse big sectors belong in
+    :class:`patopt.models.cmm.CMMModel`, which never forms them.
+    """
+    shape = getattr(model.sector_mass, "shape", None)
+    if shape is None or len(shape) != 2:
+        return  # not a matrix: _as_square names the problem
+    n_full = int(shape[0])
+    nb = check_int("n_blades", model.n_blades, minimum=3)
+    n = n_full - (0 if model.high_dofs is None else len(np.atleast_1d(model.high_dofs)))
+    sector, disc = SECTOR_COPIES * 8 * n_full**2, dense_bytes(nb * n)
+    check_memory(
+        "sector_mass" if sector >= disc else "n_blades",  # the field that makes it big
+        sector + disc,
+        f"the dense exact model of {nb} sectors x {n_full} DOFs ({SECTOR_COPIES} dense "
+        f"{n_full} x {n_full} sector copies and dense {nb * n} x {nb * n} disc matrices; "
+        'for a big sector use [model] type = "cmm", which stays sparse)',
+    )
 
 
 def _check_symmetric(name: str, a: np.ndarray) -> None:
@@ -258,6 +291,7 @@ class CyclicModel(BladedDiscModel):
         n_blades = check_int("n_blades", self.n_blades, minimum=3)
         s(self, "n_blades", n_blades)
         apply_speed_stiffness(self)  # K(Omega) = K_e + Omega^2 (K_g - K_s): models/speed.py
+        _check_dense_memory(self)
         if not isinstance(self.fast_path, (bool, np.bool_)):
             raise ValueError(f"fast_path must be true or false, got {self.fast_path!r}")
         if self.low_dofs is not None or self.high_dofs is not None:
@@ -267,6 +301,33 @@ class CyclicModel(BladedDiscModel):
                 "sector_coupling missing: give K1 (sector j to j+1) or the full sector "
                 "matrices with low_dofs and high_dofs"
             )
+        m0, k0, k1 = self._check_sector_matrices()
+        n = m0.shape[0]
+        s(self, "loss_factor", check_loss_factor(self.loss_factor))
+        check_choice("mistuning", self.mistuning, MISTUNING_KINDS)
+        s(self, "family", check_int("family", self.family, minimum=0))
+        if self.family >= n:
+            raise ValueError(f"family must be < {n} (the sector has {n} DOFs), got {self.family}")
+        blade = _as_dofs("blade_dofs", self.blade_dofs, n)
+        s(self, "force_dofs", _as_dofs("force_dofs", self.force_dofs, n))
+        s(self, "response_dofs", _as_dofs("response_dofs", self.response_dofs, n))
+        s(self, "blade_dofs", blade)
+        mb, kb = self._blade_blocks(m0, k0, blade)
+        check_memory(
+            "n_blades",
+            dense_bytes(n_blades * n),
+            f"one pattern of {n_blades} blades x {n} DOFs (dense {n_blades * n} x "
+            f"{n_blades * n} matrices)",
+        )
+        for name, a in (("sector_mass", m0), ("sector_stiffness", k0), ("sector_coupling", k1)):
+            s(self, name, freeze(a))
+        s(self, "blade_mass_matrix", freeze(mb))
+        s(self, "blade_stiffness_matrix", freeze(kb))
+        self._check_rotation(n)
+        self._check_tuned_assembly()
+
+    def _check_sector_matrices(self):
+        """``M0``, ``K0``, ``K1`` checked (``M1`` frozen in place), shape (n, n) each."""
         m0 = _as_square("sector_mass", self.sector_mass)
         n = m0.shape[0]
         k0 = _as_square("sector_stiffness", self.sector_stiffness, n)
@@ -280,16 +341,12 @@ class CyclicModel(BladedDiscModel):
         _check_symmetric("sector_stiffness", k0)
         if np.linalg.eigvalsh(m0).min() <= 0:
             raise ValueError("sector_mass must be positive definite (all masses > 0)")
-        s(self, "sector_mass_coupling", freeze(m1))
-        s(self, "loss_factor", check_loss_factor(self.loss_factor))
-        check_choice("mistuning", self.mistuning, MISTUNING_KINDS)
-        s(self, "family", check_int("family", self.family, minimum=0))
-        if self.family >= n:
-            raise ValueError(f"family must be < {n} (the sector has {n} DOFs), got {self.family}")
-        blade = _as_dofs("blade_dofs", self.blade_dofs, n)
-        s(self, "force_dofs", _as_dofs("force_dofs", self.force_dofs, n))
-        s(self, "response_dofs", _as_dofs("response_dofs", self.response_dofs, n))
-        s(self, "blade_dofs", blade)
+        object.__setattr__(self, "sector_mass_coupling", freeze(m1))
+        return m0, k0, k1
+
+    def _blade_blocks(self, m0, k0, blade):
+        """The blade's mass and stiffness blocks ``Mb``, ``Kb`` (given or by default)."""
+        n = m0.shape[0]
         mask = np.zeros((n, n), dtype=bool)
         mask[np.ix_(blade, blade)] = True
         mb = (
@@ -320,16 +377,11 @@ class CyclicModel(BladedDiscModel):
                 "blade_stiffness_matrix must not be all zero with mistuning = 'stiffness' "
                 "(stiffness mistuning scales the blade stiffness; give the blade's block)"
             )
-        check_memory(
-            "n_blades",
-            dense_bytes(n_blades * n),
-            f"one pattern of {n_blades} blades x {n} DOFs (dense {n_blades * n} x "
-            f"{n_blades * n} matrices)",
-        )
-        for name, a in (("sector_mass", m0), ("sector_stiffness", k0), ("sector_coupling", k1)):
-            s(self, name, freeze(a))
-        s(self, "blade_mass_matrix", freeze(mb))
-        s(self, "blade_stiffness_matrix", freeze(kb))
+        return mb, kb
+
+    def _check_rotation(self, n: int) -> None:
+        """``omega_rotation`` and ``sector_gyroscopic`` (skew-symmetric), checked."""
+        s = object.__setattr__
         s(
             self,
             "omega_rotation",
@@ -349,6 +401,8 @@ class CyclicModel(BladedDiscModel):
                 f"omega_rotation = {self.omega_rotation:g} needs sector_gyroscopic (the "
                 "sector's Coriolis matrix per unit rotation speed); give it, or omega_rotation = 0"
             )
+
+    def _check_tuned_assembly(self) -> None:
         try:
             freqs = self._nodal_diameter_eigenvalues()
         except np.linalg.LinAlgError:
@@ -476,14 +530,10 @@ class CyclicModel(BladedDiscModel):
             The other :class:`CyclicModel` fields (``blade_dofs``, ``force_dofs``,
             ``response_dofs``, ``loss_factor``, ...), DOF indices in the full numbering.
         """
-
-        def dense(a):
-            return a.toarray() if hasattr(a, "toarray") else a
-
-        return cls(
+        return cls(  # sparse input is densified only after the memory guard
             n_blades=n_blades,
-            sector_stiffness=dense(stiffness),
-            sector_mass=dense(mass),
+            sector_stiffness=stiffness,
+            sector_mass=mass,
             low_dofs=low_dofs,
             high_dofs=high_dofs,
             **kwargs,
