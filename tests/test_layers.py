@@ -228,22 +228,6 @@ def _long_functions():
                     yield f"{module}.{node.name} ({n} lines)"
 
 
-#: Functions still being split (issue 18): this list only shrinks.
-NOT_YET_SPLIT = {
-    "patopt.jobs.tolerance.prepare",
-    "patopt.jobs.tolerance.run",
-    "patopt.models.cyclic.__post_init__",
-    "patopt.models.reduced.__post_init__",
-    "patopt.sequencing.blades.blade_set",
-    "patopt.sequencing.replace.replace",
-    "patopt.sequencing.search._search",
-    "patopt.sequencing.search.sequence",
-    "patopt.service.app.create_app",
-    "patopt.service.worker.run_job",
-    "patopt.testing.check_model",
-}
-
-
 def test_functions_a_reader_can_hold():
-    long = [f for f in _long_functions() if f.split(" (")[0] not in NOT_YET_SPLIT]
+    long = list(_long_functions())
     assert not long, f"split these by their phases (at most {MAX_FUNCTION_LINES} lines): {long}"

@@ -137,7 +137,7 @@ COMMAND_OPTIONS = {
     "sequence": ("blades", "spares", "worst", "new"),
     "sensitivity": ("deviations",),
     "tolerance": ("target", "deviations", "max_range", "exceedance"),
-    "campbell": ("max_speed", "n_speeds"),
+    "campbell": ("min_speed", "max_speed", "n_speeds"),
 }
 #: the most trials one run may ask for
 MAX_TRIALS = 1_000_000

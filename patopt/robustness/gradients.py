@@ -215,6 +215,11 @@ def rotation_problem(model) -> str | None:
     other model that reports ``rotating`` (a reduced or family model of a rotating disc)
     has no dense gyroscopic matrices here and is refused: never a wrong number.
     """
+    if getattr(model, "speed_range", None) is not None:  # a speed sweep (order tracking)
+        return (
+            "sweep = 'speed': sensitivities and gradients need a fixed speed (run them on the "
+            "model at one omega_rotation)"
+        )
     inner = getattr(model, "cyclic", model)
     if isinstance(inner, CyclicModel) and not hasattr(model, "dynamic_system"):
         return None  # rotating cyclic models: the exact adjoint with the left solve
