@@ -22,6 +22,82 @@ def _fig_line(name, f, unit):
     return f"| {name} | {f['objective']:.4f} | {nom} | {f['unbalance']:.4g} |"
 
 
+def _label(data) -> list:
+    """The warning lines when balance-only is recommended instead of the searched order."""
+    v = data.get("validation") or {}
+    if data.get("recommended") != "balance_only" and v.get("better_than_balance_only", True):
+        return []
+    return [f"> **{v.get('label', 'not better than balance-only')}**", ""]
+
+
+def _method_line(data) -> str:
+    ex = data.get("exact") or {}
+    if data.get("optimal"):
+        return (
+            f"- **proven optimal**: every one of the {ex.get('n_feasible')} distinct orders "
+            f"within the limit was evaluated (best {ex.get('best', 0):.4f}, worst "
+            f"{ex.get('worst', 0):.4f})"
+        )
+    if ex:
+        feas = ex.get("n_feasible")
+        return (
+            f"- search result (not proven optimal; no bound on the gap): {ex.get('n_distinct')} "
+            f"distinct orders{'' if feas is None else f', {feas} within the limit'}; "
+            f"{ex.get('reason')}"
+        )
+    return ""
+
+
+def validation_lines(data) -> list:
+    """The out-of-sample section: fresh draws the search never saw."""
+    v = data.get("validation")
+    if not v:
+        return []
+
+    def fig(name, f):
+        if not f:
+            return f"| {name} | - | - |"
+        lo, hi = f["ci95"]
+        return f"| {name} | {f['mean']:.4f} | {lo:.4f} to {hi:.4f} |"
+
+    pb, pr = v["p_beats_balance_only"], v.get("p_beats_random_median")
+    lines = [
+        "",
+        "## Out of sample",
+        "",
+        f"{v['n_sets']} fresh sets of {v['n_draws']} draws of the measurement error "
+        f"(frequency uncertainty +-{100 * v['frequency_uncertainty']:g} %), never seen by the "
+        f"search; {v['n_random']} of the random balanced orders.",
+        "",
+        "| order | objective on fresh draws (mean) | 95 % interval |",
+        "|---|---:|---|",
+        fig("recommended (searched)" if data.get("searched") else "recommended", v["recommended"]),
+        fig("balance only", v["balance_only"]),
+        fig("random median", v.get("random_median")),
+        "",
+        f"- the searched order responds less than balance-only on "
+        f"{100 * pb['p']:.0f} % of the possible true discs (95 % interval "
+        f"{100 * pb['ci95'][0]:.0f} to {100 * pb['ci95'][1]:.0f} %)"
+        + (
+            ""
+            if not pr
+            else f", and less than the median random balanced order on {100 * pr['p']:.0f} %"
+        ),
+    ]
+    if v.get("percentile"):
+        ins = (data.get("baselines") or {}).get("random", {}).get("percentile", float("nan"))
+        lines.append(
+            f"- its percentile among the random balanced orders on fresh draws: "
+            f"{v['percentile']['mean']:.1f} (in sample: {ins:.1f})"
+        )
+    g = v["gain_vs_balance_only"]
+    lines.append(
+        f"- expected gain over balance-only: {100 * g['mean']:.1f} % of the objective "
+        f"(95 % interval {100 * g['ci95'][0]:.1f} to {100 * g['ci95'][1]:.1f} %)"
+    )
+    return lines
+
+
 def markdown(data) -> str:
     """The Markdown build sheet."""
     unit = data["moment_weight_unit"]
@@ -29,6 +105,7 @@ def markdown(data) -> str:
     lines = [
         "# Blade-assembly build sheet",
         "",
+        *_label(data),
         f"- blades: `{data.get('blades')}`; config: `{data.get('config')}`",
         f"- objective: {data['objective_name']} (max over EOs "
         f"{', '.join(str(e) for e in data['engine_orders'])})",
@@ -37,6 +114,7 @@ def markdown(data) -> str:
         f"- symmetries exploited: {', '.join(data['symmetries']) or 'none'}; "
         f"{data['evaluations']} distinct orders evaluated; seed {data['seed']}, "
         f"effort {data['effort']:g}" + ("" if data["complete"] else "; **search interrupted**"),
+        _method_line(data),
         "",
         "| slot | angle (deg) | serial | deviation (%) | moment weight (" + unit + ") |",
         "|---:|---:|---|---:|---:|",
@@ -55,6 +133,8 @@ def markdown(data) -> str:
     for name in ("as_listed", "balance_only"):
         if b.get(name):
             lines.append(_fig_line(name.replace("_", " "), b[name], unit))
+    if data.get("searched"):
+        lines.append(_fig_line("searched (not recommended)", data["searched"], unit))
     if data.get("worst"):
         lines.append(_fig_line("worst (balanced)", data["worst"], unit))
     r = b.get("random") or {}
@@ -66,6 +146,7 @@ def markdown(data) -> str:
             f"= {r['p5']:.4f} / {r['p50']:.4f} / {r['p95']:.4f}; the recommendation is at the "
             f"{r['percentile']:.1f}th percentile (the share of random balanced orders below it).",
         ]
+    lines += validation_lines(data)
     if data.get("replace"):
         lines += ["", "## Replacement options", ""]
         lines += [
@@ -174,4 +255,17 @@ def summary_lines(data) -> list:
         )
     if data.get("worst"):
         lines.append(f"worst balanced order: objective {data['worst']['objective']:.4f}")
+    if data.get("optimal"):
+        lines.append(f"proven optimal: all {data['exact']['n_feasible']} distinct orders evaluated")
+    v = data.get("validation")
+    if v:
+        pb = v["p_beats_balance_only"]
+        lines.append(
+            f"out of sample ({v['n_sets']} x {v['n_draws']} fresh draws): recommended "
+            f"{v['recommended']['mean']:.4f}, balance only {v['balance_only']['mean']:.4f}; "
+            f"P(beats balance only) = {100 * pb['p']:.0f} % "
+            f"[{100 * pb['ci95'][0]:.0f}, {100 * pb['ci95'][1]:.0f}]"
+        )
+        if v.get("label"):
+            lines.append(f"NOTE: {v['label']}")
     return lines

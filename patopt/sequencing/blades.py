@@ -95,6 +95,82 @@ def _number(text, where, value_kind="a number"):
     return v
 
 
+def _check_columns(rows, n_blades, source):
+    """The value column ("frequency" or "deviation"); ConfigError for a bad header."""
+    if not rows:
+        raise ConfigError(f"{source}: no blades (need a header line and one row per blade)")
+    columns = list(rows[0][1])
+    has_f, has_d = "frequency" in columns, "deviation" in columns
+    if has_f and has_d:
+        raise ConfigError(f"{source}: give a frequency or a deviation column, not both")
+    if "serial" not in columns or not (has_f or has_d):
+        need = "serial" if "serial" not in columns else "frequency or deviation"
+        raise ConfigError(
+            f"{source}: missing column {need!r} (columns: {', '.join(columns)}); a blade CSV "
+            "needs serial and frequency or deviation, optional moment_weight and fixed_slot"
+        )
+    if n_blades is not None and len(rows) != n_blades:
+        raise ConfigError(f"{source}: {len(rows)} blades, but the model has n_blades = {n_blades}")
+    return "frequency" if has_f else "deviation"
+
+
+def _fixed_slot(cell, where, n, slot_owner, serial, line):
+    """The fixed slot of one row (-1 when empty), checked against the slots taken."""
+    if not cell:
+        return -1
+    try:
+        slot = int(cell)
+    except ValueError:
+        raise ConfigError(
+            f"{where}, column fixed_slot: {cell!r} is not an integer slot (or empty)"
+        ) from None
+    if not 0 <= slot < n:
+        raise ConfigError(
+            f"{where}, column fixed_slot: {slot} is out of range; slots are 0..{n - 1}"
+        )
+    if slot in slot_owner:
+        other, other_line = slot_owner[slot]
+        raise ConfigError(
+            f"{where}, column fixed_slot: slot {slot} is already taken by serial "
+            f"{other!r} (line {other_line})"
+        )
+    slot_owner[slot] = (serial, line)
+    return slot
+
+
+def _parse_rows(rows, value_col, source):
+    """Per row: the value, the moment weight (or None) and the fixed slot, checked."""
+    n = len(rows)
+    serial_line, slot_owner = {}, {}
+    values, weights, slots = [], [], []
+    has_w = "moment_weight" in rows[0][1]
+    for line, row in rows:
+        where = f"{source} line {line}"
+        serial = (row.get("serial") or "").strip()
+        if not serial:
+            raise ConfigError(f"{where}, column serial: empty serial")
+        if serial in serial_line:
+            raise ConfigError(
+                f"{where}, column serial: duplicate serial {serial!r} "
+                f"(also on line {serial_line[serial]})"
+            )
+        serial_line[serial] = line
+        v = _number((row.get(value_col) or "").strip(), f"{where}, column {value_col}")
+        if value_col == "frequency" and v <= 0:
+            raise ConfigError(f"{where}, column frequency: must be > 0, got {v!r}")
+        if value_col == "deviation" and v <= -1:
+            raise ConfigError(f"{where}, column deviation: must be > -1 (a fraction), got {v!r}")
+        values.append(v)
+        if has_w:
+            w = _number((row.get("moment_weight") or "").strip(), f"{where}, column moment_weight")
+            if w < 0:
+                raise ConfigError(f"{where}, column moment_weight: must be >= 0, got {w!r}")
+            weights.append(w)
+        cell = (row.get("fixed_slot") or "").strip()
+        slots.append(_fixed_slot(cell, where, n, slot_owner, serial, line))
+    return values, weights, slots
+
+
 def blade_set(
     rows,
     n_blades: int | None = None,
@@ -117,68 +193,10 @@ def blade_set(
         Names the file in the messages.
     """
     rows = list(rows)
-    if not rows:
-        raise ConfigError(f"{source}: no blades (need a header line and one row per blade)")
-    columns = list(rows[0][1])
-    has_f, has_d = "frequency" in columns, "deviation" in columns
-    if has_f and has_d:
-        raise ConfigError(f"{source}: give a frequency or a deviation column, not both")
-    if "serial" not in columns or not (has_f or has_d):
-        need = "serial" if "serial" not in columns else "frequency or deviation"
-        raise ConfigError(
-            f"{source}: missing column {need!r} (columns: {', '.join(columns)}); a blade CSV "
-            "needs serial and frequency or deviation, optional moment_weight and fixed_slot"
-        )
-    if n_blades is not None and len(rows) != n_blades:
-        raise ConfigError(f"{source}: {len(rows)} blades, but the model has n_blades = {n_blades}")
+    value_col = _check_columns(rows, n_blades, source)
+    has_f = value_col == "frequency"
     n = len(rows)
-    value_col = "frequency" if has_f else "deviation"
-    serial_line: dict = {}
-    values, weights, slots = [], [], []
-    slot_owner: dict = {}
-    for line, row in rows:
-        where = f"{source} line {line}"
-        serial = (row.get("serial") or "").strip()
-        if not serial:
-            raise ConfigError(f"{where}, column serial: empty serial")
-        if serial in serial_line:
-            raise ConfigError(
-                f"{where}, column serial: duplicate serial {serial!r} "
-                f"(also on line {serial_line[serial]})"
-            )
-        serial_line[serial] = line
-        v = _number((row.get(value_col) or "").strip(), f"{where}, column {value_col}")
-        if has_f and v <= 0:
-            raise ConfigError(f"{where}, column frequency: must be > 0, got {v!r}")
-        if has_d and v <= -1:
-            raise ConfigError(f"{where}, column deviation: must be > -1 (a fraction), got {v!r}")
-        values.append(v)
-        if "moment_weight" in columns:
-            w = _number((row.get("moment_weight") or "").strip(), f"{where}, column moment_weight")
-            if w < 0:
-                raise ConfigError(f"{where}, column moment_weight: must be >= 0, got {w!r}")
-            weights.append(w)
-        slot = -1
-        cell = (row.get("fixed_slot") or "").strip()
-        if cell:
-            try:
-                slot = int(cell)
-            except ValueError:
-                raise ConfigError(
-                    f"{where}, column fixed_slot: {cell!r} is not an integer slot (or empty)"
-                ) from None
-            if not 0 <= slot < n:
-                raise ConfigError(
-                    f"{where}, column fixed_slot: {slot} is out of range; slots are 0..{n - 1}"
-                )
-            if slot in slot_owner:
-                other, other_line = slot_owner[slot]
-                raise ConfigError(
-                    f"{where}, column fixed_slot: slot {slot} is already taken by serial "
-                    f"{other!r} (line {other_line})"
-                )
-            slot_owner[slot] = (serial, line)
-        slots.append(slot)
+    values, weights, slots = _parse_rows(rows, value_col, source)
     listed = [r[1]["serial"].strip() for r in rows]
     order = sorted(range(n), key=lambda i: listed[i])
     serials = tuple(listed[i] for i in order)

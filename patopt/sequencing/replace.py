@@ -59,6 +59,125 @@ def check_replace(blades: BladeSet, spares: BladeSet, settings) -> None:
         raise ConfigError(f"[sequence] balance_limit: {blades.source} has no moment_weight column")
 
 
+class _Disc:
+    """The assembled disc and the spares: pooled deviations, weights and the objective."""
+
+    def __init__(self, model, blades, spares, eos, objective, band, limit, disc, uncertainty):
+        n, p = blades.n_blades, spares.n_blades
+        self.n, self.p, self.eos, self.limit = n, p, eos, limit
+        self.serials = blades.serials + spares.serials
+        self.spare_serials = spares.serials
+        self.d = np.concatenate([blades.deviations, spares.deviations])
+        self.w = np.concatenate([blades.weights, spares.weights])
+        self.disc = disc
+        self.margin = weight_margin(self.w, uncertainty)
+        self.eff = math.inf if limit is None else limit - self.margin
+        delta = None
+        if isinstance(objective, _objectives.Perturbed):
+            # the installed blades keep the draws they have in a plain sequencing run;
+            # the spares get their own stream
+            delta = np.hstack([objective.draws(n), objective.fresh(1).draws(p)])
+        self.f = ArrangementObjective(model, self.d, eos, objective, band, (), delta=delta)
+        self.current = np.empty(n, int)
+        self.current[blades.fixed_slots] = np.arange(n)
+        self.z = np.exp(2j * np.pi * np.arange(n) / n)
+        self.nom_cache: dict = {}
+
+    def u(self, order) -> float:
+        return float(abs(unbalance(self.w, order, self.disc)))
+
+    def figures(self, opt, o, val) -> dict:
+        """One option's figures: what moves, the order, objective, AF and unbalance."""
+        key = o.tobytes()
+        if key not in self.nom_cache:
+            self.nom_cache[key] = self.f.nominal(o)[0]
+        nom = self.nom_cache[key]
+        cur, ser, sp = self.current, self.serials, self.spare_serials
+        desc = "; ".join(f"slot {s}: {ser[cur[s]]} -> spare {sp[q]}" for s, q in opt)
+        u = self.u(o)
+        return {
+            "description": desc or "no change",
+            "moved": len(opt),
+            "removed": [ser[cur[s]] for s, _ in opt],
+            "installed": [sp[q] for _, q in opt],
+            "slots": [int(s) for s, _ in opt],
+            "order": [ser[i] for i in o],
+            "objective": float(val),
+            "nominal_amplification": {str(e): float(x) for e, x in zip(self.eos, nom)},
+            "unbalance": u,
+            "meets_limit": bool(self.limit is None or u <= self.limit),
+        }
+
+
+def _singles(disc: _Disc):
+    """Every single exchange (slot s gets spare q): options, values, gains, current value."""
+    singles = []
+    for s in range(disc.n):
+        for q in range(disc.p):
+            o = disc.current.copy()
+            o[s] = disc.n + q
+            singles.append((((s, q),), o))
+    v1 = disc.f(np.array([o for _, o in singles]))
+    v0 = float(disc.f(disc.current)[0])
+    gain = {opt[0]: v0 - v for (opt, _), v in zip(singles, v1)}
+    return singles, v1, v0, gain
+
+
+def _pair_candidates(disc: _Disc, gain, budget):
+    """Pairs of exchanges within the limit (vectorised), best ``budget`` by summed gains."""
+    n, w, cur = disc.n, disc.w, disc.current
+    pairs = [
+        (s1, q1, s2, q2)
+        for s1, s2 in itertools.combinations(range(n), 2)
+        for q1, q2 in itertools.permutations(range(disc.p), 2)
+    ]
+    cand = []
+    if pairs:
+        a = np.array(pairs)
+        du = (w[n + a[:, 1]] - w[cur[a[:, 0]]]) * disc.z[a[:, 0]] + (
+            w[n + a[:, 3]] - w[cur[a[:, 2]]]
+        ) * disc.z[a[:, 2]]
+        ok = np.abs(unbalance(w, cur, disc.disc) + du) <= disc.eff
+        est = np.array([gain[(s1, q1)] + gain[(s2, q2)] for s1, q1, s2, q2 in pairs])
+        idx = np.flatnonzero(ok)
+        for i in idx[np.argsort(-est[idx], kind="stable")][:budget]:
+            s1, q1, s2, q2 = pairs[i]
+            o = cur.copy()
+            o[s1], o[s2] = n + q1, n + q2
+            cand.append((((s1, q1), (s2, q2)), o))
+    return pairs, cand
+
+
+def _evaluate(disc: _Disc, cand, progress, cancel):
+    """The candidates' objectives in batches of 256: ``(values, candidates kept, complete)``."""
+    v2 = []
+    for k in range(0, len(cand), 256):
+        if cancel is not None and cancel.is_set():
+            return v2, cand[:k], False
+        v2.extend(disc.f(np.array([o for _, o in cand[k : k + 256]])))
+        progress(0.3 + 0.7 * min(1.0, (k + 256) / max(len(cand), 1)), "replace: pairs")
+    return v2, cand, True
+
+
+def _choose(disc: _Disc, everything, top):
+    """The feasible options (best ``top``), the recommendation and its order."""
+    feasible = [x for x in everything if disc.u(x[1]) <= disc.eff]
+    feasible.sort(key=lambda x: (x[2], len(x[0])))
+    options = [disc.figures(*x) for x in feasible[:top]]
+    if not feasible:
+        return options, None, None, disc.current
+    best = feasible[0][2]
+    near = [x for x in feasible if x[2] <= best * (1 + NEAR_BEST)]
+    near.sort(key=lambda x: (len(x[0]), x[2]))
+    rec_fig = disc.figures(*near[0])
+    hits = [i for i, o in enumerate(options) if o["order"] == rec_fig["order"]]
+    rec = hits[0] if hits else None
+    if rec is None:
+        options.append(rec_fig)
+        rec = len(options) - 1
+    return options, rec, rec_fig, near[0][1]
+
+
 def replace(
     model,
     blades: BladeSet,
@@ -86,134 +205,40 @@ def replace(
     """
     progress = progress or (lambda f, m: None)
     eos = [int(e) for e in np.atleast_1d(engine_orders)]
-    n, p = blades.n_blades, spares.n_blades
     if objective is None:
         objective = _objectives.Perturbed(n=20, range=0.005, seed=seed)
-    serials = blades.serials + spares.serials
-    d = np.concatenate([blades.deviations, spares.deviations])
-    w = np.concatenate([blades.weights, spares.weights])
-    disc = _disc_complex(disc_unbalance)
-    margin = weight_margin(w, moment_weight_uncertainty)
-    eff = math.inf if balance_limit is None else balance_limit - margin
-    delta = None
-    if isinstance(objective, _objectives.Perturbed):
-        # the installed blades keep the draws they have in a plain sequencing run; the
-        # spares get their own stream
-        delta = np.hstack([objective.draws(n), objective.fresh(1).draws(p)])
-    f = ArrangementObjective(model, d, eos, objective, band, (), delta=delta)
-    current = np.empty(n, int)
-    current[blades.fixed_slots] = np.arange(n)
-    z = np.exp(2j * np.pi * np.arange(n) / n)
-    u0 = unbalance(w, current, disc)
-    # single exchanges: slot s gets spare q
-    singles = []
-    for s in range(n):
-        for q in range(p):
-            o = current.copy()
-            o[s] = n + q
-            singles.append((((s, q),), o))
-    orders = np.array([o for _, o in singles])
-    v1 = f(orders)
-    v0 = float(f(current)[0])
-    gain = {opt[0]: v0 - v for (opt, _), v in zip(singles, v1)}
+    disc = _Disc(
+        model, blades, spares, eos, objective, band, balance_limit,
+        _disc_complex(disc_unbalance), moment_weight_uncertainty,
+    )  # fmt: skip
+    singles, v1, v0, gain = _singles(disc)
     progress(0.3, f"replace: {len(singles)} single exchanges evaluated")
-    # pairs: slots s1 < s2 get spares q1 != q2; balance first (vectorised), then rank
-    pairs = []
-    for s1, s2 in itertools.combinations(range(n), 2):
-        for q1, q2 in itertools.permutations(range(p), 2):
-            pairs.append((s1, q1, s2, q2))
-    budget = max(int(effort * EVALS_PER_BLADE * n), 10)
-    cand = []
-    if pairs:
-        a = np.array(pairs)
-        du = (w[n + a[:, 1]] - w[current[a[:, 0]]]) * z[a[:, 0]] + (
-            w[n + a[:, 3]] - w[current[a[:, 2]]]
-        ) * z[a[:, 2]]
-        ok = np.abs(u0 + du) <= eff
-        est = np.array([gain[(s1, q1)] + gain[(s2, q2)] for s1, q1, s2, q2 in pairs])
-        idx = np.flatnonzero(ok)
-        idx = idx[np.argsort(-est[idx], kind="stable")][:budget]
-        for i in idx:
-            s1, q1, s2, q2 = pairs[i]
-            o = current.copy()
-            o[s1], o[s2] = n + q1, n + q2
-            cand.append((((s1, q1), (s2, q2)), o))
-    complete = True
-    v2 = []
-    for k in range(0, len(cand), 256):
-        if cancel is not None and cancel.is_set():
-            complete = False
-            cand = cand[:k]
-            break
-        v2.extend(f(np.array([o for _, o in cand[k : k + 256]])))
-        progress(0.3 + 0.7 * min(1.0, (k + 256) / max(len(cand), 1)), "replace: pairs")
-    nom_cache = {}
-
-    def figures(opt, o, val):
-        u = abs(unbalance(w, o, disc))
-        key = o.tobytes()
-        if key not in nom_cache:
-            nom_cache[key] = f.nominal(o)[0]
-        nom = nom_cache[key]
-        desc = "; ".join(
-            f"slot {s}: {serials[current[s]]} -> spare {spares.serials[q]}" for s, q in opt
-        )
-        return {
-            "description": desc or "no change",
-            "moved": len(opt),
-            "removed": [serials[current[s]] for s, _ in opt],
-            "installed": [spares.serials[q] for _, q in opt],
-            "slots": [int(s) for s, _ in opt],
-            "order": [serials[i] for i in o],
-            "objective": float(val),
-            "nominal_amplification": {str(e): float(x) for e, x in zip(eos, nom)},
-            "unbalance": float(u),
-            "meets_limit": bool(balance_limit is None or u <= balance_limit),
-        }
-
-    everything = [((), current, v0)]  # keeping the disc as it is moves nothing
+    budget = max(int(effort * EVALS_PER_BLADE * disc.n), 10)
+    pairs, cand = _pair_candidates(disc, gain, budget)
+    v2, cand, complete = _evaluate(disc, cand, progress, cancel)
+    everything = [((), disc.current, v0)]  # keeping the disc as it is moves nothing
     everything += [(opt, o, v) for (opt, o), v in zip(singles, v1)]
     everything += [(opt, o, v) for (opt, o), v in zip(cand, v2)]
-    feasible = [x for x in everything if abs(unbalance(w, x[1], disc)) <= eff]
-    feasible.sort(key=lambda x: (x[2], len(x[0])))
-    cur_fig = figures((), current, v0)
-    options = [figures(*x) for x in feasible[:top]]
-    rec = None
-    if feasible:
-        best = feasible[0][2]
-        near = [x for x in feasible if x[2] <= best * (1 + NEAR_BEST)]
-        near.sort(key=lambda x: (len(x[0]), x[2]))
-        rec_x = near[0]
-        rec_fig = figures(*rec_x)
-        hits = [i for i, o in enumerate(options) if o["order"] == rec_fig["order"]]
-        rec = hits[0] if hits else None
-        if rec is None:
-            options.append(rec_fig)
-            rec = len(options) - 1
-        chosen = rec_x[1]
-    else:
-        rec_fig, chosen = cur_fig, current
-    uc = unbalance(w, chosen, disc)
+    cur_fig = disc.figures((), disc.current, v0)
+    options, rec, rec_fig, chosen = _choose(disc, everything, top)
+    rec_fig = rec_fig or cur_fig
+    uc = unbalance(disc.w, chosen, disc.disc)
+    keys = ("order", "objective", "nominal_amplification", "unbalance", "meets_limit")
     return SequenceResult(
         order=rec_fig["order"],
         objective=rec_fig["objective"],
         nominal_amplification=rec_fig["nominal_amplification"],
         unbalance=rec_fig["unbalance"],
         balance_limit=balance_limit,
-        baselines={
-            "as_listed": {
-                k: cur_fig[k]
-                for k in ("order", "objective", "nominal_amplification", "unbalance", "meets_limit")
-            }
-        },
+        baselines={"as_listed": {k: cur_fig[k] for k in keys}},
         worst=None,
         complete=complete,
-        deviations=[float(x) for x in d[chosen]],
-        moment_weights=[float(x) for x in w[chosen]],
+        deviations=[float(x) for x in disc.d[chosen]],
+        moment_weights=[float(x) for x in disc.w[chosen]],
         unbalance_angle_deg=float(np.degrees(np.angle(uc))),
-        effective_limit=None if balance_limit is None else float(eff),
+        effective_limit=None if balance_limit is None else float(disc.eff),
         symmetries=[],
-        evaluations=int(f.n_evaluations),
+        evaluations=int(disc.f.n_evaluations),
         engine_orders=eos,
         objective_name=objective.name,
         moment_weight_unit=moment_weight_unit,

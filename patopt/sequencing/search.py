@@ -29,6 +29,9 @@ from patopt.engine.response import forced_response
 from patopt.models import CyclicModel, FamilyModel, LumpedDisc
 from patopt.sequencing.balance import balance_search, repair, unbalance, weight_margin
 from patopt.sequencing.blades import BladeSet, read_blades
+from patopt.sequencing.exact import enumerate_extremes
+from patopt.sequencing.exact import plan as exact_plan
+from patopt.sequencing.validation import validate
 
 __all__ = [
     "SequenceResult",
@@ -38,11 +41,16 @@ __all__ = [
     "canonical",
     "ArrangementObjective",
     "EVALS_PER_BLADE",
+    "EXACT_PER_BLADE",
     "N_RANDOM",
 ]
 
 #: Order evaluations per blade at ``effort = 1`` for one search (best or worst).
 EVALS_PER_BLADE = 100
+#: Distinct feasible orders enumerated per blade at ``effort = 1`` (every one evaluated,
+#: the best and worst proven): ``EXACT_PER_BLADE * N`` orders cost about what the best
+#: and worst searches cost with their balance repairs; more effort enumerates more.
+EXACT_PER_BLADE = 400
 #: With a perturbed objective, each chain draws this many times more candidate moves and
 #: evaluates only the most promising by the nominal objective (a twentieth of the cost
 #: for 20 draws).
@@ -55,7 +63,7 @@ SA_SHARE = 0.7
 #: Random balanced orders of the ``random`` baseline.
 N_RANDOM = 1000
 #: Independent seed streams (SeedSequence([seed, stream])).
-_STREAM_BALANCE, _STREAM_BEST, _STREAM_WORST, _STREAM_RANDOM = 1, 2, 3, 4
+_STREAM_BALANCE, _STREAM_BEST, _STREAM_WORST, _STREAM_RANDOM, _STREAM_EXACT = 1, 2, 3, 4, 5
 
 
 def model_symmetries(model) -> frozenset:
@@ -255,6 +263,22 @@ class SequenceResult:
     effort : float
     replace : dict or None
         The spare-replacement options (``--replace``).
+    optimal : bool
+        True when every distinct feasible order was evaluated (the best and worst are
+        proven); False for a search result.
+    exact : dict or None
+        How the result was found: ``method`` ("enumeration" or "search"), ``n_distinct``
+        (orders under the symmetries), ``n_feasible`` (within the limit; None when not
+        counted), ``budget``, ``reason``, ``gap`` (best-known gap to the optimum, None
+        when no bound is known) and, enumerated, ``best`` and ``worst`` objectives.
+    validation : dict or None
+        Out-of-sample figures on fresh draws
+        (:func:`patopt.sequencing.validation.validate`).
+    recommended : str
+        ``"searched"``, or ``"balance_only"`` when the searched order does not beat
+        balance-only with 80 % probability (then ``order`` is the balance-only order).
+    searched : dict or None
+        The searched order's figures when balance-only is recommended instead.
     """
 
     order: list
@@ -277,6 +301,11 @@ class SequenceResult:
     seed: int = 0
     effort: float = 1.0
     replace: dict | None = None
+    optimal: bool = False
+    exact: dict | None = None
+    validation: dict | None = None
+    recommended: str = "searched"
+    searched: dict | None = None
 
     def to_dict(self) -> dict:
         """The JSON-serialisable result (sequence.json)."""
@@ -302,6 +331,8 @@ class _Problem:
         base[fixed[fixed >= 0]] = np.flatnonzero(fixed >= 0)
         base[self.free] = np.flatnonzero(fixed < 0)
         self.base = base
+        self.listed = base.copy()
+        self.listed[self.free] = [b for b in blades.listed_order if fixed[b] < 0]
         self.symmetries = symmetries
         self.f = ArrangementObjective(model, self.d, eos, objective, band, symmetries)
 
@@ -343,78 +374,94 @@ def _move(order, movable_idx, rng, reversal: bool):
     return o
 
 
-def _search(p: _Problem, starts, budget, seed, sign, progress, cancel, label):
-    """Simulated annealing chains, then a swap-neighbourhood descent; minimises sign*f."""
-    rng = np.random.default_rng(seed)
+@dataclass
+class _Chains:
+    """The annealing state: current orders and values of each chain, and the best."""
+
+    cur: list
+    cur_v: list
+    best: np.ndarray
+    best_v: float
+    complete: bool = True
+
+
+def _report(progress, p, used0, budget, label, best_v, phase=""):
+    used = p.f.n_evaluations - used0
+    progress(
+        min(1.0, used / budget),
+        f"sequence {label}{phase}: {used}/{budget} evaluations, {label} objective {best_v:.4f}",
+    )
+
+
+def _proposals(p, chains, rng, m, screen, sign, reversal):
+    """Each chain's ``m`` candidate moves (repaired; screened by the nominal objective)."""
     f = p.f
-    if len(p.free) < 2:
-        o = starts[0]
-        return o, float(f(o)[0]), True
-    reversal = len(p.free) == p.n
+    cands, owner = [], []
+    for c in range(len(chains.cur)):
+        for _ in range(m * screen):
+            o, ok = p.repair(_move(chains.cur[c], p.free, rng, reversal))
+            if ok:
+                cands.append(o)
+                owner.append(c)
+    owner = np.array(owner, dtype=int)
+    if screen > 1 and cands:
+        # keep each chain's m most promising candidates by the nominal objective
+        # (1/n_draws of the cost of the perturbed one)
+        pre = sign * f.aggregate(f.nominal(np.array(cands)))
+        keep = []
+        for c in range(len(chains.cur)):
+            mine = np.flatnonzero(owner == c)
+            keep.extend(mine[np.argsort(pre[mine], kind="stable")[:m]])
+        cands = [cands[i] for i in keep]
+        owner = owner[keep]
+    return cands, owner
+
+
+def _anneal(p, starts, sa_budget, rng, sign, cancel, report):
+    """Simulated-annealing chains with batched evaluation; returns the :class:`_Chains`."""
+    f = p.f
     used0 = f.n_evaluations
     cur = [np.array(s) for s in starts]
     cur_v = list(f(np.array(cur)))
-    best_i = int(np.argmin([sign * v for v in cur_v]))
-    best, best_v = cur[best_i].copy(), cur_v[best_i]
-    k = len(cur)
-    m = 8
+    i = int(np.argmin([sign * v for v in cur_v]))
+    ch = _Chains(cur, cur_v, cur[i].copy(), cur_v[i])
     screen = SCREEN if f.delta is not None else 1
-    sa_budget = SA_SHARE * budget
-    t0 = None
-    complete = True
-    stall = 0
+    reversal = len(p.free) == p.n
+    t0, stall = None, 0
     while f.n_evaluations - used0 < sa_budget and stall < 50:
         if cancel is not None and cancel.is_set():
-            complete = False
+            ch.complete = False
             break
-        cands, owner = [], []
-        for c in range(k):
-            for _ in range(m * screen):
-                o, ok = p.repair(_move(cur[c], p.free, rng, reversal))
-                if ok:
-                    cands.append(o)
-                    owner.append(c)
+        cands, owner = _proposals(p, ch, rng, 8, screen, sign, reversal)
         if not cands:
             stall += 1
             continue
-        if screen > 1:
-            # keep each chain's m most promising candidates by the nominal objective
-            # (1/n_draws of the cost of the perturbed one)
-            owner = np.array(owner)
-            pre = sign * f.aggregate(f.nominal(np.array(cands)))
-            keep = []
-            for c in range(k):
-                mine = np.flatnonzero(owner == c)
-                keep.extend(mine[np.argsort(pre[mine], kind="stable")[:m]])
-            cands = [cands[i] for i in keep]
-            owner = list(owner[keep])
         before = f.n_evaluations
         vals = f(np.array(cands))
         stall = stall + 1 if f.n_evaluations == before else 0
-        owner = np.array(owner)
         if t0 is None:
-            gaps = np.abs(vals - np.array(cur_v)[owner])
-            t0 = max(float(np.median(gaps)), 1e-6)
-        frac = min(1.0, (f.n_evaluations - used0) / sa_budget)
-        temp = t0 * 0.01**frac
-        for c in range(k):
+            t0 = max(float(np.median(np.abs(vals - np.array(ch.cur_v)[owner]))), 1e-6)
+        temp = t0 * 0.01 ** min(1.0, (f.n_evaluations - used0) / sa_budget)
+        for c in range(len(ch.cur)):
             mine = np.flatnonzero(owner == c)
             if not len(mine):
                 continue
             j = mine[np.argmin(sign * vals[mine])]
-            delta = sign * (vals[j] - cur_v[c])
+            delta = sign * (vals[j] - ch.cur_v[c])
             if delta <= 0 or rng.random() < math.exp(-delta / temp):
-                cur[c], cur_v[c] = cands[j], float(vals[j])
-            if sign * cur_v[c] < sign * best_v:
-                best, best_v = cur[c].copy(), cur_v[c]
-        progress(
-            min(1.0, (f.n_evaluations - used0) / budget),
-            f"sequence {label}: {f.n_evaluations - used0}/{budget} evaluations, "
-            f"{label} objective {best_v:.4f}",
-        )
-    # polish: steepest descent over the swap neighbourhood (sampled for large N)
+                ch.cur[c], ch.cur_v[c] = cands[j], float(vals[j])
+            if sign * ch.cur_v[c] < sign * ch.best_v:
+                ch.best, ch.best_v = ch.cur[c].copy(), ch.cur_v[c]
+        report(ch.best_v, "")
+    return ch
+
+
+def _polish(p, best, best_v, budget, used0, rng, sign, cancel, report):
+    """Steepest descent over the swap neighbourhood (512 sampled pairs for large N)."""
+    f = p.f
     pairs = [(a, b) for i, a in enumerate(p.free) for b in p.free[i + 1 :]]
-    improved = complete
+    screen = SCREEN if f.delta is not None else 1
+    improved, complete = True, True
     while improved and f.n_evaluations - used0 < budget:
         if cancel is not None and cancel.is_set():
             complete = False
@@ -439,12 +486,66 @@ def _search(p: _Problem, starts, budget, seed, sign, progress, cancel, label):
         j = int(np.argmin(sign * vals))
         if sign * vals[j] < sign * best_v - 1e-12:
             best, best_v, improved = cands[j], float(vals[j]), True
-        progress(
-            min(1.0, (f.n_evaluations - used0) / budget),
-            f"sequence {label} (polish): {f.n_evaluations - used0}/{budget} evaluations, "
-            f"{label} objective {best_v:.4f}",
-        )
+        report(best_v, " (polish)")
+    return best, best_v, complete
+
+
+def _search(p: _Problem, starts, budget, seed, sign, progress, cancel, label):
+    """One round: simulated annealing chains, then a swap-neighbourhood descent;
+    minimises ``sign * f``. Returns ``(canonical order, value, complete)``."""
+    rng = np.random.default_rng(seed)
+    f = p.f
+    if len(p.free) < 2:
+        o = starts[0]
+        return o, float(f(o)[0]), True
+    used0 = f.n_evaluations
+
+    def report(best_v, phase):
+        _report(progress, p, used0, budget, label, best_v, phase)
+
+    ch = _anneal(p, starts, SA_SHARE * budget, rng, sign, cancel, report)
+    best, best_v, complete = ch.best, ch.best_v, ch.complete
+    if complete:
+        best, best_v, complete = _polish(p, best, best_v, budget, used0, rng, sign, cancel, report)
     return canonical(best, p.symmetries), float(best_v), complete
+
+
+def _kick(p, order, rng, n_swaps):
+    """``order`` after ``n_swaps`` random swaps of movable slots, repaired to the limit."""
+    o = order.copy()
+    for _ in range(n_swaps):
+        a, b = rng.choice(p.free, 2, replace=False)
+        o[[a, b]] = o[[b, a]]
+    return p.repair(o)
+
+
+def _search_rounds(p, starts, effort, seed, stream, sign, progress, cancel, label):
+    """``max(1, floor(effort))`` rounds of :func:`_search`, the best kept.
+
+    Round 0 is the effort-1 search (budget ``min(effort, 1) * EVALS_PER_BLADE * N``);
+    round r >= 1 starts from the best so far kicked by a few random swaps and from fresh
+    random balanced orders, on its own seed stream. The rounds of effort k are the first
+    k of effort k + 1, so more effort never returns a worse order on the same seed.
+    """
+    ss = np.random.SeedSequence
+    budget = max(int(min(effort, 1.0) * EVALS_PER_BLADE * p.n), 10)
+    rounds = max(1, int(math.floor(effort)))
+    best, best_v, complete = _search(
+        p, starts, budget, ss([seed, stream]), sign, progress, cancel, label
+    )
+    for r in range(1, rounds):
+        if not complete:
+            break
+        rng = np.random.default_rng(ss([seed, stream, r, 1]))
+        kicks = [_kick(p, best, rng, max(2, p.n // 6))[0] for _ in range(2)]
+        fresh = [p.repair(p.random_order(rng))[0] for _ in range(2)]
+        cand = [o for o in kicks + fresh if abs(p.unbalance(o)) <= p.eff] or [best]
+        o, v, complete = _search(
+            p, cand, budget, ss([seed, stream, r]), sign, progress, cancel, f"{label} {r + 1}"
+        )
+        if sign * v < sign * best_v - 1e-12:
+            best, best_v = o, v
+    return best, best_v, complete
 
 
 def _disc_complex(disc_unbalance) -> complex:
@@ -458,6 +559,131 @@ def _disc_complex(disc_unbalance) -> complex:
 
 def _noop(fraction, message):
     pass
+
+
+def _check_inputs(model, blades, engine_orders, objective, effort, seed):
+    """The blade set, engine orders and objective of a :func:`sequence` call, checked."""
+    if not isinstance(blades, BladeSet):
+        blades = read_blades(blades, model.n_blades)
+    if blades.n_blades != model.n_blades:
+        raise ValueError(
+            f"blades: {blades.n_blades} blades, but the model has n_blades = {model.n_blades}"
+        )
+    eos = [int(engine_orders)] if np.isscalar(engine_orders) else [int(e) for e in engine_orders]
+    if objective is None:
+        objective = _objectives.Perturbed(n=20, range=0.005, seed=seed)
+    if not (isinstance(effort, (int, float)) and effort > 0):
+        raise ValueError(f"effort must be a number > 0, got {effort!r}")
+    return blades, eos, objective
+
+
+def _balanced_problem(model, blades, eos, objective, band, limit, disc, uncertainty, seed, unit):
+    """The :class:`_Problem` and its best balance-only order, or ValueError when the
+    limit is unreachable."""
+    fixed = bool((blades.fixed_slots >= 0).any())
+    sym = exploited_symmetries(model, eos, fixed=fixed, disc=disc)
+    if limit is not None and blades.moment_weights is None:
+        raise ValueError("balance_limit: the blade set has no moment_weight column")
+    margin = weight_margin(blades.weights, uncertainty)
+    if limit is not None and limit - margin <= 0:
+        raise ValueError(
+            f"balance_limit: {limit:g} {unit} is unreachable: the "
+            f"moment-weight uncertainty alone needs a margin of {margin:.4g}"
+        )
+    p = _Problem(model, blades, eos, objective, band, limit, disc, margin, sym)
+    ss = np.random.SeedSequence
+    bal, bal_u = balance_search(
+        p.w, p.base, disc, p.movable, restarts=8, seed=ss([seed, _STREAM_BALANCE])
+    )
+    if bal_u > p.eff:
+        raise ValueError(
+            f"balance_limit: {limit:g} {unit} is unreachable: the best "
+            f"balanced order found has |U| = {bal_u:.4g}"
+            + (f" (limit less the weight-uncertainty margin {margin:.4g})" if margin else "")
+        )
+    return p, bal, bal_u
+
+
+def _extremes(p, bal, seed, effort, worst, progress, cancel):
+    """Best (and worst) order: by enumeration when the feasible orders fit the budget,
+    else by :func:`_search_rounds`. Returns ``(best, worst or None, complete, exact)``."""
+    ss = np.random.SeedSequence
+    plan = exact_plan(
+        p, int(effort * EXACT_PER_BLADE * p.n), np.random.default_rng(ss([seed, _STREAM_EXACT]))
+    )
+    exact = {
+        "method": "enumeration" if plan.enumerate else "search",
+        "n_distinct": int(plan.n_distinct),
+        "n_feasible": plan.n_feasible,
+        "budget": plan.budget,
+        "reason": plan.reason,
+        "gap": None,
+    }
+    if plan.enumerate:
+        b, w, b_v, w_v, n_done, complete = enumerate_extremes(p, progress, cancel)
+        exact.update({"optimal": complete, "best": b_v, "worst": w_v, "n_evaluated": n_done})
+        if b is not None:
+            return b, (w if worst else None), complete, exact
+        exact["optimal"] = False  # cancelled before the first batch: fall back to balance
+        return bal, None, False, exact
+    rng = np.random.default_rng(ss([seed, _STREAM_BEST, 0]))
+    starts = [bal] + [p.repair(p.random_order(rng))[0] for _ in range(3)]
+    starts = [s for s in starts if abs(p.unbalance(s)) <= p.eff] or [bal]
+    best, _, complete = _search_rounds(
+        p, starts, effort, seed, _STREAM_BEST, 1.0, progress, cancel, "best"
+    )
+    worst_order = None
+    if worst:
+        worst_order, _, ok = _search_rounds(
+            p, starts, effort, seed, _STREAM_WORST, -1.0, progress, cancel, "worst"
+        )
+        complete = complete and ok
+    exact["optimal"] = False
+    return best, worst_order, complete, exact
+
+
+def _random_baseline(p, n_random, seed, progress, cancel):
+    """Random orders repaired to the limit: ``(values (K,), orders (K, N), n_fail, complete)``."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, _STREAM_RANDOM]))
+    vals, orders, chunk, n_fail = [], [], [], 0
+    complete = True
+    for i in range(n_random):
+        if cancel is not None and cancel.is_set():
+            complete = False
+            break
+        o, ok = p.repair(p.random_order(rng))
+        if ok:
+            chunk.append(o)
+        else:
+            n_fail += 1
+        if len(chunk) == 500 or (i == n_random - 1 and chunk):
+            vals.extend(p.f.aggregate(p.f.per_eo(np.array(chunk))))
+            orders.extend(chunk)
+            chunk = []
+            progress(None, f"sequence random baseline: {i + 1}/{n_random} orders")
+    orders = np.array(orders, dtype=int).reshape(-1, p.n)
+    return np.array(vals, dtype=float), orders, n_fail, complete
+
+
+def _random_figures(rand_vals, n_fail, objective_value) -> dict:
+    rnd = {
+        "n": int(len(rand_vals)),
+        "not_repairable": int(n_fail),
+        "repaired": "each random order repaired to the balance limit by greedy swaps "
+        "(random orders almost never meet a tight limit)",
+    }
+    if len(rand_vals):
+        rnd.update(
+            {
+                "percentile": float(100.0 * np.mean(rand_vals < objective_value)),
+                "p5": float(np.percentile(rand_vals, 5)),
+                "p50": float(np.percentile(rand_vals, 50)),
+                "p95": float(np.percentile(rand_vals, 95)),
+                "min": float(rand_vals.min()),
+                "max": float(rand_vals.max()),
+            }
+        )
+    return rnd
 
 
 def sequence(
@@ -502,7 +728,10 @@ def sequence(
         |U| below the limit less the 95 % margin of :func:`weight_margin`.
     seed : int
     effort : float
-        Search budget: ``effort * EVALS_PER_BLADE * N`` order evaluations per search.
+        Search effort: when the distinct feasible orders number at most
+        ``effort * EXACT_PER_BLADE * N`` they are all evaluated (the result is proven optimal);
+        otherwise ``max(1, floor(effort))`` search rounds of
+        ``min(effort, 1) * EVALS_PER_BLADE * N`` order evaluations each.
     worst : bool
         Also search the worst balanced order.
     n_random : int
@@ -511,129 +740,69 @@ def sequence(
         Only labels the figures.
     progress : callable(fraction, message), optional
     cancel : threading.Event-like, optional
-        When set, the searches stop and the best order so far is returned
-        (``complete=False``).
+        When set, the best order so far is returned (``complete=False``).
 
     Returns
     -------
     SequenceResult
     """
     progress = progress or _noop
-    if not isinstance(blades, BladeSet):
-        blades = read_blades(blades, model.n_blades)
-    if blades.n_blades != model.n_blades:
-        raise ValueError(
-            f"blades: {blades.n_blades} blades, but the model has n_blades = {model.n_blades}"
-        )
-    eos = [int(engine_orders)] if np.isscalar(engine_orders) else [int(e) for e in engine_orders]
-    if objective is None:
-        objective = _objectives.Perturbed(n=20, range=0.005, seed=seed)
-    if not (isinstance(effort, (int, float)) and effort > 0):
-        raise ValueError(f"effort must be a number > 0, got {effort!r}")
+    blades, eos, objective = _check_inputs(model, blades, engine_orders, objective, effort, seed)
     disc = _disc_complex(disc_unbalance)
-    fixed = bool((blades.fixed_slots >= 0).any())
-    sym = exploited_symmetries(model, eos, fixed=fixed, disc=disc)
-    if balance_limit is not None and blades.moment_weights is None:
-        raise ValueError("balance_limit: the blade set has no moment_weight column")
-    margin = weight_margin(blades.weights, moment_weight_uncertainty)
-    if balance_limit is not None and balance_limit - margin <= 0:
-        raise ValueError(
-            f"balance_limit: {balance_limit:g} {moment_weight_unit} is unreachable: the "
-            f"moment-weight uncertainty alone needs a margin of {margin:.4g}"
-        )
-    p = _Problem(model, blades, eos, objective, band, balance_limit, disc, margin, sym)
-    ss = np.random.SeedSequence
-    bal, bal_u = balance_search(
-        p.w, p.base, disc, p.movable, restarts=8, seed=ss([seed, _STREAM_BALANCE])
-    )
-    if bal_u > p.eff:
-        raise ValueError(
-            f"balance_limit: {balance_limit:g} {moment_weight_unit} is unreachable: the best "
-            f"balanced order found has |U| = {bal_u:.4g}"
-            + (f" (limit less the weight-uncertainty margin {margin:.4g})" if margin else "")
-        )
+    p, bal, bal_u = _balanced_problem(
+        model, blades, eos, objective, band, balance_limit, disc,
+        moment_weight_uncertainty, seed, moment_weight_unit,
+    )  # fmt: skip
     progress(0.0, f"sequence: {p.n} blades, best balance |U| = {bal_u:.4g} {moment_weight_unit}")
-    budget = max(int(effort * EVALS_PER_BLADE * p.n), 10)
-    rng = np.random.default_rng(ss([seed, _STREAM_BEST, 0]))
-    starts = [bal] + [p.repair(p.random_order(rng))[0] for _ in range(3)]
-    starts = [s for s in starts if abs(p.unbalance(s)) <= p.eff] or [bal]
-    best, best_v, complete = _search(
-        p, starts, budget, ss([seed, _STREAM_BEST]), 1.0, progress, cancel, "best"
-    )
-    worst_fig = None
-    if worst:
-        worst_order, _, ok = _search(
-            p, starts, budget, ss([seed, _STREAM_WORST]), -1.0, progress, cancel, "worst"
-        )
-        complete = complete and ok
-        worst_fig = p.figures(worst_order)
+    best, worst_order, complete, exact = _extremes(p, bal, seed, effort, worst, progress, cancel)
     n_searched = int(p.f.n_evaluations)  # the searches' (the baselines' not counted)
-    # baselines
-    listed = p.base.copy()
-    listed_free = [b for b in blades.listed_order if blades.fixed_slots[b] < 0]
-    listed[p.free] = listed_free
-    rng = np.random.default_rng(ss([seed, _STREAM_RANDOM]))
-    rand_vals, n_fail = [], 0
-    chunk = []
-    for i in range(n_random):
-        if cancel is not None and cancel.is_set():
-            complete = False
-            break
-        o, ok = p.repair(p.random_order(rng))
-        if ok:
-            chunk.append(o)
-        else:
-            n_fail += 1
-        if len(chunk) == 500 or (i == n_random - 1 and chunk):
-            rand_vals.extend(p.f.aggregate(p.f.per_eo(np.array(chunk))))
-            chunk = []
-            progress(None, f"sequence random baseline: {i + 1}/{n_random} orders")
-    rand_vals = np.array(rand_vals, dtype=float)
-    fig = p.figures(best)
-    u = p.unbalance(best)
-    rnd = {
-        "n": int(len(rand_vals)),
-        "not_repairable": int(n_fail),
-        "repaired": "each random order repaired to the balance limit by greedy swaps "
-        "(random orders almost never meet a tight limit)",
-    }
-    if len(rand_vals):
-        rnd.update(
-            {
-                "percentile": float(100.0 * np.mean(rand_vals < fig["objective"])),
-                "p5": float(np.percentile(rand_vals, 5)),
-                "p50": float(np.percentile(rand_vals, 50)),
-                "p95": float(np.percentile(rand_vals, 95)),
-                "min": float(rand_vals.min()),
-                "max": float(rand_vals.max()),
-            }
-        )
-    baselines = {
-        "as_listed": p.figures(listed),
-        "balance_only": p.figures(canonical(bal, sym)),
-        "random": rnd,
-    }
+    rand = _random_baseline(p, n_random, seed, progress, cancel)
+    res = _assemble(p, blades, best, canonical(bal, p.symmetries), worst_order, rand, objective)
+    eff = None if balance_limit is None else float(p.eff)
     return SequenceResult(
+        **res, complete=complete and rand[3], balance_limit=balance_limit, effective_limit=eff,
+        evaluations=n_searched, moment_weight_unit=moment_weight_unit, seed=int(seed),
+        effort=float(effort), optimal=bool(exact.pop("optimal")), exact=exact,
+    )  # fmt: skip
+
+
+def _assemble(p, blades, best, bal, worst_order, rand, objective) -> dict:
+    """The result's figures: baselines, out-of-sample validation, and the order the
+    sheet gives (balance-only when the searched order is not better with 80 %)."""
+    rand_vals, rand_orders, n_fail, _ = rand
+    fig = p.figures(best)
+    validation = validate(p, best, bal, rand_orders, objective, _objective_seed(objective))
+    baselines = {
+        "as_listed": p.figures(p.listed),
+        "balance_only": p.figures(bal),
+        "random": _random_figures(rand_vals, n_fail, fig["objective"]),
+    }
+    searched = None
+    if not validation["better_than_balance_only"] and not np.array_equal(best, bal):
+        searched, fig, best = fig, baselines["balance_only"], bal
+    u = p.unbalance(best)
+    return dict(
         order=fig["order"],
         objective=fig["objective"],
         nominal_amplification=fig["nominal_amplification"],
         unbalance=fig["unbalance"],
-        balance_limit=balance_limit,
         baselines=baselines,
-        worst=worst_fig,
-        complete=complete,
+        worst=None if worst_order is None else p.figures(worst_order),
         deviations=[float(x) for x in blades.deviations[best]],
         moment_weights=[float(x) for x in blades.weights[best]],
         unbalance_angle_deg=float(np.degrees(np.angle(u))),
-        effective_limit=None if balance_limit is None else float(p.eff),
-        symmetries=sorted(sym),
-        evaluations=n_searched,
-        engine_orders=eos,
+        symmetries=sorted(p.symmetries),
+        engine_orders=list(p.eos),
         objective_name=objective.name,
-        moment_weight_unit=moment_weight_unit,
-        seed=int(seed),
-        effort=float(effort),
+        validation=validation,
+        recommended="searched" if searched is None else "balance_only",
+        searched=searched,
     )
+
+
+def _objective_seed(objective) -> int:
+    """The objective's seed (0 for a nominal objective), recorded with the validation."""
+    return int(getattr(objective, "seed", 0))
 
 
 def worst_arrangement(

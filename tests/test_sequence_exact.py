@@ -1,0 +1,269 @@
+"""Sequencing: proven optimum by enumeration, effort that buys quality, out-of-sample
+validation. Every reference here is an independent brute force over the permutations."""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+import objectives
+import patopt
+from patopt.cli import main
+from patopt.sequencing import blade_set
+from patopt.sequencing.exact import distinct_orders, n_distinct
+from patopt.sequencing.validation import FRESH_STREAM, N_SETS, wilson
+
+
+def _disc(n, coupling=0.05):
+    return patopt.LumpedDisc(
+        n_blades=n,
+        blade_mass=1.0,
+        disc_mass=1.0,
+        blade_stiffness=1.0,
+        disc_stiffness=1.0,
+        coupling_stiffness=coupling,
+        loss_factor=0.01,
+    )
+
+
+def _blades(n, seed, spread=0.03):
+    rng = np.random.default_rng(seed)
+    dev = rng.uniform(-spread, spread, n)
+    w = rng.normal(1000.0, 20.0, n)
+    rows = [
+        (
+            i + 2,
+            {"serial": f"S{i:02d}", "deviation": repr(float(d)), "moment_weight": repr(float(x))},
+        )
+        for i, (d, x) in enumerate(zip(dev, w))
+    ]
+    return blade_set(rows, n), dev, w
+
+
+@functools.lru_cache(maxsize=4)
+def _brute(n, seed, eos):
+    """Every order with blade 0 in slot 0 (rotations are the same disc): |U| by a plain
+    sum over the slots, and the nominal AF (max over the EOs)."""
+    _, dev, w = _blades(n, seed)
+    perms = np.array([(0, *p) for p in itertools.permutations(range(1, n))])
+    u = np.zeros(len(perms), complex)
+    for j in range(n):
+        u += w[perms[:, j]] * complex(np.cos(2 * np.pi * j / n), np.sin(2 * np.pi * j / n))
+    af = patopt.forced_response(_disc(n), dev[perms], list(eos)).amplification
+    return np.abs(u), af.reshape(len(perms), -1).max(axis=1)
+
+
+@pytest.mark.parametrize(
+    "n, eos, tight, effort",
+    [(8, [3], False, 2.0), (8, [3], True, 1.0), (9, [2, 7], False, 6.0), (9, [2, 7], True, 1.0)],
+)
+def test_enumeration_proves_best_and_worst(n, eos, tight, effort):
+    blades, _, _ = _blades(n, seed=n)
+    u, af = _brute(n, n, tuple(eos))
+    limit = float(np.quantile(u, 0.1)) if tight else None
+    ok = np.ones(len(u), bool) if limit is None else u <= limit
+    res = patopt.sequence(
+        _disc(n),
+        blades,
+        eos,
+        objective=objectives.Nominal(),
+        balance_limit=limit,
+        effort=effort,
+        worst=True,
+        n_random=50,
+        seed=1,
+    )
+    reflection = "reflection" in res.symmetries
+    assert reflection == (eos == [2, 7])  # 7 = -2 mod 9: the EO set is closed under negation
+    assert res.optimal is True and res.exact["method"] == "enumeration"
+    assert res.exact["n_feasible"] == int(ok.sum()) // (2 if reflection else 1)
+    assert res.objective == pytest.approx(af[ok].min(), abs=1e-10)
+    assert res.worst["objective"] == pytest.approx(af[ok].max(), abs=1e-10)
+    assert res.exact["worst"] == pytest.approx(af[ok].max(), abs=1e-10)
+    order = [blades.index(s) for s in res.order]
+    assert limit is None or res.unbalance <= limit
+    assert sorted(order) == list(range(n))
+
+
+def test_enumeration_of_a_perturbed_objective_with_fixed_slots():
+    """Fixed slots (no symmetry), worst of 4 draws that follow the blade, tight limit."""
+    n = 8
+    _, dev, w = _blades(n, seed=21)
+    fixed = np.full(n, -1)
+    fixed[2] = 4  # blade S02 in slot 4
+    rows = [
+        (
+            i + 2,
+            {
+                "serial": f"S{i:02d}",
+                "deviation": repr(float(dev[i])),
+                "moment_weight": repr(float(w[i])),
+                "fixed_slot": "" if fixed[i] < 0 else str(fixed[i]),
+            },
+        )
+        for i in range(n)
+    ]
+    blades = blade_set(rows, n)
+    obj = objectives.Perturbed(n=4, range=0.004, seed=9)
+    delta = obj.draws(n)
+    others = [b for b in range(n) if b != 2]
+    slots = [s for s in range(n) if s != 4]
+    perms = []
+    for p in itertools.permutations(others):
+        o = np.empty(n, int)
+        o[4] = 2
+        o[slots] = p
+        perms.append(o)
+    perms = np.array(perms)
+    z = np.exp(2j * np.pi * np.arange(n) / n)
+    u = np.abs((w[perms] * z).sum(axis=1))
+    limit = float(np.quantile(u, 0.03))
+    batch = (dev[perms][:, None, :] + delta[:, perms].transpose(1, 0, 2)).reshape(-1, n)
+    af = patopt.forced_response(_disc(n), batch, [2, 3]).amplification.reshape(len(perms), 4, 2)
+    val = af.max(axis=1).max(axis=1)
+    ok = u <= limit
+    res = patopt.sequence(
+        _disc(n), blades, [2, 3], objective=obj, balance_limit=limit, worst=True, n_random=30
+    )
+    assert res.optimal and res.symmetries == [] and res.exact["n_feasible"] == int(ok.sum())
+    assert res.objective == pytest.approx(val[ok].min(), abs=1e-10) or res.recommended != "searched"
+    assert res.exact["best"] == pytest.approx(val[ok].min(), abs=1e-10)
+    assert res.worst["objective"] == pytest.approx(val[ok].max(), abs=1e-10)
+    assert res.order[4] == "S02"
+
+
+@pytest.mark.parametrize("n, sym", [(6, {"rotation"}), (6, {"rotation", "reflection"}), (5, set())])
+def test_distinct_orders_are_each_order_once(n, sym):
+    """The generated orders are distinct, canonical and cover every order's class."""
+    orders = np.vstack(list(distinct_orders(np.arange(n), np.arange(n), sym)))
+    assert len(orders) == n_distinct(n, sym)
+    assert len({tuple(o) for o in orders}) == len(orders)
+    classes = set()
+    for p in itertools.permutations(range(n)):
+        p = np.array(p)
+        variants = [p]
+        if "rotation" in sym:
+            variants = [np.roll(p, k) for k in range(n)]
+        if "reflection" in sym:
+            variants += [v[(-np.arange(n)) % n] for v in variants]
+        classes.add(min(tuple(v) for v in variants))
+    assert len(classes) == len(orders)
+
+
+def test_large_problem_is_a_search_result():
+    blades, _, _ = _blades(11, seed=2)
+    res = patopt.sequence(
+        _disc(11), blades, [3], objective=objectives.Nominal(), effort=0.2, n_random=20
+    )
+    assert res.optimal is False and res.exact["method"] == "search"
+    assert (
+        res.exact["n_distinct"] == 10 * 9 * 8 * 7 * 6 * 5 * 4 * 3 * 2 and res.exact["gap"] is None
+    )
+
+
+def test_effort_is_monotone_and_spends_more():
+    """Effort k runs the rounds of effort 1 and more: never worse, about k times the work."""
+    n = 11
+    blades, dev, w = _blades(n, seed=4)
+    common = dict(objective=objectives.Nominal(), balance_limit=25.0, n_random=20, seed=3)
+    runs = {e: patopt.sequence(_disc(n, 0.02), blades, [3, 5], effort=e, **common) for e in (1, 3)}
+    assert runs[1].exact["method"] == "search"
+    assert runs[3].searched is None and runs[1].searched is None
+    assert runs[3].objective <= runs[1].objective + 1e-12
+    assert 1.8 * runs[1].evaluations <= runs[3].evaluations <= 3.5 * runs[1].evaluations
+    again = patopt.sequence(_disc(n, 0.02), blades, [3, 5], effort=1, **common)
+    assert again.order == runs[1].order and again.evaluations == runs[1].evaluations
+
+
+def _config(tmp_path, n, spread, uncertainty):
+    blades, dev, w = _blades(n, seed=31, spread=spread)
+    lines = ["serial,deviation,moment_weight"] + [
+        f"S{i:02d},{float(dev[i])!r},{float(w[i])!r}" for i in range(n)
+    ]
+    (tmp_path / "b.csv").write_text("\n".join(lines) + "\n")
+    text = f"""
+[model]
+type = "lumped"
+n_blades = {n}
+blade_mass = 1.0
+disc_mass = 1.0
+blade_stiffness = 1.0
+disc_stiffness = 1.0
+coupling_stiffness = 0.05
+loss_factor = 0.01
+[excitation]
+engine_orders = [3]
+[objective]
+kind = "perturbed"
+n = 5
+[sequence]
+balance_limit = 60.0
+frequency_uncertainty = {uncertainty}
+seed = 6
+effort = 0.2
+[output]
+directory = "out"
+"""
+    (tmp_path / "c.toml").write_text(text)
+    return dev
+
+
+def _run(tmp_path, name):
+    argv = ["sequence", str(tmp_path / "c.toml"), "--blades", str(tmp_path / "b.csv")]
+    assert main([*argv, "--output", str(tmp_path / name)]) == 0
+    return json.loads((tmp_path / name / "sequence.json").read_text())
+
+
+def test_validation_reproduces_and_matches_a_direct_rescoring(tmp_path):
+    n = 8
+    dev = _config(tmp_path, n, 0.03, 0.004)
+    a, b = _run(tmp_path, "a"), _run(tmp_path, "b")
+    assert a["validation"] == b["validation"] and a["order"] == b["order"]
+    v = a["validation"]
+    assert v["n_sets"] == N_SETS and v["n_draws"] == 5 and v["frequency_uncertainty"] == 0.004
+    serials = [f"S{i:02d}" for i in range(n)]
+    obj = objectives.Perturbed(n=5, range=0.004, seed=6)
+    model = _disc(n)
+
+    def fresh_af(order):
+        """The nominal 3EO AF on each fresh true disc, shape (sets, draws)."""
+        out = []
+        for i in range(N_SETS):
+            delta = obj.fresh(FRESH_STREAM + i).draws(n)
+            out.append(patopt.forced_response(model, dev[order] + delta[:, order], 3).amplification)
+        return np.array(out)
+
+    chosen = [serials.index(s) for s in a["order"]]
+    bal = [serials.index(s) for s in a["baselines"]["balance_only"]["order"]]
+    rec_af, bal_af = fresh_af(chosen), fresh_af(bal)
+    stat = rec_af.max(axis=1)
+    assert v["recommended"]["mean"] == pytest.approx(stat.mean(), rel=1e-10)
+    lo, hi = v["recommended"]["ci95"]
+    assert lo < stat.mean() < hi
+    assert v["balance_only"]["mean"] == pytest.approx(bal_af.max(axis=1).mean(), rel=1e-10)
+    if a["recommended"] == "searched":
+        wins = np.mean(rec_af < bal_af) + 0.5 * np.mean(rec_af == bal_af)
+        assert v["p_beats_balance_only"]["p"] == pytest.approx(wins, abs=1e-12)
+        assert v["better_than_balance_only"] == (wins >= 0.8)
+    assert v["p_beats_balance_only"]["ci95"] == pytest.approx(
+        wilson(v["p_beats_balance_only"]["p"] * 50, 50)
+    )
+    md = (tmp_path / "a" / "sequence.md").read_text()
+    assert "Out of sample" in md
+
+
+def test_a_recommendation_lost_in_the_noise_gives_balance_only(tmp_path):
+    """Blades within +-0.01 % measured with +-1 % uncertainty: the order is noise."""
+    _config(tmp_path, 8, 0.0001, 0.01)
+    res = _run(tmp_path, "a")
+    v = res["validation"]
+    assert v["p_beats_balance_only"]["p"] < 0.8 and not v["better_than_balance_only"]
+    assert res["order"] == res["baselines"]["balance_only"]["order"]
+    assert res["recommended"] == "balance_only" or res["searched"] is None
+    sheet = (tmp_path / "a" / "sequence.csv").read_text().splitlines()
+    assert [r.split(",")[1] for r in sheet[1:]] == res["baselines"]["balance_only"]["order"]
+    assert "not better than balance-only" in (tmp_path / "a" / "sequence.md").read_text()
