@@ -1,6 +1,6 @@
 """Blade-assembly sequencing: speed and quality (``patopt sequence``).
 
-    python benchmarks/bench_sequence.py [--convergence] [--skip-92]
+    python benchmarks/bench_sequence.py [--convergence] [--skip-92] [--effort] [--hit-rate]
 
 1. The shipped example (configs/sequence_example.toml, 26 measured blades, worst of 20
    +-0.5 % perturbations, 3, 6 and 13EO, balance limit 50 g*mm): wall and CPU time,
@@ -12,6 +12,14 @@
    ratio to the classic fixed-opposition heuristic.
 4. ``--convergence``: the 26-blade example from three seeds at effort 1 against one run at
    effort 10: the gap in per cent (the issue asks for <= 1 %).
+5. ``--effort``: the quality/time curve of the example over effort 1, 2, 5, 10 (distinct
+   orders evaluated, searched objective, time, out-of-sample P(beats balance-only)).
+6. ``--hit-rate``: search (never enumerating) against enumeration at N = 9 and 10 (and
+   11, 12 under the tight limit), 5 blade sets x 5 seeds, free and under a tight limit
+   (the 10 % quantile of |U| over random orders): how often the search finds the proven
+   best and worst, and the mean and largest gap.
+7. Out of sample (always, from 1.): the recommendation, balance-only and the random
+   median re-scored on 10 fresh draw sets.
 
 Times are wall-clock on a shared machine (the CPU time is printed too).
 """
@@ -88,6 +96,7 @@ def example(worst=True):
         f" recommendation at percentile {r['percentile']:.1f} (min of 1000 random"
         f" {r['min']:.4f})"
     )
+    out_of_sample(res)
     if res.worst:
         nom = res.worst["nominal_amplification"]
         ratio = res.worst["objective"] / res.objective
@@ -169,10 +178,10 @@ def convergence():
             seed=seed,
             effort=effort,
             n_random=0,
-        ).objective
+        )
 
-    ref, wall, _ = _timed(lambda: run(99, 10.0))
-    vals = [run(s, 1.0) for s in (1, 2, 3)]
+    ref, wall, _ = _timed(lambda: searched(run(99, 10.0)))
+    vals = [searched(run(s, 1.0)) for s in (1, 2, 3)]
     gaps = [100 * (v / ref - 1) for v in vals]
     print(
         f"4. convergence: effort 10 -> {ref:.4f} ({wall:.0f} s); effort 1, seeds 1-3 -> "
@@ -182,6 +191,111 @@ def convergence():
     )
 
 
+def searched(res) -> float:
+    """The searched order's objective (also when balance-only is recommended instead)."""
+    return (res.searched or {"objective": res.objective})["objective"]
+
+
+def out_of_sample(res):
+    v = res.validation
+
+    def f(x):
+        return f"{x['mean']:.4f} [{x['ci95'][0]:.4f}, {x['ci95'][1]:.4f}]"
+
+    pb, pr = v["p_beats_balance_only"], v["p_beats_random_median"]
+    print(
+        f"   out of sample ({v['n_sets']} sets x {v['n_draws']} fresh draws): searched "
+        f"{f(v['recommended'])}, balance only {f(v['balance_only'])}, random median "
+        f"{f(v['random_median'])}; percentile {v['percentile']['mean']:.1f} (in sample "
+        f"{res.baselines['random']['percentile']:.1f}); P(beats balance only) "
+        f"{100 * pb['p']:.0f} % [{100 * pb['ci95'][0]:.0f}, {100 * pb['ci95'][1]:.0f}], "
+        f"P(beats random median) {100 * pr['p']:.0f} %; sheet gives: {res.recommended}"
+    )
+    print("   former: no out-of-sample figure (in-sample percentile 0 reported as the result)")
+
+
+def effort_curve(efforts=(1, 2, 5, 10)):
+    cfg = load_config(ROOT / "configs" / "sequence_example.toml")
+    blades = read_blades(ROOT / "configs" / "sequence_blades.csv", 26)
+    seq = cfg.raw["sequence"]
+    print("5. effort on the example (seed 2026): effort, orders evaluated, searched objective")
+    for e in efforts:
+        obj = objectives.Perturbed(n=20, range=seq["frequency_uncertainty"], seed=seq["seed"])
+        res, wall, cpu = _timed(
+            lambda obj=obj, e=e: patopt.sequence(
+                cfg.model,
+                blades,
+                cfg.engine_orders,
+                objective=obj,
+                balance_limit=seq["balance_limit"],
+                seed=seq["seed"],
+                effort=e,
+                n_random=100,
+            )
+        )
+        pb = res.validation["p_beats_balance_only"]["p"]
+        print(
+            f"   effort {e:g}: {res.evaluations} orders, objective {searched(res):.4f}, "
+            f"{wall:.0f} s wall ({cpu:.0f} s CPU), P(beats balance only) {100 * pb:.0f} %"
+        )
+    print("   former: effort 1, 10 and 10^6 all stopped after about 820 orders, same objective")
+
+
+def _small(n, k):
+    rng = np.random.default_rng(np.random.SeedSequence([n, k, 21]))
+    dev, w = rng.uniform(-0.03, 0.03, n), rng.normal(1000.0, 20.0, n)
+    rows = [
+        (
+            i + 2,
+            {"serial": f"S{i:02d}", "deviation": repr(float(d)), "moment_weight": repr(float(x))},
+        )
+        for i, (d, x) in enumerate(zip(dev, w))
+    ]
+    tight = float(np.quantile(np.abs(unbalance(w, [rng.permutation(n) for _ in range(4000)])), 0.1))
+    model = patopt.LumpedDisc(
+        n_blades=n,
+        blade_mass=1.0,
+        disc_mass=1.0,
+        blade_stiffness=1.0,
+        disc_stiffness=1.0,
+        coupling_stiffness=0.05,
+        loss_factor=0.01,
+    )
+    return model, blade_set(rows, n), tight
+
+
+def hit_rate(sizes=(9, 10), tight_only=(11, 12), n_sets=5, n_seeds=5):
+    print("6. search vs enumeration (lumped disc, coupling 0.05, 2 and 3EO, nominal AF):")
+    print("   N  limit  best found  worst found  mean gap  max gap  (search at effort 1)")
+    for n in (*sizes, *tight_only):
+        for tight in (False, True) if n in sizes else (True,):
+            hits_b = hits_w = 0
+            gaps = []
+            for k in range(n_sets):
+                model, blades, lim = _small(n, k)
+                common = dict(
+                    objective=objectives.Nominal(),
+                    balance_limit=lim if tight else None,
+                    worst=True,
+                    n_random=0,
+                )
+                ref = patopt.sequence(model, blades, [2, 3], effort=1e4, **common)
+                assert ref.optimal
+                for s in range(n_seeds):
+                    r = patopt.sequence(model, blades, [2, 3], seed=s, exact=False, **common)
+                    b = searched(r)
+                    hits_b += b <= ref.exact["best"] + 1e-9
+                    hits_w += r.worst["objective"] >= ref.exact["worst"] - 1e-9
+                    gaps.append(100 * (b / ref.exact["best"] - 1))
+            runs = n_sets * n_seeds
+            print(
+                f"   {n:2d}  {'tight' if tight else 'none ':5s}  {hits_b:2d}/{runs}       "
+                f"{hits_w:2d}/{runs}        {np.mean(gaps):.2f} %    {np.max(gaps):.2f} %"
+            )
+    print("   former (issue 21, default fan): best 13/25 free and 7/25 tight at N = 9, ")
+    print("   9/25 and 1/25 at N = 10 (mean gap 2.1 %, worst 4.2 %)")
+
+
 if __name__ == "__main__":
     example()
     if "--skip-92" not in sys.argv:
@@ -189,3 +303,7 @@ if __name__ == "__main__":
     balance_only()
     if "--convergence" in sys.argv:
         convergence()
+    if "--effort" in sys.argv:
+        effort_curve()
+    if "--hit-rate" in sys.argv:
+        hit_rate()

@@ -154,6 +154,15 @@ def test_distinct_orders_are_each_order_once(n, sym):
     assert len(classes) == len(orders)
 
 
+def test_exact_false_always_searches():
+    blades, _, _ = _blades(8, seed=2)
+    res = patopt.sequence(
+        _disc(8), blades, [3], objective=objectives.Nominal(), exact=False, n_random=10
+    )
+    assert res.optimal is False and res.exact["method"] == "search"
+    assert res.exact["reason"] == "enumeration not asked for"
+
+
 def test_large_problem_is_a_search_result():
     blades, _, _ = _blades(11, seed=2)
     res = patopt.sequence(

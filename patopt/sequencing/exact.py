@@ -129,6 +129,8 @@ def plan(p, budget: int, rng) -> ExactPlan:
     :data:`GENERATE_CAP`.
     """
     total = n_distinct(len(p.free), p.symmetries)
+    if budget <= 0:
+        return ExactPlan(False, total, None, 0, "enumeration not asked for")
     if total <= budget:
         if not math.isfinite(p.eff):
             return ExactPlan(True, total, total, budget, "every distinct order fits the budget")

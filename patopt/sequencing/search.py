@@ -604,13 +604,13 @@ def _balanced_problem(model, blades, eos, objective, band, limit, disc, uncertai
     return p, bal, bal_u
 
 
-def _extremes(p, bal, seed, effort, worst, progress, cancel):
-    """Best (and worst) order: by enumeration when the feasible orders fit the budget,
-    else by :func:`_search_rounds`. Returns ``(best, worst or None, complete, exact)``."""
+def _extremes(p, bal, seed, exact_effort, worst, progress, cancel, effort):
+    """Best (and worst) order: by enumeration when the feasible orders fit the budget
+    (``exact_effort * EXACT_PER_BLADE * N``), else by :func:`_search_rounds` at
+    ``effort``. Returns ``(best, worst or None, complete, exact)``."""
     ss = np.random.SeedSequence
-    plan = exact_plan(
-        p, int(effort * EXACT_PER_BLADE * p.n), np.random.default_rng(ss([seed, _STREAM_EXACT]))
-    )
+    rng = np.random.default_rng(ss([seed, _STREAM_EXACT]))
+    plan = exact_plan(p, int(exact_effort * EXACT_PER_BLADE * p.n), rng)
     exact = {
         "method": "enumeration" if plan.enumerate else "search",
         "n_distinct": int(plan.n_distinct),
@@ -703,6 +703,7 @@ def sequence(
     moment_weight_unit="g*mm",
     progress=None,
     cancel=None,
+    exact=True,
 ) -> SequenceResult:
     """Recommend the slot of each measured blade: the lowest robust response within the
     balance limit (and, with ``worst=True``, the highest too).
@@ -741,6 +742,8 @@ def sequence(
     progress : callable(fraction, message), optional
     cancel : threading.Event-like, optional
         When set, the best order so far is returned (``complete=False``).
+    exact : bool
+        False: always search, never enumerate (to measure the search).
 
     Returns
     -------
@@ -754,7 +757,9 @@ def sequence(
         moment_weight_uncertainty, seed, moment_weight_unit,
     )  # fmt: skip
     progress(0.0, f"sequence: {p.n} blades, best balance |U| = {bal_u:.4g} {moment_weight_unit}")
-    best, worst_order, complete, exact = _extremes(p, bal, seed, effort, worst, progress, cancel)
+    best, worst_order, complete, exact = _extremes(
+        p, bal, seed, effort if exact else 0.0, worst, progress, cancel, effort
+    )
     n_searched = int(p.f.n_evaluations)  # the searches' (the baselines' not counted)
     rand = _random_baseline(p, n_random, seed, progress, cancel)
     res = _assemble(p, blades, best, canonical(bal, p.symmetries), worst_order, rand, objective)
