@@ -15,6 +15,7 @@ import patopt
 from patopt.cli import main
 from patopt.sequencing import blade_set
 from patopt.sequencing.exact import distinct_orders, n_distinct
+from patopt.sequencing.explain import pattern_correlations
 from patopt.sequencing.validation import FRESH_STREAM, N_SETS, wilson
 
 
@@ -161,6 +162,26 @@ def test_exact_false_always_searches():
     )
     assert res.optimal is False and res.exact["method"] == "search"
     assert res.exact["reason"] == "enumeration not asked for"
+    # why this order: the sensitivity of the 3EO AF to each slot's deviation
+    d = np.array(res.deviations)
+    h = 1e-4
+    for j in (0, res.why["top_slots"][0]["slot"]):
+        e = np.zeros(8)
+        e[j] = h
+        up, down = (patopt.forced_response(_disc(8), d + s * e, 3).amplification for s in (1, -1))
+        assert res.why["sensitivity"][j] == pytest.approx((up - down) / (2 * h), rel=1e-6)
+    top = [abs(t["sensitivity"]) for t in res.why["top_slots"]]
+    assert top == sorted(top, reverse=True) and top[0] == max(np.abs(res.why["sensitivity"]))
+
+
+def test_nearest_named_pattern():
+    j = np.arange(12)
+    assert pattern_correlations(0.01 * np.cos(2 * np.pi * 2 * j / 12 + 0.7))[
+        "harmonic 2"
+    ] == pytest.approx(1.0, abs=1e-12)
+    pats = pattern_correlations(0.02 * (-1.0) ** j + 0.001 * np.sin(2 * np.pi * j / 12))
+    assert max(pats, key=lambda k: abs(pats[k])) == "alternate"
+    assert pattern_correlations(0.5 - j / 12.0)["linear"] == pytest.approx(-1.0, abs=1e-12)
 
 
 def test_large_problem_is_a_search_result():
@@ -262,7 +283,7 @@ def test_validation_reproduces_and_matches_a_direct_rescoring(tmp_path):
         wilson(v["p_beats_balance_only"]["p"] * 50, 50)
     )
     md = (tmp_path / "a" / "sequence.md").read_text()
-    assert "Out of sample" in md
+    assert "Out of sample" in md and "## Why this order" in md
 
 
 def test_a_recommendation_lost_in_the_noise_gives_balance_only(tmp_path):

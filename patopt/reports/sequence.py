@@ -98,6 +98,36 @@ def validation_lines(data) -> list:
     return lines
 
 
+def why_lines(data) -> list:
+    """The "why this order" section in plain words."""
+    w = data.get("why")
+    if not w:
+        return []
+    lines = ["", "## Why this order", ""]
+    v = data.get("validation")
+    if v:
+        g, pb = v["gain_vs_balance_only"], v["p_beats_balance_only"]
+        lines.append(
+            f"- Expected gain over balancing alone: {100 * g['mean']:.1f} % lower objective "
+            f"on fresh draws (95 % interval {100 * g['ci95'][0]:.1f} to "
+            f"{100 * g['ci95'][1]:.1f} %); on {100 * pb['p']:.0f} % of the possible true "
+            "discs the searched order responds less than the balance-only one."
+        )
+    top = ", ".join(
+        f"slot {t['slot']} ({t['serial']}: {t['sensitivity']:+.3g} per unit deviation)"
+        for t in w["top_slots"]
+    )
+    lines.append(f"- The blades that matter most (objective sensitivity): {top}.")
+    near = w.get("nearest_pattern")
+    if near:
+        lines.append(
+            f"- The arranged deviations resemble the {near['name']} pattern most "
+            f"(correlation {near['correlation']:+.2f}); a sanity check against the "
+            "intentional-mistuning patterns."
+        )
+    return lines
+
+
 def markdown(data) -> str:
     """The Markdown build sheet."""
     unit = data["moment_weight_unit"]
@@ -147,6 +177,7 @@ def markdown(data) -> str:
             f"{r['percentile']:.1f}th percentile (the share of random balanced orders below it).",
         ]
     lines += validation_lines(data)
+    lines += why_lines(data)
     if data.get("replace"):
         lines += ["", "## Replacement options", ""]
         lines += [

@@ -31,6 +31,7 @@ from patopt.sequencing.balance import balance_search, repair, unbalance, weight_
 from patopt.sequencing.blades import BladeSet, read_blades
 from patopt.sequencing.exact import enumerate_extremes
 from patopt.sequencing.exact import plan as exact_plan
+from patopt.sequencing.explain import explain
 from patopt.sequencing.validation import validate
 
 __all__ = [
@@ -279,6 +280,9 @@ class SequenceResult:
         balance-only with 80 % probability (then ``order`` is the balance-only order).
     searched : dict or None
         The searched order's figures when balance-only is recommended instead.
+    why : dict or None
+        The slots that matter most and the nearest named pattern
+        (:func:`patopt.sequencing.explain.explain`).
     """
 
     order: list
@@ -306,6 +310,7 @@ class SequenceResult:
     validation: dict | None = None
     recommended: str = "searched"
     searched: dict | None = None
+    why: dict | None = None
 
     def to_dict(self) -> dict:
         """The JSON-serialisable result (sequence.json)."""
@@ -729,10 +734,8 @@ def sequence(
         |U| below the limit less the 95 % margin of :func:`weight_margin`.
     seed : int
     effort : float
-        Search effort: when the distinct feasible orders number at most
-        ``effort * EXACT_PER_BLADE * N`` they are all evaluated (the result is proven optimal);
-        otherwise ``max(1, floor(effort))`` search rounds of
-        ``min(effort, 1) * EVALS_PER_BLADE * N`` order evaluations each.
+        At most ``effort * EXACT_PER_BLADE * N`` feasible orders: all evaluated (proven
+        optimal); else :func:`_search_rounds` (``floor(effort)`` rounds).
     worst : bool
         Also search the worst balanced order.
     n_random : int
@@ -751,9 +754,8 @@ def sequence(
     """
     progress = progress or _noop
     blades, eos, objective = _check_inputs(model, blades, engine_orders, objective, effort, seed)
-    disc = _disc_complex(disc_unbalance)
     p, bal, bal_u = _balanced_problem(
-        model, blades, eos, objective, band, balance_limit, disc,
+        model, blades, eos, objective, band, balance_limit, _disc_complex(disc_unbalance),
         moment_weight_uncertainty, seed, moment_weight_unit,
     )  # fmt: skip
     progress(0.0, f"sequence: {p.n} blades, best balance |U| = {bal_u:.4g} {moment_weight_unit}")
@@ -802,6 +804,7 @@ def _assemble(p, blades, best, bal, worst_order, rand, objective) -> dict:
         validation=validation,
         recommended="searched" if searched is None else "balance_only",
         searched=searched,
+        why=explain(p, best, blades.serials),
     )
 
 
