@@ -270,11 +270,11 @@ def test_validation_reproduces_and_matches_a_direct_rescoring(tmp_path):
     chosen = [serials.index(s) for s in a["order"]]
     bal = [serials.index(s) for s in a["baselines"]["balance_only"]["order"]]
     rec_af, bal_af = fresh_af(chosen), fresh_af(bal)
-    stat = rec_af.max(axis=1)
+    stat = rec_af.mean(axis=1)  # the default statistic: the mean of the draws
     assert v["recommended"]["mean"] == pytest.approx(stat.mean(), rel=1e-10)
     lo, hi = v["recommended"]["ci95"]
     assert lo < stat.mean() < hi
-    assert v["balance_only"]["mean"] == pytest.approx(bal_af.max(axis=1).mean(), rel=1e-10)
+    assert v["balance_only"]["mean"] == pytest.approx(bal_af.mean(), rel=1e-10)
     if a["recommended"] == "searched":
         wins = np.mean(rec_af < bal_af) + 0.5 * np.mean(rec_af == bal_af)
         assert v["p_beats_balance_only"]["p"] == pytest.approx(wins, abs=1e-12)
@@ -297,3 +297,14 @@ def test_a_recommendation_lost_in_the_noise_gives_balance_only(tmp_path):
     sheet = (tmp_path / "a" / "sequence.csv").read_text().splitlines()
     assert [r.split(",")[1] for r in sheet[1:]] == res["baselines"]["balance_only"]["order"]
     assert "not better than balance-only" in (tmp_path / "a" / "sequence.md").read_text()
+
+
+def test_default_objective_is_the_mean_of_20_draws():
+    from patopt.jobs.sequence import SequenceSettings, sequence_objective
+
+    obj = sequence_objective(None, SequenceSettings(frequency_uncertainty=0.003))
+    assert (obj.n, obj.statistic, obj.range) == (20, "mean", 0.003)
+    obj = sequence_objective({"kind": "perturbed", "statistic": "max"}, SequenceSettings())
+    assert (obj.n, obj.statistic) == (20, "max")
+    obj = sequence_objective({"kind": "perturbed", "n": 7}, SequenceSettings())
+    assert (obj.n, obj.statistic) == (7, "mean")

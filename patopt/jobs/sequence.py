@@ -30,7 +30,20 @@ from patopt.sequencing.blades import read_blades
 from patopt.sequencing.replace import check_replace, read_spares, replace
 from patopt.sequencing.search import sequence
 
-__all__ = ["SequenceSettings", "parse_sequence", "sequence_objective", "UNITS", "write_outputs"]
+__all__ = [
+    "SequenceSettings",
+    "parse_sequence",
+    "sequence_objective",
+    "DEFAULT_OBJECTIVE",
+    "UNITS",
+    "write_outputs",
+]
+
+#: The sequencing objective's defaults (keys ``[objective]`` leaves out, kind perturbed):
+#: the mean response over 20 draws of the measurement error generalises to fresh draws
+#: (docs/guides/sequencing.md: the recommendation's rank among random balanced orders
+#: moves by < 1 percentile on fresh draws; the worst of 20 moves by 16).
+DEFAULT_OBJECTIVE = {"n": 20, "statistic": "mean"}
 
 #: Moment-weight units ``[sequence] moment_weight_unit`` accepts (labels only).
 UNITS = ("g*mm", "g*cm", "g*in", "oz*in")
@@ -108,7 +121,8 @@ def parse_sequence(section) -> SequenceSettings:
 
 def sequence_objective(section, settings: SequenceSettings):
     """The response objective from ``[objective]``: nominal, or perturbed with the range
-    ``[sequence] frequency_uncertainty`` (a different ``[objective] range`` is an error)."""
+    ``[sequence] frequency_uncertainty`` (a different ``[objective] range`` is an error);
+    a perturbed objective defaults to :data:`DEFAULT_OBJECTIVE` (the mean of 20 draws)."""
 
     section = {"kind": "perturbed"} if section is None else section
     if not isinstance(section, dict):
@@ -125,6 +139,9 @@ def sequence_objective(section, settings: SequenceSettings):
             "(a nominal objective has no perturbation range)"
         )
     section = dict(section)
+    if kind == "perturbed":
+        for key, value in DEFAULT_OBJECTIVE.items():
+            section.setdefault(key, value)
     if kind == "perturbed" and u is not None:
         if "range" in section and section["range"] != u:
             raise ConfigError(

@@ -206,7 +206,7 @@ def replace(
     progress = progress or (lambda f, m: None)
     eos = [int(e) for e in np.atleast_1d(engine_orders)]
     if objective is None:
-        objective = _objectives.Perturbed(n=20, range=0.005, seed=seed)
+        objective = _objectives.Perturbed(n=20, range=0.005, seed=seed, statistic="mean")
     disc = _Disc(
         model, blades, spares, eos, objective, band, balance_limit,
         _disc_complex(disc_unbalance), moment_weight_uncertainty,

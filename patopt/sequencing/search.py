@@ -576,7 +576,7 @@ def _check_inputs(model, blades, engine_orders, objective, effort, seed):
         )
     eos = [int(engine_orders)] if np.isscalar(engine_orders) else [int(e) for e in engine_orders]
     if objective is None:
-        objective = _objectives.Perturbed(n=20, range=0.005, seed=seed)
+        objective = _objectives.Perturbed(n=20, range=0.005, seed=seed, statistic="mean")
     if not (isinstance(effort, (int, float)) and effort > 0):
         raise ValueError(f"effort must be a number > 0, got {effort!r}")
     return blades, eos, objective
@@ -721,8 +721,9 @@ def sequence(
         The measured blades (a path is read with :func:`read_blades`).
     engine_orders : int or list of int
     objective : objectives.Nominal or objectives.Perturbed, optional
-        Default: the worst of 20 draws of ``U(-0.005, 0.005)`` added to each blade's
-        deviation (measurement error), seeded from ``seed``.
+        Default: the mean over 20 draws of ``U(-0.005, 0.005)`` added to each blade's
+        deviation (measurement error), seeded from ``seed`` (it generalises to fresh
+        draws; the worst of 20 does not).
     band : (float, float), optional
         Excitation band (model frequency unit).
     balance_limit : float, optional
