@@ -15,7 +15,7 @@
 5. ``--effort``: the quality/time curve of the example over effort 1, 2, 5, 10 (distinct
    orders evaluated, searched objective, time, out-of-sample P(beats balance-only)).
 6. ``--hit-rate``: search (never enumerating) against enumeration at N = 9 and 10 (and
-   11, 12 under the tight limit), 5 blade sets x 5 seeds, free and under a tight limit
+   11 under the tight limit), 5 blade sets x 5 seeds, free and under a tight limit
    (the 10 % quantile of |U| over random orders): how often the search finds the proven
    best and worst, and the mean and largest gap.
 7. Out of sample (always, from 1.): the recommendation, balance-only and the random
@@ -264,7 +264,7 @@ def _small(n, k):
     return model, blade_set(rows, n), tight
 
 
-def hit_rate(sizes=(9, 10), tight_only=(11, 12), n_sets=5, n_seeds=5):
+def hit_rate(sizes=(9, 10), tight_only=(11,), n_sets=5, n_seeds=5):
     print("6. search vs enumeration (lumped disc, coupling 0.05, 2 and 3EO, nominal AF):")
     print("   N  limit  best found  worst found  mean gap  max gap  (search at effort 1)")
     for n in (*sizes, *tight_only):

@@ -26,8 +26,8 @@ from patopt.sequencing.balance import unbalance
 __all__ = ["ExactPlan", "n_distinct", "distinct_orders", "plan", "enumerate_extremes"]
 
 #: At most this many orders (before the balance filter) are generated to count the
-#: feasible ones; beyond it the search runs (N = 12 with reflection is 19,958,400).
-GENERATE_CAP = 20_000_000
+#: feasible ones; beyond it the search runs (N = 11 with reflection is 1,814,400).
+GENERATE_CAP = 4_000_000
 #: Random orders drawn to estimate the feasible share before generating them all.
 SHARE_SAMPLE = 4000
 #: Rows of the suffix table (the permutations of the last ``min(m, 8)`` free slots).

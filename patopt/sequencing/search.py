@@ -722,8 +722,7 @@ def sequence(
     engine_orders : int or list of int
     objective : objectives.Nominal or objectives.Perturbed, optional
         Default: the mean over 20 draws of ``U(-0.005, 0.005)`` added to each blade's
-        deviation (measurement error), seeded from ``seed`` (it generalises to fresh
-        draws; the worst of 20 does not).
+        deviation (measurement error, seeded from ``seed``; it generalises to fresh draws).
     band : (float, float), optional
         Excitation band (model frequency unit).
     balance_limit : float, optional
@@ -777,16 +776,19 @@ def sequence(
 def _assemble(p, blades, best, bal, worst_order, rand, objective) -> dict:
     """The result's figures: baselines, out-of-sample validation, and the order the
     sheet gives (balance-only when the searched order is not better with 80 %)."""
-    rand_vals, rand_orders, n_fail, _ = rand
+    rand_vals, rand_orders, n_fail, finished = rand
     fig = p.figures(best)
-    validation = validate(p, best, bal, rand_orders, objective, _objective_seed(objective))
+    validation = None  # an interrupted run returns at once, without the checks
+    if finished:
+        validation = validate(p, best, bal, rand_orders, objective, _objective_seed(objective))
     baselines = {
         "as_listed": p.figures(p.listed),
         "balance_only": p.figures(bal),
         "random": _random_figures(rand_vals, n_fail, fig["objective"]),
     }
     searched = None
-    if not validation["better_than_balance_only"] and not np.array_equal(best, bal):
+    rejected = validation is not None and not validation["better_than_balance_only"]
+    if rejected and not np.array_equal(best, bal):
         searched, fig, best = fig, baselines["balance_only"], bal
     u = p.unbalance(best)
     return dict(
@@ -805,7 +807,7 @@ def _assemble(p, blades, best, bal, worst_order, rand, objective) -> dict:
         validation=validation,
         recommended="searched" if searched is None else "balance_only",
         searched=searched,
-        why=explain(p, best, blades.serials),
+        why=explain(p, best, blades.serials) if finished else None,
     )
 
 
