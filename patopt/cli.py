@@ -220,6 +220,7 @@ def _sequence(args) -> int:
         args,
         blades=_abs(args.blades),
         spares=_abs(args.replace),
+        remove=args.remove,
         worst=True if args.worst else None,
     )
     res = job.execute(args.output)
@@ -411,6 +412,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SPARES.csv",
         help="spares (serial, frequency or deviation, moment_weight) for an assembled disc "
         "(every blade of --blades has a fixed_slot)",
+    )
+    seq.add_argument(
+        "--remove",
+        metavar="SERIAL[,SERIAL]",
+        help="with --replace: take these blades out; the best spares go in and at most "
+        "[sequence] max_moves (default 4) other blades move to restore balance and response",
     )
     for cmd in (pa, mc):
         cmd.add_argument(

@@ -308,3 +308,79 @@ def test_default_objective_is_the_mean_of_20_draws():
     assert (obj.n, obj.statistic) == (20, "max")
     obj = sequence_objective({"kind": "perturbed", "n": 7}, SequenceSettings())
     assert (obj.n, obj.statistic) == (7, "mean")
+
+
+def test_remove_a_named_blade_against_every_option(tmp_path):
+    """N = 8 assembled, S03 out, 2 spares, 2 other blades may move: all 44 options."""
+    n = 8
+    _, dev, w = _blades(n, seed=41)
+    fixed = np.array([3, 0, 6, 1, 7, 2, 5, 4])
+    lines = ["serial,deviation,moment_weight,fixed_slot"] + [
+        f"S{i:02d},{float(dev[i])!r},{float(w[i])!r},{fixed[i]}" for i in range(n)
+    ]
+    (tmp_path / "disc.csv").write_text("\n".join(lines) + "\n")
+    sp_dev, sp_w = np.array([-0.02, 0.015]), np.array([1030.0, 975.0])
+    (tmp_path / "spares.csv").write_text(
+        "serial,deviation,moment_weight\nP1,-0.02,1030.0\nP2,0.015,975.0\n"
+    )
+    d_all, w_all = np.concatenate([dev, sp_dev]), np.concatenate([w, sp_w])
+    current = np.argsort(fixed)
+    s0 = fixed[3]
+    options = []
+    for q in (8, 9):
+        o = current.copy()
+        o[s0] = q
+        options.append((o, 0))
+        for a, b in itertools.combinations([j for j in range(n) if j != s0], 2):
+            c = o.copy()
+            c[[a, b]] = c[[b, a]]
+            options.append((c, 2))
+    orders = np.array([o for o, _ in options])
+    z = np.exp(2j * np.pi * np.arange(n) / n)
+    u = np.abs((w_all[orders] * z).sum(axis=1))
+    af = patopt.forced_response(_disc(n), d_all[orders], [3]).amplification
+    limit = float(np.quantile(u, 0.3))
+    ok = u <= limit
+    assert not ok[[0, 22]].all()  # a plain exchange does not always meet the limit
+    best = af[ok].min()
+    near = [i for i in np.flatnonzero(ok) if af[i] <= best * 1.01]
+    fewest = min(options[i][1] for i in near)
+    toml = _write_lumped(tmp_path, n, limit, max_moves=2)
+    argv = ["sequence", str(toml), "--blades", str(tmp_path / "disc.csv")]
+    argv += ["--replace", str(tmp_path / "spares.csv"), "--remove", "S03"]
+    assert main([*argv, "--output", str(tmp_path / "res")]) == 0
+    res = json.loads((tmp_path / "res" / "sequence.json").read_text())
+    rep = res["replace"]
+    assert rep["n_options"] == len(options)
+    chosen = rep["options"][rep["recommended"]]
+    assert chosen["moved"] == fewest and chosen["objective"] <= best * 1.01 + 1e-12
+    assert min(o["objective"] for o in rep["options"]) == pytest.approx(best, abs=1e-10)
+    assert chosen["unbalance"] <= limit and "S03" not in res["order"]
+    assert rep["moves"][0] == f"take out S03 (slot {s0})"
+    assert sum(m.startswith("move ") for m in rep["moves"]) == fewest
+    assert main([*argv[:-1], "S99", "--output", str(tmp_path / "bad")]) == 2
+
+
+def _write_lumped(tmp_path, n, limit, max_moves):
+    text = f"""
+[model]
+type = "lumped"
+n_blades = {n}
+blade_mass = 1.0
+disc_mass = 1.0
+blade_stiffness = 1.0
+disc_stiffness = 1.0
+coupling_stiffness = 0.05
+loss_factor = 0.01
+[excitation]
+engine_orders = [3]
+[objective]
+kind = "nominal"
+[sequence]
+balance_limit = {limit!r}
+max_moves = {max_moves}
+[output]
+directory = "out"
+"""
+    (tmp_path / "c.toml").write_text(text)
+    return tmp_path / "c.toml"

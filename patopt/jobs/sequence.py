@@ -27,6 +27,7 @@ from patopt.jobs.contract import resolve
 from patopt.reports import sequence as sequence_report
 from patopt.sequencing.balance import balance_search, weight_margin
 from patopt.sequencing.blades import read_blades
+from patopt.sequencing.remove import check_remove, remove_blades
 from patopt.sequencing.replace import check_replace, read_spares, replace
 from patopt.sequencing.search import sequence
 
@@ -58,6 +59,7 @@ _KEYS = (
     "seed",
     "effort",
     "worst",
+    "max_moves",
 )
 
 
@@ -74,6 +76,7 @@ class SequenceSettings:
     seed: int = 0
     effort: float = 1.0
     worst: bool = False
+    max_moves: int = 4
 
 
 def parse_sequence(section) -> SequenceSettings:
@@ -106,6 +109,7 @@ def parse_sequence(section) -> SequenceSettings:
     need("seed", lambda v: is_int(v, 0), "an integer >= 0")
     need("effort", lambda v: is_number(v) and v > 0, "a number > 0")
     need("worst", lambda v: isinstance(v, bool), "true or false")
+    need("max_moves", lambda v: is_int(v, 0), "an integer >= 0 (blades that may move)")
     return SequenceSettings(
         nominal_frequency=s.get("nominal_frequency"),
         moment_weight_unit=s.get("moment_weight_unit", "g*mm"),
@@ -116,6 +120,7 @@ def parse_sequence(section) -> SequenceSettings:
         seed=int(s.get("seed", 0)),
         effort=float(s.get("effort", 1.0)),
         worst=bool(s.get("worst", False)),
+        max_moves=int(s.get("max_moves", 4)),
     )
 
 
@@ -204,6 +209,7 @@ def prepare(cfg, options, base_dir):
         check_replace(blades, spares, settings)
     else:
         _check_limit(blades, settings)
+    remove = _removed(options, spares, blades)
 
     def run(job, out_dir, progress, cancel):
 
@@ -220,7 +226,12 @@ def prepare(cfg, options, base_dir):
             progress=progress,
             cancel=cancel,
         )
-        if spares is not None:
+        if remove:
+            result = remove_blades(
+                cfg.model, blades, spares, remove, cfg.engine_orders,
+                max_moves=settings.max_moves, **common,
+            )  # fmt: skip
+        elif spares is not None:
             result = replace(cfg.model, blades, spares, cfg.engine_orders, **common)
         else:
             result = sequence(cfg.model, blades, cfg.engine_orders, worst=worst, **common)
@@ -234,6 +245,18 @@ def prepare(cfg, options, base_dir):
         return data
 
     return run
+
+
+def _removed(options, spares, blades) -> list:
+    """The serials of ``--remove`` (comma-separated), checked; [] when not given."""
+    text = options.get("remove")
+    if not text:
+        return []
+    if spares is None:
+        raise ConfigError("--remove: needs --replace SPARES.csv (the spares that go in)")
+    remove = [s.strip() for s in str(text).split(",") if s.strip()]
+    check_remove(blades, spares, remove)
+    return remove
 
 
 def write_outputs(out: Path, data: dict, blades) -> None:
