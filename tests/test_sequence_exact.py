@@ -12,6 +12,7 @@ import pytest
 
 import objectives
 import patopt
+import patopt.sequencing.search
 from patopt.cli import main
 from patopt.sequencing import blade_set
 from patopt.sequencing.exact import distinct_orders, n_distinct
@@ -195,8 +196,11 @@ def test_large_problem_is_a_search_result():
     )
 
 
-def test_effort_is_monotone_and_spends_more():
-    """Effort k runs the rounds of effort 1 and more: never worse, about k times the work."""
+@pytest.mark.parametrize("fill", [False, True])
+def test_effort_is_monotone_and_spends_more(monkeypatch, fill):
+    """Effort k runs the rounds of effort 1 and more: never worse, about k times the work
+    (rounds of floor(effort), or rounds until the budget is spent)."""
+    monkeypatch.setattr(patopt.sequencing.search, "FILL_BUDGET", fill)
     n = 11
     blades, dev, w = _blades(n, seed=4)
     common = dict(objective=objectives.Nominal(), balance_limit=25.0, n_random=20, seed=3)
@@ -205,6 +209,8 @@ def test_effort_is_monotone_and_spends_more():
     assert runs[3].searched is None and runs[1].searched is None
     assert runs[3].objective <= runs[1].objective + 1e-12
     assert 1.8 * runs[1].evaluations <= runs[3].evaluations <= 3.5 * runs[1].evaluations
+    if fill:
+        assert runs[3].evaluations >= 3 * 100 * n  # the budget is spent
     again = patopt.sequence(_disc(n, 0.02), blades, [3, 5], effort=1, **common)
     assert again.order == runs[1].order and again.evaluations == runs[1].evaluations
 

@@ -59,6 +59,9 @@ SCREEN = 3
 #: Under screening, the polish may evaluate only this many of the best swap neighbours by
 #: the nominal objective per step (0: all; screening the polish made results worse).
 POLISH_KEEP = 0
+#: True: search rounds continue until the effort's budget of evaluations is spent
+#: (a round stops early when the annealing stalls); False: ``floor(effort)`` rounds.
+FILL_BUDGET = False
 #: Share of a search's budget for the annealing chains (the rest polishes).
 SA_SHARE = 0.7
 #: Random balanced orders of the ``random`` baseline.
@@ -524,30 +527,41 @@ def _kick(p, order, rng, n_swaps):
     return p.repair(o)
 
 
-def _search_rounds(p, starts, effort, seed, stream, sign, progress, cancel, label):
-    """``max(1, floor(effort))`` rounds of :func:`_search`, the best kept.
+def _more_rounds(p, used0, r, effort, added) -> bool:
+    """Whether :func:`_search_rounds` runs round ``r``: with :data:`FILL_BUDGET` while the
+    evaluations stay below ``effort * EVALS_PER_BLADE * N`` and the last round found new
+    orders; else for ``floor(effort)`` rounds."""
+    if not FILL_BUDGET:
+        return r < max(1, int(math.floor(effort)))
+    return added > 0 and p.f.n_evaluations - used0 < effort * EVALS_PER_BLADE * p.n
 
-    Round 0 is the effort-1 search (budget ``min(effort, 1) * EVALS_PER_BLADE * N``);
-    round r >= 1 starts from the best so far kicked by a few random swaps and from fresh
-    random balanced orders, on its own seed stream. The rounds of effort k are the first
-    k of effort k + 1, so more effort never returns a worse order on the same seed.
+
+def _search_rounds(p, starts, effort, seed, stream, sign, progress, cancel, label):
+    """Rounds of :func:`_search` (see :func:`_more_rounds`), the best kept.
+
+    Round 0 is the search of budget ``min(effort, 1) * EVALS_PER_BLADE * N``; round
+    r >= 1 starts from the best so far kicked by a few random swaps and from fresh random
+    balanced orders, on its own seed stream, with the same budget. The rounds do not
+    depend on the effort (from effort 1 on), so those of effort k are the first of any
+    larger effort: more effort never returns a worse order on the same seed.
     """
     ss = np.random.SeedSequence
     budget = max(int(min(effort, 1.0) * EVALS_PER_BLADE * p.n), 10)
-    rounds = max(1, int(math.floor(effort)))
+    used0 = p.f.n_evaluations
     best, best_v, complete = _search(
         p, starts, budget, ss([seed, stream]), sign, progress, cancel, label
     )
-    for r in range(1, rounds):
-        if not complete:
-            break
+    r, added = 1, p.f.n_evaluations - used0
+    while complete and _more_rounds(p, used0, r, effort, added):
         rng = np.random.default_rng(ss([seed, stream, r, 1]))
         kicks = [_kick(p, best, rng, max(2, p.n // 6))[0] for _ in range(2)]
         fresh = [p.repair(p.random_order(rng))[0] for _ in range(2)]
         cand = [o for o in kicks + fresh if abs(p.unbalance(o)) <= p.eff] or [best]
+        before = p.f.n_evaluations
         o, v, complete = _search(
             p, cand, budget, ss([seed, stream, r]), sign, progress, cancel, f"{label} {r + 1}"
         )
+        r, added = r + 1, p.f.n_evaluations - before
         if sign * v < sign * best_v - 1e-12:
             best, best_v = o, v
     return best, best_v, complete
