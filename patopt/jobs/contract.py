@@ -134,7 +134,7 @@ COMMAND_OPTIONS = {
     "study": ("new",),
     "pareto": ("workers", "scheduler", "new"),
     "mc": ("workers", "scheduler", "new"),
-    "sequence": ("blades", "spares", "worst", "new"),
+    "sequence": ("blades", "spares", "remove", "worst", "new"),
     "sensitivity": ("deviations",),
     "tolerance": ("target", "deviations", "max_range", "exceedance"),
     "campbell": ("min_speed", "max_speed", "n_speeds"),
