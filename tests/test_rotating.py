@@ -587,3 +587,20 @@ def test_shipped_sweep_config_runs_campbell_and_evaluate(tmp_path):
     )
     excited = [c for c in out["crossings"] if c["excited"] and c["engine_order"] == 2]
     assert any(abs(c["speed"] - res["tuned_peak_frequency"]["2"]) < 1.0 for c in excited)
+
+
+def test_resting_reductions_refuse_a_rotating_disc():
+    """FamilyModel and ReducedModel keep no Coriolis forces (about 25 % off on the thesis
+    disc): on a rotating model they refuse, naming the rotating reduction; at rest they
+    still build."""
+    import dataclasses
+
+    rotating = patopt.CoriolisDisc(gamma=0.062)
+    for build in (
+        lambda m: patopt.FamilyModel.from_cyclic(m),
+        lambda m: patopt.ReducedModel.from_cyclic(m, families=[0]),
+    ):
+        with pytest.raises(ValueError, match="RotatingReducedModel"):
+            build(rotating)
+        resting = build(dataclasses.replace(rotating, omega_rotation=0.0))
+        assert resting.n_blades == rotating.n_blades

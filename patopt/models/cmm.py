@@ -119,7 +119,7 @@ class CMMModel(ReducedOperators):
         Cantilevered blade modes whose mistuning loads get residual vectors (default
         0 for mass, 1 for stiffness mistuning).
     accurate_range : float
-        Largest |deviation| treated as accurate (warned beyond).
+        Largest ``|deviation|`` treated as accurate (warned beyond).
     boundary_frame : {"cylindrical", "cartesian"}
         Frame of the cyclic boundary DOFs (:class:`~patopt.models.sparse_sector.SparseSector`);
         Cartesian boundary DOFs are (x, y, z) node triples, disc axis z.

@@ -88,6 +88,23 @@ def _check_dense_memory(model) -> None:
     )
 
 
+def check_not_rotating(model, what: str) -> None:
+    """Refuse a rotating model where a reduction would drop its Coriolis forces.
+
+    The family and reduced models project onto the resting tuned modes and keep no
+    gyroscopic matrix: on a rotating disc their amplification is wrong by up to about
+    25 % (the 24-blade thesis disc at gamma = 0.062), so they refuse it and name the
+    reduction that keeps rotation.
+    """
+    if getattr(model, "rotating", False):
+        raise ValueError(
+            f"{what}: the model rotates (omega_rotation = {model.omega_rotation:g} with "
+            "sector_gyroscopic), and this reduction keeps no Coriolis forces; use "
+            "patopt.models.rotating_reduced.RotatingReducedModel.from_cyclic(model, families)"
+            " or the exact model, or set omega_rotation = 0"
+        )
+
+
 def _check_symmetric(name: str, a: np.ndarray) -> None:
     scale = max(np.abs(a).max(), 1e-300)
     if np.abs(a - a.T).max() > 1e-10 * scale:

@@ -16,7 +16,7 @@ from patopt.engine.checks import (
     reduced_engine_orders,
 )
 from patopt.models.base import MISTUNING_KINDS, BladedDiscModel, freeze, real_fourier_basis
-from patopt.models.cyclic import CyclicModel
+from patopt.models.cyclic import CyclicModel, check_not_rotating
 from patopt.models.registry import register_model
 
 
@@ -231,6 +231,7 @@ class FamilyModel(BladedDiscModel):
             raise ValueError(
                 f"from_cyclic needs a CyclicModel or LumpedDisc, got {type(model).__name__}"
             )
+        check_not_rotating(cyc, "FamilyModel.from_cyclic")
         family = check_int("family", family, minimum=0)
         if family >= cyc.n_sector_dofs:
             raise ValueError(f"family must be < {cyc.n_sector_dofs}, got {family}")

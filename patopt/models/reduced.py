@@ -11,7 +11,7 @@ from patopt.engine.checks import check_int, check_positive
 from patopt.engine.modal import ModalSystem
 from patopt.models import _fastpath
 from patopt.models.base import BladedDiscModel, freeze
-from patopt.models.cyclic import CyclicModel, _assembled, _nd_modes
+from patopt.models.cyclic import CyclicModel, _assembled, _nd_modes, check_not_rotating
 from patopt.models.registry import register_model
 
 __all__ = ["ReducedModel", "ReducedRangeWarning"]
@@ -301,6 +301,7 @@ class ReducedModel(ReducedOperators):
             raise ValueError(
                 f"source must be a CyclicModel or LumpedDisc, got {type(self.source).__name__}"
             )
+        check_not_rotating(cyc, "ReducedModel")
         if not isinstance(self.residual, (bool, np.bool_)):
             raise ValueError(f"residual must be true or false, got {self.residual!r}")
         s(self, "accurate_range", check_positive("accurate_range", self.accurate_range))
