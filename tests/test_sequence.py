@@ -327,6 +327,14 @@ BAD_CSVS = [
         _csv(GOOD[:3] + ["S3,0.01,heavy"] + GOOD[4:]),
         "column moment_weight: 'heavy' is not a number",
     ),
+    (
+        _csv(GOOD[:3] + ["S3,0.01,1e308"] + GOOD[4:]),
+        "line 5, column moment_weight: must be in [0, 1e+15]",
+    ),
+    (
+        _csv(GOOD[:3] + ["S3,0.01,-5"] + GOOD[4:]),
+        "line 5, column moment_weight: must be in [0, 1e+15]",
+    ),
     (_csv(GOOD[:-1]), "7 blades, but the model has n_blades = 8"),
     (
         _csv(

@@ -32,6 +32,9 @@ __all__ = ["BladeSet", "read_blades", "blade_set", "COLUMNS"]
 
 #: Columns a blade CSV may hold.
 COLUMNS = ("serial", "frequency", "deviation", "moment_weight", "fixed_slot")
+#: The largest moment weight read: a fan blade is about 1e5-1e7 g*mm; beyond this the
+#: unbalance sums lose every digit (1e308 overflowed).
+MAX_MOMENT_WEIGHT = 1e15
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,8 +166,11 @@ def _parse_rows(rows, value_col, source):
         values.append(v)
         if has_w:
             w = _number((row.get("moment_weight") or "").strip(), f"{where}, column moment_weight")
-            if w < 0:
-                raise ConfigError(f"{where}, column moment_weight: must be >= 0, got {w!r}")
+            if not 0 <= w <= MAX_MOMENT_WEIGHT:
+                raise ConfigError(
+                    f"{where}, column moment_weight: must be in [0, {MAX_MOMENT_WEIGHT:g}] (a "
+                    f"static moment in [sequence] moment_weight_unit), got {w!r}"
+                )
             weights.append(w)
         cell = (row.get("fixed_slot") or "").strip()
         slots.append(_fixed_slot(cell, where, n, slot_owner, serial, line))
