@@ -57,6 +57,21 @@ class PatternSpace:
         """The pattern for one point of the space."""
         return make_pattern(self.family, **{**self.fixed, **params})
 
+    def corners(self) -> list:
+        """The searched parameters at both ends of the space (first and last choice, low
+        and high bound): where a pattern's extremes are."""
+        return [
+            {
+                k: (
+                    p.choices[end * (len(p.choices) - 1)]
+                    if p.kind == "choice"
+                    else (p.low, p.high)[end]
+                )
+                for k, p in self.search.items()
+            }
+            for end in (0, 1)
+        ]
+
     def grid(self, points: int = 5) -> dict:
         """Discrete values of every searched parameter, for a grid search."""
         out = {}
@@ -280,15 +295,7 @@ def _searched(family, cls, names, fixed, key, value, ctx) -> Parameter:
 def _check_corners(space, family, n_blades) -> None:
     """Build the patterns at both corners of the space now, so a bad value fails before
     any work."""
-    for end in (0, 1):
-        probe = {
-            k: (
-                p.choices[end * (len(p.choices) - 1)]
-                if p.kind == "choice"
-                else (p.low, p.high)[end]
-            )
-            for k, p in space.search.items()
-        }
+    for probe in space.corners():
         try:
             d = space.build(probe).deviations(n_blades)
         except (TypeError, ValueError) as exc:

@@ -83,15 +83,7 @@ def check_perturbation(space, objective, n_blades) -> None:
     if r <= 0 or not isinstance(getattr(space, "search", None), dict):
         return  # nothing drawn, or a free-form polish (bounded by its own [pattern] bound)
     lowest = 0.0
-    for end in (0, 1):
-        probe = {
-            k: (
-                p.choices[end * (len(p.choices) - 1)]
-                if p.kind == "choice"
-                else (p.low, p.high)[end]
-            )
-            for k, p in space.search.items()
-        }
+    for probe in space.corners():
         lowest = min(lowest, float(np.min(space.build(probe).deviations(n_blades))))
     if lowest - r <= -1.0:
         raise ConfigError(
