@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
+# the golden-section step only: the physics of this reference stays independent
+from patopt.testing import _golden_max
+
 
 def lumped_matrices(n, mb, md, kb, kd, kc, deviations, kind="mass"):
     """Full (2N x 2N) K, M of the lumped disc, DOF order (blade_0, disc_0, blade_1, ...)."""
@@ -81,7 +84,6 @@ def dense_peaks(K, M, eta, f, out, band, n_grid=4000, n_refine=60):
     amp = _blade_amplitudes(K, M, eta, f, out, w)  # (G, R)
     step = w[1] - w[0]
     peaks = amp.max(axis=0).copy()
-    gr = (np.sqrt(5) - 1) / 2
     for r in range(amp.shape[1]):
         a = amp[:, r]
         interior = np.flatnonzero((a[1:-1] >= a[:-2]) & (a[1:-1] >= a[2:])) + 1
@@ -92,18 +94,7 @@ def dense_peaks(K, M, eta, f, out, band, n_grid=4000, n_refine=60):
             def val(x, r=r):
                 return _blade_amplitudes(K, M, eta, f, out[r : r + 1], np.array([x]))[0, 0]
 
-            c1, c2 = x1 - gr * (x1 - x0), x0 + gr * (x1 - x0)
-            f1, f2 = val(c1), val(c2)
-            for _ in range(n_refine):
-                if f1 > f2:
-                    x1, c2, f2 = c2, c1, f1
-                    c1 = x1 - gr * (x1 - x0)
-                    f1 = val(c1)
-                else:
-                    x0, c1, f1 = c1, c2, f2
-                    c2 = x0 + gr * (x1 - x0)
-                    f2 = val(c2)
-            peaks[r] = max(peaks[r], f1, f2)
+            peaks[r] = max(peaks[r], _golden_max(val, x0, x1, n_refine)[1])
     return peaks
 
 
