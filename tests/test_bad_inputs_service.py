@@ -481,13 +481,6 @@ def _all(world):
     return _cases(world) + _sequence_cases(world) + _request_cases(world)
 
 
-#: blade-file cases whose reader belongs to the sequencing engineer (issue 21): they are
-#: refused (4xx, nothing written) but the message does not yet name the file or quotes a
-#: cell; checked by the xfail test below until patopt.sequencing.blades reads through
-#: the resolver
-SEQUENCING_OWNED = {"blades-huge-weight", "blades-text-frequency", "blades-latin1", "blades-utf16"}
-
-
 def _check(world, cases):
     """Run the cases; the problems found (one line each) and the number tried."""
     client, data = world["client"], world["data"]
@@ -524,15 +517,16 @@ def _check(world, cases):
 
 def test_bad_requests_refused(world):
     """Every case: 4xx, one line naming the key, no job folder, no server byte or path."""
-    cases = [c for c in _all(world) if c[0] not in SEQUENCING_OWNED]
-    problems, tried = _check(world, cases)
+    problems, tried = _check(world, _all(world))
     assert not problems, "\n".join(problems)
     assert tried >= 150, tried
 
 
-@pytest.mark.xfail(reason="blade-file messages: patopt.sequencing.blades (issue 21)", strict=False)
 def test_blade_file_messages(world):
-    cases = [c for c in _all(world) if c[0] in SEQUENCING_OWNED]
+    """The blade-file cases name the file and never quote its content."""
+    blade_cases = {"blades-huge-weight", "blades-text-frequency", "blades-latin1", "blades-utf16"}
+    cases = [c for c in _all(world) if c[0] in blade_cases]
+    assert len(cases) == len(blade_cases)
     problems, _ = _check(world, cases)
     assert not problems, "\n".join(problems)
 

@@ -58,7 +58,7 @@ def _write_csv(path, serials, dev, w, fixed=None, rows=None):
     for i in rows:
         cells = [serials[i], repr(float(dev[i])), repr(float(w[i]))]
         if fixed is not None:
-            cells.append("" if fixed[i] < 0 else str(fixed[i]))
+            cells.append("" if fixed[i] < 0 else str(fixed[i] + 1))  # the file counts from 1
         lines.append(",".join(cells))
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -139,8 +139,14 @@ def test_best_and_worst_are_the_exhaustive_ones(tmp_path, eos, symmetries):
     assert rnd["n"] == 1000 and rnd["p5"] <= rnd["p50"] <= rnd["p95"]
     assert true_best - 1e-9 <= rnd["p5"] and rnd["p95"] <= true_worst + 1e-9
     sheet = (tmp_path / "res" / "sequence.csv").read_text().splitlines()
-    assert sheet[0] == "slot,serial,deviation,moment_weight"
-    assert [line.split(",")[1] for line in sheet[1:]] == res["order"]
+    assert sheet[0].startswith("# slots 1..N: slot 1 at the reference mark")
+    assert sheet[1] == "slot,serial,deviation,moment_weight,angle_deg"
+    assert [line.split(",")[1] for line in sheet[2:]] == res["order"]
+    assert [int(line.split(",")[0]) for line in sheet[2:]] == list(range(1, N + 1))
+    assert [s["slot"] for s in res["slots"]] == list(range(1, N + 1))
+    assert [s["serial"] for s in res["slots"]] == res["order"]
+    assert res["slot_convention"]["first"] == 1
+    assert res["slot_convention"]["direction"] == "clockwise from front"
     assert (tmp_path / "res" / "sequence.png").stat().st_size > 0
     assert "| slot |" in (tmp_path / "res" / "sequence.md").read_text()
 
@@ -345,10 +351,10 @@ BAD_CSVS = [
     ),
     (
         _csv(
-            [r + ("," + ("8" if i == 0 else "")) for i, r in enumerate(GOOD)],
+            [r + ("," + ("9" if i == 0 else "")) for i, r in enumerate(GOOD)],
             head="serial,deviation,moment_weight,fixed_slot",
         ),
-        "column fixed_slot: 8 is out of range; slots are 0..7",
+        "column fixed_slot: 9 is out of range; slots are 1..8",
     ),
     (
         _csv(GOOD, head="serial,deviation,moment_weight").replace("S2,0.02,1002", "S2,0.02"),

@@ -104,7 +104,7 @@ def test_enumeration_of_a_perturbed_objective_with_fixed_slots():
                 "serial": f"S{i:02d}",
                 "deviation": repr(float(dev[i])),
                 "moment_weight": repr(float(w[i])),
-                "fixed_slot": "" if fixed[i] < 0 else str(fixed[i]),
+                "fixed_slot": "" if fixed[i] < 0 else str(fixed[i] + 1),  # from 1
             },
         )
         for i in range(n)
@@ -166,7 +166,7 @@ def test_exact_false_always_searches():
     # why this order: the sensitivity of the 3EO AF to each slot's deviation
     d = np.array(res.deviations)
     h = 1e-4
-    for j in (0, res.why["top_slots"][0]["slot"]):
+    for j in (0, res.why["top_slots"][0]["slot"] - 1):  # "slot" numbered from 1
         e = np.zeros(8)
         e[j] = h
         up, down = (patopt.forced_response(_disc(8), d + s * e, 3).amplification for s in (1, -1))
@@ -301,7 +301,7 @@ def test_a_recommendation_lost_in_the_noise_gives_balance_only(tmp_path):
     assert res["order"] == res["baselines"]["balance_only"]["order"]
     assert res["recommended"] == "balance_only" or res["searched"] is None
     sheet = (tmp_path / "a" / "sequence.csv").read_text().splitlines()
-    assert [r.split(",")[1] for r in sheet[1:]] == res["baselines"]["balance_only"]["order"]
+    assert [r.split(",")[1] for r in sheet[2:]] == res["baselines"]["balance_only"]["order"]
     assert "not better than balance-only" in (tmp_path / "a" / "sequence.md").read_text()
 
 
@@ -322,7 +322,7 @@ def test_remove_a_named_blade_against_every_option(tmp_path):
     _, dev, w = _blades(n, seed=41)
     fixed = np.array([3, 0, 6, 1, 7, 2, 5, 4])
     lines = ["serial,deviation,moment_weight,fixed_slot"] + [
-        f"S{i:02d},{float(dev[i])!r},{float(w[i])!r},{fixed[i]}" for i in range(n)
+        f"S{i:02d},{float(dev[i])!r},{float(w[i])!r},{fixed[i] + 1}" for i in range(n)
     ]
     (tmp_path / "disc.csv").write_text("\n".join(lines) + "\n")
     sp_dev, sp_w = np.array([-0.02, 0.015]), np.array([1030.0, 975.0])
@@ -362,7 +362,7 @@ def test_remove_a_named_blade_against_every_option(tmp_path):
     assert chosen["moved"] == fewest and chosen["objective"] <= best * 1.01 + 1e-12
     assert min(o["objective"] for o in rep["options"]) == pytest.approx(best, abs=1e-10)
     assert chosen["unbalance"] <= limit and "S03" not in res["order"]
-    assert rep["moves"][0] == f"take out S03 (slot {s0})"
+    assert rep["moves"][0] == f"take out S03 (slot {s0 + 1})"  # slots from 1
     assert sum(m.startswith("move ") for m in rep["moves"]) == fewest
     assert main([*argv[:-1], "S99", "--output", str(tmp_path / "bad")]) == 2
 

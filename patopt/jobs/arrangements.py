@@ -10,12 +10,12 @@ best and worst arrangements (nominal, perturbed, permuted) run from one config.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from patopt.errors import ConfigError
-from patopt.jobs.sequence import _check_limit, parse_sequence, sequence_objective
+from patopt.io.resolver import resolver_for
+from patopt.jobs.sequence import _check_limit, parse_sequence, plausible, sequence_objective
 from patopt.sequencing.blades import read_blades
 from patopt.sequencing.search import sequence
 
@@ -57,12 +57,17 @@ def arrangement_spec(table, where, n_blades, base, raw) -> ArrangementSpec:
     order = table.get("order", "best")
     if order not in ORDERS:
         raise ConfigError(f"{where} order: got {order!r}; allowed: {', '.join(ORDERS)}")
-    path = Path(table["blades"])
-    if not path.is_absolute() and base is not None:
-        path = Path(base) / path
     settings = parse_sequence((raw or {}).get("sequence"))
     objective = sequence_objective((raw or {}).get("objective"), settings)
-    blades = read_blades(path, n_blades, nominal_frequency=settings.nominal_frequency)
+    path = resolver_for(base).path(table["blades"], f"{where} blades")  # the file resolver
+    blades = read_blades(
+        table["blades"],
+        n_blades,
+        nominal_frequency=settings.nominal_frequency,
+        base=base,
+        where=f"{where} blades",
+    )
+    plausible(blades, None, settings)
     _check_limit(blades, settings)
     return ArrangementSpec(str(path), order, blades, settings, objective)
 

@@ -22,6 +22,11 @@ the backward wave (``+n``, the one engine order ``+n`` excites) and the forward 
   engine orders folded onto nodal diameters ``0..N/2`` (bars: ``|e| Omega`` over the
   speed range) and the crossings.
 
+The files are one output set (:class:`patopt.io.outputs.OutputSet`) with
+``campbell.manifest.json`` written last. Ctrl-C stops after the current speed and
+commits the finished speeds' tables (no plots) as an incomplete set, never over a
+complete one.
+
 Options: ``min_speed`` (default 0), ``max_speed`` (default 1.5 times the model's
 speed, or 300 rad/s at rest; with ``[excitation] sweep = "speed"`` both default to its
 ``speed_range``), ``n_speeds`` (default 31), all rad/s.
@@ -35,6 +40,8 @@ from pathlib import Path
 import numpy as np
 
 from patopt.config import ConfigError
+from patopt.io.files import check_output_directory
+from patopt.jobs.patterns_option import commit_set
 from patopt.models.gyroscopic import campbell_crossings, campbell_table
 from patopt.reports import campbell as campbell_report
 
@@ -43,6 +50,12 @@ __all__ = ["campbell_table", "campbell_crossings", "prepare"]
 CROSSING_FIELDS = (
     "speed", "engine_order", "nodal_diameter", "family", "branch", "frequency", "excited",
 )  # fmt: skip
+
+
+def _out_folder(cfg, out_dir) -> Path:
+    if out_dir is not None:
+        return check_output_directory(Path(out_dir), "--output")
+    return check_output_directory(cfg.output_directory, "[output] directory")
 
 
 def _option(options, name, default, kind, minimum):
@@ -63,6 +76,34 @@ def _write_csv(path, fields, rows):
         writer = csv.DictWriter(fh, fieldnames=list(fields))
         writer.writeheader()
         writer.writerows(rows)
+
+
+def _table(model, speeds, progress, cancel) -> list:
+    """campbell_table speed by speed, stopping at the first speed after a cancel."""
+    rows = []
+    for i, omega in enumerate(speeds):
+        if cancel is not None and cancel.is_set():
+            break
+        rows += campbell_table(model, [omega])
+        progress((i + 1) / (len(speeds) + 1), f"speed {i + 1}/{len(speeds)}")
+    return rows
+
+
+def _write_set(outset, rows, crossings, model, eos, span, complete) -> list:
+    """campbell.csv and crossings.csv, and the plots when complete; the names written."""
+    names = []
+    if rows:
+        _write_csv(outset.path("campbell.csv"), list(rows[0]), rows)
+        names.append("campbell.csv")
+    _write_csv(outset.path("crossings.csv"), CROSSING_FIELDS, crossings)
+    names.append("crossings.csv")
+    if complete:
+        campbell_report.plot(rows, model, eos, outset.path("campbell.png"), crossings)
+        campbell_report.plot_interference(
+            rows, model, eos, span, outset.path("interference.png"), crossings
+        )
+        names += ["campbell.png", "interference.png"]
+    return names
 
 
 def prepare(cfg, options, base_dir):
@@ -89,29 +130,38 @@ def prepare(cfg, options, base_dir):
 
     def run(job, out_dir, progress, cancel):
 
-        out = Path(out_dir) if out_dir is not None else cfg.output_directory
-        out.mkdir(parents=True, exist_ok=True)
+        out = _out_folder(cfg, out_dir)  # checked before computing
         speeds = np.linspace(min_speed, max_speed, n_speeds)
         progress(0.0, f"campbell: {n_speeds} speeds x {model.n_blades // 2 + 1} nodal diameters")
-        rows = campbell_table(model, speeds)
-        crossings = campbell_crossings(model, speeds, cfg.engine_orders)
-        _write_csv(out / "campbell.csv", list(rows[0]), rows)
-        _write_csv(out / "crossings.csv", CROSSING_FIELDS, crossings)
+        rows = _table(model, speeds, progress, cancel)
+        done = len({r["omega_rotation"] for r in rows})
+        complete = done == n_speeds
+        crossings = campbell_crossings(model, speeds[:done], cfg.engine_orders) if done >= 2 else []
         eos = cfg.engine_orders
-        campbell_report.plot(rows, model, eos, out / "campbell.png", crossings)
-        campbell_report.plot_interference(
-            rows, model, eos, (min_speed, max_speed), out / "interference.png", crossings
-        )
-        progress(1.0, f"wrote {out / 'campbell.csv'}, crossings.csv and the plots")
-        at_speed = campbell_table(model, [model.omega_rotation])
+        stopped = f"stopped after {done}/{n_speeds} speeds"
+        if not complete and done == 0:
+            saved = f"nothing ({stopped}); rerun the same command for the whole set"
+            return {"complete": False, "saved": saved, "files": []}
+        files = []
+
+        def write(outset):
+            files.extend(
+                _write_set(outset, rows, crossings, model, eos, (min_speed, max_speed), complete)
+            )
+            return files
+
+        saved = commit_set(cfg, out, "campbell", write, complete=complete, stopped=stopped)
+        progress(1.0, f"campbell: saved {saved}")
+        at_speed = campbell_table(model, [model.omega_rotation]) if complete else []
         return {
             "model": type(model).__name__,
             "omega_rotation": model.omega_rotation,
-            "speeds": speeds.tolist(),
-            "files": ["campbell.csv", "crossings.csv", "campbell.png", "interference.png"],
+            "speeds": speeds[:done].tolist(),
+            "files": files,
             "crossings": crossings,
             "at_model_speed": [r for r in at_speed if r["family"] == model.family],
-            "complete": True,
+            "complete": complete,
+            "saved": saved,
         }
 
     return run

@@ -2,15 +2,29 @@
 
 Reads ``[sequence]`` (keys: ``nominal_frequency``, ``moment_weight_unit``,
 ``balance_limit``, ``disc_unbalance``, ``frequency_uncertainty``,
-``moment_weight_uncertainty``, ``seed``, ``effort``, ``worst``) and ``[objective]``
+``moment_weight_uncertainty``, ``seed``, ``effort``, ``worst``, ``max_moves``,
+``accept_outliers``) and ``[objective]``
 (``kind = "nominal"`` or ``"perturbed"``; a perturbed objective's range is
 ``frequency_uncertainty``), and writes into the output directory:
 
-- ``sequence.csv``: the build sheet ``slot, serial, deviation, moment_weight``;
-- ``sequence.json``: the :class:`~patopt.sequencing.search.SequenceResult`;
-- ``sequence.md``: the build sheet and the figures in Markdown;
-- ``sequence.png``: a polar plot of the disc (deviation per slot; the unbalance vector
-  and the limit circle).
+- ``sequence.csv``: a line stating the slot convention, then the build sheet
+  ``slot, serial, deviation, moment_weight, angle_deg`` (CSV-quoted; text cells a
+  spreadsheet would run as formulas get a leading ``'``);
+- ``sequence.json``: the :class:`~patopt.sequencing.search.SequenceResult`, plus
+  ``slot_convention`` and ``slots`` (one entry per slot, numbered from 1);
+- ``sequence.md``: the build sheet and the figures in Markdown (cells escaped);
+- ``sequence.png``: polar plots of the disc drawn in the slot convention (deviation and
+  serial per slot; the unbalance vector with its unit and angle, and the limit circle);
+- ``sequence.manifest.json``, last: the files are one output set
+  (:class:`patopt.io.outputs.OutputSet`). Ctrl-C stops the search at its next safe point
+  and commits the best order so far as an incomplete set, never over a complete one.
+
+Slots are numbered 1..N: slot 1 at the reference mark at the top (12 o'clock), counted
+clockwise viewed from the front of the engine (looking aft); angles (a slot's, the
+unbalance's, ``disc_unbalance``'s) are in degrees clockwise from slot 1.
+
+Unless ``[sequence] accept_outliers = true``, blade data that is most likely a unit
+mix-up is refused (see :func:`patopt.sequencing.blades.check_plausible`).
 """
 
 from __future__ import annotations
@@ -22,11 +36,17 @@ import numpy as np
 
 from patopt.config import ConfigError, is_int, is_number
 from patopt.config.space import parse_objective
-from patopt.io.files import write_json_atomic, write_text_atomic
-from patopt.jobs.contract import resolve
+from patopt.io.files import check_output_directory
+from patopt.io.resolver import current_sandbox, resolver_for
+from patopt.jobs.patterns_option import commit_set
 from patopt.reports import sequence as sequence_report
 from patopt.sequencing.balance import balance_search, weight_margin
-from patopt.sequencing.blades import read_blades
+from patopt.sequencing.blades import (
+    ORDERS_OF_MAGNITUDE,
+    check_plausible,
+    check_weights,
+    read_blades,
+)
 from patopt.sequencing.remove import check_remove, remove_blades
 from patopt.sequencing.replace import check_replace, read_spares, replace
 from patopt.sequencing.search import sequence
@@ -60,6 +80,7 @@ _KEYS = (
     "effort",
     "worst",
     "max_moves",
+    "accept_outliers",
 )
 
 
@@ -77,6 +98,7 @@ class SequenceSettings:
     effort: float = 1.0
     worst: bool = False
     max_moves: int = 4
+    accept_outliers: bool = False
 
 
 def parse_sequence(section) -> SequenceSettings:
@@ -110,6 +132,7 @@ def parse_sequence(section) -> SequenceSettings:
     need("effort", lambda v: is_number(v) and v > 0, "a number > 0")
     need("worst", lambda v: isinstance(v, bool), "true or false")
     need("max_moves", lambda v: is_int(v, 0), "an integer >= 0 (blades that may move)")
+    need("accept_outliers", lambda v: isinstance(v, bool), "true or false")
     return SequenceSettings(
         nominal_frequency=s.get("nominal_frequency"),
         moment_weight_unit=s.get("moment_weight_unit", "g*mm"),
@@ -121,6 +144,7 @@ def parse_sequence(section) -> SequenceSettings:
         effort=float(s.get("effort", 1.0)),
         worst=bool(s.get("worst", False)),
         max_moves=int(s.get("max_moves", 4)),
+        accept_outliers=bool(s.get("accept_outliers", False)),
     )
 
 
@@ -158,6 +182,19 @@ def sequence_objective(section, settings: SequenceSettings):
     return parse_objective(section, default_seed=settings.seed)
 
 
+def plausible(blades, spares, settings) -> None:
+    """The plausibility checks of the blade data (and of the spares against the disc),
+    unless ``[sequence] accept_outliers``; ConfigError naming file, line, column and the
+    likely cause (see :func:`patopt.sequencing.blades.check_plausible`)."""
+    if settings.accept_outliers:
+        return
+    check_plausible(blades)
+    mag = settings.disc_unbalance[0]
+    check_weights(blades, settings.balance_limit, mag, settings.moment_weight_unit)
+    if spares is not None:
+        check_plausible(spares, reference=blades)
+
+
 def _check_limit(blades, settings):
     """The balance limit is reachable (fast balance-only search), else ConfigError."""
 
@@ -184,10 +221,18 @@ def _check_limit(blades, settings):
     disc = mag * np.exp(1j * np.deg2rad(ang))
     _, best = balance_search(blades.weights, base, disc, movable, restarts=8, seed=0)
     if best > lim - margin:
+        far = best > ORDERS_OF_MAGNITUDE * lim
         raise ConfigError(
             f"[sequence] balance_limit: {lim:g} {unit} is unreachable for {blades.source}: the "
             f"best balanced order found has |U| = {best:.4g} {unit}"
             + (f" (and the weight-uncertainty margin is {margin:.4g})" if margin else "")
+            + (
+                f", more than {ORDERS_OF_MAGNITUDE:g} times the limit: the moment weights "
+                "and the limit are likely in different units (g*mm weights against a kg*m "
+                "limit?)"
+                if far
+                else ""
+            )
         )
 
 
@@ -198,14 +243,18 @@ def prepare(cfg, options, base_dir):
     if not options.get("blades"):
         raise ConfigError("--blades: missing (the measured blade CSV)")
     blades = read_blades(
-        resolve(base_dir, options["blades"]),
+        options["blades"],
         cfg.model.n_blades,
         nominal_frequency=settings.nominal_frequency,
+        base=base_dir,
+        where="--blades",
     )
     worst = bool(options.get("worst")) or settings.worst
     spares = None
     if options.get("spares"):
-        spares = read_spares(resolve(base_dir, options["spares"]), blades, settings)
+        spares = read_spares(options["spares"], blades, settings, base=base_dir, where="--replace")
+    plausible(blades, spares, settings)
+    if spares is not None:
         check_replace(blades, spares, settings)
     else:
         _check_limit(blades, settings)
@@ -213,7 +262,7 @@ def prepare(cfg, options, base_dir):
 
     def run(job, out_dir, progress, cancel):
 
-        out = Path(out_dir) if out_dir is not None else job.config.output_directory
+        out = _out_folder(job, out_dir)  # checked before the search
         common = dict(
             objective=objective,
             band=cfg.band,
@@ -235,13 +284,19 @@ def prepare(cfg, options, base_dir):
             result = replace(cfg.model, blades, spares, cfg.engine_orders, **common)
         else:
             result = sequence(cfg.model, blades, cfg.engine_orders, worst=worst, **common)
-        data = result.to_dict()
-        data["config"] = str(cfg.path) if cfg.path is not None else None
-        data["blades"] = str(options["blades"])
-        out.mkdir(parents=True, exist_ok=True)
-        write_outputs(out, data, blades)
-        write_json_atomic(out / "sequence.json", data)
-        progress(1.0, f"sequence: wrote {out}")
+        data = sheet_data(result, cfg, options)
+        complete = bool(data.get("complete", True))
+        saved = commit_set(
+            cfg,
+            out,
+            "sequence",
+            lambda outset: write_outputs(outset, data),
+            complete=complete,
+            seed=settings.seed,
+            stopped="search interrupted: the best balanced order so far",
+        )
+        data["saved"] = saved
+        progress(1.0, f"sequence: saved {saved}")
         return data
 
     return run
@@ -259,12 +314,46 @@ def _removed(options, spares, blades) -> list:
     return remove
 
 
-def write_outputs(out: Path, data: dict, blades) -> None:
-    """sequence.csv, sequence.md and sequence.png (sequence.json is written by the job)."""
+def _out_folder(job, out_dir) -> Path:
+    """The output folder, checked writable before any computing."""
+    if out_dir is not None:
+        return check_output_directory(Path(out_dir), "--output")
+    return check_output_directory(job.config.output_directory, "[output] directory")
 
-    rows = sequence_report.build_sheet(data)
-    csv = ["slot,serial,deviation,moment_weight"]
-    csv += [f"{j},{s},{d:.8g},{w:.8g}" for j, s, d, w, _ in rows]
-    write_text_atomic(out / "sequence.csv", "\n".join(csv) + "\n")
-    write_text_atomic(out / "sequence.md", sequence_report.markdown(data))
-    sequence_report.plot(out / "sequence.png", data)
+
+def _shown(path) -> str | None:
+    """A file name as results may show it (job-relative in the service)."""
+    if path is None:
+        return None
+    return resolver_for(None).show(path) if current_sandbox() is not None else str(path)
+
+
+def sheet_data(result, cfg, options) -> dict:
+    """``sequence.json``: the result, the slot convention and ``slots`` (from 1)."""
+    data = result.to_dict()
+    data["config"] = _shown(cfg.path)
+    data["blades"] = _shown(options["blades"])
+    data["slot_convention"] = dict(sequence_report.SLOT_CONVENTION)
+    data["slots"] = sequence_report.slots(data)
+    return data
+
+
+def write_outputs(outset, data: dict) -> list:
+    """sequence.csv, sequence.json, sequence.md and sequence.png into the output set.
+
+    Parameters
+    ----------
+    outset : patopt.io.outputs.OutputSet
+    data : dict
+        :func:`sheet_data`.
+
+    Returns
+    -------
+    list of str
+        The names written.
+    """
+    outset.text("sequence.csv", sequence_report.csv_text(data))
+    outset.json("sequence.json", data)
+    outset.text("sequence.md", sequence_report.markdown(data))
+    sequence_report.plot(outset.path("sequence.png"), data)
+    return ["sequence.csv", "sequence.json", "sequence.md", "sequence.png"]

@@ -1,18 +1,108 @@
-"""The build sheet: ``sequence.md``, ``sequence.png`` and the lines ``patopt sequence`` prints."""
+"""The build sheet: ``sequence.csv``, ``sequence.md``, ``sequence.png`` and the lines
+``patopt sequence`` prints.
+
+One slot convention everywhere (:data:`SLOT_CONVENTION`): slots are numbered 1..N, slot 1
+at the reference mark at the top (12 o'clock), counted clockwise viewed from the front
+of the engine (looking aft); a slot's angle and the unbalance angle are in degrees
+clockwise from slot 1.
+"""
 
 from __future__ import annotations
 
+import csv
+import io
+import math
+
 import numpy as np
+
+__all__ = [
+    "SLOT_CONVENTION",
+    "CONVENTION_TEXT",
+    "build_sheet",
+    "slots",
+    "csv_text",
+    "spreadsheet_cell",
+    "md_cell",
+    "markdown",
+    "plot",
+    "summary_lines",
+]
+
+#: How slots are numbered in every file (``sequence.json`` ``slot_convention``).
+SLOT_CONVENTION = {
+    "first": 1,
+    "reference": "slot 1 at the reference mark, at the top (12 o'clock)",
+    "direction": "clockwise from front",
+}
+
+#: The convention in one line (sequence.csv's first line, sequence.md).
+CONVENTION_TEXT = (
+    "slots 1..N: slot 1 at the reference mark at the top (12 o'clock); counted clockwise "
+    "viewed from the front of the engine (looking aft); angles in degrees clockwise from slot 1"
+)
 
 
 def build_sheet(data) -> list:
+    """The build sheet rows ``(slot, serial, deviation, moment_weight, angle_deg)``;
+    ``slot`` from 1, ``angle_deg`` clockwise from slot 1 (viewed from the front)."""
     n = len(data["order"])
     return [
-        (j, s, d, w, 360.0 * j / n)
+        (j + 1, s, d, w, 360.0 * j / n)
         for j, (s, d, w) in enumerate(
             zip(data["order"], data["deviations"], data["moment_weights"])
         )
     ]
+
+
+def slots(data) -> list:
+    """``sequence.json`` ``slots``: one dict per slot, ``slot`` from 1 (see
+    :data:`SLOT_CONVENTION`), ``serial``, ``angle_deg``, ``deviation`` (fraction) and
+    ``moment_weight`` (the config's unit)."""
+    return [
+        {"slot": j, "serial": s, "angle_deg": a, "deviation": d, "moment_weight": w}
+        for j, s, d, w, a in build_sheet(data)
+    ]
+
+
+def _is_number(text: str) -> bool:
+    try:
+        return math.isfinite(float(text))
+    except ValueError:
+        return False
+
+
+def spreadsheet_cell(value) -> str:
+    """A CSV cell a spreadsheet shows as text, never runs: a text cell starting with
+    ``= + - @``, a tab or a carriage return gets a leading ``'``; numbers (``-0.5``)
+    stay numbers."""
+    text = value if isinstance(value, str) else format(value, ".8g")
+    if text and text[0] in "=+-@\t\r" and not _is_number(text):
+        return "'" + text
+    return text
+
+
+def csv_text(data) -> str:
+    """``sequence.csv``: a first line stating the slot convention, then
+    ``slot, serial, deviation, moment_weight, angle_deg`` through the ``csv`` module
+    (quoted where needed; formula-like cells neutralised by :func:`spreadsheet_cell`)."""
+    buf = io.StringIO()
+    buf.write(f"# {CONVENTION_TEXT}\n")
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["slot", "serial", "deviation", "moment_weight", "angle_deg"])
+    for j, s, d, w, a in build_sheet(data):
+        writer.writerow(
+            [str(j), spreadsheet_cell(s), spreadsheet_cell(d), spreadsheet_cell(w), f"{a:.6g}"]
+        )
+    return buf.getvalue()
+
+
+def md_cell(value) -> str:
+    """Text safe in a Markdown table cell: ``\\``, ``|`` and backticks escaped, ``<``
+    as ``&lt;``, line breaks as spaces."""
+    text = str(value)
+    text = text.replace("\\", "\\\\").replace("|", "\\|").replace("`", "\\`")
+    text = text.replace("<", "&lt;")
+    return " ".join(text.splitlines())
 
 
 def _fig_line(name, f, unit):
@@ -114,7 +204,7 @@ def why_lines(data) -> list:
             "discs the searched order responds less than the balance-only one."
         )
     top = ", ".join(
-        f"slot {t['slot']} ({t['serial']}: {t['sensitivity']:+.3g} per unit deviation)"
+        f"slot {t['slot']} ({md_cell(t['serial'])}: {t['sensitivity']:+.3g} per unit deviation)"
         for t in w["top_slots"]
     )
     lines.append(f"- The blades that matter most (objective sensitivity): {top}.")
@@ -136,21 +226,24 @@ def markdown(data) -> str:
         "# Blade-assembly build sheet",
         "",
         *_label(data),
-        f"- blades: `{data.get('blades')}`; config: `{data.get('config')}`",
+        f"- blades: {md_cell(data.get('blades'))}; config: {md_cell(data.get('config'))}",
         f"- objective: {data['objective_name']} (max over EOs "
         f"{', '.join(str(e) for e in data['engine_orders'])})",
         f"- balance limit: {'none' if lim is None else f'{lim:g} {unit}'}; residual unbalance "
-        f"{data['unbalance']:.4g} {unit} at {data['unbalance_angle_deg']:.1f} deg",
+        f"{data['unbalance']:.4g} {unit} at {data['unbalance_angle_deg']:.1f} deg (clockwise "
+        "from slot 1, viewed from the front)",
         f"- symmetries exploited: {', '.join(data['symmetries']) or 'none'}; "
         f"{data['evaluations']} distinct orders evaluated; seed {data['seed']}, "
         f"effort {data['effort']:g}" + ("" if data["complete"] else "; **search interrupted**"),
         _method_line(data),
         "",
-        "| slot | angle (deg) | serial | deviation (%) | moment weight (" + unit + ") |",
+        f"Slots: {CONVENTION_TEXT}.",
+        "",
+        "| slot | angle (deg) | serial | deviation (%) | moment weight (" + md_cell(unit) + ") |",
         "|---:|---:|---|---:|---:|",
     ]
     for j, s, d, w, a in build_sheet(data):
-        lines.append(f"| {j} | {a:.1f} | {s} | {100 * d:+.3f} | {w:.1f} |")
+        lines.append(f"| {j} | {a:.1f} | {md_cell(s)} | {100 * d:+.3f} | {w:.1f} |")
     lines += [
         "",
         "## Figures",
@@ -187,13 +280,22 @@ def markdown(data) -> str:
         for i, o in enumerate(data["replace"]["options"]):
             lines.append(
                 f"| {i} | {o['moved']} | {o['objective']:.4f} | {o['unbalance']:.4g} | "
-                f"{o['description']} |"
+                f"{md_cell(o['description'])} |"
             )
     return "\n".join(lines) + "\n"
 
 
+def _orient(ax) -> None:
+    """Slot 1 at the top, slots clockwise (the disc viewed from the front)."""
+    ax.set_theta_zero_location("N")
+    ax.set_theta_direction(-1)
+
+
 def plot(path, data) -> None:
-    """Polar plot: deviation per slot; the unbalance vectors and the limit circle."""
+    """Polar plots drawn in the slot convention (:data:`SLOT_CONVENTION`): slot 1 at the
+    top, slots clockwise as viewed from the front; left, the deviation per slot with the
+    slot number and serial at each slot; right, the residual unbalance vector (magnitude
+    in the moment-weight unit, angle in degrees clockwise from slot 1) and the limit."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -202,38 +304,77 @@ def plot(path, data) -> None:
     n = len(data["order"])
     theta = 2 * np.pi * np.arange(n) / n
     dev = 100 * np.array(data["deviations"])
-    fig = plt.figure(figsize=(11, 5.2))
-    ax = fig.add_subplot(1, 2, 1, projection="polar")
-    r0 = max(float(np.abs(dev).max()), 1e-3) * 1.5
+    size = 8 if n <= 30 else 6 if n <= 60 else 4
+    longest = max(len(f"{n}: {s}") for s in data["order"])
+    room = longest * size * 0.62 / 72 + 0.4  # inches of label outside the rim
+    disc = 5.5  # the disc's diameter, inches
+    left_w = disc + 2 * room
+    width, height = left_w + 7.0, max(disc + 2 * room + 1.2, 7.5)
+    fig = plt.figure(figsize=(width, height))
+    ax = fig.add_axes(
+        [room / width, (room + 0.2) / height, disc / width, disc / height], projection="polar"
+    )
+    _orient(ax)
+    span = max(float(np.abs(dev).max()), 1e-3)
+    r0 = span * 1.5
     colors = np.where(dev >= 0, "tab:red", "tab:blue")
     ax.bar(theta, dev, width=2 * np.pi / n * 0.8, bottom=r0, color=colors, alpha=0.8)
     ax.plot(np.linspace(0, 2 * np.pi, 200), np.full(200, r0), "k-", lw=0.6)
-    if n <= 60:
-        for t, s in zip(theta, data["order"]):
-            ax.text(t, r0 + np.abs(dev).max() * 1.15, s, fontsize=5, ha="center", va="center")
+    for k, (t, s) in enumerate(zip(theta, data["order"])):
+        deg = float(np.rad2deg(t))
+        right = deg < 180  # text runs outwards from the rim, upright on both halves
+        ax.text(
+            t, r0 + span * 1.08, f"{k + 1}: {s}", fontsize=size,
+            ha="left" if right else "right", va="center",
+            rotation=(90 - deg) if right else (270 - deg), rotation_mode="anchor",
+            clip_on=False,
+        )  # fmt: skip
+    ax.set_rlim(0, r0 + span * 1.05)
+    ax.set_xticks([])
     ax.set_yticklabels([])
-    ax.set_title("deviation per slot (%; red above, blue below nominal)", fontsize=9)
-    ax2 = fig.add_subplot(1, 2, 2, projection="polar")
+    ax.set_title(
+        "deviation per slot (%; red above, blue below nominal), slot number: serial\n"
+        "slot 1 at the reference mark at the top; clockwise viewed from the front (looking aft)",
+        fontsize=9,
+        pad=room * 72 + 8,
+    )
+    ax2 = fig.add_axes(
+        [(left_w + 0.8) / width, 1.6 / height, 5.4 / width, 5.4 / height], projection="polar"
+    )
+    _orient(ax2)
     unit = data["moment_weight_unit"]
-    vecs = [("recommended", data["unbalance"], data["unbalance_angle_deg"], "tab:green")]
-    rmax = data["unbalance"]
+    mag, ang = data["unbalance"], data["unbalance_angle_deg"]
     lim = data["balance_limit"]
+    rmax = mag if lim is None else max(mag, lim)
+    rmax = rmax if rmax > 0 else 1.0
     if lim is not None:
-        ax2.plot(np.linspace(0, 2 * np.pi, 200), np.full(200, lim), "r--", lw=1, label="limit")
-        rmax = max(rmax, lim)
-    for name, mag, ang, c in vecs:
-        ax2.annotate(
-            "",
-            xy=(np.deg2rad(ang), mag),
-            xytext=(0, 0),
-            arrowprops=dict(arrowstyle="->", color=c, lw=2),
-        )
-        ax2.plot([], [], color=c, label=f"{name} |U| = {mag:.3g} {unit}")
-    ax2.set_rlim(0, rmax * 1.15 if rmax > 0 else 1)
-    ax2.legend(loc="lower left", fontsize=7, bbox_to_anchor=(-0.1, -0.15))
-    ax2.set_title(f"residual unbalance ({unit})", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+        ax2.plot(
+            np.linspace(0, 2 * np.pi, 200), np.full(200, lim), "r--", lw=1,
+            label=f"limit {lim:g} {unit}",
+        )  # fmt: skip
+    drawn = max(mag, 0.3 * rmax)  # a vector far inside the limit is drawn longer
+    scale = "" if drawn == mag else " (arrow not to scale)"
+    ax2.annotate(
+        "",
+        xy=(np.deg2rad(ang), drawn),
+        xytext=(0, 0),
+        arrowprops=dict(arrowstyle="->", color="tab:green", lw=2),
+    )
+    label = f"|U| = {mag:.3g} {unit} at {ang:.1f} deg{scale}"
+    if not scale:
+        ax2.text(np.deg2rad(ang), drawn * 1.05, f"{mag:.3g} {unit}", fontsize=8, color="tab:green")
+    ax2.plot([], [], color="tab:green", label=f"residual unbalance {label}")
+    ax2.set_xticks(np.deg2rad(np.arange(0, 360, 45)))
+    ax2.set_xticklabels(["0 deg (slot 1)"] + [f"{d} deg" for d in range(45, 360, 45)], fontsize=7)
+    ax2.set_rlim(0, rmax * 1.15)
+    ax2.legend(loc="upper left", fontsize=8, bbox_to_anchor=(-0.15, -0.04))
+    ax2.set_title(
+        f"residual unbalance ({unit}); angle in degrees clockwise from slot 1\n"
+        "viewed from the front",
+        fontsize=9,
+        pad=24,
+    )
+    fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
@@ -263,8 +404,8 @@ def summary_lines(data) -> list:
     b = data["baselines"]
     lim = data["balance_limit"]
     lines.append(
-        f"recommended order (slot 0 first): {' '.join(data['order'])}"
-        + ("" if data["complete"] else "  [interrupted: best so far]")
+        f"recommended order (slot 1 at the reference mark first, clockwise from the front): "
+        f"{' '.join(data['order'])}" + ("" if data["complete"] else "  [interrupted: best so far]")
     )
     lines.append(
         f"objective {data['objective']:.4f}, nominal AF "

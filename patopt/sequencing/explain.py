@@ -78,7 +78,7 @@ def explain(p, order, serials, top: int = 5) -> dict:
     -------
     dict
         ``sensitivity`` (by slot, objective per unit deviation), ``top_slots`` (the
-        ``top`` largest by magnitude: slot, serial, sensitivity), ``patterns``
+        ``top`` largest by magnitude: slot numbered from 1, serial, sensitivity), ``patterns``
         (correlations by name) and ``nearest_pattern`` (name and correlation).
     """
     order = np.asarray(order)
@@ -92,7 +92,7 @@ def explain(p, order, serials, top: int = 5) -> dict:
     return {
         "sensitivity": [float(s) for s in sens],
         "top_slots": [
-            {"slot": int(j), "serial": serials[order[j]], "sensitivity": float(sens[j])}
+            {"slot": int(j) + 1, "serial": serials[order[j]], "sensitivity": float(sens[j])}
             for j in idx
         ],
         "patterns": pats,

@@ -53,13 +53,13 @@ def check_remove(blades, spares, remove) -> list:
 def _moves(disc: _Disc, order, removed_slots) -> list:
     """What the fitter does to go from the assembled disc to ``order``."""
     cur, ser = disc.current, disc.serials
-    out = [f"take out {ser[cur[s]]} (slot {s})" for s in removed_slots]
+    out = [f"take out {ser[cur[s]]} (slot {s + 1})" for s in removed_slots]
     slot_of = {b: j for j, b in enumerate(cur)}
     for j, b in enumerate(order):
         if b >= disc.n:
-            out.append(f"install spare {ser[b]} in slot {j}")
+            out.append(f"install spare {ser[b]} in slot {j + 1}")
         elif slot_of[b] != j:
-            out.append(f"move {ser[b]} from slot {slot_of[b]} to slot {j}")
+            out.append(f"move {ser[b]} from slot {slot_of[b] + 1} to slot {j + 1}")
     return out
 
 

@@ -34,9 +34,11 @@ __all__ = ["read_spares", "check_replace", "replace", "NEAR_BEST"]
 NEAR_BEST = 0.01
 
 
-def read_spares(path, blades: BladeSet, settings) -> BladeSet:
-    """Read the spares CSV with the same frequency reference as the disc's blades."""
-    spares = read_blades(path, None, nominal_frequency=blades.nominal_frequency)
+def read_spares(path, blades: BladeSet, settings, *, base=None, where="spares file") -> BladeSet:
+    """Read the spares CSV, given the way the disc's blades are (frequencies or
+    deviations), frequencies measured against the disc's reference frequency (never the
+    spares' own mean); ``base`` and ``where`` as in :func:`read_blades`."""
+    spares = read_blades(path, None, reference=blades, base=base, where=where)
     if (spares.fixed_slots >= 0).any():
         raise ConfigError(f"{spares.source}: spares have no fixed_slot (they are not installed)")
     return spares
@@ -93,14 +95,14 @@ class _Disc:
             self.nom_cache[key] = self.f.nominal(o)[0]
         nom = self.nom_cache[key]
         cur, ser, sp = self.current, self.serials, self.spare_serials
-        desc = "; ".join(f"slot {s}: {ser[cur[s]]} -> spare {sp[q]}" for s, q in opt)
+        desc = "; ".join(f"slot {s + 1}: {ser[cur[s]]} -> spare {sp[q]}" for s, q in opt)
         u = self.u(o)
         return {
             "description": desc or "no change",
             "moved": len(opt),
             "removed": [ser[cur[s]] for s, _ in opt],
             "installed": [sp[q] for _, q in opt],
-            "slots": [int(s) for s, _ in opt],
+            "slots": [int(s) + 1 for s, _ in opt],  # numbered from 1, as in the files
             "order": [ser[i] for i in o],
             "objective": float(val),
             "nominal_amplification": {str(e): float(x) for e, x in zip(self.eos, nom)},
