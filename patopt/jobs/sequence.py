@@ -293,7 +293,7 @@ def prepare(cfg, options, base_dir):
             lambda outset: write_outputs(outset, data),
             complete=complete,
             seed=settings.seed,
-            stopped="search interrupted: the best balanced order so far",
+            stopped="the search was interrupted; the order is the best balanced one so far",
         )
         data["saved"] = saved
         progress(1.0, f"sequence: saved {saved}")
