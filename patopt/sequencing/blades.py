@@ -214,7 +214,10 @@ def _parse_rows(rows, value_col, source):
         if value_col == "frequency" and v <= 0:
             raise ConfigError(f"{where}, column frequency: must be > 0, got {_q(v)}")
         if value_col == "deviation" and v <= -1:
-            raise ConfigError(f"{where}, column deviation: must be > -1 (a fraction), got {_q(v)}")
+            raise ConfigError(
+                f"{where}, column deviation: must be > -1 (a fraction: -0.01 for -1 %; "
+                f"percent given?), got {_q(v)}"
+            )
         values.append(v)
         if has_w:
             w = _number((row.get("moment_weight") or "").strip(), f"{where}, column moment_weight")
@@ -349,6 +352,23 @@ def _lines(text: str):
     return out
 
 
+def _check_raw(source, lines) -> None:
+    """Control characters anywhere in the data lines, before the CSV parser sees them
+    (a carriage return inside a line would stop it); the column counted by commas."""
+    names = None
+    for line_no, line in lines:
+        k = _control(line)
+        if names is None:
+            names = [h.strip() for h in line.split(",")]
+        if k >= 0:
+            col = line[:k].count(",")
+            name = names[col] if line_no != lines[0][0] and col < len(names) else col + 1
+            raise ConfigError(
+                f"{source} line {line_no}, column {name}: a control character "
+                f"(U+{ord(line[k]):04X}) in the cell; serials and numbers must be printable text"
+            )
+
+
 def _check_cells(source, line_no, header, cells) -> None:
     for name, cell in zip(header, cells):
         k = _control(cell)
@@ -402,6 +422,7 @@ def read_blades(
     lines = _lines(text)
     if not lines:
         raise ConfigError(f"{source}: empty (need a header line and one row per blade)")
+    _check_raw(source, lines)
     try:
         parsed = list(csv.reader([line for _, line in lines], strict=True))
     except csv.Error as exc:
