@@ -58,7 +58,8 @@ MAX_MOMENT_WEIGHT = 1e15
 #: A blade frequency further than this fraction from the set's median is refused as a
 #: likely unit mix-up (unless ``[sequence] accept_outliers``).
 OUTLIER = 0.20
-#: The largest plausible |deviation| (a fraction): beyond it, likely percent or a typo.
+#: The largest plausible absolute deviation (a fraction): beyond it, likely percent or a
+#: typo.
 MAX_DEVIATION = 0.50
 #: A balance limit this many times larger than any order's unbalance (or smaller than
 #: the best found) is a likely unit mix-up of the weights or of the limit.
@@ -486,8 +487,8 @@ def check_plausible(blades: BladeSet, reference: BladeSet | None = None) -> None
     - a frequency more than :data:`OUTLIER` (20 %) from the set's median (for spares:
       the disc's median), with the likely cause by its ratio (about 1000: kHz among Hz;
       about 2 pi: rad/s among Hz; about 60: cycles per minute);
-    - a deviation beyond +-:data:`MAX_DEVIATION` (50 %), or every nonzero |deviation|
-      between 0.5 and 50 (likely percent: 1.0 for 1 %);
+    - a deviation beyond +-50 % (:data:`MAX_DEVIATION`), or every nonzero absolute
+      deviation between 0.5 and 50 (likely percent: 1.0 for 1 %);
     - deviations from ``[sequence] nominal_frequency`` beyond +-50 % (nominal_frequency
       in another unit?).
 
