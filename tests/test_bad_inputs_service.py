@@ -387,6 +387,11 @@ def _sequence_cases(world):
         "too-few": good[:3],
         "duplicate-serial": [("B0", f, w) for _, f, w in good],
         "negative-frequency": [(s, -f, w) for s, f, w in good],
+        # plausibility (422 naming the file and the likely cause)
+        "khz-among-hz": [(s, f * (1000 if i == 2 else 1), w) for i, (s, f, w) in enumerate(good)],
+        "rads-among-hz": [(s, f * (6.28 if i == 4 else 1), w) for i, (s, f, w) in enumerate(good)],
+        "kg-m-weights": [(s, f, w * 1e-6) for s, f, w in good],
+        "nul-serial": [(s + ("\x00" if i == 1 else ""), f, w) for i, (s, f, w) in enumerate(good)],
     }
     for k, rows in bad_files.items():
         body = {"command": "sequence", "config": cfg, "files": {"blades.csv": _blades(rows)}}

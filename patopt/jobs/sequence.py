@@ -221,7 +221,7 @@ def _check_limit(blades, settings):
     disc = mag * np.exp(1j * np.deg2rad(ang))
     _, best = balance_search(blades.weights, base, disc, movable, restarts=8, seed=0)
     if best > lim - margin:
-        far = best > ORDERS_OF_MAGNITUDE * lim
+        far = lim > 0 and best > ORDERS_OF_MAGNITUDE * lim
         raise ConfigError(
             f"[sequence] balance_limit: {lim:g} {unit} is unreachable for {blades.source}: the "
             f"best balanced order found has |U| = {best:.4g} {unit}"
