@@ -25,17 +25,20 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse, Response
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, Field
-from sqlalchemy import delete, func, insert, select, update
+from sqlalchemy import delete, func, insert, or_, select, update
 from sqlalchemy.exc import IntegrityError
 
 from patopt import __version__
-from patopt.config import ConfigError
+from patopt.config import ConfigError, tomllib
 from patopt.io.resolver import sandbox
 from patopt.jobs import COMMANDS, prepare
-from patopt.service.db import JOBS, STATUSES, new_id
+from patopt.service.db import JOBS, LABEL_CHARS, STATUSES, new_id
 from patopt.service.inputs import (
     FILE_OPTIONS,
     check_file_name,
+    check_file_names,
+    check_idempotency_key,
+    check_label,
     decode_files,
     job_options,
     parse_config_input,
@@ -45,6 +48,8 @@ from patopt.service.inputs import (
 from patopt.service.worker import job_paths
 
 STATIC = Path(__file__).parent / "static"
+#: the most jobs one page of the jobs list holds
+MAX_PAGE = 1000
 JSON = "application/json"
 
 
@@ -82,6 +87,17 @@ class SubmitRequest(BaseModel):
         default_factory=dict,
         description="the CLI's flags by name (n_trials, workers, worst, ...); the file flags "
         "map to the fixed keys deviations.csv, blades.csv, spares.csv",
+    )
+    label: str | None = Field(
+        default=None,
+        description=f"the job's name in the jobs list, e.g. the disc or engine serial (at most "
+        f"{LABEL_CHARS} characters, no control characters)",
+        examples=["disc 4711-B"],
+    )
+    file_names: dict[str, str] = Field(
+        default_factory=dict,
+        description="the uploaded files' own names, by key, shown in the jobs list and on "
+        'the build sheet: {"blades.csv": "disc4711_blades.csv"}',
     )
 
 
@@ -232,6 +248,7 @@ def _progress(row) -> dict:
     return {
         "fraction": row.fraction,
         "eta_seconds": row.eta_seconds,
+        "phase": row.phase,
         "lines": json.loads(row.lines or "[]"),
     }
 
@@ -248,6 +265,10 @@ def _summary(row) -> dict:
         "finished_at": row.finished_at,
         "attempts": row.attempts,
         "worker": row.worker,
+        "label": row.label,
+        "inputs": json.loads(row.inputs) if row.inputs else None,
+        # a cancelled (or failed) job that handed back what it had: the best so far
+        "partial": row.status != "succeeded" and row.result is not None,
     }
 
 
@@ -303,6 +324,7 @@ def create_app(settings: Settings) -> FastAPI:
         return JSONResponse({"detail": f"{loc}: {first.get('msg', 'invalid')}"}, 422)
 
     _submit_routes(app, ctx)
+    _list_routes(app, ctx)
     _job_routes(app, ctx)
     _file_routes(app, ctx)
     _server_routes(app, ctx)
@@ -320,7 +342,7 @@ def _submit_routes(app, ctx: _Context):
     @app.post("/api/v1/jobs", status_code=201, tags=["jobs"], summary="Submit a job")
     def submit(
         body: SubmitRequest,
-        idempotency_key: str | None = Header(default=None, max_length=200),
+        idempotency_key: str | None = Header(default=None),
     ):
         """Validate the job as the CLI would (422 with its one-line message), store its
         files in its own directory and queue it. With an ``Idempotency-Key`` header, a
@@ -334,7 +356,8 @@ def _submit_routes(app, ctx: _Context):
         server_config: str | None = Form(default=None),
         options: str = Form(default="{}"),
         files: list[UploadFile] = File(default_factory=list),  # noqa: B008
-        idempotency_key: str | None = Header(default=None, max_length=200),
+        label: str | None = Form(default=None),
+        idempotency_key: str | None = Header(default=None),
     ):
         """The same as ``POST /jobs`` from a multipart form (``curl -F command=evaluate
         -F config=@x.toml -F files=@deviations.csv``): files keep their file names, the
@@ -358,6 +381,7 @@ def _submit_routes(app, ctx: _Context):
             server_config=server_config,
             files=uploads,
             options=opts,
+            label=label,
         )
         return await run_in_threadpool(_submit, ctx, body, idempotency_key)
 
@@ -391,16 +415,26 @@ def _request_parts(ctx: _Context, body: SubmitRequest):
         raw = parse_config_input(body.config)
     raw = sanitize_config(raw)
     options = job_options(body.command, body.options, files)
-    return raw, files, options
+    names = check_file_names(body.file_names, body.files)
+    inputs = {
+        "config": body.server_config,
+        "files": {name: names.get(name, name) for name in sorted(body.files)},
+    }
+    return raw, files, options, inputs
 
 
 def _submit(ctx: _Context, body: SubmitRequest, idempotency_key):
+    try:
+        idempotency_key = check_idempotency_key(idempotency_key)
+        body.label = check_label(body.label, limit=LABEL_CHARS)
+    except ConfigError as exc:
+        raise _fail(exc) from None
     digest = _digest(body)
     earlier = _earlier_job(ctx, idempotency_key, digest)
     if earlier is not None:
         return {"id": earlier}
     try:
-        raw, files, options = _request_parts(ctx, body)
+        raw, files, options, inputs = _request_parts(ctx, body)
     except ConfigError as exc:
         raise _fail(exc) from None
     job_id = new_id()
@@ -423,13 +457,14 @@ def _submit(ctx: _Context, body: SubmitRequest, idempotency_key):
                 "config: the inputs could not be validated (values out of the range that can "
                 f"be computed?): {type(exc).__name__}",
             ) from None
-        return {"id": _insert(ctx, job_id, body, raw, options, idempotency_key, digest)}
+        job = {"raw": raw, "options": options, "inputs": inputs}
+        return {"id": _insert(ctx, job_id, body, job, idempotency_key, digest)}
     except BaseException:
         shutil.rmtree(in_dir.parent, ignore_errors=True)
         raise
 
 
-def _insert(ctx: _Context, job_id, body, raw, options, idempotency_key, digest) -> str:
+def _insert(ctx: _Context, job_id, body, job: dict, idempotency_key, digest) -> str:
     """Queue the job; the id of the job stored (the first one if its key raced)."""
     try:
         with ctx.engine.begin() as conn:
@@ -438,8 +473,10 @@ def _insert(ctx: _Context, job_id, body, raw, options, idempotency_key, digest) 
                     id=job_id,
                     command=body.command,
                     status="queued",
-                    config=json.dumps(raw, default=str),
-                    options=json.dumps(options),
+                    config=json.dumps(job["raw"], default=str),
+                    options=json.dumps(job["options"]),
+                    label=body.label,
+                    inputs=json.dumps(job["inputs"], ensure_ascii=False),
                     idempotency_key=idempotency_key or None,
                     request_digest=digest,
                     created_at=time.time(),
@@ -464,27 +501,67 @@ def _insert(ctx: _Context, job_id, body, raw, options, idempotency_key, digest) 
 # -- jobs ------------------------------------------------------------------------------
 
 
-def _job_routes(app, ctx: _Context):
+def _matches(q: str):
+    """Jobs whose label, id, command or inputs contain ``q`` (case-insensitive)."""
+    pattern = q.lower().replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
+    cols = (JOBS.c.label, JOBS.c.id, JOBS.c.command, JOBS.c.inputs)
+    return or_(*(func.lower(func.coalesce(c, "")).like(f"%{pattern}%", escape="\\") for c in cols))
+
+
+def _list_routes(app, ctx: _Context):
     @app.get("/api/v1/jobs", tags=["jobs"], summary="List jobs")
     def list_jobs(
         command: str | None = None,
         status: str | None = Query(default=None, description=" | ".join(STATUSES)),
-        limit: int = Query(default=200, ge=1, le=10_000),
+        q: str | None = Query(
+            default=None,
+            max_length=LABEL_CHARS,
+            description="only jobs whose label, id, command or input file names contain this "
+            "text (case-insensitive)",
+        ),
+        limit: int = Query(default=50, ge=1, le=MAX_PAGE, description="jobs per page"),
+        offset: int = Query(default=0, ge=0, le=10**9, description="jobs to skip (newest first)"),
     ):
+        """The newest jobs first, a page at a time: ``total`` is the number of jobs that
+        match, ``next_offset`` the offset of the next page (None on the last)."""
         if status is not None and status not in STATUSES:
             raise HTTPException(422, f"status: got {status!r}; allowed: {', '.join(STATUSES)}")
-        q = select(JOBS).order_by(JOBS.c.created_at.desc()).limit(limit)
+        try:
+            q = check_label(q, "q", limit=LABEL_CHARS)
+        except ConfigError as exc:
+            raise _fail(exc) from None
+        where = []
         if command:
-            q = q.where(JOBS.c.command == command)
+            where.append(JOBS.c.command == command)
         if status:
-            q = q.where(JOBS.c.status == status)
+            where.append(JOBS.c.status == status)
+        if q:
+            where.append(_matches(q))
+        page = (
+            select(JOBS)
+            .where(*where)
+            .order_by(JOBS.c.created_at.desc(), JOBS.c.id)
+            .limit(limit)
+            .offset(offset)
+        )
         with ctx.engine.connect() as conn:
-            rows = conn.execute(q).all()
+            rows = conn.execute(page).all()
+            total = conn.execute(select(func.count()).select_from(JOBS).where(*where)).scalar()
             counts = dict(
                 conn.execute(select(JOBS.c.status, func.count()).group_by(JOBS.c.status)).all()
             )
-        return {"jobs": [_summary(r) for r in rows], "counts": counts}
+        more = offset + len(rows) < total
+        return {
+            "jobs": [_summary(r) for r in rows],
+            "counts": counts,
+            "total": total,
+            "limit": limit,
+            "offset": offset,
+            "next_offset": offset + len(rows) if more else None,
+        }
 
+
+def _job_routes(app, ctx: _Context):
     @app.get("/api/v1/jobs/{job_id}", tags=["jobs"], summary="A job with its result")
     def get_job(job_id: str):
         row = ctx.row(job_id)
@@ -670,8 +747,23 @@ def _server_routes(app, ctx: _Context):
         return sorted(p.name for p in d.glob("*.toml")) if d and d.is_dir() else []
 
     @app.get("/api/v1/configs", tags=["server"], summary="The server's example configs")
-    def configs():
-        return {"configs": _configs()}
+    def configs(
+        command: str | None = Query(
+            default=None,
+            description="only the configs this command can run: sequence needs a [sequence] "
+            "section with a balance_limit",
+        ),
+    ):
+        """The configs' names and, in ``details``, what each sets up: for sequencing the
+        balance limit and its moment-weight unit (shown before submitting)."""
+        if command is not None and command not in COMMANDS:
+            raise HTTPException(
+                422, f"command: got {command[:40]!r}; allowed: {', '.join(sorted(COMMANDS))}"
+            )
+        details = [_config_details(settings.configs_dir / name) for name in _configs()]
+        if command == "sequence":
+            details = [d for d in details if d["sequence"] and d["sequence"]["balance_limit"]]
+        return {"configs": [d["name"] for d in details], "details": details}
 
     @app.get("/api/v1/configs/{name}", tags=["server"], summary="One config's TOML text")
     def config_text(name: str):
@@ -690,6 +782,26 @@ def _server_routes(app, ctx: _Context):
     @app.get("/", include_in_schema=False)
     def index():
         return FileResponse(STATIC / "index.html")
+
+
+def _config_details(path: Path) -> dict:
+    """A server config's name, title and ``[sequence]`` balance limit and unit."""
+    out = {"name": path.name, "sequence": None, "n_blades": None}
+    try:
+        raw = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, RecursionError):
+        return out
+    model = raw.get("model") if isinstance(raw.get("model"), dict) else {}
+    if isinstance(model.get("n_blades"), int):
+        out["n_blades"] = model["n_blades"]
+    seq = raw.get("sequence")
+    if isinstance(seq, dict):
+        limit = seq.get("balance_limit")
+        out["sequence"] = {
+            "balance_limit": limit if isinstance(limit, (int, float)) and limit > 0 else None,
+            "moment_weight_unit": str(seq.get("moment_weight_unit", "g*mm")),
+        }
+    return out
 
 
 def _docs_routes(app):

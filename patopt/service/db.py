@@ -23,7 +23,9 @@ from sqlalchemy import (
     Text,
     create_engine,
     event,
+    inspect,
     select,
+    text,
     update,
 )
 from sqlalchemy.engine import URL, make_url
@@ -34,6 +36,8 @@ STATUSES = ("queued", "running", "succeeded", "failed", "cancelled", "interrupte
 FINISHED = ("succeeded", "failed", "cancelled")
 #: progress lines kept per job
 N_LINES = 20
+#: the longest job label (characters)
+LABEL_CHARS = 100
 #: a running job whose worker has not written for this long is dead [s]
 STALE_SECONDS = 60.0
 
@@ -66,6 +70,12 @@ class JobRow(Base):
     heartbeat: Mapped[float | None] = mapped_column(Float, nullable=True)
     cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
+    #: the client's name for the job (a disc or engine serial), shown and searched
+    label: Mapped[str | None] = mapped_column(String(LABEL_CHARS), nullable=True, index=True)
+    #: the job's inputs as JSON: ``{"config": name or null, "files": [name, ...]}``
+    inputs: Mapped[str | None] = mapped_column(Text, nullable=True)
+    #: the phase the job reports (sequence: balance, best, worst, baselines)
+    phase: Mapped[str | None] = mapped_column(String(32), nullable=True)
 
 
 JOBS = JobRow.__table__
@@ -105,7 +115,20 @@ def make_engine(url):
 
 
 def create_schema(engine):
+    """Create the job table, or add the columns a table from an older version lacks."""
     Base.metadata.create_all(engine)
+    have = {c["name"] for c in inspect(engine).get_columns(JOBS.name)}
+    missing = [c for c in JOBS.columns if c.name not in have]
+    if not missing:
+        return
+    for col in missing:  # all of them nullable (added after the first release)
+        kind = col.type.compile(dialect=engine.dialect)
+        try:
+            with engine.begin() as conn:
+                conn.execute(text(f"ALTER TABLE {JOBS.name} ADD COLUMN {col.name} {kind}"))
+        except Exception:  # another server added it meanwhile
+            if col.name not in {c["name"] for c in inspect(engine).get_columns(JOBS.name)}:
+                raise
 
 
 def new_id() -> str:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import base64
 import binascii
+import unicodedata
 from pathlib import Path
 
 from patopt.config import ConfigError, _with_model_file
@@ -195,3 +196,55 @@ def server_config(name, configs_dir) -> tuple[dict, dict]:
         return value
 
     return inline(raw), files
+
+
+#: the longest Idempotency-Key header (characters)
+KEY_CHARS = 200
+
+
+def _control(text: str) -> bool:
+    """Whether ``text`` holds a control, format or line/paragraph separator character."""
+    return any(unicodedata.category(c) in ("Cc", "Cf", "Zl", "Zp") for c in text)
+
+
+def check_label(label, where="label", limit=100) -> str | None:
+    """A job's label (a disc or engine serial): at most ``limit`` printable characters,
+    trimmed; empty means none."""
+    if label is None:
+        return None
+    if not isinstance(label, str):
+        raise ConfigError(f"{where}: must be text, got {type(label).__name__}")
+    label = label.strip()
+    if len(label) > limit:
+        raise ConfigError(f"{where}: {len(label)} characters; at most {limit} allowed")
+    if _control(label):
+        raise ConfigError(f"{where}: control characters (tab, newline, NUL, ...) are not allowed")
+    return label or None
+
+
+def check_idempotency_key(key) -> str | None:
+    """An ``Idempotency-Key`` header: 1 to :data:`KEY_CHARS` visible ASCII characters."""
+    if key is None:
+        return None
+    if not 0 < len(key) <= KEY_CHARS or not all("!" <= c <= "~" for c in key):
+        raise ConfigError(
+            f"Idempotency-Key: must be 1 to {KEY_CHARS} visible ASCII characters (a UUID, "
+            f"say), got {len(key)} characters"
+            + ("" if all("!" <= c <= "~" for c in key) else " with spaces or other characters")
+        )
+    return key
+
+
+def check_file_names(names, files: dict) -> dict:
+    """``file_names``: the client's own names of uploaded files, ``{key: shown name}``."""
+    if names is None:
+        return {}
+    if not isinstance(names, dict):
+        raise ConfigError("file_names: must be a table of upload key -> the file's own name")
+    for key, shown in names.items():
+        if key not in files:
+            raise ConfigError(
+                f"file_names[{key!r}]: no such upload; uploaded: {', '.join(sorted(files))}"
+            )
+        check_label(shown, f"file_names[{key!r}]", limit=200)
+    return {k: v.strip() for k, v in names.items() if v.strip()}

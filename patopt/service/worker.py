@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import collections
 import json
+import math
 import multiprocessing as mp
 import os
 import re
@@ -32,21 +33,37 @@ from patopt.service.db import JOBS, N_LINES, RESUMABLE, claim, make_engine, to_j
 
 #: seconds a job has to stop by itself after a cancel request
 CANCEL_GRACE = 3.0
+#: the same for the commands that hand back a partial result when cancelled (the best
+#: order so far): writing it (tables, plot) takes longer than stopping
+PARTIAL_GRACE = {"sequence": 60.0}
 #: seconds between progress/heartbeat writes
 FLUSH_EVERY = 0.5
+#: the share of a ``sequence`` job's time each phase takes, per search round (measured
+#: on configs/sequence_example.toml, effort 1, 26 blades)
+#: (a round 160 s, the baselines 64 s: the random orders 16 s, then the out-of-sample
+#: validation and the files); ``random`` is the random orders' part of the baselines
+SEQUENCE_SHARES = {"balance": 0.02, "round": 1.0, "baselines": 0.4, "random": 0.25}
 _FRACTION = re.compile(r"(\d+)\s*/\s*(\d+)")
 _ETA = re.compile(r"ETA\s+([0-9.]+)\s*s")
 
 
 class _Progress:
-    """Collects a job's progress from its callback and from what it prints on stderr."""
+    """Collects a job's progress from its callback and from what it prints on stderr.
 
-    def __init__(self, hide=()):
+    The fraction shown is monotone and within [0, 1]; with ``phases`` (a
+    :class:`SequencePhases`), the job's per-phase fractions become one fraction of the
+    whole job and the phase is kept. The ETA is the time so far scaled by the fraction
+    left (phases are weighted by their share of the work, so that is honest).
+    """
+
+    def __init__(self, hide=(), phases=None):
         self.hide = hide  # (path, shown as) pairs: clients do not see the server's paths
+        self.phases = phases
         self.lock = threading.Lock()
         self.lines = collections.deque(maxlen=N_LINES)
         self.fraction = None
         self.eta = None
+        self.phase = None if phases is None else phases.phase
         self.t0 = time.time()
         self.dirty = True
 
@@ -60,16 +77,25 @@ class _Progress:
                     if line.strip():
                         self.lines.append(line.rstrip()[:300])
                         self._parse(line)
+            if self.phases is not None:
+                fraction = self.phases(fraction, message)
+                self.phase = self.phases.phase
             if fraction is not None:
-                self.fraction = float(min(max(fraction, 0.0), 1.0))
-                self._eta()
+                self._advance(fraction)
             self.dirty = True
 
+    def _advance(self, fraction):
+        fraction = float(min(max(fraction, 0.0), 1.0))
+        if self.fraction is None or fraction > self.fraction:
+            self.fraction = fraction
+            self._eta()
+
     def _parse(self, line):
+        if self.phases is not None:  # the phases say how far the job is
+            return
         m = _FRACTION.search(line)
         if m and int(m.group(2)) > 0 and ("trials" in line or "ETA" in line):
-            self.fraction = min(int(m.group(1)) / int(m.group(2)), 1.0)
-            self._eta()
+            self._advance(int(m.group(1)) / int(m.group(2)))
         e = _ETA.search(line)
         if e:
             self.eta = float(e.group(1))
@@ -82,6 +108,77 @@ class _Progress:
         with self.lock:
             self.dirty = False
             return self.fraction, self.eta, list(self.lines)
+
+
+_SEARCH = re.compile(r"^sequence (best|worst)(?: (\d+))?[^:]*: (\d+)\s*/\s*(\d+) evaluations")
+_BASELINE = re.compile(r"^sequence random baseline: (\d+)\s*/\s*(\d+)")
+
+
+class SequencePhases:
+    """A ``sequence`` job's progress as one fraction: balance, best, worst, baselines.
+
+    The search reports each round's evaluations against that round's budget (rounds of
+    ``floor(effort)``, at least one) and the random baseline its orders; each phase gets
+    the share of the job's time it takes (:data:`SEQUENCE_SHARES`: measured on the
+    shipped example). Other messages (``replace``, ``remove``) pass their fraction on.
+
+    Parameters
+    ----------
+    rounds : int
+        Search rounds per extreme (``max(1, floor(effort))``).
+    worst : bool
+        Whether the worst order is searched too.
+    """
+
+    def __init__(self, rounds: int = 1, worst: bool = False):
+        self.rounds, self.worst = max(1, int(rounds)), bool(worst)
+        w = SEQUENCE_SHARES
+        parts = [("balance", w["balance"]), ("best", w["round"] * self.rounds)]
+        if self.worst:
+            parts.append(("worst", w["round"] * self.rounds))
+        parts.append(("baselines", w["baselines"]))
+        total = sum(v for _, v in parts)
+        self.start, acc = {}, 0.0
+        for name, v in parts:
+            self.start[name] = (acc / total, v / total)
+            acc += v
+        self.phase = "balance"
+
+    @classmethod
+    def for_job(cls, config: dict, options: dict):
+        """The phases of a job from its stored config and options."""
+        seq = config.get("sequence") if isinstance(config.get("sequence"), dict) else {}
+        effort = seq.get("effort", 1.0)
+        rounds = math.floor(effort) if isinstance(effort, (int, float)) else 1
+        return cls(rounds, bool(options.get("worst")) or seq.get("worst") is True)
+
+    def _at(self, phase, within):
+        start, width = self.start[phase]
+        self.phase = phase
+        return start + width * min(max(within, 0.0), 1.0)
+
+    def __call__(self, fraction, message):
+        """The whole job's fraction for one report (None: no change)."""
+        text = str(message or "").strip()
+        m = _SEARCH.match(text)
+        if m:
+            phase = m.group(1) if m.group(1) in self.start else "best"
+            r = int(m.group(2) or 1)
+            used, budget = int(m.group(3)), int(m.group(4))
+            return self._at(phase, (r - 1 + min(used / max(budget, 1), 1.0)) / self.rounds)
+        m = _BASELINE.match(text)
+        if m:
+            done = int(m.group(1)) / max(int(m.group(2)), 1)
+            return self._at("baselines", SEQUENCE_SHARES["random"] * done)
+        if text.startswith("sequence (exact)"):
+            self.phase = "best"  # enumeration: the count of orders, not a fraction
+            return None
+        if text.startswith("sequence: wrote"):
+            self.phase = "done"
+            return 1.0
+        if text.startswith("sequence:"):  # the balance search is done
+            return self._at("balance", 1.0)
+        return fraction
 
 
 class _StderrTee:
@@ -135,7 +232,7 @@ def job_paths(data_dir: Path, job_id: str):
     return root / "in", root / "out"
 
 
-def _monitor(engine, job_id, mine, progress, cancel, state):
+def _monitor(engine, job_id, mine, progress, cancel, state, grace=CANCEL_GRACE):
     """The monitor thread: progress and heartbeat to the database, cancel requests back."""
     cancel_seen = None
     while not state["done"]:
@@ -151,6 +248,7 @@ def _monitor(engine, job_id, mine, progress, cancel, state):
                     .values(
                         fraction=fraction,
                         eta_seconds=eta,
+                        phase=progress.phase,
                         lines=json.dumps(lines),
                         heartbeat=time.time(),
                     )
@@ -163,7 +261,7 @@ def _monitor(engine, job_id, mine, progress, cancel, state):
         if flag and cancel_seen is None:
             cancel_seen = time.time()
             cancel.set()
-        if cancel_seen is not None and time.time() - cancel_seen > CANCEL_GRACE:
+        if cancel_seen is not None and time.time() - cancel_seen > grace:
             # the job does not stop by itself: mark it and leave
             with engine.begin() as conn:
                 conn.execute(
@@ -226,12 +324,17 @@ def run_job(engine, row, data_dir: Path, name: str, scheduler=None):
     if row["command"] not in RESUMABLE and out_dir.exists():
         shutil.rmtree(out_dir)  # a fresh start (a resumed run, mc or pareto keeps its work)
     out_dir.mkdir(parents=True, exist_ok=True)
-    progress = _Progress(hide=((str(out_dir), "out"), (str(in_dir), "in")))
+    phases = None
+    if row["command"] == "sequence":
+        config, options = json.loads(row["config"]), json.loads(row["options"] or "{}")
+        phases = SequencePhases.for_job(config, options)
+    progress = _Progress(hide=((str(out_dir), "out"), (str(in_dir), "in")), phases=phases)
     cancel = threading.Event()
     state = {"done": False}
     mine = (JOBS.c.id == job_id) & (JOBS.c.worker == name) & (JOBS.c.status == "running")
+    grace = PARTIAL_GRACE.get(row["command"], CANCEL_GRACE)
     watcher = threading.Thread(
-        target=_monitor, args=(engine, job_id, mine, progress, cancel, state), daemon=True
+        target=_monitor, args=(engine, job_id, mine, progress, cancel, state, grace), daemon=True
     )
     watcher.start()
     log = open(out_dir.parent / "log.txt", "a")
@@ -268,6 +371,7 @@ def _store(engine, mine, progress, status, result, error, in_dir, out_dir):
                 error=error,
                 fraction=fraction,
                 eta_seconds=eta,
+                phase=progress.phase,
                 lines=json.dumps(lines[-N_LINES:]),
                 finished_at=time.time(),
                 heartbeat=time.time(),

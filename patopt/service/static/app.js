@@ -73,28 +73,52 @@ function statusBadge(s) { return `<span class="status st-${esc(s)}">${esc(s)}</s
 function progressCell(j) {
   const f = j.progress && j.progress.fraction;
   if (j.status === "running") {
-    const eta = j.progress.eta_seconds;
-    return `<progress max="1" value="${f ?? ""}"></progress> ${f != null ? Math.round(100 * f) + " %" : ""}` +
-      (eta != null ? ` <small>ETA ${Math.round(eta)} s</small>` : "");
+    const eta = j.progress.eta_seconds, phase = j.progress.phase;
+    const pct = f != null ? Math.min(100, Math.floor(100 * f)) : null;
+    return `<progress max="1" value="${f == null ? "" : Math.min(f, 1)}"></progress> <span class="pct">${pct != null ? pct + " %" : ""}</span>` +
+      (phase ? ` <small class="phase">${esc(phase)}</small>` : "") +
+      (eta != null ? ` <small>ETA ${fmtSeconds(eta)}</small>` : "");
   }
+  if (j.partial) return "partial";
   return j.status === "succeeded" ? "100 %" : "";
 }
+
+function fmtSeconds(s) {
+  s = Math.max(0, Math.round(s));
+  return s < 90 ? `${s} s` : s < 5400 ? `${Math.round(s / 60)} min` : `${(s / 3600).toFixed(1)} h`;
+}
+
+// the job's input file names: the config and the uploads (their own names)
+function inputsText(j) {
+  const inp = j.inputs || {};
+  const files = Object.values(inp.files || {});
+  return [inp.config || (inp.files ? "uploaded config" : ""), ...files].filter(Boolean).join(", ");
+}
+
+const PAGE = 50;
+let jobsOffset = 0;
 
 async function showJobs() {
   timers.forEach(clearInterval);
   timers = [];
   const load = async () => {
-    const q = new URLSearchParams();
+    const q = new URLSearchParams({ limit: PAGE, offset: jobsOffset });
     if ($("#jobs-command").value) q.set("command", $("#jobs-command").value);
     if ($("#jobs-status").value) q.set("status", $("#jobs-status").value);
+    if ($("#jobs-q").value.trim()) q.set("q", $("#jobs-q").value.trim());
     try {
       const data = await api("/jobs?" + q);
       $("#jobs-body").innerHTML = data.jobs.map((j) =>
         `<tr data-id="${esc(j.id)}"><td><a href="#job/${esc(j.id)}">${esc(j.id.slice(0, 8))}</a></td>
-         <td>${esc(j.command)}</td><td>${statusBadge(j.status)}</td><td>${progressCell(j)}</td>
+         <td class="label">${esc(j.label || "")}</td><td>${esc(j.command)}</td>
+         <td class="inputs">${esc(inputsText(j))}</td><td>${statusBadge(j.status)}</td><td>${progressCell(j)}</td>
          <td>${new Date(j.created_at * 1000).toLocaleString()}</td></tr>`).join("") ||
-        `<tr><td colspan="5">no jobs</td></tr>`;
-    } catch (e) { $("#jobs-body").innerHTML = `<tr><td colspan="5" class="error">${esc(e.message)}</td></tr>`; }
+        `<tr><td colspan="7">no jobs</td></tr>`;
+      const last = data.offset + data.jobs.length;
+      $("#jobs-page").textContent = data.total ? `${data.offset + 1}-${last} of ${data.total}` : "";
+      $("#jobs-prev").disabled = data.offset === 0;
+      $("#jobs-next").disabled = data.next_offset == null;
+    } catch (e) { $("#jobs-body").innerHTML = `<tr><td colspan="7" class="error">${esc(e.message)}</td></tr>`; }
   };
   await load();
   timers.push(setInterval(load, 2000));
@@ -112,16 +136,26 @@ async function showJob(id, el, onDone) {
     if (key === shown) return finished;
     shown = key;
     const lines = (job.progress.lines || []).join("\n");
-    let html = `<h1>${esc(job.command)} job <small>${esc(job.id.slice(0, 8))}</small> ${statusBadge(job.status)}</h1>
-      <div class="noprint">${progressCell(job)} ${job.error ? `<p class="error">${esc(job.error)}</p>` : ""}
+    let html = `<h1 class="noprint">${esc(job.command)} job <small>${esc(job.id.slice(0, 8))}</small>
+        ${job.label ? `<span class="joblabel">${esc(job.label)}</span>` : ""} ${statusBadge(job.status)}</h1>
+      <div class="noprint">${inputsText(job) ? `<p class="inputs">Inputs: ${esc(inputsText(job))}</p>` : ""}
+      ${progressCell(job)} ${job.error ? `<p class="error">${esc(job.error)}</p>` : ""}
       <p>
         ${["queued", "running"].includes(job.status) ? `<button data-act="cancel">Cancel</button>` : ""}
         ${["interrupted", "cancelled"].includes(job.status) ? `<button data-act="resubmit">Resubmit</button>` : ""}
         ${job.status !== "running" ? `<button data-act="delete" class="danger">Delete</button>` : ""}
+        <a class="loglink" data-log href="#">Log</a>
       </p>
       ${lines ? `<pre class="lines">${esc(lines)}</pre>` : ""}</div>
       <div class="resultview"></div>`;
     el.innerHTML = html;
+    const log = el.querySelector("a[data-log]");
+    if (log) log.onclick = async (ev) => {
+      ev.preventDefault();
+      const text = await api(`/jobs/${id}/log`);
+      const w = window.open("", "_blank");
+      if (w) { w.document.body.innerHTML = `<pre>${esc(text || "(empty log)")}</pre>`; }
+    };
     el.querySelectorAll("button[data-act]").forEach((b) => b.onclick = async () => {
       const act = b.dataset.act;
       try {
@@ -215,64 +249,132 @@ function gain(base, best) {
   return base && best != null ? 100 * (1 - best / base) : null;
 }
 
-function polarSVG(order, values, label) {
-  const n = order.length, size = 520, c = size / 2, R = 165;
-  const finite = values.filter((v) => typeof v === "number");
+// The slot convention (the same in sequence.csv/.json/.md/.png): slots 1..N, slot 1 at
+// the reference mark at the top (12 o'clock), counted clockwise viewed from the front of
+// the engine (looking aft).
+const CONVENTION = "Slot 1 is at the reference mark (top, 12 o'clock); slots count clockwise viewed from the front of the engine (looking aft).";
+
+// the slots of a result: `slots` when the job gives them, else from `order` (index + 1)
+function slotsOf(r) {
+  const order = r.order || [];
+  const n = order.length;
+  if (Array.isArray(r.slots) && r.slots.length === n && r.slots.every((s) => Number.isInteger(s.slot))) {
+    return r.slots.map((s) => ({ slot: s.slot, serial: s.serial, deviation: s.deviation,
+      moment_weight: s.moment_weight, angle_deg: s.angle_deg ?? 360 * (s.slot - 1) / n }));
+  }
+  const devs = r.deviations || [], weights = r.moment_weights || [];
+  return order.map((serial, i) => ({ slot: i + 1, serial, deviation: devs[i], moment_weight: weights[i],
+    angle_deg: 360 * i / n }));
+}
+
+// a point at `angle` degrees clockwise from the top, `r` from the centre c
+function polar(c, r, angle) {
+  const a = angle * Math.PI / 180;
+  return [c + r * Math.sin(a), c - r * Math.cos(a)];
+}
+
+function polarSVG(slots, values, r) {
+  const n = slots.length, size = 600, c = size / 2, R = 180;
+  const finite = values.filter((v) => typeof v === "number" && isFinite(v));
   const lo = Math.min(...finite), hi = Math.max(...finite);
-  const rad = (v) => (typeof v === "number" && hi > lo ? R * (0.55 + 0.45 * (v - lo) / (hi - lo)) : R * 0.8);
-  let pts = [], dots = "";
-  order.forEach((serial, i) => {
-    const a = -Math.PI / 2 + 2 * Math.PI * i / n;
-    const r = rad(values[i]);
-    const x = c + r * Math.cos(a), y = c + r * Math.sin(a);
+  const rad = (v) => (typeof v === "number" && isFinite(v) && hi > lo ? R * (0.55 + 0.45 * (v - lo) / (hi - lo)) : R * 0.8);
+  const font = n > 48 ? 10 : 13;
+  let pts = [], marks = "";
+  slots.forEach((s, i) => {
+    const [x, y] = polar(c, rad(values[i]), s.angle_deg);
     pts.push(`${x.toFixed(1)},${y.toFixed(1)}`);
-    const lx = c + (R + 34) * Math.cos(a), ly = c + (R + 34) * Math.sin(a);
-    dots += `<circle cx="${x.toFixed(1)}" cy="${y.toFixed(1)}" r="5" fill="#0b5cad"/>` +
-      `<text x="${lx.toFixed(1)}" y="${ly.toFixed(1)}" font-size="10" text-anchor="middle" dominant-baseline="middle">${i + 1}: ${esc(serial)}</text>`;
+    const [nx, ny] = polar(c, R + 16, s.angle_deg);
+    const [sx, sy] = polar(c, R + 34, s.angle_deg);
+    const sin = Math.sin(s.angle_deg * Math.PI / 180);
+    const anchor = Math.abs(sin) < 0.2 ? "middle" : sin > 0 ? "start" : "end";
+    marks += `<circle cx="${x.toFixed(1)}" cy="${y.toFixed(1)}" r="4.5" fill="#0b5cad"/>` +
+      `<text class="slotno" data-slot="${s.slot}" x="${nx.toFixed(1)}" y="${ny.toFixed(1)}" font-size="${font - 1}" font-weight="700" text-anchor="middle" dominant-baseline="middle">${s.slot}</text>` +
+      `<text class="serial" x="${sx.toFixed(1)}" y="${sy.toFixed(1)}" font-size="${font}" text-anchor="${anchor}" dominant-baseline="middle">${esc(s.serial)}</text>`;
   });
-  return `<svg class="polar" id="seq-polar" viewBox="0 0 ${size} ${size}" role="img" aria-label="slot map">
+  // the reference mark and the direction of counting
+  const [tx, ty] = polar(c, R + 62, 0);
+  const ref = `<path d="M ${c - 8} ${c - R - 2 - 14} L ${c + 8} ${c - R - 2 - 14} L ${c} ${c - R - 2} Z" fill="#b42318"/>` +
+    `<text x="${tx}" y="${ty - 4}" font-size="12" fill="#b42318" text-anchor="middle">reference mark (slot 1)</text>`;
+  const [a0x, a0y] = polar(c, R - 22, 8), [a1x, a1y] = polar(c, R - 22, 28);
+  const dir = `<path d="M ${a0x.toFixed(1)} ${a0y.toFixed(1)} A ${R - 22} ${R - 22} 0 0 1 ${a1x.toFixed(1)} ${a1y.toFixed(1)}" fill="none" stroke="#5b6470" stroke-width="1.5" marker-end="url(#arrow)"/>` +
+    `<text x="${c}" y="${size - 12}" font-size="12" fill="#5b6470" text-anchor="middle">clockwise, viewed from the front (looking aft)</text>`;
+  // the residual unbalance vector (against the limit circle when there is a limit)
+  let unb = "";
+  const U = r.unbalance, lim = r.balance_limit, unit = esc(r.moment_weight_unit || "");
+  if (typeof U === "number" && isFinite(U)) {
+    const ang = ((r.unbalance_angle_deg ?? 0) % 360 + 360) % 360;
+    const len = lim ? Math.min(1.2, U / lim) * 0.5 * R : (U > 0 ? 0.45 * R : 0);
+    const [ux, uy] = polar(c, len, ang);
+    unb = (lim ? `<circle cx="${c}" cy="${c}" r="${0.5 * R}" fill="none" stroke="#a15c00" stroke-dasharray="4 3"/>` +
+      `<text x="${c}" y="${c + 0.5 * R + 14}" font-size="11" fill="#a15c00" text-anchor="middle">limit ${fmt(lim, 3)} ${unit}</text>` : "") +
+      (len > 0 ? `<line id="seq-unbalance" x1="${c}" y1="${c}" x2="${ux.toFixed(1)}" y2="${uy.toFixed(1)}" stroke="#b42318" stroke-width="2.5" marker-end="url(#arrowu)"/>` : "") +
+      `<text x="${c}" y="${c - 8}" font-size="13" font-weight="700" fill="#b42318" text-anchor="middle">|U| = ${fmt(U, 3)} ${unit}</text>` +
+      `<text x="${c}" y="${c + 10}" font-size="12" fill="#b42318" text-anchor="middle">at ${ang.toFixed(0)}° from slot 1, clockwise</text>`;
+  }
+  return `<svg class="polar" id="seq-polar" viewBox="0 0 ${size} ${size}" role="img" aria-label="slot map: ${esc(CONVENTION)}">
+    <defs><marker id="arrow" viewBox="0 0 10 10" refX="8" refY="5" markerWidth="6" markerHeight="6" orient="auto-start-reverse"><path d="M 0 0 L 10 5 L 0 10 z" fill="#5b6470"/></marker>
+    <marker id="arrowu" viewBox="0 0 10 10" refX="8" refY="5" markerWidth="5" markerHeight="5" orient="auto-start-reverse"><path d="M 0 0 L 10 5 L 0 10 z" fill="#b42318"/></marker></defs>
     <circle cx="${c}" cy="${c}" r="${R}" fill="none" stroke="#d5dae0"/>
     <circle cx="${c}" cy="${c}" r="${R * 0.55}" fill="none" stroke="#eef1f4"/>
     <polygon points="${pts.join(" ")}" fill="rgba(11,92,173,.08)" stroke="#0b5cad"/>
-    ${dots}<text x="${c}" y="${c}" text-anchor="middle" font-size="12" fill="#5b6470">${esc(label)}</text></svg>`;
+    ${ref}${dir}${marks}${unb}</svg>`;
+}
+
+function sheetHead(job, r, slots) {
+  const inp = job.inputs || {};
+  const files = inp.files || {};
+  const when = job.finished_at || job.created_at;
+  return `<div class="sheet-head"><h1>Blade build sheet${job.label ? " - " + esc(job.label) : ""}</h1>
+      <table class="meta"><tbody>
+        <tr><th>Disc / engine</th><td id="sheet-label">${esc(job.label || "____________")}</td>
+            <th>Job</th><td>${esc(job.id)}</td></tr>
+        <tr><th>Computed</th><td id="sheet-time">${when ? new Date(when * 1000).toLocaleString() : "-"}</td>
+            <th>Slots</th><td>${slots.length}</td></tr>
+        <tr><th>Config</th><td id="sheet-config">${esc(inp.config || (r.config ? r.config.split("/").pop() : "uploaded config"))}</td>
+            <th>Blade file</th><td id="sheet-blades">${esc(files["blades.csv"] || r.blades || "-")}</td></tr>
+      </tbody></table>
+      <p>${esc(CONVENTION)}</p>
+      <p>Fitted by: ____________ &nbsp; Checked by: ____________ &nbsp; Date: ____________</p></div>`;
 }
 
 function sequenceView(job, r) {
-  const order = r.order || [];
+  const slots = slotsOf(r);
   const asListed = baselineObjective(r.baselines && r.baselines.as_listed);
   const balOnly = baselineObjective(r.baselines && r.baselines.balance_only);
   const rnd = (r.baselines && r.baselines.random) || {};
-  const extra = bladeTable ? bladeTable.header.slice(1) : [];
+  const hasDev = slots.some((s) => typeof s.deviation === "number");
+  const hasW = slots.some((s) => typeof s.moment_weight === "number");
+  const extra = bladeTable && !hasDev ? bladeTable.header.slice(1) : [];
   const bySerial = {};
   if (bladeTable) bladeTable.rows.forEach((row) => (bySerial[row[0]] = row.slice(1)));
-  const devs = r.deviations || [];
-  const weights = r.moment_weights || [];
-  const rows = order.map((s, i) => `<tr><td class="num">${i + 1}</td><td>${esc(s)}</td>` +
-    (devs.length ? `<td class="num">${fmt(100 * devs[i], 3)}</td>` : "") +
-    (weights.length ? `<td class="num">${fmt(weights[i], 1)}</td>` : "") +
-    (!devs.length && bySerial[s] ? bySerial[s].map((v) => `<td class="num">${esc(v)}</td>`).join("") : "") +
+  const unit = r.moment_weight_unit ? " (" + esc(r.moment_weight_unit) + ")" : "";
+  const rows = slots.map((s) => `<tr data-slot="${s.slot}"><td class="num slot">${s.slot}</td><td class="serial">${esc(s.serial)}</td>` +
+    (hasDev ? `<td class="num">${fmt(100 * s.deviation, 3)}</td>` : "") +
+    (hasW ? `<td class="num">${fmt(s.moment_weight, 1)}</td>` : "") +
+    (extra.length ? (bySerial[s.serial] || []).map((v) => `<td class="num">${esc(v)}</td>`).join("") : "") +
     `<td class="sign"></td></tr>`).join("");
   const head = `<th class="num">Slot</th><th>Serial</th>` +
-    (devs.length ? `<th class="num">Deviation %</th>` : "") +
-    (weights.length ? `<th class="num">Moment weight${r.moment_weight_unit ? " (" + esc(r.moment_weight_unit) + ")" : ""}</th>` : "") +
-    (!devs.length ? extra.map((h) => `<th class="num">${esc(h)}</th>`).join("") : "") + `<th>Fitted ✓</th>`;
-  const values = devs.length ? devs : order.map((s) => parseFloat((bySerial[s] || [])[0]));
+    (hasDev ? `<th class="num">Deviation %</th>` : "") +
+    (hasW ? `<th class="num">Moment weight${unit}</th>` : "") +
+    extra.map((h) => `<th class="num">${esc(h)}</th>`).join("") + `<th>Fitted ✓</th>`;
+  const values = hasDev ? slots.map((s) => s.deviation) : slots.map((s) => parseFloat((bySerial[s.serial] || [])[0]));
   const ga = gain(asListed, r.objective), gb = gain(balOnly, r.objective);
   const nom = Object.entries(r.nominal_amplification || {}).map(([e, v]) => `${esc(e)}EO ${fmt(v, 3)}`).join(", ");
-  return `<div class="sheet-head"><h1>Blade build sheet</h1>
-      <p>Job ${esc(job.id)} · ${new Date().toLocaleString()} · ${order.length} slots</p>
-      <p>Disc serial: ____________ &nbsp; Fitted by: ____________ &nbsp; Checked by: ____________</p></div>
-    <h2>Slot order</h2>
-    <div class="grid2">
-      <div><table id="seq-table"><thead><tr>${head}</tr></thead><tbody>${rows}</tbody></table></div>
-      <div>${polarSVG(order, values, devs.length ? "deviation by slot" : "slot map")}</div>
+  const partial = job.partial || r.complete === false;
+  return sheetHead(job, r, slots) +
+    (partial ? `<p class="partial" id="seq-partial"><b>Partial result</b>: the job was ${esc(job.status)} before the search finished; this is the best balanced order found so far. Rerun it for the full search before fitting.</p>` : "") +
+    `<h2>Slot order</h2>
+    <p class="convention">${esc(CONVENTION)}</p>
+    <div class="seq-grid">
+      <div class="scroll"><table id="seq-table"><thead><tr>${head}</tr></thead><tbody>${rows}</tbody></table></div>
+      <div class="seq-map">${polarSVG(slots, values, r)}</div>
     </div>
     <h2>Figures</h2>
     <div class="gains">
       <div class="gain">objective<b>${fmt(r.objective)}</b><small>${esc(r.objective_name || "")}</small></div>
       <div class="gain">gain over as-listed<b>${ga == null ? "-" : ga.toFixed(1) + " %"}</b><small>as listed ${fmt(asListed)}</small></div>
       <div class="gain">gain over balance-only<b>${gb == null ? "-" : gb.toFixed(1) + " %"}</b><small>balance only ${fmt(balOnly)}</small></div>
-      <div class="gain">unbalance<b>${fmt(r.unbalance, 1)}</b><small>limit ${r.balance_limit == null ? "none" : fmt(r.balance_limit, 1)}</small></div>
+      <div class="gain">unbalance |U|<b>${fmt(r.unbalance, 3)} <small>${esc(r.moment_weight_unit || "")}</small></b><small>at ${fmt(r.unbalance_angle_deg, 0)}° from slot 1 · limit ${r.balance_limit == null ? "NONE" : fmt(r.balance_limit, 3) + " " + esc(r.moment_weight_unit || "")}</small></div>
       ${rnd.p50 !== undefined ? `<div class="gain">random orders (median)<b>${fmt(rnd.p50)}</b><small>better than ${fmt(100 - (rnd.percentile ?? 0), 0)} % of ${esc(rnd.n)}</small></div>` : ""}
     </div>
     <p>Nominal AF: ${nom}</p>
@@ -280,27 +382,56 @@ function sequenceView(job, r) {
     <p class="noprint"><button class="print primary">Print build sheet</button></p>`;
 }
 
+// one Idempotency-Key per submitted form: a double click (or a retry) sends the same key
+// and the server answers the same job; a changed input makes a new key
+const submitKeys = {};
+function newKey() {
+  return (crypto.randomUUID ? crypto.randomUUID() : Date.now().toString(36) + Math.random().toString(36).slice(2));
+}
+function keyFor(form) { return (submitKeys[form] = submitKeys[form] || newKey()); }
+function resetKey(form) { delete submitKeys[form]; }
+
+let seqDetails = {}; // config name -> {sequence: {balance_limit, moment_weight_unit}, n_blades}
+function showSeqLimit() {
+  const d = seqDetails[$("#seq-config").value];
+  const s = d && d.sequence;
+  $("#seq-limit").innerHTML = s ? `Balance limit <b>${fmt(s.balance_limit, 3)} ${esc(s.moment_weight_unit)}</b>` +
+    `; moment weights in the blade list must be in ${esc(s.moment_weight_unit)}` +
+    (d.n_blades ? `; ${d.n_blades} blades` : "") : "";
+}
+
 async function sequenceSubmit(ev) {
   ev.preventDefault();
   const err = $("#seq-error");
+  const button = $("#seq-form button[type=submit]");
+  if (button.disabled) return;
+  button.disabled = true;
   err.hidden = true;
   $("#seq-result").innerHTML = "";
   try {
     const blades = $("#seq-blades").files[0];
     if (!blades) throw new Error("choose the blade CSV");
     const files = { "blades.csv": await readFile(blades) };
+    const file_names = { "blades.csv": blades.name };
     bladeTable = parseCSV(files["blades.csv"]);
     const spares = $("#seq-spares").files[0];
-    if (spares) files["spares.csv"] = await readFile(spares);
+    if (spares) { files["spares.csv"] = await readFile(spares); file_names["spares.csv"] = spares.name; }
     const name = $("#seq-config").value;
-    if (!name) throw new Error("no model config on the server");
+    if (!name) throw new Error("no sequencing config (with a [sequence] balance_limit) on the server");
     const options = $("#seq-worst").checked ? { worst: true } : {};
-    const { id } = await api("/jobs", { method: "POST", json: { command: "sequence", server_config: name, files, options } });
+    const label = $("#seq-label").value.trim() || null;
+    const { id } = await api("/jobs", {
+      method: "POST", headers: { "Idempotency-Key": keyFor("seq") },
+      json: { command: "sequence", server_config: name, files, options, label, file_names },
+    });
+    resetKey("seq");
     $("#seq-status").innerHTML = `<p>Job <a href="#job/${id}">${id.slice(0, 8)}</a> submitted.</p>`;
     showJob(id, $("#seq-result"));
   } catch (e) {
     err.textContent = e.message;
     err.hidden = false;
+  } finally {
+    button.disabled = false;
   }
 }
 
@@ -345,7 +476,9 @@ async function submitJob(ev) {
   // a server config, unchanged, goes by name (it may name files next to it on the server)
   const source = loaded && loaded.text === text ? { server_config: loaded.name } : { config: text };
   try {
-    const { id } = await api("/jobs", { method: "POST", json: Object.assign({ command: $("#sub-command").value, files, options }, source) });
+    const { id } = await api("/jobs", { method: "POST", headers: { "Idempotency-Key": keyFor("sub") },
+      json: Object.assign({ command: $("#sub-command").value, files, options }, source) });
+    resetKey("sub");
     location.hash = "#job/" + id;
   } catch (e) { showSubmitError(text, e.message); }
 }
@@ -358,12 +491,18 @@ async function init() {
     init();
   };
   try {
-    const [{ commands }, { configs }] = await Promise.all([api("/commands"), api("/configs")]);
+    const [{ commands }, { configs }, seq] = await Promise.all([
+      api("/commands"), api("/configs"), api("/configs?command=sequence")]);
     $("#sub-command").innerHTML = commands.map((c) => `<option>${esc(c)}</option>`).join("");
     $("#jobs-command").innerHTML = `<option value="">all</option>` + commands.map((c) => `<option>${esc(c)}</option>`).join("");
     $("#sub-config-server").innerHTML = `<option value="">-</option>` + configs.map((c) => `<option>${esc(c)}</option>`).join("");
-    const seqConfigs = configs.filter((c) => c.startsWith("sequence")).concat(configs.filter((c) => !c.startsWith("sequence")));
-    $("#seq-config").innerHTML = seqConfigs.map((c) => `<option>${esc(c)}</option>`).join("");
+    // only configs a sequence job can run: a [sequence] section with a balance limit
+    seqDetails = Object.fromEntries(seq.details.map((d) => [d.name, d]));
+    $("#seq-config").innerHTML = seq.configs.map((c) => {
+      const s = seqDetails[c].sequence;
+      return `<option value="${esc(c)}">${esc(c)} (limit ${fmt(s.balance_limit, 3)} ${esc(s.moment_weight_unit)})</option>`;
+    }).join("");
+    showSeqLimit();
   } catch (e) { /* the token bar is shown on 401 */ }
   route();
 }
@@ -371,8 +510,16 @@ async function init() {
 window.addEventListener("hashchange", route);
 $("#seq-form").addEventListener("submit", sequenceSubmit);
 $("#sub-form").addEventListener("submit", submitJob);
-$("#jobs-command").addEventListener("change", showJobs);
-$("#jobs-status").addEventListener("change", showJobs);
+const firstPage = () => { jobsOffset = 0; showJobs(); };
+$("#jobs-command").addEventListener("change", firstPage);
+$("#jobs-status").addEventListener("change", firstPage);
+$("#jobs-q").addEventListener("input", firstPage);
+$("#jobs-prev").onclick = () => { jobsOffset = Math.max(0, jobsOffset - PAGE); showJobs(); };
+$("#jobs-next").onclick = () => { jobsOffset += PAGE; showJobs(); };
+$("#seq-config").addEventListener("change", showSeqLimit);
+// a changed input is a new request: a new Idempotency-Key
+$("#seq-form").addEventListener("change", () => resetKey("seq"));
+$("#sub-form").addEventListener("change", () => resetKey("sub"));
 $("#jobs-resubmit").onclick = async () => {
   const { ids } = await api("/jobs/resubmit", { method: "POST" });
   alert(`${ids.length} job(s) requeued`);
