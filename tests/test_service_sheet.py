@@ -313,7 +313,7 @@ def test_cancel_returns_the_best_order_so_far_marked_partial(cancelled):
     serials = [ln.split(",")[0] for ln in BLADES.read_text().splitlines()[1:] if ln.strip()]
     assert sorted(result["order"]) == sorted(serials)  # a whole order, every blade once
     assert result["unbalance"] <= 50.0  # balanced: within the limit
-    assert job["progress"]["fraction"] < 1.0
+    assert job["progress"]["phase"] == "cancelled"
 
 
 # -- a real browser ------------------------------------------------------------------------

@@ -214,11 +214,11 @@ def check_label(label, where="label", limit=100) -> str | None:
         return None
     if not isinstance(label, str):
         raise ConfigError(f"{where}: must be text, got {type(label).__name__}")
+    if _control(label):  # before trimming: strip() takes some of them for spaces
+        raise ConfigError(f"{where}: control characters (tab, newline, NUL, ...) are not allowed")
     label = label.strip()
     if len(label) > limit:
         raise ConfigError(f"{where}: {len(label)} characters; at most {limit} allowed")
-    if _control(label):
-        raise ConfigError(f"{where}: control characters (tab, newline, NUL, ...) are not allowed")
     return label or None
 
 

@@ -355,6 +355,8 @@ def _store(engine, mine, progress, status, result, error, in_dir, out_dir):
     fraction, eta, lines = progress.snapshot()
     if status == "succeeded":
         fraction, eta = 1.0, 0.0
+    elif progress.phases is not None:
+        progress.phase = status  # not "done": a cancelled job's result is partial
     if error:
         lines.append(error)
     try:
