@@ -431,8 +431,12 @@ def test_browser_build_sheet(server, cancelled, tmp_path):
         assert "disc 4711-B" in row and "sequence_blades.csv" in row
         # a cancelled job's page: the partial order
         page.goto(server.url + f"/#job/{cancelled['id']}")
-        page.wait_for_selector("#seq-partial")
-        assert page.locator("#seq-table tbody tr").count() == len(cancelled["result"]["order"])
-        assert "partial" in page.inner_text("#seq-partial").lower()
+        page.wait_for_selector("#job-view #seq-partial")
+        rows = page.locator("#job-view #seq-table tbody tr")
+        assert rows.count() == len(cancelled["result"]["order"])
+        assert [rows.nth(i).locator("td.serial").inner_text() for i in range(rows.count())] == (
+            cancelled["result"]["order"]
+        )
+        assert "partial" in page.inner_text("#job-view #seq-partial").lower()
         browser.close()
         assert not errors
