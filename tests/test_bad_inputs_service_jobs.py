@@ -94,7 +94,7 @@ def _paging():
     bad = {
         "limit-zero": ({"limit": 0}, "limit"),
         "limit-negative": ({"limit": -5}, "limit"),
-        "limit-too-big": ({"limit": 1001}, "limit"),
+        "limit-too-big": ({"limit": 10_001}, "limit"),
         "limit-huge": ({"limit": 10**30}, "limit"),
         "limit-text": ({"limit": "all"}, "limit"),
         "limit-float": ({"limit": 2.5}, "limit"),
@@ -231,7 +231,7 @@ def test_good_values_next_to_the_bad_ones_are_served(world):
     for label in ("x" * 100, "disc 4711-B", "Scheibe Nr. 12 ÄÖÜ", "  trimmed  "):
         r = client.post("/api/v1/jobs", json={**GOOD, "label": label})
         assert r.status_code == 201, (label, r.text)
-    for params in ({"limit": 1}, {"limit": 1000}, {"offset": 10**9}, {"q": "x" * 100}):
+    for params in ({"limit": 1}, {"limit": 10_000}, {"offset": 10**9}, {"q": "x" * 100}):
         assert client.get("/api/v1/jobs", params=params).status_code == 200, params
     key = {"Idempotency-Key": "k" * 200}
     assert client.post("/api/v1/jobs", json=GOOD, headers=key).status_code == 201

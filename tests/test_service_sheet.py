@@ -266,7 +266,16 @@ def server(tmp_path_factory):
     shutil.copy(QUICK, configs)
     text = QUICK.read_text()
     (configs / "sequence_no_limit.toml").write_text(text.replace("balance_limit = 50.0\n", ""))
-    srv = Server(tmp_path_factory.mktemp("serve"), "--configs", str(configs), workers=1)
+    srv = Server(
+        tmp_path_factory.mktemp("serve"),
+        "--configs",
+        str(configs),
+        "--allowed-host",
+        "patopt.lab.example",
+        "--allowed-host",
+        "10.1.2.3",
+        workers=1,
+    )
     srv.start()
     yield srv
     srv.stop()
@@ -314,6 +323,23 @@ def test_cancel_returns_the_best_order_so_far_marked_partial(cancelled):
     assert sorted(result["order"]) == sorted(serials)  # a whole order, every blade once
     assert result["unbalance"] <= 50.0  # balanced: within the limit
     assert job["progress"]["phase"] == "cancelled"
+
+
+def test_allowed_host_and_origin_on_a_real_server(server):
+    """``--allowed-host`` (repeatable) adds names; any other Host is refused (DNS
+    rebinding), and without a token a foreign page may not submit (403)."""
+    with server.client() as c:
+        for host in ("patopt.lab.example", "patopt.lab.example:8000", "10.1.2.3", "localhost"):
+            assert c.get("/api/v1/health", headers={"Host": host}).status_code == 200, host
+        for host in ("evil.example", "patopt.lab.example.evil", "10.1.2.4"):
+            r = c.get("/api/v1/health", headers={"Host": host})
+            assert r.status_code == 421 and r.json()["detail"].startswith("Host"), host
+        body = _sequence_request(QUICK.name)
+        r = c.post("/api/v1/jobs", json=body, headers={"Origin": "http://evil.example"})
+        assert r.status_code == 403 and r.json()["detail"].startswith("Origin")
+        page = c.get("/docs")
+        assert page.status_code == 200 and "/docs-assets/swagger-ui-bundle.js" in page.text
+        assert c.get("/docs-assets/swagger-ui-bundle.js").status_code == 200
 
 
 # -- a real browser ------------------------------------------------------------------------

@@ -49,7 +49,7 @@ from patopt.service.worker import job_paths
 
 STATIC = Path(__file__).parent / "static"
 #: the most jobs one page of the jobs list holds
-MAX_PAGE = 1000
+MAX_PAGE = 10_000
 JSON = "application/json"
 
 
@@ -519,7 +519,7 @@ def _list_routes(app, ctx: _Context):
             description="only jobs whose label, id, command or input file names contain this "
             "text (case-insensitive)",
         ),
-        limit: int = Query(default=50, ge=1, le=MAX_PAGE, description="jobs per page"),
+        limit: int = Query(default=200, ge=1, le=MAX_PAGE, description="jobs per page"),
         offset: int = Query(default=0, ge=0, le=10**9, description="jobs to skip (newest first)"),
     ):
         """The newest jobs first, a page at a time: ``total`` is the number of jobs that
