@@ -304,6 +304,8 @@ def cancelled(server):
         while True:
             p = c.get(f"/api/v1/jobs/{job_id}/progress").json()
             if p["status"] == "running" and p["phase"] in ("best", "worst"):
+                assert p["eta_kind"] == "at_most"  # a search may converge sooner
+                assert 0 <= p["fraction"] < 1
                 break
             assert p["status"] in ("queued", "running"), p
             assert time.time() - t0 < 240, p

@@ -244,10 +244,15 @@ def _netloc(url: str) -> str:
         return ""
 
 
+#: phases whose ETA is an upper bound: a search may converge before its budget
+SEARCH_PHASES = ("best", "worst")
+
+
 def _progress(row) -> dict:
     return {
         "fraction": row.fraction,
         "eta_seconds": row.eta_seconds,
+        "eta_kind": "at_most" if row.phase in SEARCH_PHASES else "estimate",
         "phase": row.phase,
         "lines": json.loads(row.lines or "[]"),
     }

@@ -77,7 +77,7 @@ function progressCell(j) {
     const pct = f != null ? Math.min(100, Math.floor(100 * f)) : null;
     return `<progress max="1" value="${f == null ? "" : Math.min(f, 1)}"></progress> <span class="pct">${pct != null ? pct + " %" : ""}</span>` +
       (phase ? ` <small class="phase">${esc(phase)}</small>` : "") +
-      (eta != null ? ` <small>ETA ${fmtSeconds(eta)}</small>` : "");
+      (eta != null ? ` <small class="eta" title="${j.progress.eta_kind === "at_most" ? "the search may converge sooner" : "estimate"}">ETA ${j.progress.eta_kind === "at_most" ? "at most " : ""}${fmtSeconds(eta)}</small>` : "");
   }
   if (j.partial) return "partial";
   return j.status === "succeeded" ? "100 %" : "";
