@@ -14,6 +14,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -142,6 +143,7 @@ def test_two_servers_on_one_postgresql_claim_each_job_once(tmp_path):
     b.log_path = data / "server_b.log"
     a.start()
     b.start()
+    time.sleep(10)  # both servers' worker processes up (spawned, patopt imported)
     try:
         ids = []
         with a.client() as ca, b.client() as cb:
