@@ -436,6 +436,24 @@ def test_browser_build_sheet(server, cancelled, tmp_path):
         assert "reference mark" in text.lower() or "reference mark" in svg.inner_html()
         assert "clockwise" in text and "g*mm" in svg.inner_html()
         assert page.locator("#seq-unbalance").count() == 1
+        # with the files side's `slots` in sequence.json, the page numbers by them
+        got = page.evaluate(
+            """() => slotsOf({order: ["A", "B", "C", "D"], slots: [
+                {slot: 1, serial: "A", angle_deg: 0, deviation: 0.01, moment_weight: 5},
+                {slot: 2, serial: "B", angle_deg: 90, deviation: 0.0, moment_weight: 5},
+                {slot: 3, serial: "C", angle_deg: 180, deviation: 0.0, moment_weight: 5},
+                {slot: 4, serial: "D", angle_deg: 270, deviation: 0.0, moment_weight: 5}]})
+              .map(s => [s.slot, s.serial, s.angle_deg])"""
+        )
+        assert got == [[1, "A", 0], [2, "B", 90], [3, "C", 180], [4, "D", 270]]
+        got = page.evaluate("() => slotsOf({order: ['A', 'B']}).map(s => [s.slot, s.angle_deg])")
+        assert got == [[1, 0], [2, 180]]
+        html = page.evaluate(
+            """() => sequenceView({id: "x", status: "succeeded"},
+                {order: ["A", "B"], balance_limit: null, unbalance: 2397.0,
+                 moment_weight_unit: "g*mm"})"""
+        )
+        assert 'id="seq-nolimit"' in html and "2397 g*mm" in html
         # a tablet: the map never covers the table
         for width in (768, 1024, 1280):
             page.set_viewport_size({"width": width, "height": 1000})

@@ -362,6 +362,7 @@ function sequenceView(job, r) {
   const nom = Object.entries(r.nominal_amplification || {}).map(([e, v]) => `${esc(e)}EO ${fmt(v, 3)}`).join(", ");
   const partial = job.partial || r.complete === false;
   return sheetHead(job, r, slots) +
+    (r.balance_limit == null ? `<p class="partial" id="seq-nolimit"><b>No balance limit</b>: this order was not kept within any unbalance limit (|U| = ${fmt(r.unbalance, 3)} ${esc(r.moment_weight_unit || "")}); use a config with a [sequence] balance_limit before fitting.</p>` : "") +
     (partial ? `<p class="partial" id="seq-partial"><b>Partial result</b>: the job was ${esc(job.status)} before the search finished; this is the best balanced order found so far. Rerun it for the full search before fitting.</p>` : "") +
     `<h2>Slot order</h2>
     <p class="convention">${esc(CONVENTION)}</p>
