@@ -245,6 +245,14 @@ def test_sequence_progress_is_monotone_and_by_phase(rounds, worst):
     assert best[-1] > best[0] and len(set(best)) > rounds
 
 
+def test_spare_replacement_progress_passes_its_fractions_on():
+    progress = _Progress(phases=SequencePhases.for_job({"sequence": {}}, {}))
+    for fraction, message in [(0.3, "replace: 12 single exchanges evaluated"), (0.2, None)]:
+        progress(fraction, message)
+    progress(0.9, "remove: 3 options evaluated")
+    assert progress.snapshot()[0] == 0.9 and progress.phase == "remove"
+
+
 def test_progress_of_other_commands_is_monotone_too():
     progress = _Progress()
     for fraction in (0.1, 0.5, 0.4, 2.0, None, 0.3):

@@ -178,6 +178,8 @@ class SequencePhases:
             return 1.0
         if text.startswith("sequence:"):  # the balance search is done
             return self._at("balance", 1.0)
+        if text.startswith(("replace", "remove")):  # a spare exchange: its own fractions
+            self.phase = text.split(":", 1)[0].split()[0]
         return fraction
 
 
