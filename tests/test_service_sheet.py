@@ -176,11 +176,15 @@ def test_idempotency_key_postgresql(tmp_path):
         engine.dispose()
 
 
-def test_an_older_job_table_gets_the_new_columns(tmp_path):
+@pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
+def test_an_older_job_table_gets_the_new_columns(tmp_path, backend):
     """A database made before labels, inputs and phases: upgraded in place, rows kept."""
     from sqlalchemy import inspect, text
 
-    engine = make_engine(f"sqlite:///{tmp_path / 'old.db'}")
+    if backend == "sqlite":
+        engine = make_engine(f"sqlite:///{tmp_path / 'old.db'}")
+    else:
+        engine = _postgres_engine(tmp_path)
     with engine.begin() as conn:
         conn.execute(
             text(
@@ -194,7 +198,7 @@ def test_an_older_job_table_gets_the_new_columns(tmp_path):
         conn.execute(
             text(
                 "INSERT INTO patopt_jobs VALUES ('old1', 'evaluate', 'succeeded', '{}', '{}', "
-                "NULL, NULL, 1.0, 1.0, 2.0, 1.0, 0.0, '[]', NULL, NULL, NULL, NULL, 0, 1)"
+                "NULL, NULL, 1.0, 1.0, 2.0, 1.0, 0.0, '[]', NULL, NULL, NULL, NULL, false, 1)"
             )
         )
     client = _app(tmp_path, engine=engine)
@@ -203,6 +207,7 @@ def test_an_older_job_table_gets_the_new_columns(tmp_path):
     jobs = client.get("/api/v1/jobs").json()["jobs"]
     assert [(j["id"], j["label"], j["inputs"]) for j in jobs] == [("old1", None, None)]
     create_schema(engine)  # twice: nothing to add
+    engine.dispose()
 
 
 # -- progress by phase -------------------------------------------------------------------
