@@ -13,6 +13,7 @@ double click giving one job, the partial order of a cancelled job and the printe
 from __future__ import annotations
 
 import concurrent.futures as cf
+import csv
 import json
 import math
 import os
@@ -385,12 +386,12 @@ def _file(client, job_id, name):
 
 
 def _csv_slots(text):
-    """``{slot: serial}`` of sequence.csv (0-based slots there until the files side's
-    branch merges: then they are 1-based; both read as 1..N)."""
-    rows = [ln.split(",") for ln in text.splitlines()[1:] if ln.strip()]
-    slots = [int(r[0]) for r in rows]
-    shift = 1 if min(slots) == 0 else 0
-    return {s + shift: r[1] for s, r in zip(slots, rows)}
+    """``{slot: serial}`` of sequence.csv: a line stating the slot convention, the header,
+    then one row per slot numbered 1..N (read with the csv module: serials may be quoted)."""
+    lines = text.splitlines()
+    start = next(i for i, ln in enumerate(lines) if ln.startswith("slot,"))
+    rows = list(csv.DictReader(lines[start:]))
+    return {int(r["slot"]): r["serial"] for r in rows}
 
 
 def test_browser_build_sheet(server, cancelled, tmp_path):
