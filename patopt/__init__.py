@@ -23,6 +23,7 @@ _LAZY = {
     "FanDisc": "patopt.models",
     "LumpedDisc": "patopt.models",
     "ReducedModel": "patopt.models",
+    "RotatingReducedModel": "patopt.models",
     "ModalSystem": "patopt.engine.modal",
     "load_config": "patopt.config",
     "make_pattern": "patopt.patterns",

@@ -28,6 +28,7 @@ from patopt.jobs import (
     study,
     tolerance,
 )
+from patopt.jobs.common import check_gradients
 from patopt.jobs.contract import (
     Job,
     check_config_counts,
@@ -81,6 +82,7 @@ def prepare(command: str, config, *, base_dir=None, options=None) -> Job:
     check_config_counts(cfg.raw)
     if base_dir is None:
         base_dir = cfg.path.parent if cfg.path is not None else Path.cwd()
+    check_gradients(command, cfg, options)  # a sweep has none: refused before computing
     try:
         run_fn = COMMANDS[command].prepare(cfg, options, Path(base_dir))
     except ConfigError:

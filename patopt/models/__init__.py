@@ -8,6 +8,7 @@ from patopt.models.family import FamilyModel
 from patopt.models.fan import FanDisc
 from patopt.models.lumped import LumpedDisc
 from patopt.models.reduced import ReducedModel
+from patopt.models.rotating_reduced import RotatingReducedModel
 
 __all__ = [
     "BladedDiscModel",
@@ -18,4 +19,5 @@ __all__ = [
     "FanDisc",
     "LumpedDisc",
     "ReducedModel",
+    "RotatingReducedModel",
 ]

@@ -44,7 +44,7 @@ from patopt.engine.response import ForcedResponse, _single_threaded_blas, modal_
 from patopt.models.gyroscopic import EIG_CHUNK, assembled_gyroscopic
 from patopt.models.speed import at_speed
 
-__all__ = ["SpeedSweep", "tracking_modal_system", "RPM"]
+__all__ = ["SpeedSweep", "tracking_modal_system", "speed_pole_sum", "RPM"]
 
 #: Eigenvalues ``mu = 1 / s`` below this fraction of the largest are poles at infinity
 #: (``B`` singular); they are moved to ``s = 1 / (MU_FLOOR max |mu|)``, where their term
@@ -81,13 +81,41 @@ def tracking_modal_system(model, deviations, engine_order: int, coriolis=True) -
     rest, unit = at_speed(model, 0.0), at_speed(model, 1.0)
     k_e, m = rest.matrices(d)
     dk = unit.matrices(d)[0] - k_e  # K_g - K_s, mistuned like the model
-    g = assembled_gyroscopic(model, d) if coriolis else 0.0
-    eta = model.loss_factor
+    g = assembled_gyroscopic(model, d) if coriolis else None
+    force = model._force(np.array([e]))[:, 0]
+    rows = model._dof_rows(model.response_dofs)
+    return speed_pole_sum(k_e, dk, m, g, force, e, model.loss_factor, rows, model.n_response)
+
+
+def speed_pole_sum(k_e, dk, m, g, force, engine_order, loss_factor, response_rows, n_response):
+    """The pole sum in ``s = Omega^2`` of ``(K_e (1 + i eta) + s B) x = f`` (module doc).
+
+    Parameters
+    ----------
+    k_e, dk, m : ndarray, shape (B, n, n)
+        Elastic stiffness, stiffness per unit speed squared (``K_g - K_s``) and mass.
+    g : ndarray, shape (B, n, n), or None
+        Gyroscopic matrix per unit speed (None: no Coriolis term).
+    force : ndarray, shape (n,), complex
+    engine_order : int
+    loss_factor : float
+    response_rows : ndarray, shape (R, n) or index array (R,)
+        The response as rows of ``x`` (an index array) or as a matrix applied to ``x``.
+    n_response : int
+
+    Returns
+    -------
+    ModalSystem
+        ``variable = "w2"``, ``n`` poles sorted by real part.
+    """
+    e, eta = int(engine_order), float(loss_factor)
     n = k_e.shape[1]
-    b_mat = dk * (1.0 + 1j * eta) - (e * e) * m + (1j * abs(e)) * g
-    force = np.broadcast_to(model._force(np.array([e])), (len(d), n, 1))
+    b_mat = dk * (1.0 + 1j * eta) - (e * e) * m
+    if g is not None:
+        b_mat = b_mat + (1j * abs(e)) * g
+    f = np.broadcast_to(np.asarray(force, dtype=complex)[:, None], (len(k_e), n, 1))
     # K_e (1 + i eta) is invertible (B is not always: e = 2 on free lumped masses)
-    sol = np.linalg.solve(k_e * (1.0 + 1j * eta), np.concatenate([b_mat, force], axis=2))
+    sol = np.linalg.solve(k_e * (1.0 + 1j * eta), np.concatenate([b_mat, f], axis=2))
     mu, right = np.linalg.eig(-sol[:, :, :n])  # s_m = 1 / mu_m; mu = 0: a pole at infinity
     left = np.linalg.inv(right)
     tiny = MU_FLOOR * np.abs(mu).max(axis=1, keepdims=True)
@@ -98,14 +126,16 @@ def tracking_modal_system(model, deviations, engine_order: int, coriolis=True) -
     poles = np.take_along_axis(poles, order, axis=1)
     right = np.take_along_axis(right, order[:, None, :], axis=2)
     modal_force = np.take_along_axis(modal_force, order[:, :, None], axis=1)
+    rows = np.asarray(response_rows)
+    response = rows[None] @ right if rows.ndim == 2 else right[:, rows, :]
     return ModalSystem(
         poles=poles,
-        response=right[:, model._dof_rows(model.response_dofs), :],
+        response=response,
         modal_force=modal_force,
         variable="w2",
         band_modes=slice(0, n),
-        loss_factor=float(eta),
-        n_response=model.n_response,
+        loss_factor=eta,
+        n_response=int(n_response),
     )
 
 
@@ -135,7 +165,8 @@ class SpeedSweep:
     _tuned: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
-        if getattr(self.model, "sector_gyroscopic", None) is None:
+        own = getattr(self.model, "tracking_modal_system", None)  # a reduced model's
+        if own is None and getattr(self.model, "sector_gyroscopic", None) is None:
             raise ValueError(
                 f"sweep: a speed sweep needs a rotating cyclic model (sector_gyroscopic), "
                 f"got {type(self.model).__name__}"
@@ -157,7 +188,13 @@ class SpeedSweep:
         return self.omega_rotation != 0
 
     def __getattr__(self, name):
-        if name.startswith("__") or name in ("model", "speed_range", "omega_rotation", "_tuned"):
+        if name.startswith("__") or name in (
+            "model",
+            "speed_range",
+            "omega_rotation",
+            "_tuned",
+            "tracking_modal_system",
+        ):
             raise AttributeError(name)
         return getattr(self.model, name)
 
@@ -174,7 +211,13 @@ class SpeedSweep:
                 "the model at one omega_rotation); the pole sum is per engine order"
             )
         d, _ = as_deviations(deviations, self.model.n_blades)
-        return tracking_modal_system(self.model, d, int(eos[0]), self.rotating)
+        return self._tracking(d, int(eos[0]))
+
+    def _tracking(self, d, e):
+        own = getattr(self.model, "tracking_modal_system", None)
+        if own is not None:  # a reduced rotating model projects its own matrices
+            return own(d, e, self.rotating)
+        return tracking_modal_system(self.model, d, e, self.rotating)
 
     def dynamic_system(self, *args, **kwargs):
         """Gradients (worst-case search, sensitivities) need a fixed speed."""
@@ -192,8 +235,7 @@ class SpeedSweep:
         with _single_threaded_blas():
             for e in eos:
                 parts = [
-                    modal_peaks(tracking_modal_system(self.model, d[i : i + EIG_CHUNK], e,
-                                                      self.rotating), self.speed_range)[:2]
+                    modal_peaks(self._tracking(d[i : i + EIG_CHUNK], e), self.speed_range)[:2]
                     for i in range(0, len(d), EIG_CHUNK)
                 ]  # fmt: skip
                 peaks.append(np.concatenate([p[0] for p in parts])[..., 0])
