@@ -67,7 +67,7 @@ def _source_cyclic(source, omega_rotation):
         )
     if getattr(cyc, "sector_gyroscopic", None) is None:
         raise ValueError(
-            "source: a rotating reduced model needs sector_gyroscopic (the sector's Coriolis "
+            "source must be a rotating model with sector_gyroscopic (the sector's Coriolis "
             f"matrix), got a {type(source).__name__} without it"
         )
     if omega_rotation is None:
