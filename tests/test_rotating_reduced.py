@@ -199,6 +199,13 @@ def test_commands_run_on_the_rotating_reduced_model(tmp_path, sweep):
     nominal = float(patopt.forced_response(model, h, 2).amplification)
     assert done["study"]["patterns"][0]["2EO nominal"] == pytest.approx(nominal, rel=1e-9)
     assert sorted(done["sequence"]["order"]) == sorted(f"B{j}" for j in range(12))
+    # campbell: the exact source's diagram (the reduction approximates only the response)
+    camp = prepare("campbell", base, base_dir=tmp_path, options={"n_speeds": 5})
+    got = camp.execute(tmp_path / "camp", progress=lambda f, m: None)["crossings"]
+    exact_cfg = SOURCE + base[base.index("[excitation]") :]
+    want = prepare("campbell", exact_cfg, base_dir=tmp_path, options={"n_speeds": 5})
+    assert got == want.execute(tmp_path / "camp2", progress=lambda f, m: None)["crossings"]
+    assert got or not sweep
 
 
 # -- gradients refused in prepare ------------------------------------------------------

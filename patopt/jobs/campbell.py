@@ -24,7 +24,9 @@ the backward wave (``+n``, the one engine order ``+n`` excites) and the forward 
 
 Options: ``min_speed`` (default 0), ``max_speed`` (default 1.5 times the model's
 speed, or 300 rad/s at rest; with ``[excitation] sweep = "speed"`` both default to its
-``speed_range``), ``n_speeds`` (default 31), all rad/s.
+``speed_range``), ``n_speeds`` (default 31), all rad/s. For ``[model] type =
+"rotating_reduced"`` the diagram is the exact source model's (the tuned disc at the
+reduced model's speed).
 """
 
 from __future__ import annotations
@@ -66,7 +68,9 @@ def _write_csv(path, fields, rows):
 
 
 def prepare(cfg, options, base_dir):
-    model = cfg.model
+    sweep = getattr(cfg.model, "speed_range", None)  # [excitation] sweep = "speed"
+    model = getattr(cfg.model, "model", cfg.model) if sweep is not None else cfg.model
+    model = getattr(model, "exact", model)  # a rotating reduced model: its exact source's
     if getattr(model, "sector_gyroscopic", None) is None:
         raise ConfigError(
             f"[model] type: campbell needs a rotating cyclic model (sector_gyroscopic), got "
@@ -76,7 +80,6 @@ def prepare(cfg, options, base_dir):
         0.0,
         (1.5 * model.omega_rotation if model.omega_rotation > 0 else 300.0),
     )
-    sweep = getattr(model, "speed_range", None)  # [excitation] sweep = "speed"
     if sweep is not None and sweep[1] > sweep[0]:
         default_min, default_max = sweep
     max_speed = _option(options, "max_speed", default_max, float, 0.0)

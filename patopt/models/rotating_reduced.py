@@ -152,6 +152,7 @@ class RotatingReducedModel(BladedDiscModel):
         k_r = phi.T @ cyc._tuned_stiffness() @ phi
         g_r = phi.T @ assembled_gyroscopic(cyc, np.zeros((1, nb)))[0] @ phi
         ops = dict(
+            exact=cyc,
             stiffness=_sym(k_r),
             gyroscopic=freeze(0.5 * (g_r - g_r.T)),
             blade_blocks=_sym(blocks(mistuned_block)),
@@ -194,6 +195,11 @@ class RotatingReducedModel(BladedDiscModel):
         return cls(source=model, families=families)
 
     # -- the projected matrices -----------------------------------------------------
+    @property
+    def exact(self):
+        """The exact rotating :class:`~patopt.models.CyclicModel` reduced (at this speed)."""
+        return self._ops["exact"]
+
     @property
     def n_response(self) -> int:
         return self._ops["n_response"]
