@@ -205,7 +205,9 @@ def test_commands_run_on_the_rotating_reduced_model(tmp_path, sweep):
     exact_cfg = SOURCE + base[base.index("[excitation]") :]
     want = prepare("campbell", exact_cfg, base_dir=tmp_path, options={"n_speeds": 5})
     assert got == want.execute(tmp_path / "camp2", progress=lambda f, m: None)["crossings"]
-    assert got or not sweep
+    assert (tmp_path / "camp" / "campbell.csv").read_text() == (
+        tmp_path / "camp2" / "campbell.csv"
+    ).read_text()
 
 
 # -- gradients refused in prepare ------------------------------------------------------
