@@ -307,8 +307,8 @@ class CyclicModel(BladedDiscModel):
         s = object.__setattr__
         n_blades = check_int("n_blades", self.n_blades, minimum=3)
         s(self, "n_blades", n_blades)
+        _check_dense_memory(self)  # before anything dense (the speed terms densify K)
         apply_speed_stiffness(self)  # K(Omega) = K_e + Omega^2 (K_g - K_s): models/speed.py
-        _check_dense_memory(self)
         if not isinstance(self.fast_path, (bool, np.bool_)):
             raise ValueError(f"fast_path must be true or false, got {self.fast_path!r}")
         if self.low_dofs is not None or self.high_dofs is not None:

@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import scipy.sparse
 
 from patopt.engine.checks import MAX_MAGNITUDE, check_magnitude
 
@@ -52,6 +53,8 @@ def fold_sector(a: np.ndarray, low, high) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _matrix(name: str, value, n: int) -> np.ndarray:
+    if scipy.sparse.issparse(value):  # an FE file (.mtx, .npz): after the memory guard
+        value = value.toarray()
     try:
         a = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -68,7 +71,8 @@ def _matrix(name: str, value, n: int) -> np.ndarray:
 
 def _speed_terms(model) -> dict:
     """The elastic and per-speed-squared stiffness blocks of a newly given model."""
-    ke = np.array(model.sector_stiffness, dtype=float)
+    ke = model.sector_stiffness
+    ke = ke.toarray() if scipy.sparse.issparse(ke) else np.array(ke, dtype=float)
     if ke.ndim != 2 or ke.shape[0] != ke.shape[1]:
         raise ValueError(f"sector_stiffness must be a square matrix, got shape {ke.shape}")
     n = ke.shape[0]
