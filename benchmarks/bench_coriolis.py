@@ -7,7 +7,10 @@ and the inverse of its right-vector matrix. Prints evaluations per second back t
 (the same random patterns, two engine orders) and where the rotating time goes; then
 the order-tracking speed sweep (``[excitation] sweep = "speed"``, one complex 96 x 96
 eigenproblem per pattern and engine order, peaks over the speed range by the same
-search) against the fixed-speed rotating engine, same patterns, same process.
+search) against the fixed-speed rotating engine, same patterns, same process; last the
+rotating reduced model (``[model] type = "rotating_reduced"``, families [0], [0, 1],
+[0, 1, 2]) against the exact rotating model at the fixed speed and under the sweep, and
+against the fixed-speed (non-rotating) engine.
 
     PYTHONPATH=. python benchmarks/bench_coriolis.py [n_patterns]
 """
@@ -108,6 +111,7 @@ def main(n_patterns=256):
     for key, val in parts.items():
         print(f"    {key:28s} {1e3 * val:7.3f} ms/pattern")
     sweep_cost(rotating, d, eos, t_rot)
+    reduced_cost(d, eos, t_still)
 
 
 def sweep_cost(rotating, d, eos, t_rot):
@@ -124,6 +128,38 @@ def sweep_cost(rotating, d, eos, t_rot):
             f"  speed sweep 200-260 rad/s ({name}): {n / t_sweep:8.1f} evaluations/s, "
             f"{1e3 * t_sweep / n:6.2f} ms/pattern; sweep / fixed-speed time "
             f"{t_sweep / t_rot:.2f}x"
+        )
+
+
+def reduced_cost(d, eos, t_still):
+    """Per-pattern cost of the rotating reduced model: fixed speed and sweep, same patterns."""
+    from patopt.models.rotating_reduced import RotatingReducedModel
+    from patopt.models.tracking import RPM, SpeedSweep
+
+    n = len(d)
+    exact = patopt.CoriolisDisc(gamma=0.062, blade_geometric_stiffness=6.0, spin_softening=True)
+    rng = (1900.0 * RPM, 2600.0 * RPM)  # configs/coriolis24_reduced.toml
+    t_exact = best_of(lambda: patopt.forced_response(exact, d, eos), 3)
+    sweep = SpeedSweep(exact, rng)
+    patopt.forced_response(sweep, d[:8], eos)
+    t_exact_sweep = best_of(lambda: patopt.forced_response(sweep, d, eos), 3)
+    print(
+        f"  rotating reduced model (+ K_g, K_s; exact: fixed {1e3 * t_exact / n:.2f}, sweep "
+        f"{1e3 * t_exact_sweep / n:.2f} ms/pattern; non-rotating engine "
+        f"{1e3 * t_still / n:.2f} ms/pattern):"
+    )
+    for fams in ([0], [0, 1], [0, 1, 2]):
+        red = RotatingReducedModel.from_cyclic(exact, fams)
+        red_sweep = SpeedSweep(red, rng)
+        patopt.forced_response(red, d[:8], eos)
+        patopt.forced_response(red_sweep, d[:8], eos)
+        t_fixed = best_of(lambda red=red: patopt.forced_response(red, d, eos), 3)
+        t_sweep = best_of(lambda s=red_sweep: patopt.forced_response(s, d, eos), 3)
+        print(
+            f"    families {str(fams):9s} fixed speed {1e3 * t_fixed / n:6.2f} ms/pattern "
+            f"({t_exact / t_fixed:4.1f}x faster than exact, {t_fixed / t_still:4.2f}x the "
+            f"non-rotating engine); sweep {1e3 * t_sweep / n:6.2f} ms/pattern "
+            f"({t_exact_sweep / t_sweep:4.1f}x faster than the exact sweep)"
         )
 
 

@@ -590,17 +590,19 @@ def test_shipped_sweep_config_runs_campbell_and_evaluate(tmp_path):
 
 
 def test_resting_reductions_refuse_a_rotating_disc():
-    """FamilyModel and ReducedModel keep no Coriolis forces (about 25 % off on the thesis
-    disc): on a rotating model they refuse, naming the rotating reduction; at rest they
-    still build."""
+    """ReducedModel keeps no Coriolis forces (about 25 % off on the thesis disc): built
+    directly (or as [model] type = "reduced") on a rotating model it refuses, naming the
+    rotating reduction; from_cyclic returns that one (tests/test_rotating_reduced.py);
+    at rest both still build."""
     import dataclasses
 
     rotating = patopt.CoriolisDisc(gamma=0.062)
+    with pytest.raises(ValueError, match="rotating_reduced"):
+        patopt.ReducedModel(source=rotating, families=[0])
+    still = dataclasses.replace(rotating, omega_rotation=0.0)
     for build in (
         lambda m: patopt.FamilyModel.from_cyclic(m),
         lambda m: patopt.ReducedModel.from_cyclic(m, families=[0]),
     ):
-        with pytest.raises(ValueError, match="RotatingReducedModel"):
-            build(rotating)
-        resting = build(dataclasses.replace(rotating, omega_rotation=0.0))
-        assert resting.n_blades == rotating.n_blades
+        assert build(still).n_blades == rotating.n_blades
+        assert isinstance(build(rotating), patopt.RotatingReducedModel)

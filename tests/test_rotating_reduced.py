@@ -109,6 +109,40 @@ def test_reduced_at_rest_is_the_reduction_of_the_resting_disc():
     assert rel(spin.blade_peaks, exact.blade_peaks) > 1e-3  # rotation matters here
 
 
+def test_from_cyclic_of_the_resting_reductions_keeps_coriolis_on_a_rotating_model():
+    """FamilyModel.from_cyclic and ReducedModel.from_cyclic return the rotating reduction;
+    ReducedModel's residual there is the static force residual: with every family it is
+    the exact model, and on an untuned case (gamma, engine orders) its default (the
+    targeted family and the next, with residual) is within 1 % of the exact rotating model
+    at the fixed speed and under the sweep (measured 0.22 %), a single family with the
+    residual closer than without it."""
+    exact, eos, rng = untuned_cases()[0]
+    fam = patopt.FamilyModel.from_cyclic(exact)
+    assert isinstance(fam, RotatingReducedModel) and fam.families == (0,)
+    d = np.random.default_rng(77).uniform(-0.05, 0.05, (6, 24))
+    one = patopt.forced_response(RotatingReducedModel.from_cyclic(exact, [0]), d, eos)
+    assert np.array_equal(patopt.forced_response(fam, d, eos).blade_peaks, one.blade_peaks)
+    red = patopt.ReducedModel.from_cyclic(exact)
+    assert red.families == (0, 1) and red.residual
+    want = patopt.forced_response(exact, d, eos).amplification
+    want_sweep = patopt.forced_response(SpeedSweep(exact, rng), d, eos).amplification
+    assert rel(patopt.forced_response(red, d, eos).amplification, want) < 1e-2
+    assert rel(patopt.forced_response(SpeedSweep(red, rng), d, eos).amplification,
+               want_sweep) < 1e-2  # fmt: skip
+    with_res = RotatingReducedModel(source=exact, families=[0], residual=True)
+    err = rel(patopt.forced_response(with_res, d, eos).amplification, want)
+    assert err < 0.5 * rel(one.amplification, want)
+    small = patopt.CoriolisDisc(n_blades=12, gamma=0.062, **SPIN)
+    full = patopt.ReducedModel.from_cyclic(small, families=[0, 1, 2, 3])
+    d12 = d[:, :12]
+    assert rel(patopt.forced_response(full, d12, [2, 5]).blade_peaks,
+               patopt.forced_response(small, d12, [2, 5]).blade_peaks) < 1e-9  # fmt: skip
+    with pytest.raises(ValueError, match="band: not with a rotating model"):
+        patopt.ReducedModel.from_cyclic(exact, band=(100.0, 900.0))
+    with pytest.raises(ValueError, match="residual must be true or false"):
+        RotatingReducedModel(source=exact, residual="yes")
+
+
 SOURCE = """[model]
 type = "coriolis"
 n_blades = 12

@@ -94,14 +94,15 @@ def check_not_rotating(model, what: str) -> None:
     The family and reduced models project onto the resting tuned modes and keep no
     gyroscopic matrix: on a rotating disc their amplification is wrong by up to about
     25 % (the 24-blade thesis disc at gamma = 0.062), so they refuse it and name the
-    reduction that keeps rotation.
+    reduction that keeps rotation (their ``from_cyclic`` returns it).
     """
     if getattr(model, "rotating", False):
         raise ValueError(
             f"{what}: the model rotates (omega_rotation = {model.omega_rotation:g} with "
             "sector_gyroscopic), and this reduction keeps no Coriolis forces; use "
-            "patopt.models.rotating_reduced.RotatingReducedModel.from_cyclic(model, families)"
-            " or the exact model, or set omega_rotation = 0"
+            '[model] type = "rotating_reduced" (RotatingReducedModel, which '
+            "ReducedModel.from_cyclic returns for a rotating model) or the exact model, or "
+            "set omega_rotation = 0"
         )
 
 

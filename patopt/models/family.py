@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,8 +17,9 @@ from patopt.engine.checks import (
     reduced_engine_orders,
 )
 from patopt.models.base import MISTUNING_KINDS, BladedDiscModel, freeze, real_fourier_basis
-from patopt.models.cyclic import CyclicModel, check_not_rotating
+from patopt.models.cyclic import CyclicModel
 from patopt.models.registry import register_model
+from patopt.models.rotating_reduced import RotatingReducedModel
 
 
 def _per_nodal_diameter(name: str, value, n_blades: int, *, upper: float | None = None):
@@ -207,8 +209,15 @@ class FamilyModel(BladedDiscModel):
         )
 
     @classmethod
-    def from_cyclic(cls, model, family: int = 0, calibrate: bool = True) -> FamilyModel:
+    def from_cyclic(
+        cls, model, family: int = 0, calibrate: bool = True
+    ) -> FamilyModel | RotatingReducedModel:
         """Reduce one mode family of a cyclic (or lumped) model.
+
+        On a rotating model (``omega_rotation != 0`` with ``sector_gyroscopic``) it
+        returns a :class:`~patopt.models.RotatingReducedModel` on this family instead
+        (the Coriolis coupling kept; ``calibrate`` does not apply; its accuracy against the
+        exact rotating model: the rotating guide), since a family model has none.
 
         The tuned frequencies, the blade participation (``phi^H Mb phi`` for mass
         mistuning, ``phi^H Kb phi / w^2`` for stiffness) and the blade amplitude at the
@@ -231,10 +240,12 @@ class FamilyModel(BladedDiscModel):
             raise ValueError(
                 f"from_cyclic needs a CyclicModel or LumpedDisc, got {type(model).__name__}"
             )
-        check_not_rotating(cyc, "FamilyModel.from_cyclic")
         family = check_int("family", family, minimum=0)
         if family >= cyc.n_sector_dofs:
             raise ValueError(f"family must be < {cyc.n_sector_dofs}, got {family}")
+        if getattr(cyc, "rotating", False):  # keep the Coriolis forces: the rotating one
+            src = cyc if cyc.family == family else dataclasses.replace(cyc, family=family)
+            return RotatingReducedModel(source=src, families=[family])
         freqs, part, amp = [], [], []
         fdof = cyc.force_dofs[0]
         for nd in range(cyc.n_blades // 2 + 1):

@@ -13,6 +13,7 @@ from patopt.models import _fastpath
 from patopt.models.base import BladedDiscModel, freeze
 from patopt.models.cyclic import CyclicModel, _assembled, _nd_modes, check_not_rotating
 from patopt.models.registry import register_model
+from patopt.models.rotating_reduced import RotatingReducedModel
 
 __all__ = ["ReducedModel", "ReducedRangeWarning"]
 
@@ -520,8 +521,14 @@ class ReducedModel(ReducedOperators):
     @classmethod
     def from_cyclic(
         cls, model, families=None, band=None, residual: bool = True, **kwargs
-    ) -> ReducedModel:
+    ) -> ReducedModel | RotatingReducedModel:
         """Reduce a cyclic (or lumped) model to some of its mode families.
+
+        On a rotating model (``omega_rotation != 0`` with ``sector_gyroscopic``) it
+        returns a :class:`~patopt.models.RotatingReducedModel` on ``families`` (default
+        the targeted family and the one above) instead, the Coriolis coupling kept; with
+        ``residual`` its basis adds the static force residuals (no mistuning-load
+        residuals or blade-local correction there); ``band`` and ``**kwargs`` are refused.
 
         Parameters
         ----------
@@ -535,6 +542,17 @@ class ReducedModel(ReducedOperators):
         **kwargs
             ``target``, ``accurate_range``.
         """
+        cyc = getattr(model, "cyclic", model)
+        if getattr(cyc, "rotating", False):
+            if band is not None or kwargs:
+                given = ", ".join((["band"] if band is not None else []) + sorted(kwargs))
+                raise ValueError(
+                    f"{given}: not with a rotating model (from_cyclic returns a "
+                    "RotatingReducedModel: give families, residual)"
+                )
+            if families is None:
+                families = sorted({cyc.family, min(cyc.family + 1, cyc.n_sector_dofs - 1)})
+            return RotatingReducedModel(source=model, families=families, residual=residual)
         return cls(source=model, families=families, band=band, residual=residual, **kwargs)
 
     # -- model hooks ----------------------------------------------------------------

@@ -54,6 +54,35 @@ def _family_basis(cyc, families):
     return np.column_stack(cols)
 
 
+def _force_residuals(cyc, families, phi):
+    """Static force residuals for the modes left out, M-orthonormal to ``phi`` and each other.
+
+    Per nodal diameter ``K^-1 f - sum_kept v v^H f / lambda`` (the sector force ``f`` at
+    the force DOFs), assembled as real travelling-wave pairs; dependent ones dropped.
+    """
+    nb = cyc.n_blades
+    load = np.zeros(cyc.n_sector_dofs)
+    load[cyc.force_dofs] = 1.0
+    cols = []
+    for nd in range(nb // 2 + 1):
+        lam, v = _nd_modes(cyc, nd)
+        k = cyc.sector_stiffness_at(nd)
+        k = k.real if nd == 0 or 2 * nd == nb else k
+        full = np.linalg.solve(k, load)
+        kept = v[:, list(families)]
+        r = full - kept @ ((kept.conj().T @ load) / lam[list(families)])
+        if np.linalg.norm(r) > 1e-8 * np.linalg.norm(full):
+            cols += _assembled(r, nd, nb)
+    if not cols:
+        return np.zeros((phi.shape[0], 0))
+    m = cyc._tuned_mass()
+    res = np.column_stack(cols)
+    res = res - phi @ (phi.T @ (m @ res))
+    sv, u = np.linalg.eigh(res.T @ m @ res)
+    keep = sv > 1e-12 * sv.max()
+    return res @ (u[:, keep] / np.sqrt(sv[keep]))
+
+
 def _sym(a):
     return freeze(0.5 * (a + np.swapaxes(a, -1, -2)))
 
@@ -120,6 +149,7 @@ class RotatingReducedModel(BladedDiscModel):
     source: object
     families: tuple | None = None
     omega_rotation: float | None = None
+    residual: bool = False
     n_blades: int = field(init=False)
     loss_factor: float = field(init=False)
     mistuning: str = field(init=False)
@@ -136,7 +166,12 @@ class RotatingReducedModel(BladedDiscModel):
         s(self, "loss_factor", cyc.loss_factor)
         s(self, "mistuning", cyc.mistuning)
         s(self, "family", cyc.family)
-        self._project(cyc, _family_basis(cyc, fams))
+        if not isinstance(self.residual, (bool, np.bool_)):
+            raise ValueError(f"residual must be true or false, got {self.residual!r}")
+        phi = _family_basis(cyc, fams)
+        if self.residual:
+            phi = np.column_stack([phi, _force_residuals(cyc, fams, phi)])
+        self._project(cyc, phi)
 
     def _project(self, cyc, phi) -> None:
         """The projected tuned matrices, blade blocks and speed terms on basis ``phi``."""
