@@ -12,7 +12,10 @@ rotating reduced model (``[model] type = "rotating_reduced"``, families [0], [0,
 [0, 1, 2]) against the exact rotating model at the fixed speed and under the sweep, and
 against the fixed-speed (non-rotating) engine.
 
-    PYTHONPATH=. python benchmarks/bench_coriolis.py [n_patterns]
+    PYTHONPATH=. python benchmarks/bench_coriolis.py [n_patterns] [--reduced]
+
+(``--reduced``: only the rotating reduced model's lines, with the non-rotating engine
+measured just before them.)
 """
 
 from __future__ import annotations
@@ -163,5 +166,16 @@ def reduced_cost(d, eos, t_still):
         )
 
 
+def reduced_only(n_patterns):
+    still = patopt.CoriolisDisc(gamma=0.062, omega_rotation=0.0)
+    d = np.random.default_rng(2026).uniform(-0.05, 0.05, (n_patterns, 24))
+    patopt.forced_response(still, d[:8], [2, 5])
+    t_still = best_of(lambda: patopt.forced_response(still, d, [2, 5]), 5)
+    print(f"CoriolisDisc, 96 DOFs, {n_patterns} patterns, EO [2, 5], this machine:")
+    reduced_cost(d, [2, 5], t_still)
+
+
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 256)
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    n = int(args[0]) if args else 256
+    reduced_only(n) if "--reduced" in sys.argv else main(n)

@@ -81,6 +81,7 @@ __all__ = [
     "ParetoResult",
     "ParetoSpace",
     "ReducedModel",
+    "RotatingReducedModel",
     "load_config",
     "make_pattern",
     "pareto_search",

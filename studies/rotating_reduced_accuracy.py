@@ -42,14 +42,23 @@ def cases():
     ]  # fmt: skip
 
 
-def errors(exact, eos, speed_range, families, d):
-    """(fixed-speed, sweep) largest |AF_reduced / AF_exact - 1| over patterns and EOs."""
-    red = RotatingReducedModel.from_cyclic(exact, families)
+#: Kept families and the static force residual (``[0, 1]`` with it: what
+#: ``ReducedModel.from_cyclic`` returns for a rotating model by default).
+BASES = (([0], False), ([0], True), ([0, 1], False), ([0, 1], True), ([0, 1, 2], False))
+
+
+def errors(exact, eos, speed_range, d):
+    """Per basis: (fixed-speed, sweep) largest |AF_reduced / AF_exact - 1| and the size."""
     fixed = patopt.forced_response(exact, d, eos).amplification
-    fixed_r = patopt.forced_response(red, d, eos).amplification
     sweep = patopt.forced_response(SpeedSweep(exact, speed_range), d, eos).amplification
-    sweep_r = patopt.forced_response(SpeedSweep(red, speed_range), d, eos).amplification
-    return np.abs(fixed_r / fixed - 1).max(), np.abs(sweep_r / sweep - 1).max()
+    out = []
+    for families, residual in BASES:
+        red = RotatingReducedModel(source=exact, families=families, residual=residual)
+        fixed_r = patopt.forced_response(red, d, eos).amplification
+        sweep_r = patopt.forced_response(SpeedSweep(red, speed_range), d, eos).amplification
+        err = (np.abs(fixed_r / fixed - 1).max(), np.abs(sweep_r / sweep - 1).max())
+        out.append((families, residual, red.n_modes, *err))
+    return out
 
 
 def main(argv=None):
@@ -57,15 +66,16 @@ def main(argv=None):
     ap.add_argument("--patterns", type=int, default=64)
     ap.add_argument("--seed", type=int, default=2026)
     args = ap.parse_args(argv)
-    print("| case | tuned on it | families | fixed speed | speed sweep |")
-    print("|---|---|---|---|---|")
+    print("| case | chosen on it | families | residual | size | fixed speed | speed sweep |")
+    print("|---|---|---|---|---|---|---|")
     for i, (name, tuned, exact, eos, rng) in enumerate(cases()):
         ss = np.random.SeedSequence([args.seed, i])
         d = np.random.default_rng(ss).uniform(-0.05, 0.05, (args.patterns, exact.n_blades))
-        for fams in ([0], [0, 1], [0, 1, 2]):
-            fixed, sweep = errors(exact, eos, rng, fams, d)
-            print(f"| {name}, sweep {rng[0]:.0f}-{rng[1]:.0f} rad/s | {'yes' if tuned else 'no'} "
-                  f"| {fams} | {100 * fixed:.3f} % | {100 * sweep:.3f} % |")  # fmt: skip
+        case = f"{name}, sweep {rng[0]:.0f}-{rng[1]:.0f} rad/s"
+        for fams, residual, size, fixed, sweep in errors(exact, eos, rng, d):
+            res, on = ("yes" if residual else "no"), ("yes" if tuned else "no")
+            print(f"| {case} | {on} | {fams} | {res} | {size} of {exact.n_blades * 4} "
+                  f"| {100 * fixed:.3f} % | {100 * sweep:.3f} % |")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -78,7 +78,8 @@ def untuned_cases():
 @pytest.mark.parametrize("case", [0, 1])
 def test_reduced_accuracy_on_untuned_cases_fixed_and_sweep(case):
     """Three families against the exact rotating model, at the fixed speed and under the
-    sweep: within 0.5 % (measured up to 0.19 %, studies/rotating_reduced_accuracy.py);
+    sweep: within 0.5 % (measured up to 0.22 % over 32 patterns,
+    studies/rotating_reduced_accuracy.py);
     one family is several % off, so the test can tell the two apart."""
     exact, eos, rng = untuned_cases()[case]
     d = np.random.default_rng(case + 40).uniform(-0.05, 0.05, (6, exact.n_blades))
