@@ -140,9 +140,13 @@ class RotatingReducedModel(BladedDiscModel):
         Rotation speed, rad/s (default the source's). ``0`` is the same reduction at rest
         (no Coriolis term, ``K_e``): what ``dataclasses.replace(model, omega_rotation=0)``
         gives for the with/without-Coriolis comparisons.
+    residual : bool
+        Add the static force residuals of the modes left out (``N`` more coordinates at
+        most, one per travelling-wave harmonic; default False).
 
     Attributes: ``n_blades``, ``loss_factor``, ``mistuning``, ``family`` (the targeted
-    one), ``omega_rotation`` (rad/s) and ``n_modes`` (``N * len(families)``); the
+    one), ``omega_rotation`` (rad/s) and ``n_modes`` (``N * len(families)``, plus the
+    residuals); the
     mistuned projected matrices come from :meth:`reduced_matrices`.
     """
 
