@@ -199,8 +199,8 @@ def test_config_type_matches_the_python_model_and_refuses_bad_input(tmp_path, ca
 
 @pytest.mark.parametrize("sweep", [False, True])
 def test_commands_run_on_the_rotating_reduced_model(tmp_path, sweep):
-    """evaluate, study, run, sequence and (under the sweep) mc with and without Coriolis
-    take it (mc's fixed cost is a dozen seconds: once is enough here)."""
+    """evaluate, study, run, campbell and (under the sweep) sequence and mc with and
+    without Coriolis take it."""
     (tmp_path / "source.toml").write_text(SOURCE)
     base = reduced_toml(tmp_path / "out", sweep)
     dev = np.random.default_rng(3).uniform(-0.03, 0.03, 12)
@@ -219,8 +219,8 @@ def test_commands_run_on_the_rotating_reduced_model(tmp_path, sweep):
         "sequence": ('[objective]\nkind = "nominal"\n[sequence]\nseed = 1\neffort = 0.02\n',
                      {"blades": str(tmp_path / "blades.csv")}),
     }  # fmt: skip
-    if not sweep:
-        del extra["mc"]
+    if not sweep:  # mc and sequence cost a dozen seconds each: once (under the sweep)
+        del extra["mc"], extra["sequence"]
     done = {}
     for cmd, (text, opts) in extra.items():
         job = prepare(cmd, base + text, base_dir=tmp_path, options=opts)
@@ -233,7 +233,8 @@ def test_commands_run_on_the_rotating_reduced_model(tmp_path, sweep):
         model = SpeedSweep(model, (1900.0 * RPM, 2600.0 * RPM))
     nominal = float(patopt.forced_response(model, h, 2).amplification)
     assert done["study"]["patterns"][0]["2EO nominal"] == pytest.approx(nominal, rel=1e-9)
-    assert sorted(done["sequence"]["order"]) == sorted(f"B{j}" for j in range(12))
+    if sweep:
+        assert sorted(done["sequence"]["order"]) == sorted(f"B{j}" for j in range(12))
     # campbell: the exact source's diagram (the reduction approximates only the response)
     camp = prepare("campbell", base, base_dir=tmp_path, options={"n_speeds": 5})
     got = camp.execute(tmp_path / "camp", progress=lambda f, m: None)["crossings"]
