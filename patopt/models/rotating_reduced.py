@@ -36,7 +36,12 @@ from patopt.engine.checks import as_deviations, as_engine_orders, check_int, che
 from patopt.engine.modal import ModalSystem
 from patopt.models.base import BladedDiscModel, freeze
 from patopt.models.cyclic import CyclicModel, _assembled, _nd_modes
-from patopt.models.gyroscopic import _state_space_eig, assembled_gyroscopic, sector_frequencies
+from patopt.models.gyroscopic import (
+    EIG_CHUNK,
+    _state_space_eig,
+    assembled_gyroscopic,
+    sector_frequencies,
+)
 from patopt.models.registry import register_model
 from patopt.models.speed import at_speed
 from patopt.models.tracking import speed_pole_sum
@@ -290,18 +295,31 @@ class RotatingReducedModel(BladedDiscModel):
         d, _ = as_deviations(deviations, self.n_blades)
         eos, _ = as_engine_orders(engine_orders)
         nb, r = self.n_blades, self.n_modes
-        k, m, g = self.reduced_matrices(d)
-        poles, x_right, x_left = _state_space_eig(k, m, g, self.omega_rotation, self.loss_factor)
+        force = self._reduced_force(eos)
         i = self.families.index(self.family)
-        return ModalSystem(
-            poles=poles,
-            response=self._ops["response_rows"][None] @ x_right,
-            modal_force=x_left @ self._reduced_force(eos),
-            variable="w",
-            band_modes=slice(r + i * nb, r + (i + 1) * nb),
-            loss_factor=self.loss_factor,
-            n_response=self.n_response,
-        )
+        parts = []
+        for c in range(0, len(d), EIG_CHUNK):  # bounds the (B, 2r, 2r) complex arrays
+            k, m, g = self.reduced_matrices(d[c : c + EIG_CHUNK])
+            poles, x_right, x_left = _state_space_eig(
+                k, m, g, self.omega_rotation, self.loss_factor
+            )
+            parts.append(
+                ModalSystem(
+                    poles=poles,
+                    response=self._ops["response_rows"][None] @ x_right,
+                    modal_force=x_left @ force,
+                    variable="w",
+                    band_modes=slice(r + i * nb, r + (i + 1) * nb),
+                    loss_factor=self.loss_factor,
+                    n_response=self.n_response,
+                )
+            )
+        return ModalSystem.concatenate(parts)
+
+    def _bytes_per_pattern(self) -> int:
+        """Engine memory per pattern: the complex 2r x 2r state matrix, its vectors and
+        inverse and the LAPACK workspace (about six copies), bytes."""
+        return 6 * 16 * (2 * self.n_modes) ** 2
 
     def tracking_modal_system(self, deviations, engine_order: int, coriolis=True) -> ModalSystem:
         """The order-tracking pole sum in ``s = Omega^2`` of the reduced model.
