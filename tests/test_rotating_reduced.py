@@ -306,3 +306,16 @@ def test_gradient_refusal_exits_2_from_the_cli_and_fixed_speed_still_runs(tmp_pa
         f'[output]\ndirectory = "{tmp_path / "out"}"\n' + NEEDS_GRADIENTS[1][1]
     )
     assert prepare("study", exact, base_dir=tmp_path) is not None
+
+
+@pytest.mark.parametrize("residual", [False, True])
+def test_conformance_kit_passes_on_the_rotating_reduced_model(residual):
+    """patopt.testing.check_model: the pole sum against the dense solve of the reduced
+    system, tuned AF 1, blade rotation, aliasing, batching (reversal: not a symmetry)."""
+    from patopt.testing import check_model
+
+    source = patopt.CoriolisDisc(n_blades=12, gamma=0.062, **SPIN)
+    model = RotatingReducedModel(source=source, families=[0, 1], residual=residual)
+    out = check_model(model, engine_orders=(2, 5))
+    assert out.pop("reversal").startswith("not a symmetry")
+    assert set(out.values()) == {"passed"}, out

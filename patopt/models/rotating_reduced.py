@@ -316,6 +316,23 @@ class RotatingReducedModel(BladedDiscModel):
             )
         return ModalSystem.concatenate(parts)
 
+    def direct_response(self, deviations, engine_order: int, frequencies) -> np.ndarray:
+        """Blade responses by a dense solve of the reduced system (for checks).
+
+        ``(K_r (1 + i eta) - w^2 M_r + i w Omega G_r) q = f_r``, ``x = Phi_response q``.
+
+        Returns
+        -------
+        ndarray, shape (F, N * n_response), complex
+        """
+        d = np.atleast_2d(np.asarray(deviations, dtype=float))[:1]
+        k, m, g = (a[0] for a in self.reduced_matrices(d))
+        f = self._reduced_force(np.array([int(engine_order)]))[:, 0]
+        w = np.asarray(frequencies, dtype=float)[:, None, None]
+        a = k * (1 + 1j * self.loss_factor) - w**2 * m + 1j * self.omega_rotation * w * g
+        q = np.linalg.solve(a, np.broadcast_to(f, (len(w), len(f)))[..., None])[..., 0]
+        return q @ self._ops["response_rows"].T
+
     def _bytes_per_pattern(self) -> int:
         """Engine memory per pattern: the complex 2r x 2r state matrix, its vectors and
         inverse and the LAPACK workspace (about six copies), bytes."""
