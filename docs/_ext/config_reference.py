@@ -89,6 +89,7 @@ _KIND_TEXT = {
     "matrix": "matrix: a file (.npy, .npz, .csv, .mtx, .rua/.rsa/.hb, .full) or a list of lists",
     "table": "table",
     "model": "a model table or a TOML file name",
+    "mesh": "a mesh file: gmsh .msh or another meshio format, or an ANSYS .cdb archive",
 }
 
 

@@ -20,6 +20,7 @@ from patopt.config.settings import Rule, parse_compute, parse_output, parse_sect
 from patopt.engine.response import _check_band
 from patopt.errors import ConfigError, label, show
 from patopt.io.headers import check_matrix_header
+from patopt.io.mesh import MESH_SUFFIXES, read_mesh
 from patopt.io.resolver import resolver_for
 from patopt.models.registry import MODEL_TYPES, model_schema
 from patopt.models.tracking import SpeedSweep
@@ -135,6 +136,7 @@ def _type_name(kind: str) -> str:
         "bool": "true or false",
         "table": "a table",
         "model": "a model table or a TOML file name",
+        "mesh": f"a mesh file name ({', '.join(MESH_SUFFIXES)})",
     }[kind]
 
 
@@ -320,6 +322,7 @@ def _check_value(where: str, value, kind: str, base: Path | None):
         "bool": lambda v: isinstance(v, bool),
         "table": lambda v: isinstance(v, dict),
         "model": lambda v: isinstance(v, (dict, str)),
+        "mesh": lambda v: isinstance(v, str),
     }[kind](value)
     if not ok:
         raise ConfigError(f"{where}: must be {_type_name(kind)}, got {show(value)}")
@@ -327,6 +330,12 @@ def _check_value(where: str, value, kind: str, base: Path | None):
         return read_matrix(value, base, where)
     if kind == "model":
         return _sub_model(where, value, base)
+    if kind == "mesh":
+        if Path(value).suffix.lower() not in MESH_SUFFIXES:
+            raise ConfigError(
+                f"{where}: file {value!r} must end in one of {', '.join(MESH_SUFFIXES)}"
+            )
+        return read_mesh(resolver_for(base).path(value, where), where)
     return value
 
 

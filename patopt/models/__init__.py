@@ -7,6 +7,7 @@ from patopt.models.cyclic import CyclicModel
 from patopt.models.family import FamilyModel
 from patopt.models.fan import FanDisc
 from patopt.models.lumped import LumpedDisc
+from patopt.models.mesh import MeshSectorModel
 from patopt.models.reduced import ReducedModel
 
 __all__ = [
@@ -17,5 +18,6 @@ __all__ = [
     "FamilyModel",
     "FanDisc",
     "LumpedDisc",
+    "MeshSectorModel",
     "ReducedModel",
 ]

@@ -17,7 +17,7 @@ import dataclasses
 __all__ = ["MODEL_TYPES", "ModelSchema", "register_model", "model_schema"]
 
 #: Value kinds a ``[model]`` key may take.
-KINDS = ("int", "float", "str", "bool", "ints", "floats", "matrix", "table", "model")
+KINDS = ("int", "float", "str", "bool", "ints", "floats", "matrix", "table", "model", "mesh")
 
 #: Registered model classes by config name, in registration order.
 MODEL_TYPES: dict[str, type] = {}

@@ -215,13 +215,16 @@ class SparseSector:
         k, m = self.at(nodal_diameter)
         if self.is_real(nodal_diameter):
             return k, m
+        key = ("doubled", nodal_diameter)
+        if key not in self._cache:
 
-        def dbl(a):
-            return scipy.sparse.csc_array(
-                scipy.sparse.block_array([[a.real, -a.imag], [a.imag, a.real]])
-            )
+            def dbl(a):
+                return scipy.sparse.csc_array(
+                    scipy.sparse.block_array([[a.real, -a.imag], [a.imag, a.real]])
+                )
 
-        return dbl(k), dbl(m)
+            self._cache[key] = (dbl(k), dbl(m))
+        return self._cache[key]
 
     def factor(self, nodal_diameter: int, shift: float = 0.0):
         """Sparse LU of the (real, doubled) ``K(n) - shift M(n)``: one per ND and shift."""
