@@ -40,7 +40,14 @@ import scipy.sparse.linalg
 
 from patopt.engine.response import forced_response
 
-__all__ = ["CHECKS", "check_model", "dense_peaks", "sparse_exact_response", "sparse_reference"]
+__all__ = [
+    "CHECKS",
+    "check_model",
+    "dense_peaks",
+    "sparse_disc",
+    "sparse_exact_response",
+    "sparse_reference",
+]
 
 CHECKS = ("modal", "tuned", "rotation", "reversal", "aliasing", "batch", "dense")
 
@@ -227,10 +234,18 @@ def _check_dense(model, fr, d, eos, rtol) -> str:
 
 
 # -- the exact reference at scale ------------------------------------------------------
-def _sparse_disc(model, deviations):
+def sparse_disc(model, deviations):
     """The whole mistuned disc of a :class:`~patopt.models.cmm.CMMModel`, sparse.
 
-    Returns stiffness and mass, shape (N n, N n), and the sector object.
+    Parameters
+    ----------
+    model : CMMModel
+    deviations : array_like, shape (N,)
+
+    Returns
+    -------
+    stiffness, mass : scipy.sparse.csc_array, shape (N n, N n)
+    sector : SparseSector
     """
     sector = model._ops["sector"]
     d = np.asarray(deviations, dtype=float).ravel()
@@ -242,6 +257,9 @@ def _sparse_disc(model, deviations):
     else:
         k = k + sector.disc(bm, (1.0 + d) ** 2 - 1.0)
     return scipy.sparse.csc_array(k), scipy.sparse.csc_array(m), sector
+
+
+_sparse_disc = sparse_disc
 
 
 def sparse_exact_response(model, deviations, engine_order: int, frequencies) -> np.ndarray:

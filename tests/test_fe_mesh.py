@@ -19,7 +19,7 @@ from scipy.special import iv, ivp, jv, jvp, kv, kvp, yv, yvp  # noqa: E402
 from patopt.config import ConfigError, load_config  # noqa: E402
 from patopt.io.mesh import read_mesh, write_mesh  # noqa: E402
 from patopt.models.mesh import annular_sector_mesh, mesh_sector  # noqa: E402
-from patopt.testing import _sparse_disc  # noqa: E402
+from patopt.testing import sparse_disc  # noqa: E402
 
 E, NU, RHO = 200e9, 0.3, 7800.0
 A, B_OVER_A, H = 1.0, 0.1, 0.02
@@ -153,7 +153,7 @@ def test_shipped_mesh_cmm_against_the_sparse_exact_disc(shipped):
     frequency, for responses, takes minutes at this size and is left to the benchmark)."""
     model = shipped
     d = np.random.default_rng(np.random.SeedSequence(22)).uniform(-0.05, 0.05, 24)
-    k, m, _ = _sparse_disc(model, d)
+    k, m, _ = sparse_disc(model, d)
     fam0 = np.asarray(model.tuned_family_frequencies()).ravel()
     lam = scipy.sparse.linalg.eigsh(
         k, 16, m, sigma=(0.9 * fam0.min()) ** 2, return_eigenvectors=False

@@ -4,7 +4,7 @@ import nbformat
 import pytest
 from conftest import ROOT
 
-NOTEBOOKS = ["pareto_front.ipynb", "large_mistuning.ipynb"]
+NOTEBOOKS = ["pareto_front.ipynb", "large_mistuning.ipynb", "fe_mesh.ipynb"]
 
 
 @pytest.mark.parametrize("name", NOTEBOOKS)

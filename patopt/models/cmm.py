@@ -321,6 +321,17 @@ class CMMModel(ReducedOperators):
             blade_rank=b.shape[1],
         )
 
+    @property
+    def sector(self) -> SparseSector:
+        """The sparse FE sector (its tuned modes per nodal diameter are cached)."""
+        return self._ops["sector"]
+
+    def family_table(self) -> np.ndarray:
+        """Tuned frequencies of the kept families, rad/s, shape (N//2 + 1, n_families):
+        row n is nodal diameter n, columns in ``families`` order (tracked by MAC)."""
+        lam, _ = self.sector.tuned_families(int(max(self.families)) + 1, self.shift)
+        return np.sqrt(lam[:, self.families])
+
     def symmetries(self) -> frozenset:
         """Rotation always; reflection (EO reversal) when the sector coupling is symmetric."""
         sector = self._ops["sector"]
