@@ -226,3 +226,30 @@ def test_cmm_bad_inputs_name_the_field(change, match):
     kw.update(change)
     with pytest.raises(ValueError, match=match):
         patopt.CMMModel(**kw)
+
+
+def test_cmm_against_the_sparse_reference_on_a_finer_sector():
+    """A 609-DOF sector (300 blade elements, 12 sectors: a 7,308-DOF disc) against the
+    sparse exact reference at +-5 %, and the same AF as the 7-element blade's (the blade
+    mesh converged: the reduced model's answer does not move with the mesh). The issue
+    asks for 5,000 DOFs; the sparse reference takes minutes there, and the beam example
+    refined to 2,500 elements (5,009 DOFs) is ill-conditioned (0.08 mm elements: its
+    tuned frequencies drift by 3e-4), so this is the biggest that runs in CI time."""
+    d = np.random.default_rng(np.random.SeedSequence(1)).uniform(-0.05, 0.05, 12)
+    afs = []
+    for elements in (7, 300):
+        s = MES.example_sector(sparse=True, n_blades=12, blade_elements=elements)
+        cmm = patopt.CMMModel(
+            sector_stiffness=s["stiffness"],
+            sector_mass=s["mass"],
+            n_blades=12,
+            loss_factor=0.003,
+            mistuning="mass",
+            blade_mass_matrix=s["blade_mass"],
+            **{k: s[k] for k in KEYS},
+        )
+        afs.append(patopt.forced_response(cmm, d, 3).amplification)
+    assert cmm.sector.n_full == 609
+    ref = sparse_reference(cmm, d, 3)
+    assert abs(afs[1] / ref - 1) < 5e-3, (afs[1], ref)
+    assert abs(afs[1] / afs[0] - 1) < 5e-3, afs
