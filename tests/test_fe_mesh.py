@@ -225,3 +225,28 @@ def test_ansys_archive_as_a_mesh_source():
     assert abs(np.sqrt(lam.min()) / beam - 1) < 0.03
     with pytest.raises(ConfigError, match=r"ANSYS types \[185\].*not supported"):
         read_mesh(os.path.join(folder, "sector.cdb"))
+
+
+def test_blade_by_group_or_by_radius():
+    """The blade as a volume group or as the cells beyond a radius: the same element
+    matrices; they touch both cyclic faces, and the blade DOFs hold no high-face DOF."""
+    mesh = annular_sector_mesh(0.1, 1.0, 0.05, 24, 6, 2, 1, quadratic=False, blade_radius=0.7)
+    kw = dict(
+        n_blades=24,
+        young_modulus=E,
+        poisson_ratio=NU,
+        density=RHO,
+        low_group="low",
+        high_group="high",
+        clamped_group="hub",
+    )
+    a = mesh_sector(mesh, blade_group="blade", **kw)
+    b = mesh_sector(mesh, blade_radius=0.7, **kw)
+    assert abs(a.blade_stiffness - b.blade_stiffness).max() == 0
+    assert a.blade_mass[a.high_dofs].count_nonzero() and a.blade_mass[a.low_dofs].count_nonzero()
+    assert not np.intersect1d(a.blade_dofs, a.high_dofs).size
+    assert np.all(np.hypot(*a.dof_points[a.blade_dofs, :2].T) >= 0.7 - 1e-9)
+    with pytest.raises(ValueError, match="give one of them"):
+        mesh_sector(mesh, blade_group="blade", blade_radius=0.7, **kw)
+    with pytest.raises(ValueError, match="holds no cells"):
+        mesh_sector(mesh, blade_radius=2.0, **kw)
