@@ -23,9 +23,16 @@ ratio to the smallest size's in the same run), and the AF error at +-5 % against
 sparse exact reference (:func:`patopt.testing.sparse_reference`: sparse LU of the whole
 mistuned disc, refined at the peaks).
 
+With ``--mesh`` (needs the ``mesh`` extra) it measures the mesh path on the flat annular
+plate of tests/test_fe_mesh.py (24 sectors, 10-node tetrahedra; a sector nothing was
+tuned on): per mesh (``radial x circ`` bricks) the assembly and CMM build time, the
+per-pattern cost, and the error of the 12 lowest mistuned frequencies at +-5 % against
+shift-invert Lanczos on the whole sparse mistuned disc.
+
 Usage::
 
     python benchmarks/bench_fe.py                 # 1,000 patterns at +-5 %, 200 elsewhere
+    python benchmarks/bench_fe.py --mesh 8x2,12x3
     python benchmarks/bench_fe.py --n-target 200 --n 50 --quick
     python benchmarks/bench_fe.py --sizes 200,2000,20000 --n-reference 2
 """
@@ -198,10 +205,62 @@ def sizes_table(sizes, n_reference: int) -> None:
         )
 
 
+def mesh_table(grids) -> None:
+    """The mesh path on plate sectors of several meshes (see the module docstring)."""
+    import scipy.sparse.linalg
+
+    from patopt.models.mesh import MeshSectorModel, annular_sector_mesh
+    from patopt.testing import sparse_disc
+
+    print(
+        "| bricks | sector DOFs | disc DOFs | build | per pattern x EO |"
+        " 12 lowest f, max / mean error |"
+    )
+    print("|---|---|---|---|---|---|")
+    for grid in grids:
+        nr, nc = (int(v) for v in grid.split("x"))
+        t = time.perf_counter()
+        mesh = annular_sector_mesh(0.03, 0.3, 0.006, 24, nr, nc, 1, grading=3.0, blade_radius=0.18)
+        model = MeshSectorModel(
+            mesh=mesh,
+            n_blades=24,
+            young_modulus=200e9,
+            poisson_ratio=0.3,
+            density=7800.0,
+            low_group="low",
+            high_group="high",
+            clamped_group="hub",
+            blade_group="blade",
+            force_point=[0.3, 0.0, 0.006],
+            loss_factor=0.003,
+            mistuning="stiffness",
+            families=[0, 1],
+        )
+        t_build = time.perf_counter() - t
+        rng = np.random.default_rng(np.random.SeedSequence(22))
+        d = rng.uniform(-0.05, 0.05, (16, 24))
+        patopt.forced_response(model, d[:2], [2, 3, 5])
+        t = time.perf_counter()
+        patopt.forced_response(model, d, [2, 3, 5])
+        per = (time.perf_counter() - t) / (len(d) * 3)
+        k, m, _ = sparse_disc(model, d[0])
+        low = model.family_table()[:, 0].min()
+        lam = scipy.sparse.linalg.eigsh(k, 16, m, sigma=(0.9 * low) ** 2, return_eigenvectors=False)
+        exact = np.sort(np.sqrt(lam))[:12]
+        red = np.sort(np.sqrt(model.modal_system(d[:1], [3]).poles[0].real))[:12]
+        err = np.abs(red / exact - 1)
+        print(
+            f"| {grid} | {model.sector.n_full:,} | {k.shape[0]:,} | {t_build:.1f} s | "
+            f"{1e3 * per:.2f} ms | {err.max():.1e} / {err.mean():.1e} |",
+            flush=True,
+        )
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", help="sector sizes (DOFs) for the sparse CMM table, e.g. 200,2000")
     ap.add_argument("--one-size", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--mesh", help="mesh-path plate sectors, radial x circ bricks: 8x2,12x3")
     ap.add_argument(
         "--interleaved", help="sizes whose per-pattern cost is timed in one process, e.g. 200,2000"
     )
@@ -214,6 +273,9 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="speed only for mass mistuning")
     ap.add_argument("--kinds", default="mass,stiffness", help="mistuning kinds to run")
     args = ap.parse_args(argv)
+    if args.mesh:
+        mesh_table(args.mesh.split(","))
+        return
     if args.one_size:
         print(json.dumps(one_size(args.one_size, args.n_reference)))
         return
