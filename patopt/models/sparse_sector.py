@@ -8,9 +8,10 @@ matrices ``K`` and ``M`` (both cyclic boundaries, ``high_dofs[i]`` of sector j i
 
 with ``T(n)`` the sparse map from the kept DOFs (every DOF but the high ones) that sets
 ``x[high] = e^{i theta} x[low]``: complex Hermitian, real at ND 0 and N/2. The boundary
-DOFs must be given in the sector's cylindrical frame (the same components on both
-faces); Cartesian boundary DOFs would need a rotation of their 3x3 node blocks, not done
-here. Their lowest modes come from shift-invert Lanczos
+DOFs are given in the sector's cylindrical frame (the same components on both faces),
+or, with ``boundary_frame = "cartesian"``, as global (x, y, z) node triples whose high
+face's 3x3 blocks are rotated by the sector angle (what :mod:`patopt.models.mesh`
+assembles). Their lowest modes come from shift-invert Lanczos
 (``scipy.sparse.linalg.eigsh``), one sparse LU of ``K(n) - sigma M(n)`` per nodal
 diameter and shift, and mode families are followed from ND to ND by mode-shape
 correlation (MAC), not by sort order, so two families that cross keep their names.
