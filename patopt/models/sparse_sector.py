@@ -8,9 +8,10 @@ matrices ``K`` and ``M`` (both cyclic boundaries, ``high_dofs[i]`` of sector j i
 
 with ``T(n)`` the sparse map from the kept DOFs (every DOF but the high ones) that sets
 ``x[high] = e^{i theta} x[low]``: complex Hermitian, real at ND 0 and N/2. The boundary
-DOFs must be given in the sector's cylindrical frame (the same components on both
-faces); Cartesian boundary DOFs would need a rotation of their 3x3 node blocks, not done
-here. Their lowest modes come from shift-invert Lanczos
+DOFs are given in the sector's cylindrical frame (the same components on both faces),
+or, with ``boundary_frame = "cartesian"``, as global (x, y, z) node triples whose high
+face's 3x3 blocks are rotated by the sector angle (what :mod:`patopt.models.mesh`
+assembles). Their lowest modes come from shift-invert Lanczos
 (``scipy.sparse.linalg.eigsh``), one sparse LU of ``K(n) - sigma M(n)`` per nodal
 diameter and shift, and mode families are followed from ND to ND by mode-shape
 correlation (MAC), not by sort order, so two families that cross keep their names.
@@ -215,13 +216,16 @@ class SparseSector:
         k, m = self.at(nodal_diameter)
         if self.is_real(nodal_diameter):
             return k, m
+        key = ("doubled", nodal_diameter)
+        if key not in self._cache:
 
-        def dbl(a):
-            return scipy.sparse.csc_array(
-                scipy.sparse.block_array([[a.real, -a.imag], [a.imag, a.real]])
-            )
+            def dbl(a):
+                return scipy.sparse.csc_array(
+                    scipy.sparse.block_array([[a.real, -a.imag], [a.imag, a.real]])
+                )
 
-        return dbl(k), dbl(m)
+            self._cache[key] = (dbl(k), dbl(m))
+        return self._cache[key]
 
     def factor(self, nodal_diameter: int, shift: float = 0.0):
         """Sparse LU of the (real, doubled) ``K(n) - shift M(n)``: one per ND and shift."""
