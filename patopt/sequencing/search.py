@@ -27,11 +27,18 @@ import numpy as np
 import objectives as _objectives
 from patopt.engine.response import forced_response
 from patopt.models import CyclicModel, FamilyModel, LumpedDisc
-from patopt.sequencing.balance import balance_search, repair, unbalance, weight_margin
+from patopt.sequencing.balance import (
+    balance_search,
+    repair,
+    swap_deltas,
+    unbalance,
+    weight_margin,
+)
 from patopt.sequencing.blades import BladeSet, read_blades
 from patopt.sequencing.exact import enumerate_extremes
 from patopt.sequencing.exact import plan as exact_plan
 from patopt.sequencing.explain import explain
+from patopt.sequencing.incremental import OrderBounds, supports
 from patopt.sequencing.validation import validate
 
 __all__ = [
@@ -64,6 +71,13 @@ POLISH_KEEP = 0
 FILL_BUDGET = False
 #: Share of a search's budget for the annealing chains (the rest polishes).
 SA_SHARE = 0.7
+#: With the incremental bounds (:class:`~patopt.sequencing.incremental.OrderBounds`):
+#: each chain proposes ``BOUND_PROPOSALS`` balanced moves per step, bounds them all and
+#: evaluates exactly only the ``BOUND_KEEP`` with the best bounds.
+BOUND_PROPOSALS = 24
+BOUND_KEEP = 2
+#: Use the incremental bounds where the model allows (False: the former nominal screen).
+USE_BOUNDS = True
 #: Random balanced orders of the ``random`` baseline.
 N_RANDOM = 1000
 #: Independent seed streams (SeedSequence([seed, stream])).
@@ -343,6 +357,11 @@ class _Problem:
         self.listed[self.free] = [b for b in blades.listed_order if fixed[b] < 0]
         self.symmetries = symmetries
         self.f = ArrangementObjective(model, self.d, eos, objective, band, symmetries)
+        self.pair_ok = self.movable[:, None] & self.movable[None, :]
+        np.fill_diagonal(self.pair_ok, False)
+        self.bounds = None
+        if USE_BOUNDS and band is None and supports(model):
+            self.bounds = OrderBounds(self.f)
 
     def repair(self, order):
         return repair(self.w, order, self.eff, self.disc, self.movable, self.d)
@@ -367,6 +386,31 @@ class _Problem:
             "unbalance": float(abs(u)),
             "meets_limit": bool(self.limit is None or abs(u) <= self.limit),
         }
+
+
+def _balanced_moves(p, order, rng, k, reversal: bool) -> list:
+    """``k`` random moves of ``order`` that meet the balance limit.
+
+    A swap of slots a and b changes U by the closed form of
+    :func:`~patopt.sequencing.balance.swap_deltas`, so the swaps that keep ``|U|``
+    within the limit are found for all pairs at once and drawn from directly; a
+    reversal (or a swap when none keeps the limit) is repaired by greedy swaps.
+    """
+    u = p.unbalance(order)
+    ok = np.abs(u + swap_deltas(p.w, order)) <= p.eff
+    ia, ib = np.nonzero(np.triu(ok & p.pair_ok, 1))
+    out = []
+    for _ in range(k):
+        if (reversal and rng.random() < 0.5) or not len(ia):
+            o, good = p.repair(_move(order, p.free, rng, reversal))
+            if good:
+                out.append(o)
+            continue
+        i = rng.integers(len(ia))
+        o = order.copy()
+        o[[ia[i], ib[i]]] = o[[ib[i], ia[i]]]
+        out.append(o)
+    return out
 
 
 def _move(order, movable_idx, rng, reversal: bool):
@@ -402,20 +446,28 @@ def _report(progress, p, used0, budget, label, best_v, phase=""):
 
 
 def _proposals(p, chains, rng, m, screen, sign, reversal):
-    """Each chain's ``m`` candidate moves (repaired; screened by the nominal objective)."""
+    """Each chain's ``m`` candidate moves (balanced; screened by the incremental bounds or
+    the nominal objective)."""
     f = p.f
+    if p.bounds is not None:
+        m, screen = BOUND_KEEP, max(1, BOUND_PROPOSALS // BOUND_KEEP)
     cands, owner = [], []
     for c in range(len(chains.cur)):
-        for _ in range(m * screen):
-            o, ok = p.repair(_move(chains.cur[c], p.free, rng, reversal))
-            if ok:
-                cands.append(o)
-                owner.append(c)
+        mine = _balanced_moves(p, chains.cur[c], rng, m * screen, reversal)
+        cands += mine
+        owner += [c] * len(mine)
     owner = np.array(owner, dtype=int)
     if screen > 1 and cands:
-        # keep each chain's m most promising candidates by the nominal objective
-        # (1/n_draws of the cost of the perturbed one)
-        pre = sign * f.aggregate(f.nominal(np.array(cands)))
+        pre = None
+        if p.bounds is not None:
+            pre = np.full(len(cands), np.inf)
+            for c in range(len(chains.cur)):
+                mine = np.flatnonzero(owner == c)
+                if len(mine):
+                    lb = p.bounds(chains.cur[c], np.array([cands[i] for i in mine]))
+                    pre[mine] = np.where(np.isnan(lb), np.inf, sign * lb)
+        else:  # the nominal objective: 1/n_draws of the cost of the perturbed one
+            pre = sign * f.aggregate(f.nominal(np.array(cands)))
         keep = []
         for c in range(len(chains.cur)):
             mine = np.flatnonzero(owner == c)
@@ -490,12 +542,43 @@ def _polish(p, best, best_v, budget, used0, rng, sign, cancel, report):
         if screen > 1 and POLISH_KEEP and len(cands) > POLISH_KEEP:
             pre = sign * f.aggregate(f.nominal(np.array(cands)))
             cands = [cands[i] for i in np.argsort(pre, kind="stable")[:POLISH_KEEP]]
-        vals = f(np.array(cands))
+        vals = _pruned(p, best, np.array(cands), sign)
         j = int(np.argmin(sign * vals))
         if sign * vals[j] < sign * best_v - 1e-12:
             best, best_v, improved = cands[j], float(vals[j]), True
         report(best_v, " (polish)")
     return best, best_v, complete
+
+
+#: Candidates evaluated exactly per batch of the pruned polish.
+PRUNE_BATCH = 8
+#: A bound counts as above an exact value only beyond this relative margin (the exact
+#: engine's own peak accuracy, a few 1e-10).
+PRUNE_MARGIN = 1e-8
+
+
+def _pruned(p, cur, cands, sign) -> np.ndarray:
+    """Objective of ``cands``; with the incremental bounds (minimising), only of those
+    that can still beat the best evaluated one (the others: +inf).
+
+    Best-first by lower bound: the candidates are evaluated exactly in batches in
+    ascending bound order until the next bound is above the lowest exact value found, so
+    the lowest value is the one a full evaluation gives.
+    """
+    if p.bounds is None or sign < 0:
+        return p.f(cands)
+    lb = p.bounds(cur, cands)
+    lb = np.where(np.isnan(lb), -np.inf, lb)
+    order = np.argsort(lb, kind="stable")
+    vals = np.full(len(cands), np.inf)
+    low = np.inf
+    for k in range(0, len(order), PRUNE_BATCH):
+        idx = order[k : k + PRUNE_BATCH]
+        if lb[idx[0]] > low * (1.0 + PRUNE_MARGIN):
+            break
+        vals[idx] = p.f(cands[idx])
+        low = min(low, float(vals[idx].min()))
+    return vals
 
 
 def _search(p: _Problem, starts, budget, seed, sign, progress, cancel, label):

@@ -1,0 +1,120 @@
+"""The incremental evaluator of arrangement moves (patopt.sequencing.incremental).
+
+References are independent of the low-rank updates: the model's own dense direct solve
+of the assembled system (``model.direct_response``) and the exact engine
+(``patopt.forced_response``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import patopt
+from patopt.config import load_config
+from patopt.sequencing.incremental import SwapEvaluator, supports
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parent.parent
+EOS = [3, 6, 13]
+
+
+def _fan():
+    return load_config(ROOT / "configs" / "sequence_example.toml").model
+
+
+def _untuned():
+    # a disc nobody tuned the evaluator on: other N, masses, coupling and damping
+    return patopt.LumpedDisc(
+        n_blades=17,
+        blade_mass=0.7,
+        disc_mass=2.3,
+        blade_stiffness=1.9,
+        disc_stiffness=0.6,
+        coupling_stiffness=0.11,
+        loss_factor=0.006,
+    )
+
+
+def _random_move(order, rng):
+    o = order.copy()
+    n = len(o)
+    if rng.random() < 0.5:
+        a, b = rng.choice(n, 2, replace=False)
+        o[[a, b]] = o[[b, a]]
+    else:
+        a, b = sorted(rng.choice(n, 2, replace=False))
+        b = min(b, a + 5)  # a reversal of up to 6 slots: rank <= 6
+        o[a : b + 1] = o[a : b + 1][::-1]
+    return o
+
+
+@pytest.mark.parametrize("make,eos", [(_fan, EOS), (_untuned, [2, 5])])
+def test_thousand_moves_match_direct_solve_and_engine(make, eos):
+    model = make()
+    n = model.n_blades
+    rng = np.random.default_rng(np.random.SeedSequence([21, n]))
+    dev = rng.uniform(-0.03, 0.03, n)
+    draws = rng.uniform(-0.005, 0.005, (3, n))  # three draws that follow the blades
+    ev = SwapEvaluator(model, eos)
+    order = rng.permutation(n)
+
+    def patterns(o):
+        return dev[o][None, :] + draws[:, o]
+
+    st = ev.state(patterns(order))
+    z0 = st["z"].copy()
+    for k in range(1000):
+        new = _random_move(order, rng)
+        s = np.flatnonzero(new != order)
+        if len(s):
+            st = ev.update(st, s, patterns(new)[:, s])
+        order = new
+        if (k + 1) % 250 == 0:
+            # the updated inverses at the (fixed) anchors against a fresh dense solve
+            x = ev.response(z0, patterns(order))
+            assert np.allclose(st["x"], x, rtol=0, atol=1e-10 * np.abs(x).max())
+    # the refined peak from the old anchors against the engine, and the bound below it
+    exact = patopt.forced_response(model, patterns(order), eos).amplification
+    fresh = ev.state(patterns(order))
+    af, _ = ev.refine(fresh["z"], patterns(order))
+    assert np.allclose(af, exact, rtol=1e-8, atol=0)
+    # the model's own dense solve on a fine grid around the refined peak: not above it
+    w = np.sqrt(fresh["z"][0, 0, 0]) * (1 + np.linspace(-2e-3, 2e-3, 801))
+    grid = np.abs(model.direct_response(patterns(order)[0], eos[0], w)).max() / ev.tuned[0]
+    assert grid <= af[0, 0] * (1 + 1e-10)
+
+
+@pytest.mark.parametrize("make,eos", [(_fan, EOS), (_untuned, [2, 5])])
+def test_bounds_never_above_the_exact_response(make, eos):
+    model = make()
+    n = model.n_blades
+    rng = np.random.default_rng(np.random.SeedSequence([7, n]))
+    d = rng.uniform(-0.03, 0.03, (2, n))
+    ev = SwapEvaluator(model, eos)
+    st = ev.state(d)
+    pairs = np.array([(a, b) for a in range(n) for b in range(a + 1, n)])[::3]
+    new = d[:, pairs].transpose(1, 0, 2)[:, :, ::-1]  # the swapped values
+    lb = ev.bounds(st, pairs, new)
+    moved = np.repeat(d[None], len(pairs), axis=0)
+    for c, (a, b) in enumerate(pairs):
+        moved[c][:, [a, b]] = moved[c][:, [b, a]]
+    exact = patopt.forced_response(model, moved.reshape(-1, n), eos).amplification
+    exact = exact.reshape(len(pairs), 2, len(eos))
+    assert np.all(lb <= exact * (1 + 1e-8))  # the engine's own peak accuracy
+    assert np.median(lb / exact) > 0.95  # and close: a useful bound
+
+
+def test_unsupported_models_are_named():
+    fam = patopt.LumpedDisc(
+        n_blades=8,
+        blade_mass=1.0,
+        disc_mass=1.0,
+        blade_stiffness=1.0,
+        disc_stiffness=1.0,
+        coupling_stiffness=0.05,
+        loss_factor=0.01,
+        mistuning="stiffness",
+    )
+    assert not supports(fam)
+    with pytest.raises(ValueError, match="mass mistuning"):
+        SwapEvaluator(fam, [1])
