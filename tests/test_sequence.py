@@ -442,6 +442,9 @@ def test_replace_finds_the_best_exchange(tmp_path):
     assert chosen["moved"] == fewest and chosen["objective"] <= best * 1.01 + 1e-12
     assert all(o["unbalance"] <= limit for o in rep["options"])
     assert res["order"] == chosen["order"]
+    v = res["validation"]  # out of sample against the disc as assembled
+    assert v["comparators"]["balance_only"] == "the disc as assembled"
+    assert v["p_beats_balance_only"]["n"] >= 1 and 0 <= v["p_beats_balance_only"]["p"] <= 1
 
 
 def test_replace_needs_an_assembled_disc(tmp_path, capsys):

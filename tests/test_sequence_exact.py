@@ -364,6 +364,13 @@ def test_remove_a_named_blade_against_every_option(tmp_path):
     assert chosen["unbalance"] <= limit and "S03" not in res["order"]
     assert rep["moves"][0] == f"take out S03 (slot {s0})"
     assert sum(m.startswith("move ") for m in rep["moves"]) == fewest
+    # out of sample like the main result: the plain exchange is the comparator
+    v = res["validation"]
+    assert v["comparators"]["balance_only"].startswith("the best plain exchange")
+    assert v["n_sets"] == 1 and v["p_beats_balance_only"]["p"] in (0.0, 0.5, 1.0)
+    assert res["recommended"] in ("searched", "plain_exchange")
+    if res["recommended"] == "searched":  # nominal: better than the plain exchange, P = 1
+        assert v["p_beats_balance_only"]["p"] == 1.0 or chosen["moved"] == 0
     assert main([*argv[:-1], "S99", "--output", str(tmp_path / "bad")]) == 2
 
 

@@ -21,7 +21,7 @@ import numpy as np
 import objectives as _objectives
 from patopt.errors import ConfigError
 from patopt.sequencing.balance import unbalance
-from patopt.sequencing.replace import NEAR_BEST, _Disc
+from patopt.sequencing.replace import NEAR_BEST, _Disc, validate_options
 from patopt.sequencing.search import SequenceResult, _disc_complex
 
 __all__ = ["MAX_MOVES", "check_remove", "remove_options", "choose", "remove_blades"]
@@ -143,6 +143,27 @@ def choose(disc: _Disc, options, slots, top=20) -> dict:
     return {"options": figs, "recommended": 0, "chosen": rec[0]}
 
 
+def _plain_exchange(disc: _Disc, options):
+    """The best option that moves no other blade (within the limit when one is)."""
+    plain = [x for x in options if x[2] == 0]
+    ok = [x for x in plain if disc.u(x[0]) <= disc.eff]
+    if ok:
+        return min(ok, key=lambda x: x[1])
+    return min(plain, key=lambda x: disc.u(x[0]))
+
+
+def validate_removal(disc: _Disc, objective, options, chosen, seed):
+    """Out-of-sample figures of the recommended option (the main result's block):
+    ``balance_only`` there is the best plain exchange (the spares in the freed slots, no
+    other blade moved), ``random`` the other options within the limit. Returns
+    ``(validation, plain exchange option)``."""
+    plain = _plain_exchange(disc, options)
+    others = [x[0] for x in options if disc.u(x[0]) <= disc.eff and x[0] is not chosen]
+    label = "the best plain exchange: the spares in the freed slots, no other blade moved"
+    out = validate_options(disc, objective, chosen, plain[0], others, seed, label)
+    return out, plain
+
+
 def remove_blades(
     model,
     blades,
@@ -183,6 +204,15 @@ def remove_blades(
     rep = choose(disc, options, slots)
     chosen = rep.pop("chosen")
     rec = rep["options"][0]
+    validation, plain = validate_removal(disc, objective, options, chosen, seed)
+    if not validation["better_than_balance_only"] and plain[0] is not chosen:
+        # not better than the plain exchange with 80 %: the sheet gives the plain exchange
+        rep["searched"] = rec
+        chosen = plain[0]
+        rec = disc.figures((), chosen, plain[1])
+        rec.update(moved=0, moves=_moves(disc, chosen, slots))
+        rec["description"] = "; ".join(rec["moves"])
+        rep["options"].insert(0, rec)
     cur = disc.figures((), disc.current, float(disc.f(disc.current)[0]))
     keys = ("order", "objective", "nominal_amplification", "unbalance", "meets_limit")
     uc = unbalance(disc.w, chosen, disc.disc)
@@ -214,4 +244,6 @@ def remove_blades(
         seed=int(seed),
         effort=float(effort),
         replace=rep,
+        validation=validation,
+        recommended="searched" if "searched" not in rep else "plain_exchange",
     )

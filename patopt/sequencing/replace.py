@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -26,6 +27,7 @@ from patopt.sequencing.search import (
     SequenceResult,
     _disc_complex,
 )
+from patopt.sequencing.validation import N_RANDOM_FRESH, validate
 
 __all__ = ["read_spares", "check_replace", "replace", "NEAR_BEST"]
 
@@ -107,6 +109,23 @@ class _Disc:
             "unbalance": u,
             "meets_limit": bool(self.limit is None or u <= self.limit),
         }
+
+
+def validate_options(disc: _Disc, objective, chosen, comparator, others, seed, label) -> dict:
+    """The out-of-sample block of :func:`patopt.sequencing.validation.validate` for a
+    spare option: ``chosen`` against ``comparator`` (in the ``balance_only`` fields, named
+    by ``label``) and a sample of the ``others`` (the ``random`` fields), all re-scored on
+    fresh draws of the measurement error of every blade, spares included."""
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 21]))
+    if len(others) > N_RANDOM_FRESH:
+        others = [others[i] for i in rng.choice(len(others), N_RANDOM_FRESH, replace=False)]
+    view = SimpleNamespace(n=disc.n, d=disc.d, model=disc.f.model, eos=disc.eos, f=disc.f)
+    rnd = np.array(others, dtype=int).reshape(-1, disc.n)
+    out = validate(view, chosen, comparator, rnd, objective, seed, n_blades=len(disc.d))
+    out["comparators"] = {"balance_only": label, "random": "other options within the limit"}
+    if "label" in out:
+        out["label"] = out["label"].replace("balance-only", label.split(":")[0])
+    return out
 
 
 def _singles(disc: _Disc):
@@ -224,6 +243,12 @@ def replace(
     rec_fig = rec_fig or cur_fig
     uc = unbalance(disc.w, chosen, disc.disc)
     keys = ("order", "objective", "nominal_amplification", "unbalance", "meets_limit")
+    others = [x[1] for x in everything if disc.u(x[1]) <= disc.eff and x[1] is not chosen]
+    validation = None
+    if complete:
+        validation = validate_options(
+            disc, objective, chosen, disc.current, others, seed, "the disc as assembled"
+        )
     return SequenceResult(
         order=rec_fig["order"],
         objective=rec_fig["objective"],
@@ -244,6 +269,7 @@ def replace(
         moment_weight_unit=moment_weight_unit,
         seed=int(seed),
         effort=float(effort),
+        validation=validation,
         replace={
             "current": cur_fig,
             "options": options,

@@ -89,7 +89,7 @@ def _probability(a, b) -> dict:
     return {"p": k / len(a), "ci95": wilson(k, len(a)), "n": int(len(a))}
 
 
-def validate(p, recommended, balance_only, random_orders, objective, seed) -> dict:
+def validate(p, recommended, balance_only, random_orders, objective, seed, n_blades=None) -> dict:
     """The out-of-sample figures of sequence.json's ``validation`` (module docstring).
 
     Parameters
@@ -101,6 +101,8 @@ def validate(p, recommended, balance_only, random_orders, objective, seed) -> di
     objective : objectives.Nominal or objectives.Perturbed
     seed : int
         Recorded only (the fresh draws come from the objective's own seed).
+    n_blades : int, optional
+        Blades the orders index (default ``p.n``; more when spares join the pool).
 
     Returns
     -------
@@ -109,10 +111,10 @@ def validate(p, recommended, balance_only, random_orders, objective, seed) -> di
     n = p.n
     rnd = np.asarray(random_orders, dtype=int).reshape(-1, n)[:N_RANDOM_FRESH]
     orders = np.vstack([recommended, balance_only, rnd])
-    draws = _fresh_draws(objective, n)
+    draws = _fresh_draws(objective, n if n_blades is None else int(n_blades))
     if draws is None:
         n_sets, n_draws = 1, 1
-        delta = np.zeros((1, n))
+        delta = np.zeros((1, len(p.d)))
     else:
         n_sets, n_draws = draws.shape[:2]
         delta = draws.reshape(-1, n)
