@@ -1,6 +1,11 @@
 """Blade-assembly sequencing: speed and quality (``patopt sequence``).
 
     python benchmarks/bench_sequence.py [--convergence] [--skip-92] [--effort] [--hit-rate]
+        [--quick] [--speed] [--former]
+
+``--former`` runs every timed item a second time with the incremental bounds switched
+off (``patopt.sequencing.search.USE_BOUNDS = False``: the nominal screen of the former
+search), in the same process, and prints the ratio.
 
 1. The shipped example (configs/sequence_example.toml, 26 measured blades, worst of 20
    +-0.5 % perturbations, 3, 6 and 13EO, balance limit 50 g*mm): wall and CPU time,
@@ -14,10 +19,14 @@
    effort 10: the gap in per cent (the issue asks for <= 1 %).
 5. ``--effort``: the quality/time curve of the example over effort 1, 2, 5, 10 (distinct
    orders evaluated, searched objective, time, out-of-sample P(beats balance-only)).
-6. ``--hit-rate``: search (never enumerating) against enumeration at N = 9 and 10 (and
-   11 under the tight limit), 5 blade sets x 5 seeds, free and under a tight limit
-   (the 10 % quantile of |U| over random orders): how often the search finds the proven
-   best and worst, and the mean and largest gap.
+6. ``--hit-rate``: search (never enumerating) against enumeration at N = 9, 10, 11, 12
+   (``--quick``: N = 9 only), 5 blade sets x 5 seeds, free and under a tight limit
+   (the 3 % quantile of |U| over random orders: about 3 % of orders feasible): how
+   often the search at default effort finds the proven best, and the mean and largest
+   gap.
+8. ``--speed``: 26, 92 and 140 blades (the perturbed default objective, mean of 20
+   draws, 3 EOs; best with every baseline and the out-of-sample validation) at default
+   effort against the targets 5 s, 30 s and 60 s.
 7. Out of sample (always, from 1.): the recommendation, balance-only and the random
    median re-scored on 10 fresh draw sets.
 
@@ -214,11 +223,19 @@ def out_of_sample(res):
     print("   former: no out-of-sample figure (in-sample percentile 0 reported as the result)")
 
 
-def effort_curve(efforts=(1, 2, 5, 10)):
+def effort_curve(efforts=(0.5, 1, 2, 5, 10)):
     cfg = load_config(ROOT / "configs" / "sequence_example.toml")
-    blades = read_blades(ROOT / "configs" / "sequence_blades.csv", 26)
     seq = cfg.raw["sequence"]
-    print("5. effort on the example (seed 2026): effort, orders evaluated, searched objective")
+    for label, blades in (
+        ("the example", read_blades(ROOT / "configs" / "sequence_blades.csv", 26)),
+        ("an untuned set (make_sequence_blades seed 77)", _blades(26, 77)),
+    ):
+        _effort_rows(cfg, seq, blades, label, efforts)
+    print("   former: effort 1, 10 and 10^6 all stopped after about 820 orders, same objective")
+
+
+def _effort_rows(cfg, seq, blades, label, efforts):
+    print(f"5. effort on {label} (seed 2026): effort, orders evaluated, searched objective")
     for e in efforts:
         obj = objectives.Perturbed(n=20, range=seq["frequency_uncertainty"], seed=seq["seed"])
         res, wall, cpu = _timed(
@@ -236,9 +253,9 @@ def effort_curve(efforts=(1, 2, 5, 10)):
         pb = res.validation["p_beats_balance_only"]["p"]
         print(
             f"   effort {e:g}: {res.evaluations} orders, objective {searched(res):.4f}, "
-            f"{wall:.0f} s wall ({cpu:.0f} s CPU), P(beats balance only) {100 * pb:.0f} %"
+            f"{wall:.0f} s wall ({cpu:.0f} s CPU), P(beats balance only) {100 * pb:.0f} %",
+            flush=True,
         )
-    print("   former: effort 1, 10 and 10^6 all stopped after about 820 orders, same objective")
 
 
 def _small(n, k):
@@ -251,7 +268,9 @@ def _small(n, k):
         )
         for i, (d, x) in enumerate(zip(dev, w))
     ]
-    tight = float(np.quantile(np.abs(unbalance(w, [rng.permutation(n) for _ in range(4000)])), 0.1))
+    tight = float(
+        np.quantile(np.abs(unbalance(w, [rng.permutation(n) for _ in range(4000)])), 0.03)
+    )
     model = patopt.LumpedDisc(
         n_blades=n,
         blade_mass=1.0,
@@ -264,36 +283,83 @@ def _small(n, k):
     return model, blade_set(rows, n), tight
 
 
-def hit_rate(sizes=(9, 10), tight_only=(11,), n_sets=5, n_seeds=5):
+def hit_rate(sizes=(9, 10, 11, 12), n_sets=5, n_seeds=5):
     print("6. search vs enumeration (lumped disc, coupling 0.05, 2 and 3EO, nominal AF):")
-    print("   N  limit  best found  worst found  mean gap  max gap  (search at effort 1)")
-    for n in (*sizes, *tight_only):
-        for tight in (False, True) if n in sizes else (True,):
-            hits_b = hits_w = 0
-            gaps = []
+    print("   N  limit  best found  mean gap  max gap  feasible  time/run  (default effort)")
+    for n in sizes:
+        for tight in (False, True):
+            hits_b, gaps, times, feas = 0, [], [], []
             for k in range(n_sets):
                 model, blades, lim = _small(n, k)
                 common = dict(
                     objective=objectives.Nominal(),
                     balance_limit=lim if tight else None,
-                    worst=True,
                     n_random=0,
                 )
                 ref = patopt.sequence(model, blades, [2, 3], effort=1e4, **common)
                 assert ref.optimal
+                feas.append(ref.exact["n_feasible"] / ref.exact["n_distinct"])
                 for s in range(n_seeds):
-                    r = patopt.sequence(model, blades, [2, 3], seed=s, exact=False, **common)
+                    r, wall, _ = _timed(
+                        lambda s=s, common=common, model=model, blades=blades: patopt.sequence(
+                            model, blades, [2, 3], seed=s, exact=False, **common
+                        )
+                    )
                     b = searched(r)
                     hits_b += b <= ref.exact["best"] + 1e-9
-                    hits_w += r.worst["objective"] >= ref.exact["worst"] - 1e-9
                     gaps.append(100 * (b / ref.exact["best"] - 1))
+                    times.append(wall)
             runs = n_sets * n_seeds
             print(
                 f"   {n:2d}  {'tight' if tight else 'none ':5s}  {hits_b:2d}/{runs}       "
-                f"{hits_w:2d}/{runs}        {np.mean(gaps):.2f} %    {np.max(gaps):.2f} %"
+                f"{np.mean(gaps):.3f} %  {np.max(gaps):.3f} %  {100 * np.mean(feas):.1f} %"
+                f"     {np.mean(times):.1f} s",
+                flush=True,
             )
-    print("   former (issue 21, default fan): best 13/25 free and 7/25 tight at N = 9, ")
-    print("   9/25 and 1/25 at N = 10 (mean gap 2.1 %, worst 4.2 %)")
+    print("   former (before the incremental bounds, same table at N = 9, effort 1): 16/25")
+    print("   free; issue 21: 13/25 free and 7/25 tight at N = 9, 9/25 and 1/25 at N = 10")
+
+
+def _speed_case(n, seed=2026):
+    if n == 26:
+        cfg = load_config(ROOT / "configs" / "sequence_example.toml")
+        return cfg.model, read_blades(ROOT / "configs" / "sequence_blades.csv", 26)
+    m = patopt.LumpedDisc(
+        n_blades=n,
+        blade_mass=1.0,
+        disc_mass=1.0,
+        blade_stiffness=1.0,
+        disc_stiffness=1.0,
+        coupling_stiffness=0.02,
+        loss_factor=0.003,
+    )
+    return m, _blades(n, seed)
+
+
+def speed(sizes=(26, 92, 140), former=False):
+    """Best + baselines + validation at default effort, the default objective."""
+    from patopt.sequencing import search as _search
+
+    targets = {26: 5.0, 92: 30.0, 140: 60.0}
+    print("8. speed (default objective: mean of 20 draws, 3, 6, 13EO, limit 50 g*mm):")
+    for n in sizes:
+        model, blades = _speed_case(n)
+        patopt.forced_response(model, blades.deviations, [3])  # compile
+        for use in (True, False) if former else (True,):
+            _search.USE_BOUNDS = use
+            obj = objectives.Perturbed(n=20, range=0.005, seed=2026, statistic="mean")
+            res, wall, cpu = _timed(
+                lambda model=model, blades=blades, obj=obj: patopt.sequence(
+                    model, blades, [3, 6, 13], objective=obj, balance_limit=50.0, seed=2026
+                )
+            )
+            print(
+                f"   {n:3d} blades{'' if use else ' (former search)'}: {wall:.1f} s wall "
+                f"({cpu:.1f} s CPU; target {targets.get(n, float('nan')):g} s), "
+                f"{res.evaluations} orders, objective {searched(res):.4f}",
+                flush=True,
+            )
+        _search.USE_BOUNDS = True
 
 
 if __name__ == "__main__":
@@ -306,4 +372,6 @@ if __name__ == "__main__":
     if "--effort" in sys.argv:
         effort_curve()
     if "--hit-rate" in sys.argv:
-        hit_rate()
+        hit_rate((9,) if "--quick" in sys.argv else (9, 10, 11, 12))
+    if "--speed" in sys.argv:
+        speed(former="--former" in sys.argv)

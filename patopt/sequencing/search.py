@@ -74,8 +74,8 @@ SA_SHARE = 0.7
 #: With the incremental bounds (:class:`~patopt.sequencing.incremental.OrderBounds`):
 #: each chain proposes ``BOUND_PROPOSALS`` balanced moves per step, bounds them all and
 #: evaluates exactly only the ``BOUND_KEEP`` with the best bounds.
-BOUND_PROPOSALS = 24
-BOUND_KEEP = 2
+BOUND_PROPOSALS = 32
+BOUND_KEEP = 4
 #: Use the incremental bounds where the model allows (False: the former nominal screen).
 USE_BOUNDS = True
 #: Random balanced orders of the ``random`` baseline.
@@ -459,22 +459,34 @@ def _proposals(p, chains, rng, m, screen, sign, reversal):
     owner = np.array(owner, dtype=int)
     if screen > 1 and cands:
         pre = None
+        known = np.zeros(len(cands), dtype=bool)
         if p.bounds is not None:
-            pre = np.full(len(cands), np.inf)
-            for c in range(len(chains.cur)):
-                mine = np.flatnonzero(owner == c)
-                if len(mine):
-                    lb = p.bounds(chains.cur[c], np.array([cands[i] for i in mine]))
-                    pre[mine] = np.where(np.isnan(lb), np.inf, sign * lb)
+            pre, known = _bound_screen(p, chains, cands, owner, sign)
         else:  # the nominal objective: 1/n_draws of the cost of the perturbed one
             pre = sign * f.aggregate(f.nominal(np.array(cands)))
         keep = []
         for c in range(len(chains.cur)):
-            mine = np.flatnonzero(owner == c)
+            mine = np.flatnonzero((owner == c) & ~known)
             keep.extend(mine[np.argsort(pre[mine], kind="stable")[:m]])
+            keep.extend(np.flatnonzero((owner == c) & known))  # evaluated already: free
         cands = [cands[i] for i in keep]
         owner = owner[keep]
     return cands, owner
+
+
+def _bound_screen(p, chains, cands, owner, sign):
+    """Screening keys: the lower bound of each candidate not evaluated yet, and which
+    were (those cost nothing). Returns ``(keys, known)``."""
+    f = p.f
+    keys = [k.tobytes() for k in canonical(np.array(cands), p.symmetries)]
+    pre = np.full(len(cands), np.inf)
+    known = np.array([k in f.cache for k in keys], dtype=bool)
+    for c in range(len(chains.cur)):
+        new = np.flatnonzero((owner == c) & ~known)
+        if len(new):
+            lb = p.bounds(chains.cur[c], np.array([cands[i] for i in new]))
+            pre[new] = np.where(np.isnan(lb), np.inf, sign * lb)
+    return pre, known
 
 
 def _anneal(p, starts, sa_budget, rng, sign, cancel, report):
@@ -509,6 +521,8 @@ def _anneal(p, starts, sa_budget, rng, sign, cancel, report):
             j = mine[np.argmin(sign * vals[mine])]
             delta = sign * (vals[j] - ch.cur_v[c])
             if delta <= 0 or rng.random() < math.exp(-delta / temp):
+                if p.bounds is not None:  # the new state by a rank-r update of the old
+                    p.bounds.state(cands[j], parent=ch.cur[c])
                 ch.cur[c], ch.cur_v[c] = cands[j], float(vals[j])
             if sign * ch.cur_v[c] < sign * ch.best_v:
                 ch.best, ch.best_v = ch.cur[c].copy(), ch.cur_v[c]
@@ -545,6 +559,8 @@ def _polish(p, best, best_v, budget, used0, rng, sign, cancel, report):
         vals = _pruned(p, best, np.array(cands), sign)
         j = int(np.argmin(sign * vals))
         if sign * vals[j] < sign * best_v - 1e-12:
+            if p.bounds is not None:
+                p.bounds.state(cands[j], parent=best)
             best, best_v, improved = cands[j], float(vals[j]), True
         report(best_v, " (polish)")
     return best, best_v, complete
