@@ -397,3 +397,28 @@ directory = "out"
 """
     (tmp_path / "c.toml").write_text(text)
     return tmp_path / "c.toml"
+
+
+@pytest.mark.parametrize("tight", [False, True])
+def test_search_finds_the_enumerated_optimum_at_n9(tight):
+    """The search alone (never enumerating, default effort) against the brute force at
+    N = 9, free and under a tight limit (3 % of the orders feasible), three seeds."""
+    n = 9
+    blades, _, _ = _blades(n, seed=n)
+    u, af = _brute(n, n, (2, 7))
+    limit = float(np.quantile(u, 0.03)) if tight else None
+    ok = np.ones(len(u), bool) if limit is None else u <= limit
+    for seed in range(3):
+        res = patopt.sequence(
+            _disc(n),
+            blades,
+            [2, 7],
+            objective=objectives.Nominal(),
+            balance_limit=limit,
+            n_random=0,
+            seed=seed,
+            exact=False,
+        )
+        assert res.exact["method"] == "search" and not res.optimal
+        found = (res.searched or {"objective": res.objective})["objective"]
+        assert found == pytest.approx(af[ok].min(), abs=1e-10)

@@ -68,7 +68,7 @@ SCREEN = 3
 POLISH_KEEP = 0
 #: True: search rounds continue until the effort's budget of evaluations is spent
 #: (a round stops early when the annealing stalls); False: ``floor(effort)`` rounds.
-FILL_BUDGET = False
+FILL_BUDGET = True
 #: Share of a search's budget for the annealing chains (the rest polishes).
 SA_SHARE = 0.7
 #: With the incremental bounds (:class:`~patopt.sequencing.incremental.OrderBounds`):
@@ -76,6 +76,9 @@ SA_SHARE = 0.7
 #: evaluates exactly only the ``BOUND_KEEP`` with the best bounds.
 BOUND_PROPOSALS = 32
 BOUND_KEEP = 4
+#: Share of the proposed moves that are random swaps or reversals repaired to the limit
+#: (the others: swaps that keep the limit, drawn directly).
+REPAIRED_SHARE = 0.5
 #: Use the incremental bounds where the model allows (False: the former nominal screen).
 USE_BOUNDS = True
 #: Random balanced orders of the ``random`` baseline.
@@ -393,15 +396,17 @@ def _balanced_moves(p, order, rng, k, reversal: bool) -> list:
 
     A swap of slots a and b changes U by the closed form of
     :func:`~patopt.sequencing.balance.swap_deltas`, so the swaps that keep ``|U|``
-    within the limit are found for all pairs at once and drawn from directly; a
-    reversal (or a swap when none keeps the limit) is repaired by greedy swaps.
+    within the limit are found for all pairs at once and drawn from directly; a share
+    :data:`REPAIRED_SHARE` of the moves (and all when no swap keeps the limit) are a
+    random swap or reversal repaired by greedy swaps (under a tight limit the balanced
+    swaps alone connect the feasible orders poorly).
     """
     u = p.unbalance(order)
     ok = np.abs(u + swap_deltas(p.w, order)) <= p.eff
     ia, ib = np.nonzero(np.triu(ok & p.pair_ok, 1))
     out = []
     for _ in range(k):
-        if (reversal and rng.random() < 0.5) or not len(ia):
+        if rng.random() < REPAIRED_SHARE or not len(ia):
             o, good = p.repair(_move(order, p.free, rng, reversal))
             if good:
                 out.append(o)
