@@ -78,7 +78,7 @@ BOUND_PROPOSALS = 32
 BOUND_KEEP = 4
 #: Share of the proposed moves that are random swaps or reversals repaired to the limit
 #: (the others: swaps that keep the limit, drawn directly).
-REPAIRED_SHARE = 0.5
+REPAIRED_SHARE = 0.0
 #: Use the incremental bounds where the model allows (False: the former nominal screen).
 USE_BOUNDS = True
 #: Random balanced orders of the ``random`` baseline.
