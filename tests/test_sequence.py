@@ -118,8 +118,8 @@ def test_best_and_worst_are_the_exhaustive_ones(tmp_path, eos, symmetries):
     assert af.min() < true_best - 1e-3  # the limit binds: the unconstrained best is lower
     csv = _write_csv(tmp_path / "b.csv", serials, dev, w)
     cfg = _write_config(
-        tmp_path / "c.toml", eos, {"balance_limit": limit, "seed": 1, "effort": 0.3}
-    )
+        tmp_path / "c.toml", eos, {"balance_limit": limit, "seed": 1, "effort": 1.0}
+    )  # default effort (at effort 0.3 the [3] case's search missed the best by 1.7 %)
     code, res = _run(
         tmp_path,
         ["sequence", str(cfg), "--blades", str(csv), "--worst", "--output", str(tmp_path / "res")],
