@@ -72,8 +72,11 @@ def validation_lines(data) -> list:
         "| order | objective on fresh draws (mean) | 95 % interval |",
         "|---|---:|---|",
         fig("recommended (searched)" if data.get("searched") else "recommended", v["recommended"]),
-        fig("balance only", v["balance_only"]),
-        fig("random median", v.get("random_median")),
+        fig((v.get("comparators") or {}).get("balance_only", "balance only"), v["balance_only"]),
+        fig(
+            "median of the other options" if v.get("comparators") else "random median",
+            v.get("random_median"),
+        ),
         "",
         f"- the searched order responds less than balance-only on "
         f"{100 * pb['p']:.0f} % of the possible true discs (95 % interval "
