@@ -364,6 +364,13 @@ def test_remove_a_named_blade_against_every_option(tmp_path):
     assert chosen["unbalance"] <= limit and "S03" not in res["order"]
     assert rep["moves"][0] == f"take out S03 (slot {s0 + 1})"  # slots from 1
     assert sum(m.startswith("move ") for m in rep["moves"]) == fewest
+    # out of sample like the main result: the plain exchange is the comparator
+    v = res["validation"]
+    assert v["comparators"]["balance_only"].startswith("the best plain exchange")
+    assert v["n_sets"] == 1 and v["p_beats_balance_only"]["p"] in (0.0, 0.5, 1.0)
+    assert res["recommended"] in ("searched", "plain_exchange")
+    if res["recommended"] == "searched":  # nominal: better than the plain exchange, P = 1
+        assert v["p_beats_balance_only"]["p"] == 1.0 or chosen["moved"] == 0
     assert main([*argv[:-1], "S99", "--output", str(tmp_path / "bad")]) == 2
 
 
@@ -390,3 +397,28 @@ directory = "out"
 """
     (tmp_path / "c.toml").write_text(text)
     return tmp_path / "c.toml"
+
+
+@pytest.mark.parametrize("tight", [False, True])
+def test_search_finds_the_enumerated_optimum_at_n9(tight):
+    """The search alone (never enumerating, default effort) against the brute force at
+    N = 9, free and under a tight limit (3 % of the orders feasible), three seeds."""
+    n = 9
+    blades, _, _ = _blades(n, seed=n)
+    u, af = _brute(n, n, (2, 7))
+    limit = float(np.quantile(u, 0.03)) if tight else None
+    ok = np.ones(len(u), bool) if limit is None else u <= limit
+    for seed in range(3):
+        res = patopt.sequence(
+            _disc(n),
+            blades,
+            [2, 7],
+            objective=objectives.Nominal(),
+            balance_limit=limit,
+            n_random=0,
+            seed=seed,
+            exact=False,
+        )
+        assert res.exact["method"] == "search" and not res.optimal
+        found = (res.searched or {"objective": res.objective})["objective"]
+        assert found == pytest.approx(af[ok].min(), abs=1e-10)
