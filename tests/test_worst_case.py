@@ -125,19 +125,23 @@ seed = 3
 
 
 def test_worst_arrangement_is_the_exhaustive_worst_order():
-    """N = 8: every order (slot 0 fixed, by rotation) against the searched worst."""
+    """N = 8: every order (slot 0 fixed, by rotation) against the worst found, on several
+    blade sets (at N = 8 the 2,520 distinct orders are enumerated: a 20 N search found
+    this worst in only 9 of 18 seeded cases)."""
     import itertools
 
     from patopt.sequencing.search import worst_arrangement
 
     model = lumped(n=8, kc=0.02)
-    d = np.random.default_rng(3).uniform(-0.05, 0.05, 8)
-    worst, sampled, order = worst_arrangement(model, d, 2, n=20, seed=1)
     perms = np.array([(0, *p) for p in itertools.permutations(range(1, 8))])
-    exhaustive = patopt.forced_response(model, d[perms], 2).amplification.max()
-    assert sampled <= worst
-    assert worst == pytest.approx(exhaustive, rel=1e-9)
-    assert patopt.forced_response(model, d[order], 2).amplification == pytest.approx(worst)
+    for s in (3, 4, 5):
+        d = np.random.default_rng(s).uniform(-0.05, 0.05, 8)
+        worst, sampled, order = worst_arrangement(model, d, 2, n=20, seed=1)
+        exhaustive = patopt.forced_response(model, d[perms], 2).amplification.max()
+        assert sampled <= worst
+        assert worst == pytest.approx(exhaustive, rel=1e-9)
+        af = patopt.forced_response(model, d[order], 2).amplification
+        assert af == pytest.approx(worst)
     # never below the worst of the same draws objectives.Permuted uses
     draws = objectives.Permuted(n=20, seed=1).draws(8)
     assert sampled == pytest.approx(patopt.forced_response(model, d[draws], 2).amplification.max())

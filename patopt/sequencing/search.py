@@ -35,7 +35,7 @@ from patopt.sequencing.balance import (
     weight_margin,
 )
 from patopt.sequencing.blades import BladeSet, read_blades
-from patopt.sequencing.exact import enumerate_extremes
+from patopt.sequencing.exact import enumerate_extremes, n_distinct
 from patopt.sequencing.exact import plan as exact_plan
 from patopt.sequencing.explain import explain
 from patopt.sequencing.incremental import OrderBounds, supports
@@ -944,6 +944,9 @@ def worst_arrangement(
     search (annealing with swap moves, then a swap descent; no balance limit), started
     from the ``starts`` worst of the ``n`` random rearrangements that
     ``objectives.Permuted(n, seed=seed)`` draws, so it is never below that sampled worst.
+    When the distinct orders (after the model's symmetries) number at most
+    ``max(budget, WORST_ENUMERATE)``, every one is evaluated instead and the worst is
+    proven.
 
     Parameters
     ----------
@@ -987,5 +990,15 @@ def worst_arrangement(
     sampled = float(values.max())
     first = draws[np.argsort(-values, kind="stable")[: max(1, min(starts, n))]]
     budget = 20 * nb if budget is None else int(budget)
+    if n_distinct(nb, sym) <= max(budget, WORST_ENUMERATE):
+        _, order, _, worst, _, _ = enumerate_extremes(p)
+        return max(float(worst), sampled), sampled, np.asarray(order)
     order, worst, _ = _search(p, list(first), budget, seed, -1.0, _noop, None, "worst")
     return max(worst, sampled), sampled, np.asarray(order)
+
+
+#: :func:`worst_arrangement` evaluates every distinct order when there are at most this
+#: many (8 blades under rotation and reflection: 2,520), so its worst is proven there; a
+#: search of 20 N orders found the exhaustive worst of an 8-blade lumped disc in only 9
+#: of 18 seeded cases.
+WORST_ENUMERATE = 5040

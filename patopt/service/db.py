@@ -159,14 +159,22 @@ def clean(value):
 
 
 def claim(engine, worker: str):
-    """Claim the oldest queued job for ``worker``; return its row (a mapping) or None."""
-    for _ in range(20):
+    """Claim the oldest queued job for ``worker``; return its row (a mapping) or None.
+
+    None means every queued job is gone or being claimed by another worker, never that
+    this one lost a race: on PostgreSQL the row is locked with ``FOR UPDATE SKIP LOCKED``
+    (a racing worker takes the next one); elsewhere a lost race (the update finds the job
+    no longer queued) is retried, and each retry means another worker claimed a job, so
+    the loop ends.
+    """
+    while True:
         with engine.begin() as conn:
             row = conn.execute(
                 select(JOBS.c.id)
                 .where(JOBS.c.status == "queued")
                 .order_by(JOBS.c.created_at)
                 .limit(1)
+                .with_for_update(skip_locked=True)
             ).first()
             if row is None:
                 return None
@@ -184,7 +192,6 @@ def claim(engine, worker: str):
             )
             if done.rowcount == 1:
                 return conn.execute(select(JOBS).where(JOBS.c.id == row.id)).mappings().first()
-    return None
 
 
 def pid_alive(pid: int) -> bool:
