@@ -72,6 +72,19 @@ def shipped_config_text(name: str) -> str:
 
 
 #: A 7-blade lumped disc at 2EO: the head of the small configs of the robust-design tests.
+
+
+def lumped_toml(n: int, engine_orders=(3,), loss_factor: float = 0.01) -> str:
+    """The ``[model]`` (a unit lumped disc, coupling 0.05) and ``[excitation]`` tables of a
+    test config, as TOML text."""
+    return (
+        f'[model]\ntype = "lumped"\nn_blades = {n}\nblade_mass = 1.0\ndisc_mass = 1.0\n'
+        "blade_stiffness = 1.0\ndisc_stiffness = 1.0\ncoupling_stiffness = 0.05\n"
+        f"loss_factor = {loss_factor}\n[excitation]\n"
+        f"engine_orders = [{', '.join(str(e) for e in engine_orders)}]\n"
+    )
+
+
 SMALL_LUMPED = """
 [model]
 type = "lumped"

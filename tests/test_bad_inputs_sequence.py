@@ -21,6 +21,7 @@ import os
 
 import numpy as np
 import pytest
+from conftest import lumped_toml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -29,20 +30,12 @@ from patopt.errors import ConfigError
 from patopt.sequencing.blades import check_plausible, read_blades
 
 N = 6
-MODEL = """[model]
-type = "lumped"
-n_blades = 6
-blade_mass = 1.0
-disc_mass = 1.0
-blade_stiffness = 1.0
-disc_stiffness = 1.0
-coupling_stiffness = 0.05
-loss_factor = 0.01
-[excitation]
-engine_orders = [2]
-[objective]
+MODEL = (
+    lumped_toml(6, [2])
+    + """[objective]
 kind = "nominal"
 """
+)
 SEQ = {"moment_weight_unit": '"g*mm"', "balance_limit": "50.0", "seed": "1", "effort": "0.05"}
 FREQS = [100.0, 100.1, 99.9, 100.2, 99.8, 100.05]
 WEIGHTS = [1000.0, 1012.0, 991.0, 1005.0, 996.0, 1003.0]
@@ -310,6 +303,8 @@ for k, (extra, words) in {
     "effort-negative": ({"effort": "-1"}, ["[sequence] effort"]),
     "effort-zero": ({"effort": "0"}, ["[sequence] effort"]),
     "effort-text": ({"effort": '"max"'}, ["[sequence] effort"]),
+    "effort-huge": ({"effort": "1e6"}, ["[sequence] effort", "100"]),
+    "effort-inf": ({"effort": "inf"}, ["[sequence] effort"]),
     "seed-negative": ({"seed": "-1"}, ["[sequence] seed"]),
     "seed-float": ({"seed": "1.5"}, ["[sequence] seed"]),
     "seed-text": ({"seed": '"x"'}, ["[sequence] seed"]),

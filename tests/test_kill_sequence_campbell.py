@@ -14,27 +14,19 @@ import subprocess
 import sys
 
 import numpy as np
-from conftest import ROOT
+from conftest import ROOT, lumped_toml
 
 from patopt.io.outputs import verify_manifest
 
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 N = 26
 
-LUMPED = f"""[model]
-type = "lumped"
-n_blades = {N}
-blade_mass = 1.0
-disc_mass = 1.0
-blade_stiffness = 1.0
-disc_stiffness = 1.0
-coupling_stiffness = 0.05
-loss_factor = 0.01
-[excitation]
-engine_orders = [3]
-[objective]
+LUMPED = (
+    lumped_toml(N)
+    + """[objective]
 kind = "nominal"
 """
+)
 
 
 def _start(*args):
@@ -83,7 +75,7 @@ def _config(path, effort):
 
 
 def test_ctrl_c_of_sequence_commits_the_best_order_so_far(tmp_path):
-    cfg = _config(tmp_path / "slow.toml", 200.0)
+    cfg = _config(tmp_path / "slow.toml", 100.0)
     blades = _blades(tmp_path / "a.csv", 1)
     out = tmp_path / "out"
     p = _start("sequence", cfg, "--blades", blades, "--output", out)
@@ -113,7 +105,7 @@ def test_an_interrupted_sequence_rerun_keeps_the_complete_set(tmp_path):
     assert main(["sequence", str(fast), "--blades", str(_blades(tmp_path / "a.csv", 1)),
                  "--output", str(out)]) == 0  # fmt: skip
     before = {f.name: f.read_bytes() for f in out.iterdir() if not f.name.startswith(".")}
-    slow = _config(tmp_path / "slow.toml", 200.0)
+    slow = _config(tmp_path / "slow.toml", 100.0)
     p = _start("sequence", slow, "--blades", _blades(tmp_path / "b.csv", 2), "--output", out)
     rc, err = _interrupt_after(p, "best balance")
     assert rc == 130, err

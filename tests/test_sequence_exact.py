@@ -9,6 +9,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import lumped_toml
 
 import objectives
 import patopt
@@ -221,18 +222,9 @@ def _config(tmp_path, n, spread, uncertainty):
         f"S{i:02d},{float(dev[i])!r},{float(w[i])!r}" for i in range(n)
     ]
     (tmp_path / "b.csv").write_text("\n".join(lines) + "\n")
-    text = f"""
-[model]
-type = "lumped"
-n_blades = {n}
-blade_mass = 1.0
-disc_mass = 1.0
-blade_stiffness = 1.0
-disc_stiffness = 1.0
-coupling_stiffness = 0.05
-loss_factor = 0.01
-[excitation]
-engine_orders = [3]
+    text = (
+        lumped_toml(n)
+        + f"""
 [objective]
 kind = "perturbed"
 n = 5
@@ -244,6 +236,7 @@ effort = 0.2
 [output]
 directory = "out"
 """
+    )
     (tmp_path / "c.toml").write_text(text)
     return dev
 
@@ -375,18 +368,9 @@ def test_remove_a_named_blade_against_every_option(tmp_path):
 
 
 def _write_lumped(tmp_path, n, limit, max_moves):
-    text = f"""
-[model]
-type = "lumped"
-n_blades = {n}
-blade_mass = 1.0
-disc_mass = 1.0
-blade_stiffness = 1.0
-disc_stiffness = 1.0
-coupling_stiffness = 0.05
-loss_factor = 0.01
-[excitation]
-engine_orders = [3]
+    text = (
+        lumped_toml(n)
+        + f"""
 [objective]
 kind = "nominal"
 [sequence]
@@ -395,6 +379,7 @@ max_moves = {max_moves}
 [output]
 directory = "out"
 """
+    )
     (tmp_path / "c.toml").write_text(text)
     return tmp_path / "c.toml"
 

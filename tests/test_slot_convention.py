@@ -8,23 +8,15 @@ import json
 
 import numpy as np
 import pytest
+from conftest import lumped_toml
 
 from patopt.cli import main
 from patopt.reports import sequence as report
 
 N = 8
-CONFIG = f"""[model]
-type = "lumped"
-n_blades = {N}
-blade_mass = 1.0
-disc_mass = 1.0
-blade_stiffness = 1.0
-disc_stiffness = 1.0
-coupling_stiffness = 0.05
-loss_factor = 0.01
-[excitation]
-engine_orders = [3]
-[objective]
+CONFIG = (
+    lumped_toml(N)
+    + """[objective]
 kind = "nominal"
 [sequence]
 balance_limit = 30.0
@@ -32,6 +24,7 @@ disc_unbalance = [12.0, 40.0]
 seed = 3
 effort = 0.1
 """
+)
 
 
 @pytest.fixture(scope="module")

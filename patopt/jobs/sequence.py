@@ -84,6 +84,11 @@ _KEYS = (
 )
 
 
+#: Largest ``[sequence] effort``: effort k spends about k times the evaluations (and the
+#: time) of effort 1, which is a minute or two for 26 blades on a laptop core.
+MAX_EFFORT = 100.0
+
+
 @dataclass(frozen=True)
 class SequenceSettings:
     """A validated ``[sequence]`` table (see the module docstring)."""
@@ -129,7 +134,12 @@ def parse_sequence(section) -> SequenceSettings:
     need("frequency_uncertainty", lambda v: is_number(v) and 0 <= v < 1, "a number in [0, 1)")
     need("moment_weight_uncertainty", lambda v: is_number(v) and 0 <= v < 1, "a number in [0, 1)")
     need("seed", lambda v: is_int(v, 0), "an integer >= 0")
-    need("effort", lambda v: is_number(v) and v > 0, "a number > 0")
+    need(
+        "effort",
+        lambda v: is_number(v) and 0 < v <= MAX_EFFORT,
+        f"a number in (0, {MAX_EFFORT:g}]: effort k spends about k times the evaluations "
+        "of effort 1",
+    )
     need("worst", lambda v: isinstance(v, bool), "true or false")
     need("max_moves", lambda v: is_int(v, 0), "an integer >= 0 (blades that may move)")
     need("accept_outliers", lambda v: isinstance(v, bool), "true or false")

@@ -362,6 +362,7 @@ class _Problem:
         self.f = ArrangementObjective(model, self.d, eos, objective, band, symmetries)
         self.pair_ok = self.movable[:, None] & self.movable[None, :]
         np.fill_diagonal(self.pair_ok, False)
+        self.last_report = None
         self.bounds = None
         if USE_BOUNDS and band is None and supports(model):
             self.bounds = OrderBounds(self.f)
@@ -443,11 +444,14 @@ class _Chains:
 
 
 def _report(progress, p, used0, budget, label, best_v, phase=""):
+    """Report the search's progress; a line equal to the last one is not repeated (a
+    screened step that evaluates nothing new would print it again)."""
     used = p.f.n_evaluations - used0
-    progress(
-        min(1.0, used / budget),
-        f"sequence {label}{phase}: {used}/{budget} evaluations, {label} objective {best_v:.4f}",
-    )
+    line = f"sequence {label}{phase}: {used}/{budget} evaluations, {label} objective {best_v:.4f}"
+    if line == p.last_report:
+        return
+    p.last_report = line
+    progress(min(1.0, used / budget), line)
 
 
 def _proposals(p, chains, rng, m, screen, sign, reversal):
