@@ -376,7 +376,7 @@ BAD_CONFIGS = [
     ({"balance_limit": -1.0}, None, "[sequence] balance_limit: must be a number >= 0"),
     ({"balance_limit": "50"}, None, "[sequence] balance_limit: must be a number >= 0"),
     ({"moment_weight_unit": "kg*m"}, None, '[sequence] moment_weight_unit: must be one of "g*mm"'),
-    ({"effort": 0}, None, "[sequence] effort: must be a number > 0"),
+    ({"effort": 0}, None, "[sequence] effort: must be a number in (0, 100]"),
     ({"seed": 1.5}, None, "[sequence] seed: must be an integer >= 0"),
     ({"worst": "yes"}, None, "[sequence] worst: must be true or false"),
     (

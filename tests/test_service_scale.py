@@ -207,7 +207,7 @@ def test_claims_race_on_postgresql(tmp_path):
     def claimer(w):
         eng = db.make_engine(full)
         mine = []
-        while (row := db.claim(eng, f"server{w % 2}:{w}")) is not None:
+        while (row := db.claim(eng, f"race-claimer{w % 2}:{w}")) is not None:
             mine.append(row["id"])
         eng.dispose()
         return mine
@@ -215,9 +215,14 @@ def test_claims_race_on_postgresql(tmp_path):
     with cf.ThreadPoolExecutor(8) as pool:
         per = list(pool.map(claimer, range(8)))
     claimed = [i for mine in per for i in mine]
-    assert sorted(claimed) == sorted(ids)
+    assert len(claimed) == len(set(claimed))  # no job claimed twice
     with engine.connect() as conn:
-        rows = conn.execute(select(db.JOBS.c.attempts)).all()
+        rows = conn.execute(select(db.JOBS.c.id, db.JOBS.c.attempts, db.JOBS.c.worker)).all()
+    # a server of an earlier test still polling this database may take a job: it must be
+    # claimed once too, and none may be left queued
+    others = {r.id for r in rows if not str(r.worker).startswith("race-claimer")}
+    assert sorted(set(claimed) | others) == sorted(ids)
+    assert not set(claimed) & others
     assert all(r.attempts == 1 for r in rows)
     assert sum(1 for mine in per if mine) >= 2  # they did compete
     engine.dispose()

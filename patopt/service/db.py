@@ -167,17 +167,18 @@ def claim(engine, worker: str):
     no longer queued) is retried, and each retry means another worker claimed a job, so
     the loop ends.
     """
+    queued = select(JOBS.c.id).where(JOBS.c.status == "queued")
     while True:
         with engine.begin() as conn:
             row = conn.execute(
-                select(JOBS.c.id)
-                .where(JOBS.c.status == "queued")
-                .order_by(JOBS.c.created_at)
-                .limit(1)
-                .with_for_update(skip_locked=True)
+                queued.order_by(JOBS.c.created_at).limit(1).with_for_update(skip_locked=True)
             ).first()
             if row is None:
-                return None
+                # FOR UPDATE re-checks a row another worker has just claimed and, under
+                # LIMIT 1, may then return nothing though later jobs are queued: look again
+                if conn.execute(queued.limit(1)).first() is None:
+                    return None
+                continue
             now = time.time()
             done = conn.execute(
                 update(JOBS)
