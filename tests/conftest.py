@@ -1,3 +1,6 @@
+import os
+import signal
+import subprocess
 import sys
 from pathlib import Path
 
@@ -98,3 +101,39 @@ loss_factor = 0.003
 [excitation]
 engine_orders = [2]
 """
+
+
+def start_patopt(*args):
+    """``python -m patopt ARGS`` as a real process in its own session (for Ctrl-C tests)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen(
+        [sys.executable, "-m", "patopt", *map(str, args)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def interrupt_after(p, marker, timeout=240):
+    """Read stderr until ``marker`` shows, then Ctrl-C; (exit code, all stderr)."""
+    seen = []
+    while True:
+        line = p.stderr.readline()
+        if not line:
+            break
+        seen.append(line)
+        if marker in line:
+            os.killpg(p.pid, signal.SIGINT)
+            break
+    _, rest = p.communicate(timeout=timeout)
+    return p.returncode, "".join(seen) + rest
+
+
+def interrupted_line(err):
+    """The one ``patopt: interrupted: saved ...`` line of ``err`` (no traceback)."""
+    lines = [ln for ln in err.splitlines() if ln.startswith("patopt:")]
+    assert "Traceback" not in err, err
+    assert len(lines) == 1 and lines[0].startswith("patopt: interrupted: saved"), err
+    return lines[0]

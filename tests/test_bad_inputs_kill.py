@@ -4,48 +4,9 @@ tolerance``: exit 130, one line saying what was saved, the set on disk consisten
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
-import sys
 
 import numpy as np
-from conftest import ROOT, SMALL_LUMPED
-
-ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
-
-
-def _start(*args):
-    return subprocess.Popen(
-        [sys.executable, "-m", "patopt", *map(str, args)],
-        env=ENV,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-
-
-def _interrupt_after(p, marker, timeout=120):
-    """Read stderr until ``marker`` shows, then Ctrl-C; (exit code, all stderr)."""
-    seen = []
-    while True:
-        line = p.stderr.readline()
-        if not line:
-            break
-        seen.append(line)
-        if marker in line:
-            os.killpg(p.pid, signal.SIGINT)
-            break
-    _, rest = p.communicate(timeout=timeout)
-    return p.returncode, "".join(seen) + rest
-
-
-def _said(err):
-    lines = [ln for ln in err.splitlines() if ln.startswith("patopt:")]
-    assert "Traceback" not in err, err
-    assert len(lines) == 1 and lines[0].startswith("patopt: interrupted: saved"), err
-    return lines[0]
+from conftest import SMALL_LUMPED, interrupt_after, interrupted_line, start_patopt
 
 
 def test_ctrl_c_of_sensitivity(tmp_path):
@@ -55,10 +16,10 @@ def test_ctrl_c_of_sensitivity(tmp_path):
     patterns = tmp_path / "many.csv"
     np.savetxt(patterns, rng.uniform(-0.05, 0.05, (3000, 7)), delimiter=",")
     out = tmp_path / "out"
-    p = _start("sensitivity", cfg, "--deviations", patterns, "--output", out)
-    rc, err = _interrupt_after(p, "pattern 2/3000")
+    p = start_patopt("sensitivity", cfg, "--deviations", patterns, "--output", out)
+    rc, err = interrupt_after(p, "pattern 2/3000")
     assert rc == 130, err
-    line = _said(err)
+    line = interrupted_line(err)
     manifest = json.loads((out / "sensitivity.manifest.json").read_text())
     assert manifest["complete"] is False and "complete false" in line
     assert sorted(manifest["files"]) == ["sensitivity.csv", "sensitivity.png"]
@@ -74,9 +35,9 @@ def test_ctrl_c_of_random_tolerance_keeps_a_complete_set(tmp_path):
     assert main(["tolerance", str(cfg), "--target", "1.5", "--output", str(out)]) == 0
     before = (out / "tolerance.json").read_bytes()
     cfg.write_text(SMALL_LUMPED + "[mc]\nn_samples = 4000\nseed = 2\n")  # slower, other set
-    p = _start("tolerance", cfg, "--target", "1.5", "--output", out)
-    rc, err = _interrupt_after(p, "range 1/")
+    p = start_patopt("tolerance", cfg, "--target", "1.5", "--output", out)
+    rc, err = interrupt_after(p, "range 1/")
     assert rc == 130, err
-    assert "saved nothing" in _said(err)
+    assert "saved nothing" in interrupted_line(err)
     assert (out / "tolerance.json").read_bytes() == before
     assert json.loads((out / "tolerance.manifest.json").read_text())["complete"] is True

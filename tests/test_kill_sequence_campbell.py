@@ -8,17 +8,12 @@ with its manifest, and an interrupted rerun never replacing a complete set.
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
-import sys
 
 import numpy as np
-from conftest import ROOT, lumped_toml
+from conftest import ROOT, interrupt_after, interrupted_line, lumped_toml, start_patopt
 
 from patopt.io.outputs import verify_manifest
 
-ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 N = 26
 
 LUMPED = (
@@ -27,39 +22,6 @@ LUMPED = (
 kind = "nominal"
 """
 )
-
-
-def _start(*args):
-    return subprocess.Popen(
-        [sys.executable, "-m", "patopt", *map(str, args)],
-        env=ENV,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-
-
-def _interrupt_after(p, marker, timeout=240):
-    """Read stderr until ``marker`` shows, then Ctrl-C; (exit code, all stderr)."""
-    seen = []
-    while True:
-        line = p.stderr.readline()
-        if not line:
-            break
-        seen.append(line)
-        if marker in line:
-            os.killpg(p.pid, signal.SIGINT)
-            break
-    _, rest = p.communicate(timeout=timeout)
-    return p.returncode, "".join(seen) + rest
-
-
-def _said(err):
-    lines = [ln for ln in err.splitlines() if ln.startswith("patopt:")]
-    assert "Traceback" not in err, err
-    assert len(lines) == 1 and lines[0].startswith("patopt: interrupted: saved"), err
-    return lines[0]
 
 
 def _blades(path, seed):
@@ -78,10 +40,10 @@ def test_ctrl_c_of_sequence_commits_the_best_order_so_far(tmp_path):
     cfg = _config(tmp_path / "slow.toml", 100.0)
     blades = _blades(tmp_path / "a.csv", 1)
     out = tmp_path / "out"
-    p = _start("sequence", cfg, "--blades", blades, "--output", out)
-    rc, err = _interrupt_after(p, "best balance")
+    p = start_patopt("sequence", cfg, "--blades", blades, "--output", out)
+    rc, err = interrupt_after(p, "best balance")
     assert rc == 130, err
-    line = _said(err)
+    line = interrupted_line(err)
     assert "complete false" in line and "sequence.manifest.json" in line, line
     manifest = json.loads((out / "sequence.manifest.json").read_text())
     names = ["sequence.csv", "sequence.json", "sequence.md", "sequence.png"]
@@ -106,10 +68,10 @@ def test_an_interrupted_sequence_rerun_keeps_the_complete_set(tmp_path):
                  "--output", str(out)]) == 0  # fmt: skip
     before = {f.name: f.read_bytes() for f in out.iterdir() if not f.name.startswith(".")}
     slow = _config(tmp_path / "slow.toml", 100.0)
-    p = _start("sequence", slow, "--blades", _blades(tmp_path / "b.csv", 2), "--output", out)
-    rc, err = _interrupt_after(p, "best balance")
+    p = start_patopt("sequence", slow, "--blades", _blades(tmp_path / "b.csv", 2), "--output", out)
+    rc, err = interrupt_after(p, "best balance")
     assert rc == 130, err
-    line = _said(err)
+    line = interrupted_line(err)
     assert "saved nothing" in line and "is kept" in line, line
     after = {f.name: f.read_bytes() for f in out.iterdir() if not f.name.startswith(".")}
     assert after == before  # the other blades' partial sheet replaced nothing
@@ -120,10 +82,10 @@ def test_an_interrupted_sequence_rerun_keeps_the_complete_set(tmp_path):
 def test_ctrl_c_of_campbell(tmp_path):
     cfg = ROOT / "configs" / "coriolis24.toml"
     out = tmp_path / "out"
-    p = _start("campbell", cfg, "--n-speeds", 4000, "--output", out)
-    rc, err = _interrupt_after(p, "speed 3/4000")
+    p = start_patopt("campbell", cfg, "--n-speeds", 4000, "--output", out)
+    rc, err = interrupt_after(p, "speed 3/4000")
     assert rc == 130, err
-    line = _said(err)
+    line = interrupted_line(err)
     assert "complete false" in line and "/4000 speeds" in line, line
     manifest = json.loads((out / "campbell.manifest.json").read_text())
     assert manifest["complete"] is False
@@ -141,10 +103,10 @@ def test_an_interrupted_campbell_rerun_keeps_the_complete_set(tmp_path):
     out = tmp_path / "out"
     assert main(["campbell", str(cfg), "--n-speeds", "3", "--output", str(out)]) == 0
     before = {f.name: f.read_bytes() for f in out.iterdir() if not f.name.startswith(".")}
-    p = _start("campbell", cfg, "--n-speeds", 4000, "--output", out)
-    rc, err = _interrupt_after(p, "speed 2/4000")
+    p = start_patopt("campbell", cfg, "--n-speeds", 4000, "--output", out)
+    rc, err = interrupt_after(p, "speed 2/4000")
     assert rc == 130, err
-    assert "saved nothing" in _said(err)
+    assert "saved nothing" in interrupted_line(err)
     after = {f.name: f.read_bytes() for f in out.iterdir() if not f.name.startswith(".")}
     assert after == before
     assert json.loads((out / "campbell.manifest.json").read_text())["complete"] is True
