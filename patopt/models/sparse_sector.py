@@ -25,6 +25,7 @@ import numpy as np
 import scipy.optimize
 import scipy.sparse
 import scipy.sparse.linalg
+import threadpoolctl
 
 from patopt.engine.checks import check_int
 
@@ -32,6 +33,24 @@ __all__ = ["SparseSector", "as_sparse", "track_families", "mac", "ritz"]
 
 #: Extra modes solved per nodal diameter beyond the families asked (for MAC tracking).
 EXTRA_MODES = 3
+
+#: SuperLU options of the per-ND factorisation: minimum degree on ``A + A^T`` with
+#: diagonal pivots, the ordering for a symmetric matrix. On the 60,000-DOF grillage
+#: sector at ND 5: fill 3.9 M (L + U), 1.7 s, against COLAMD with partial pivoting
+#: (SuperLU's default) 2x the fill and 5x the time at 6,000 DOFs; MMD_AT_PLUS_A with
+#: partial pivoting is far worse (21x the fill at 6,000 DOFs).
+LU_OPTIONS = dict(
+    permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
+)
+
+#: Largest normwise backward error ``|A x - b| / (|A| |x| + |b|)`` of a probe solve
+#: accepted from the diagonal-pivot factor before falling back to partial pivoting.
+LU_BACKWARD_ERROR = 1e-10
+
+#: BLAS threads inside ARPACK: its level-2 products on long vectors lose to threading
+#: overhead; on this 2-core machine under load, 1 thread was 2-5x faster than 2 for
+#: the same ``eigsh`` (6,000 and 60,000-DOF sectors).
+EIGSH_THREADS = 1
 
 
 def as_sparse(name: str, value, n: int | None = None) -> scipy.sparse.csr_array:
@@ -209,38 +228,30 @@ class SparseSector:
             self._cache[key] = (k, m)
         return self._cache[key]
 
-    def doubled(self, nodal_diameter: int):
-        """The real symmetric form of the ND's Hermitian pair, shape (2n, 2n) each:
-        ``[[Re A, -Im A], [Im A, Re A]]`` (every eigenvalue twice: ``(x_r, x_i)`` and
-        ``(-x_i, x_r)`` for ``x = x_r + i x_i``); the ND's own pair at ND 0 and N/2."""
-        k, m = self.at(nodal_diameter)
-        if self.is_real(nodal_diameter):
-            return k, m
-        key = ("doubled", nodal_diameter)
-        if key not in self._cache:
-
-            def dbl(a):
-                return scipy.sparse.csc_array(
-                    scipy.sparse.block_array([[a.real, -a.imag], [a.imag, a.real]])
-                )
-
-            self._cache[key] = (dbl(k), dbl(m))
-        return self._cache[key]
-
     def factor(self, nodal_diameter: int, shift: float = 0.0):
-        """Sparse LU of the (real, doubled) ``K(n) - shift M(n)``: one per ND and shift."""
+        """Sparse LU of ``K(n) - shift M(n)`` (complex Hermitian; real at ND 0 and N/2):
+        one per ND and shift, reused by :meth:`modes` and :meth:`solve`.
+
+        A symmetric fill-reducing ordering (minimum degree on ``A + A^T``) with diagonal
+        pivots (:data:`LU_OPTIONS`); if that factor's backward error exceeds
+        :data:`LU_BACKWARD_ERROR` (an indefinite ``A`` with a tiny pivot, a shift
+        inside the spectrum) it is redone with SuperLU's default partial pivoting.
+        """
         key = ("lu", nodal_diameter, float(shift))
         if key not in self._cache:
-            k, m = self.doubled(nodal_diameter)
-            self._cache[key] = scipy.sparse.linalg.splu(scipy.sparse.csc_array(k - shift * m))
+            k, m = self.at(nodal_diameter)
+            a = scipy.sparse.csc_array(k - shift * m)
+            self._cache[key] = _factor(a)
         return self._cache[key]
 
     def modes(self, nodal_diameter: int, count: int, shift: float = 0.0):
         """The ``count`` sector eigenpairs nearest above ``shift`` by shift-invert Lanczos.
 
-        Real symmetric Lanczos on the doubled form (:meth:`doubled`) with its sparse LU;
-        the complex modes follow from the doubled ones by a Rayleigh-Ritz step in their
-        complex span (each pair spans one complex mode).
+        Shift-invert Lanczos (``scipy.sparse.linalg.eigsh``) on the ND's own pair with
+        its sparse LU (:meth:`factor`): real symmetric at ND 0 and N/2, complex Hermitian
+        otherwise (ARPACK's Arnoldi on the Hermitian pair, one copy of each eigenvalue),
+        BLAS on one thread (:data:`EIGSH_THREADS`); then one Rayleigh-Ritz step in the
+        computed span (M-orthonormal modes, Ritz values).
 
         Returns
         -------
@@ -249,20 +260,17 @@ class SparseSector:
         vec : ndarray, shape (n, count)
             Mass-normalised (``vec^H M(n) vec = I``); real at ND 0 and N/2.
         """
-        k2, m2 = self.doubled(nodal_diameter)
-        n = self.n_dofs
-        real = self.is_real(nodal_diameter)
-        count = min(int(count), n - 1)
-        want = count if real else min(2 * count, 2 * n - 1)
-        lu = self.factor(nodal_diameter, shift)
-        op = scipy.sparse.linalg.LinearOperator(k2.shape, matvec=lu.solve, dtype=float)
-        ncv = min(k2.shape[0], max(2 * want + 1, 20))
-        lam, vec = scipy.sparse.linalg.eigsh(
-            k2, want, m2, sigma=shift, OPinv=op, which="LM", ncv=ncv
-        )
         k, m = self.at(nodal_diameter)
-        if not real:
-            vec, lam = ritz(k, m, vec[:n] + 1j * vec[n:], rank_tol=1e-8)
+        n = self.n_dofs
+        count = min(int(count), n - 1)
+        lu = self.factor(nodal_diameter, shift)
+        dtype = complex if np.iscomplexobj(k.data) else float
+        op = scipy.sparse.linalg.LinearOperator(k.shape, matvec=lu.solve, dtype=dtype)
+        with threadpoolctl.threadpool_limits(EIGSH_THREADS, user_api="blas"):
+            lam, vec = scipy.sparse.linalg.eigsh(
+                k, count, m, sigma=shift, OPinv=op, which="LM", ncv=min(n, max(2 * count + 1, 20))
+            )
+        vec, lam = ritz(k, m, vec, rank_tol=1e-8)
         order = np.argsort(lam)[:count]
         lam, vec = lam[order], vec[:, order]
         norm = np.sqrt(np.real(np.einsum("ik,ik->k", vec.conj(), m @ vec)))
@@ -278,9 +286,7 @@ class SparseSector:
                     np.ascontiguousarray(rhs.imag)
                 )
             return lu.solve(np.ascontiguousarray(rhs, dtype=float))
-        n = self.n_dofs
-        x = lu.solve(np.ascontiguousarray(np.concatenate([rhs.real, rhs.imag]), dtype=float))
-        return x[:n] + 1j * x[n:]
+        return lu.solve(np.ascontiguousarray(rhs, dtype=complex))
 
     def coupling(self, a) -> scipy.sparse.csr_array:
         """The folded sector-to-next-sector block (``K1`` of :class:`CyclicModel`), sparse."""
@@ -336,6 +342,22 @@ class SparseSector:
         scale = np.ones(nb) if values is None else np.asarray(values, dtype=float)
         data = (scale[:, None] * a.data[None, :]).ravel()
         return scipy.sparse.csr_array((data, (rows, cols)), shape=(nb * n, nb * n))
+
+
+def _factor(a: scipy.sparse.csc_array):
+    """SuperLU of ``a`` with :data:`LU_OPTIONS`, checked by a probe solve (see
+    :meth:`SparseSector.factor`), else with SuperLU's default pivoting."""
+    lu = scipy.sparse.linalg.splu(a, **LU_OPTIONS)
+    rng = np.random.default_rng(np.random.SeedSequence(22))
+    b = rng.standard_normal(a.shape[0]).astype(a.dtype)
+    x = lu.solve(b)
+    norm_a = float(scipy.sparse.linalg.norm(a, np.inf))
+    err = np.linalg.norm(a @ x - b, np.inf) / (
+        norm_a * np.linalg.norm(x, np.inf) + np.linalg.norm(b, np.inf)
+    )
+    if np.isfinite(err) and err <= LU_BACKWARD_ERROR:
+        return lu
+    return scipy.sparse.linalg.splu(a)
 
 
 def ritz(k, m, z: np.ndarray, rank_tol: float = 1e-12):
