@@ -199,8 +199,7 @@ def test_ansys_archive_as_a_mesh_source():
     wheel ships (TetBeam.cdb, 4-node tets, 10 x 1 x 1) assembled with quadratic
     tetrahedra and clamped at x = 0 has the Euler-Bernoulli first bending frequency
     1.8751^2 sqrt(EI / (rho A L^4)) within 3 % (shear and rotary inertia lower it by
-    about 1 % at L/h = 10); the example sector.cdb holds SOLID185 bricks: refused, naming
-    the element type."""
+    about 1 % at L/h = 10). The wheel's brick archives: tests/test_fe_mesh_bricks.py."""
     reader = pytest.importorskip("ansys.mapdl.reader", reason='needs the "fe" extra')
     import dataclasses
     import os
@@ -223,8 +222,6 @@ def test_ansys_archive_as_a_mesh_source():
     lam = scipy.sparse.linalg.eigsh(s.stiffness, 2, s.mass, sigma=0.0, return_eigenvectors=False)
     beam = 1.8751**2 * np.sqrt((1.0 / 12.0) / 10.0**4)
     assert abs(np.sqrt(lam.min()) / beam - 1) < 0.03
-    with pytest.raises(ConfigError, match=r"ANSYS types \[185\].*not supported"):
-        read_mesh(os.path.join(folder, "sector.cdb"))
 
 
 def test_blade_by_group_or_by_radius():

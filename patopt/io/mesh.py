@@ -19,14 +19,25 @@ from patopt.errors import ConfigError
 __all__ = ["MeshData", "read_mesh", "write_mesh", "MESH_SUFFIXES"]
 
 #: Solid cell types read, meshio names -> nodes per cell (VTK / meshio node order).
-SOLID_CELLS = {"tetra": 4, "tetra10": 10}
+SOLID_CELLS = {"tetra": 4, "tetra10": 10, "hexahedron": 8, "hexahedron20": 20}
+
+#: Other 3-D meshio cell types: refused by name (wedges, pyramids, 27-node bricks, ...).
+OTHER_SOLIDS = (
+    "wedge", "wedge12", "wedge15", "wedge18", "pyramid", "pyramid13", "pyramid14",
+    "hexahedron24", "hexahedron27", "tetra20", "tetra35", "tetra56",
+)  # fmt: skip
 
 #: File suffixes of :func:`read_mesh` beyond what meshio reads itself.
 MESH_SUFFIXES = (".msh", ".vtu", ".vtk", ".inp", ".med", ".xdmf", ".mesh", ".cdb")
 
 #: ANSYS element types read from a ``.cdb`` (solid tetrahedra; 20-node SOLID186 /
-#: SOLID95 bricks collapsed to tetrahedra are read too, other bricks are refused).
+#: SOLID95 bricks collapsed to tetrahedra are read too).
 ANSYS_TETS = {"SOLID187": 10, "SOLID92": 10, "SOLID285": 4, "SOLID72": 4}
+
+#: ANSYS bricks read from a ``.cdb`` (8-node also in the prism form K = L, O = P, read
+#: as a collapsed brick); their other degenerate forms (pyramids, 8-node tetrahedra,
+#: 20-node prisms and pyramids) are refused.
+ANSYS_BRICKS = {"SOLID185": 8, "SOLID45": 8, "SOLID186": 20, "SOLID95": 20}
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,8 +48,9 @@ class MeshData:
     ----------
     points : ndarray, shape (n_nodes, 3)
         Node coordinates, in the file's unit of length (SI: m).
-    cells : ndarray of int, shape (n_cells, 4) or (n_cells, 10)
-        Tetrahedra (node indices; meshio/VTK order: 4 vertices, then edge midpoints).
+    cells : ndarray of int, shape (n_cells, 4), (n_cells, 10), (n_cells, 8) or (n_cells, 20)
+        Tetrahedra or bricks (hexahedra), node indices in meshio/VTK order: the
+        vertices, then the edge midpoints.
     node_groups : dict of str to ndarray of int
         Named node sets (physical groups of any dimension, node components).
     cell_groups : dict of str to ndarray of int
@@ -55,15 +67,15 @@ class MeshData:
 
     @property
     def order(self) -> int:
-        """Geometric order of the cells: 1 (4-node) or 2 (10-node tetrahedra)."""
-        return 2 if self.cells.shape[1] == 10 else 1
+        """Geometric order of the cells: 1 (4- and 8-node) or 2 (10- and 20-node cells)."""
+        return 2 if self.cells.shape[1] in (10, 20) else 1
 
     def group_names(self) -> list:
         return sorted(set(self.node_groups) | set(self.cell_groups))
 
 
 def read_mesh(path, where: str = "mesh") -> MeshData:
-    """Read a sector mesh: nodes, tetrahedra and named groups.
+    """Read a sector mesh: nodes, solid cells (tetrahedra or bricks) and named groups.
 
     Parameters
     ----------
@@ -107,7 +119,8 @@ def write_mesh(path, mesh, binary: bool = False) -> None:
     """
     import meshio
 
-    kind = "tetra10" if np.asarray(mesh.cells).shape[1] == 10 else "tetra"
+    width = np.asarray(mesh.cells).shape[1]
+    kind = {n: name for name, n in SOLID_CELLS.items()}[width]
     cells, phys, fields = [], [], {}
     owner = np.full(len(mesh.cells), -1)
     for tag, (gname, idx) in enumerate(sorted(mesh.cell_groups.items()), start=1):
@@ -141,14 +154,18 @@ def _from_meshio(m, name: str, where: str) -> MeshData:
         raise ConfigError(f"{where}: {name!r} must be a 3-D mesh, got points {points.shape}")
     solid = [i for i, b in enumerate(m.cells) if b.type in SOLID_CELLS]
     kinds = sorted({m.cells[i].type for i in solid})
-    if not solid:
+    other = sorted({b.type for b in m.cells if b.type in OTHER_SOLIDS})
+    if other or not solid:
         found = sorted({b.type for b in m.cells})
         raise ConfigError(
-            f"{where}: {name!r} has no tetrahedra (found {found}); allowed solid cells: "
-            f"{', '.join(SOLID_CELLS)}"
+            f"{where}: {name!r} has {'cells ' + str(other) if other else 'no solid cells'} "
+            f"(found {found}); allowed solid cells: {', '.join(SOLID_CELLS)}"
         )
     if len(kinds) > 1:
-        raise ConfigError(f"{where}: {name!r} mixes {kinds}; use one kind of tetrahedron")
+        raise ConfigError(
+            f"{where}: {name!r} mixes {kinds}; use one kind of solid cell "
+            f"({', '.join(SOLID_CELLS)})"
+        )
     cells = np.concatenate([np.asarray(m.cells[i].data, dtype=np.int64) for i in solid])
     offsets = {}
     start = 0
@@ -213,22 +230,26 @@ def _read_archive(path: Path, where: str) -> MeshData:
         # then (from field 10) the nodes
         ansys_type = etypes.get(int(e[1]), 0)
         nodes = [index.get(int(n), -1) for n in e[10:] if n > 0]
-        tet = _ansys_tet(ansys_type, nodes)
-        if tet is None:
-            refused.add(ansys_type)
+        cell, shape = _ansys_cell(nodes)
+        if cell is None:
+            refused.add(f"SOLID{ansys_type}" + (f" ({shape})" if shape else ""))
             continue
-        cells.append(tet)
+        cells.append(cell)
         enums.append(int(e[8]))
     if refused or not cells:
         raise ConfigError(
-            f"{where}: {path.name!r} has elements of ANSYS types {sorted(refused)} that are "
-            "not tetrahedra (bricks such as SOLID185/SOLID186 are not supported); supported: "
-            "10- or 4-node tetrahedra (SOLID187, SOLID92, SOLID285, SOLID72, SOLID186/95 "
-            "degenerated to tetrahedra)"
+            f"{where}: {path.name!r} has elements of ANSYS types {sorted(refused)} that "
+            "patopt does not assemble; supported: 10- or 4-node tetrahedra (SOLID187, "
+            "SOLID92, SOLID285, SOLID72, SOLID186/95 degenerated to tetrahedra) and bricks "
+            "(8-node SOLID185/SOLID45, also in the prism form K = L, O = P; 20-node "
+            "SOLID186/SOLID95)"
         )
     sizes = {len(c) for c in cells}
     if len(sizes) > 1:
-        raise ConfigError(f"{where}: {path.name!r} mixes 4- and 10-node tetrahedra")
+        raise ConfigError(
+            f"{where}: {path.name!r} mixes cells of {sorted(sizes)} nodes; use one kind "
+            "(4- or 10-node tetrahedra, 8- or 20-node bricks)"
+        )
     cells = np.array(cells, dtype=np.int64)
     node_groups = {
         str(k): np.unique([index[int(n)] for n in v if int(n) in index])
@@ -242,18 +263,31 @@ def _read_archive(path: Path, where: str) -> MeshData:
     return MeshData(points, cells, node_groups, cell_groups, path.name)
 
 
-def _ansys_tet(ansys_type: int, nodes: list):
-    """Node list of one ANSYS solid element -> a tetrahedron in VTK order, or None."""
-    if min(nodes, default=-1) < 0:
-        return None
-    if len(nodes) == 10:  # SOLID187: I J K L, then M N O P Q R = IJ JK KI IL JL KL
-        return nodes
-    if len(nodes) == 4:
-        return nodes
-    if len(nodes) == 20 and nodes[2] == nodes[3] and len(set(nodes[4:8])) == 1:
-        # SOLID186/95 degenerated tetrahedron: K = L, M = N = O = P (ANSYS manual)
-        i, j, k, l_ = nodes[0], nodes[1], nodes[2], nodes[4]
-        ij, jk, ki = nodes[8], nodes[9], nodes[11]
-        il, jl, kl = nodes[16], nodes[17], nodes[18]
-        return [i, j, k, l_, ij, jk, ki, il, jl, kl]
-    return None
+def _ansys_cell(nodes: list):
+    """Node list of one ANSYS solid element -> (cell in VTK order or None, shape name).
+
+    Tetrahedra (4, 10 nodes; a 20-node brick degenerated to a tetrahedron), bricks (8
+    nodes, or the prism form K = L, O = P read as a collapsed brick; 20 nodes, all
+    distinct). Anything else gives None and the name of its shape.
+    """
+    if not nodes or min(nodes) < 0:
+        return None, "missing nodes"
+    distinct = len(set(nodes))
+    if len(nodes) in (4, 10) and distinct == len(nodes):
+        return nodes, ""  # SOLID187: I J K L, then M N O P Q R = IJ JK KI IL JL KL
+    if len(nodes) == 8:  # SOLID185: I J K L (bottom), M N O P (top), as VTK
+        if distinct == 8:
+            return nodes, ""
+        prism = nodes[2] == nodes[3] and nodes[6] == nodes[7] and distinct == 6
+        return (nodes, "") if prism else (None, "degenerated 8-node brick")
+    if len(nodes) == 20:
+        if distinct == 20:  # SOLID186: corners, then IJ JK KL LI, MN NO OP PM, IM JN KO LP
+            return nodes, ""
+        if nodes[2] == nodes[3] and len(set(nodes[4:8])) == 1:
+            # SOLID186/95 degenerated tetrahedron: K = L, M = N = O = P (ANSYS manual)
+            i, j, k, l_ = nodes[0], nodes[1], nodes[2], nodes[4]
+            ij, jk, ki = nodes[8], nodes[9], nodes[11]
+            il, jl, kl = nodes[16], nodes[17], nodes[18]
+            return [i, j, k, l_, ij, jk, ki, il, jl, kl], ""
+        return None, "degenerated 20-node brick (prism or pyramid)"
+    return None, f"{len(nodes)} nodes"

@@ -1,15 +1,19 @@
 """FE sectors from a mesh: 3-D elasticity assembled with scikit-fem, cyclic faces matched.
 
-For users without a commercial FE code. One sector's tetrahedral mesh (read by
+For users without a commercial FE code. One sector's solid mesh (read by
 :func:`patopt.io.mesh.read_mesh`: gmsh or any meshio file, or an ANSYS ``.cdb``
 archive), a material and the names of the two cyclic boundary groups and the clamped
 group give the full sector stiffness ``K`` (N/m) and mass ``M`` (kg) in global Cartesian
 DOFs (three per node: x, y, z; the disc axis is z), sparse:
 
 * linear (``element_order = 1``, 4-node) or quadratic (``element_order = 2``, 10-node)
-  tetrahedra, isotropic linear elasticity, consistent mass (``skfem.ElementTetP1`` /
-  ``ElementTetP2`` on the mesh's straight-edged tetrahedra: the midside nodes of a
-  10-node file are not used for the geometry, only its 4 vertices);
+  tetrahedra, or bricks: trilinear 8-node (``element_order = 1``) or 20-node serendipity
+  (``element_order = 2``) hexahedra; isotropic linear elasticity, consistent mass
+  (``skfem.ElementTetP1`` / ``ElementTetP2`` / ``ElementHex1`` / ``ElementHexS2`` on
+  the mesh's straight-edged cells: the midside nodes of a 10- or 20-node file are not
+  used for the geometry, only its vertices). An 8-node brick in ANSYS's prism form
+  (nodes K = L and O = P) is integrated as the collapsed brick; the 8-node bricks are
+  fully integrated, so they lock in bending (thin plates: use ``element_order = 2``);
 * the clamped group's DOFs removed;
 * every node of the low face matched to the node of the high face at its position
   rotated by the sector angle ``2 pi / N`` about z (either face may be named first);
@@ -52,9 +56,11 @@ class MeshArrays:
     Attributes
     ----------
     points : ndarray, shape (n_nodes, 3)
-    cells : ndarray of int, shape (n_cells, 4) or (n_cells, 10)
-        Tetrahedra, meshio/VTK node order (vertices, then midpoints of edges 01, 12, 02,
-        03, 13, 23).
+    cells : ndarray of int, shape (n_cells, 4), (n_cells, 10), (n_cells, 8) or (n_cells, 20)
+        Tetrahedra or hexahedra, meshio/VTK node order (tetrahedra: vertices, then
+        midpoints of edges 01, 12, 02, 03, 13, 23; hexahedra: the bottom face's 4
+        vertices counter-clockwise seen from the top, the top face's, then the midpoints
+        of edges 01, 12, 23, 30, 45, 56, 67, 74, 04, 15, 26, 37).
     node_groups, cell_groups : dict of str to ndarray of int
     source : str
     """
@@ -127,9 +133,33 @@ def _check_mesh(mesh) -> tuple[np.ndarray, np.ndarray]:
     cells = np.asarray(getattr(mesh, "cells", None))
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"mesh must have points of shape (n, 3), got {pts.shape}")
-    if cells.ndim != 2 or cells.shape[1] not in (4, 10) or not len(cells):
-        raise ValueError(f"mesh must have tetrahedra (n, 4) or (n, 10), got {cells.shape}")
+    if cells.ndim != 2 or cells.shape[1] not in VERTICES or not len(cells):
+        raise ValueError(
+            "mesh must have tetrahedra (n, 4) or (n, 10), or hexahedra (n, 8) or (n, 20), "
+            f"got cells of shape {cells.shape}"
+        )
     return pts, cells.astype(np.int64)
+
+
+#: Nodes per cell -> vertices per cell (4- and 10-node tetrahedra, 8- and 20-node bricks).
+VERTICES = {4: 4, 10: 4, 8: 8, 20: 8}
+
+
+def _hex_cells(p: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """VTK-ordered bricks (vertices) -> skfem's ``MeshHex`` vertex order, each cell
+    positively oriented (bottom and top faces swapped where the file's is mirrored)."""
+    from skfem.io.meshio import INV_HEX_MAPPING
+
+    def mean(idx):
+        return p[t[:, idx]].mean(axis=1)
+
+    a = mean([1, 2, 5, 6]) - mean([0, 3, 4, 7])
+    b = mean([2, 3, 6, 7]) - mean([0, 1, 4, 5])
+    c = mean([4, 5, 6, 7]) - mean([0, 1, 2, 3])
+    neg = np.einsum("ij,ij->i", a, np.cross(b, c)) < 0
+    t = t.copy()
+    t[neg] = t[neg][:, [4, 5, 6, 7, 0, 1, 2, 3]]
+    return t[:, INV_HEX_MAPPING[:8]]
 
 
 def _group(mesh, name: str, key: str) -> np.ndarray:
@@ -147,11 +177,16 @@ def _basis(pts: np.ndarray, cells: np.ndarray, order: int):
     """skfem mesh (vertices only, renumbered), vector basis, vertex map (old -> new)."""
     import skfem
 
-    verts = np.unique(cells[:, :4])
+    nv = VERTICES[cells.shape[1]]
+    verts = np.unique(cells[:, :nv])
     new = np.full(len(pts), -1, dtype=np.int64)
     new[verts] = np.arange(len(verts))
-    t = new[cells[:, :4]]
+    t = new[cells[:, :nv]]
     p = pts[verts]
+    if nv == 8:
+        mesh = skfem.MeshHex(p.T.copy(), _hex_cells(p, t).T.copy())
+        elem = skfem.ElementHexS2() if order == 2 else skfem.ElementHex1()
+        return mesh, skfem.Basis(mesh, skfem.ElementVector(elem)), new
     # positive orientation (skfem integrates |det J| but keeps its facets consistent)
     a, b, c, d = (p[t[:, i]] for i in range(4))
     neg = np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a) < 0
@@ -235,12 +270,12 @@ def mesh_sector(
     blade_group: str | None = None,
     blade_radius: float | None = None,
 ) -> MeshSector:
-    """Assemble one sector's sparse K and M from a tetrahedral mesh.
+    """Assemble one sector's sparse K and M from a tetrahedral or brick mesh.
 
     Parameters
     ----------
     mesh : MeshArrays or patopt.io.mesh.MeshData
-        Points (m), tetrahedra and named groups.
+        Points (m), cells (tetrahedra or bricks, :class:`MeshArrays`) and named groups.
     n_blades : int
         Sectors N (the sector angle is 2 pi / N about z).
     young_modulus, poisson_ratio, density : float
@@ -251,7 +286,8 @@ def mesh_sector(
     clamped_group : str, optional
         Nodes fixed in all directions.
     element_order : {1, 2}, optional
-        Linear or quadratic tetrahedra (default: the file's, 2 for 10-node cells).
+        Linear or quadratic elements (default: the file's, 2 for 10- and 20-node cells):
+        tetrahedra P1 / P2, bricks trilinear / 20-node serendipity.
     blade_group, blade_radius : optional
         The blade: a cell group, or the cells at radius >= blade_radius (m).
 
@@ -266,7 +302,7 @@ def mesh_sector(
     if not -1.0 < nu < 0.5:
         raise ValueError(f"poisson_ratio must be in (-1, 0.5), got {poisson_ratio!r}")
     pts, cells = _check_mesh(mesh)
-    order = (2 if cells.shape[1] == 10 else 1) if element_order is None else element_order
+    order = (2 if cells.shape[1] in (10, 20) else 1) if element_order is None else element_order
     if order not in (1, 2):
         raise ValueError(f"element_order must be 1 or 2, got {element_order!r}")
     fe, basis, new = _basis(pts, cells, order)
@@ -329,7 +365,8 @@ def _blade_cells(mesh, fe, cells, blade_group, blade_radius):
     elif blade_radius is not None:
         r = check_positive("blade_radius", blade_radius)
         pts = np.asarray(mesh.points, dtype=float)
-        radius = np.hypot(pts[cells[:, :4], 0], pts[cells[:, :4], 1])
+        nv = VERTICES[cells.shape[1]]
+        radius = np.hypot(pts[cells[:, :nv], 0], pts[cells[:, :nv], 1])
         idx = np.flatnonzero(np.all(radius >= r * (1 - 1e-9), axis=1))
     else:
         return None
@@ -349,9 +386,11 @@ def annular_sector_mesh(
     grading: float = 1.0,
     quadratic: bool = True,
     blade_radius: float | None = None,
+    bricks: bool = False,
 ) -> MeshArrays:
     """A flat annular plate sector meshed with tetrahedra (a structured, conforming
-    Kuhn split of (r, theta, z) bricks); the test and example geometry.
+    Kuhn split of (r, theta, z) bricks) or with the bricks themselves; the test and
+    example geometry.
 
     Parameters
     ----------
@@ -364,9 +403,12 @@ def annular_sector_mesh(
     grading : float
         Ratio of the outermost to the innermost radial brick size.
     quadratic : bool
-        10-node tetrahedra (midside nodes on straight edges), else 4-node.
+        10-node tetrahedra or 20-node bricks (midside nodes on straight edges), else
+        4-node tetrahedra or 8-node bricks.
     blade_radius : float, optional
         Cells outside this radius form the cell group ``"blade"``.
+    bricks : bool
+        Hexahedra (VTK node order) instead of six tetrahedra per brick.
 
     Returns
     -------
@@ -393,10 +435,12 @@ def annular_sector_mesh(
     i, j, k = np.meshgrid(np.arange(n_radial), np.arange(n_circ), np.arange(n_thick), indexing="ij")
     i, j, k = i.ravel(), j.ravel(), k.ravel()
     hexes = np.stack([ids[i + a, j + b, k + c] for a, b, c in corner], axis=1)
-    tets = np.concatenate([hexes[:, p] for p in paths])
-    brick = np.tile(i, 6)
+    if bricks:
+        tets, brick, edges = hexes[:, [0, 4, 6, 2, 1, 5, 7, 3]], i, HEX_EDGES
+    else:
+        tets, brick, edges = np.concatenate([hexes[:, p] for p in paths]), np.tile(i, 6), TET_EDGES
     if quadratic:
-        pts, tets = _midside(pts, tets)
+        pts, tets = _midside(pts, tets, edges)
     groups = {
         "low": ids[:, 0, :].ravel(),
         "high": ids[:, -1, :].ravel(),
@@ -404,7 +448,7 @@ def annular_sector_mesh(
         "rim": ids[-1, :, :].ravel(),
     }
     if quadratic:
-        groups = {g: _with_midside(v, tets) for g, v in groups.items()}
+        groups = {g: _with_midside(v, tets, edges) for g, v in groups.items()}
     cut = np.inf if blade_radius is None else blade_radius
     in_blade = r[brick] >= cut * (1 - 1e-9)
     cell_groups = {"disc": np.flatnonzero(~in_blade), "blade": np.flatnonzero(in_blade)}
@@ -414,24 +458,30 @@ def annular_sector_mesh(
 #: Edges of a tetrahedron in meshio/VTK order (the 10-node cell's nodes 4..9).
 TET_EDGES = ((0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3))
 
+#: Edges of a hexahedron in meshio/VTK order (the 20-node cell's nodes 8..19).
+HEX_EDGES = (
+    (0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4), (1, 5), (2, 6), (3, 7)
+)  # fmt: skip
 
-def _midside(pts: np.ndarray, tets: np.ndarray):
-    """Append a node at the middle of every edge: 10-node tetrahedra."""
-    e = np.concatenate([np.sort(tets[:, [a, b]], axis=1) for a, b in TET_EDGES])
+
+def _midside(pts: np.ndarray, cells: np.ndarray, edges=TET_EDGES):
+    """Append a node at the middle of every edge: 10-node tetrahedra, 20-node bricks."""
+    e = np.concatenate([np.sort(cells[:, [a, b]], axis=1) for a, b in edges])
     uniq, inv = np.unique(e, axis=0, return_inverse=True)
     mid = pts[uniq].mean(axis=1)
-    extra = len(pts) + inv.reshape(len(TET_EDGES), -1).T
-    return np.vstack([pts, mid]), np.hstack([tets, extra])
+    extra = len(pts) + inv.reshape(len(edges), -1).T
+    return np.vstack([pts, mid]), np.hstack([cells, extra])
 
 
-def _with_midside(verts: np.ndarray, tets: np.ndarray) -> np.ndarray:
+def _with_midside(verts: np.ndarray, cells: np.ndarray, edges=TET_EDGES) -> np.ndarray:
     """A vertex group plus the midside nodes of cell edges between its vertices."""
-    inside = np.zeros(int(tets.max()) + 1, dtype=bool)
+    inside = np.zeros(int(cells.max()) + 1, dtype=bool)
     inside[verts] = True
     out = [verts]
-    for n, (a, b) in enumerate(TET_EDGES):
-        both = inside[tets[:, a]] & inside[tets[:, b]]
-        out.append(tets[both, 4 + n])
+    nv = 8 if len(edges) == len(HEX_EDGES) else 4
+    for n, (a, b) in enumerate(edges):
+        both = inside[cells[:, a]] & inside[cells[:, b]]
+        out.append(cells[both, nv + n])
     return np.unique(np.concatenate(out))
 
 

@@ -35,10 +35,10 @@ __all__ = ["SparseSector", "as_sparse", "track_families", "mac", "ritz"]
 EXTRA_MODES = 3
 
 #: SuperLU options of the per-ND factorisation: minimum degree on ``A + A^T`` with
-#: diagonal pivots, the ordering for a symmetric matrix. On the 60,000-DOF grillage
-#: sector at ND 5: fill 3.9 M (L + U), 1.7 s, against COLAMD with partial pivoting
-#: (SuperLU's default) 2x the fill and 5x the time at 6,000 DOFs; MMD_AT_PLUS_A with
-#: partial pivoting is far worse (21x the fill at 6,000 DOFs).
+#: diagonal pivots, the ordering for a symmetric matrix. Fill (L + U) on the 6,000-DOF
+#: grillage sector at ND 5: 0.29 M, against 0.57 M with SuperLU's default (COLAMD,
+#: partial pivoting) and 6.2 M with MMD_AT_PLUS_A and partial pivoting; 3.9 M at
+#: 60,000 DOFs.
 LU_OPTIONS = dict(
     permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
 )
@@ -47,10 +47,11 @@ LU_OPTIONS = dict(
 #: accepted from the diagonal-pivot factor before falling back to partial pivoting.
 LU_BACKWARD_ERROR = 1e-10
 
-#: BLAS threads inside ARPACK: its level-2 products on long vectors lose to threading
-#: overhead; on this 2-core machine under load, 1 thread was 2-5x faster than 2 for
-#: the same ``eigsh`` (6,000 and 60,000-DOF sectors).
-EIGSH_THREADS = 1
+#: BLAS threads inside SuperLU and ARPACK (:func:`_blas_threads`): their many small
+#: BLAS calls lose to OpenBLAS's threading overhead. On this 2-core machine under load
+#: (load average 17), one complex LU of the 6,000-DOF grillage sector took 0.03 s CPU
+#: on one thread and 1.36 s on two; ``eigsh`` was 2-5x faster on one thread too.
+SPARSE_THREADS = 1
 
 
 def as_sparse(name: str, value, n: int | None = None) -> scipy.sparse.csr_array:
@@ -241,7 +242,8 @@ class SparseSector:
         if key not in self._cache:
             k, m = self.at(nodal_diameter)
             a = scipy.sparse.csc_array(k - shift * m)
-            self._cache[key] = _factor(a)
+            with _blas_threads():
+                self._cache[key] = _factor(a)
         return self._cache[key]
 
     def modes(self, nodal_diameter: int, count: int, shift: float = 0.0):
@@ -250,7 +252,7 @@ class SparseSector:
         Shift-invert Lanczos (``scipy.sparse.linalg.eigsh``) on the ND's own pair with
         its sparse LU (:meth:`factor`): real symmetric at ND 0 and N/2, complex Hermitian
         otherwise (ARPACK's Arnoldi on the Hermitian pair, one copy of each eigenvalue),
-        BLAS on one thread (:data:`EIGSH_THREADS`); then one Rayleigh-Ritz step in the
+        BLAS on one thread (:data:`SPARSE_THREADS`); then one Rayleigh-Ritz step in the
         computed span (M-orthonormal modes, Ritz values).
 
         Returns
@@ -266,7 +268,7 @@ class SparseSector:
         lu = self.factor(nodal_diameter, shift)
         dtype = complex if np.iscomplexobj(k.data) else float
         op = scipy.sparse.linalg.LinearOperator(k.shape, matvec=lu.solve, dtype=dtype)
-        with threadpoolctl.threadpool_limits(EIGSH_THREADS, user_api="blas"):
+        with _blas_threads():
             lam, vec = scipy.sparse.linalg.eigsh(
                 k, count, m, sigma=shift, OPinv=op, which="LM", ncv=min(n, max(2 * count + 1, 20))
             )
@@ -279,14 +281,8 @@ class SparseSector:
     def solve(self, nodal_diameter: int, rhs, shift: float = 0.0) -> np.ndarray:
         """``(K(n) - shift M(n))^-1 rhs`` with the cached factorisation, shape of rhs."""
         lu = self.factor(nodal_diameter, shift)
-        rhs = np.asarray(rhs)
-        if self.is_real(nodal_diameter):
-            if np.iscomplexobj(rhs):
-                return lu.solve(np.ascontiguousarray(rhs.real)) + 1j * lu.solve(
-                    np.ascontiguousarray(rhs.imag)
-                )
-            return lu.solve(np.ascontiguousarray(rhs, dtype=float))
-        return lu.solve(np.ascontiguousarray(rhs, dtype=complex))
+        with _blas_threads():
+            return _solve(lu, np.asarray(rhs), self.is_real(nodal_diameter))
 
     def coupling(self, a) -> scipy.sparse.csr_array:
         """The folded sector-to-next-sector block (``K1`` of :class:`CyclicModel`), sparse."""
@@ -342,6 +338,23 @@ class SparseSector:
         scale = np.ones(nb) if values is None else np.asarray(values, dtype=float)
         data = (scale[:, None] * a.data[None, :]).ravel()
         return scipy.sparse.csr_array((data, (rows, cols)), shape=(nb * n, nb * n))
+
+
+def _blas_threads():
+    """BLAS limited to :data:`SPARSE_THREADS` threads (every BLAS library loaded)."""
+    return threadpoolctl.threadpool_limits(SPARSE_THREADS, user_api="blas")
+
+
+def _solve(lu, rhs: np.ndarray, real: bool) -> np.ndarray:
+    """``lu.solve`` of real or complex right-hand sides (a real LU solves the real and
+    imaginary parts apart)."""
+    if not real:
+        return lu.solve(np.ascontiguousarray(rhs, dtype=complex))
+    if np.iscomplexobj(rhs):
+        return lu.solve(np.ascontiguousarray(rhs.real)) + 1j * lu.solve(
+            np.ascontiguousarray(rhs.imag)
+        )
+    return lu.solve(np.ascontiguousarray(rhs, dtype=float))
 
 
 def _factor(a: scipy.sparse.csc_array):
