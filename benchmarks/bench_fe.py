@@ -24,7 +24,8 @@ sparse exact reference (:func:`patopt.testing.sparse_reference`: sparse LU of th
 mistuned disc, refined at the peaks).
 
 With ``--mesh`` (needs the ``mesh`` extra) it measures the mesh path on the flat annular
-plate of tests/test_fe_mesh.py (24 sectors, 10-node tetrahedra; a sector nothing was
+plate of tests/test_fe_mesh.py (24 sectors, 10-node tetrahedra, or 20-node bricks with
+``--bricks``; a sector nothing was
 tuned on): per mesh (``radial x circ`` bricks) the assembly and CMM build time, the
 per-pattern cost, and the error of the 12 lowest mistuned frequencies at +-5 % against
 shift-invert Lanczos on the whole sparse mistuned disc.
@@ -33,6 +34,7 @@ Usage::
 
     python benchmarks/bench_fe.py                 # 1,000 patterns at +-5 %, 200 elsewhere
     python benchmarks/bench_fe.py --mesh 8x2,12x3
+    python benchmarks/bench_fe.py --mesh 8x2,12x3 --bricks
     python benchmarks/bench_fe.py --n-target 200 --n 50 --quick
     python benchmarks/bench_fe.py --sizes 200,2000,20000 --n-reference 2
 """
@@ -43,6 +45,7 @@ import argparse
 import dataclasses
 import importlib.util
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -128,9 +131,11 @@ def one_size(size: int, n_reference: int, n_patterns: int = 64) -> dict:
     from patopt.testing import sparse_reference
 
     mes = _example_module()
-    t = time.perf_counter()
+    load0 = os.getloadavg()[0]
+    t, c = time.perf_counter(), time.process_time()
     model = _cmm_of_size(mes, size)  # the sector's assembly included
-    t_build = time.perf_counter() - t
+    t_build, c_build = time.perf_counter() - t, time.process_time() - c
+    load1 = os.getloadavg()[0]
     d = patterns(n_patterns, 0.05, 5)
     patopt.forced_response(model, d[:4], EOS)  # warm
     t = time.perf_counter()
@@ -147,6 +152,8 @@ def one_size(size: int, n_reference: int, n_patterns: int = 64) -> dict:
     return dict(
         size=int(model._ops["sector"].n_dofs),
         build_s=t_build,
+        build_cpu_s=c_build,
+        load_before_after=[load0, load1],
         peak_gb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
         ms_per_pattern_eo=1e3 * per,
         n_reduced=model.n_reduced,
@@ -203,9 +210,22 @@ def sizes_table(sizes, n_reference: int) -> None:
             f"{r['ms_per_pattern_eo'] / base:.2f}x | {r['af_err_max']:.1e} / "
             f"{r['af_err_mean']:.1e} ({r['n_reference']}) |"
         )
+    build_timings(rows)
 
 
-def mesh_table(grids) -> None:
+def build_timings(rows) -> None:
+    """Build wall and CPU time beside the load average (a shared machine)."""
+    print("\n| sector DOFs | build wall | build CPU | load average before / after |")
+    print("|---|---|---|---|")
+    for r in rows:
+        lo, hi = r["load_before_after"]
+        print(
+            f"| {r['size']:,} | {r['build_s']:.1f} s | {r['build_cpu_s']:.1f} s | "
+            f"{lo:.1f} / {hi:.1f} |"
+        )
+
+
+def mesh_table(grids, bricks: bool = False) -> None:
     """The mesh path on plate sectors of several meshes (see the module docstring)."""
     import scipy.sparse.linalg
 
@@ -219,8 +239,10 @@ def mesh_table(grids) -> None:
     print("|---|---|---|---|---|---|")
     for grid in grids:
         nr, nc = (int(v) for v in grid.split("x"))
-        t = time.perf_counter()
-        mesh = annular_sector_mesh(0.03, 0.3, 0.006, 24, nr, nc, 1, grading=3.0, blade_radius=0.18)
+        t, c = time.perf_counter(), time.process_time()
+        mesh = annular_sector_mesh(
+            0.03, 0.3, 0.006, 24, nr, nc, 1, grading=3.0, blade_radius=0.18, bricks=bricks
+        )
         model = MeshSectorModel(
             mesh=mesh,
             n_blades=24,
@@ -236,7 +258,7 @@ def mesh_table(grids) -> None:
             mistuning="stiffness",
             families=[0, 1],
         )
-        t_build = time.perf_counter() - t
+        t_build, c_build = time.perf_counter() - t, time.process_time() - c
         rng = np.random.default_rng(np.random.SeedSequence(22))
         d = rng.uniform(-0.05, 0.05, (16, 24))
         patopt.forced_response(model, d[:2], [2, 3, 5])
@@ -250,7 +272,8 @@ def mesh_table(grids) -> None:
         red = np.sort(np.sqrt(model.modal_system(d[:1], [3]).poles[0].real))[:12]
         err = np.abs(red / exact - 1)
         print(
-            f"| {grid} | {model.sector.n_full:,} | {k.shape[0]:,} | {t_build:.1f} s | "
+            f"| {grid} | {model.sector.n_full:,} | {k.shape[0]:,} | {t_build:.1f} s "
+            f"({c_build:.1f} s CPU, load {os.getloadavg()[0]:.1f}) | "
             f"{1e3 * per:.2f} ms | {err.max():.1e} / {err.mean():.1e} |",
             flush=True,
         )
@@ -261,6 +284,9 @@ def main(argv=None):
     ap.add_argument("--sizes", help="sector sizes (DOFs) for the sparse CMM table, e.g. 200,2000")
     ap.add_argument("--one-size", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--mesh", help="mesh-path plate sectors, radial x circ bricks: 8x2,12x3")
+    ap.add_argument(
+        "--bricks", action="store_true", help="--mesh with 20-node bricks (default 10-node tets)"
+    )
     ap.add_argument(
         "--interleaved", help="sizes whose per-pattern cost is timed in one process, e.g. 200,2000"
     )
@@ -274,7 +300,7 @@ def main(argv=None):
     ap.add_argument("--kinds", default="mass,stiffness", help="mistuning kinds to run")
     args = ap.parse_args(argv)
     if args.mesh:
-        mesh_table(args.mesh.split(","))
+        mesh_table(args.mesh.split(","), args.bricks)
         return
     if args.one_size:
         print(json.dumps(one_size(args.one_size, args.n_reference)))
