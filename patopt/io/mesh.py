@@ -206,7 +206,7 @@ def _cell_sets(m) -> dict:
 
 
 def _read_archive(path: Path, where: str) -> MeshData:
-    """An ANSYS archive: nodes, solid tetrahedra, node and element components."""
+    """An ANSYS archive: nodes, solid tetrahedra or bricks, node and element components."""
     try:
         from ansys.mapdl.reader import Archive
     except ImportError:

@@ -512,7 +512,7 @@ _DERIVED = (
 )
 @dataclass(frozen=True, kw_only=True, eq=False)
 class MeshSectorModel(CMMModel):
-    r"""Component-mode mistuning model of a sector assembled from a tetrahedral mesh.
+    r"""Component-mode mistuning model of a sector assembled from a tetrahedral or brick mesh.
 
     The sector is assembled by :func:`mesh_sector` (scikit-fem, 3-D elasticity, cyclic
     faces matched by rotation, Cartesian boundary frame), then reduced as
@@ -538,7 +538,7 @@ class MeshSectorModel(CMMModel):
     response_point : sequence of 3 float, optional
         The blade response node (default the force node), same direction.
     element_order : {1, 2}, optional
-        Linear or quadratic tetrahedra (default: from the file).
+        Linear or quadratic tetrahedra or bricks (default: from the file).
     loss_factor, mistuning, families, target, shift, residual, load_modes, accurate_range
         As :class:`~patopt.models.cmm.CMMModel`.
     """
