@@ -91,3 +91,17 @@ def test_factor_falls_back_to_partial_pivoting_on_a_tiny_diagonal():
     assert bad > sparse_sector.LU_BACKWARD_ERROR  # the case the fallback is for
     x = sparse_sector._factor(a).solve(b)
     np.testing.assert_allclose(x, np.linalg.solve(a.toarray(), b), rtol=1e-12)
+
+
+def test_nodal_diameters_in_threads_give_the_serial_result(monkeypatch):
+    """Solving the NDs in two threads gives bit for bit the serial tuned modes (each ND's
+    Lanczos start is seeded by its ND, whatever order the threads run in)."""
+    s = _grillage(nb=12)
+
+    def solved(threads):
+        monkeypatch.setattr(sparse_sector, "ND_THREADS", threads)
+        sec = SparseSector(s["stiffness"], s["mass"], s["low_dofs"], s["high_dofs"], 12)
+        return sec.solved_modes(2)
+
+    for (la, va), (lb, vb) in zip(solved(1), solved(2), strict=True):
+        assert np.array_equal(la, lb) and np.array_equal(va, vb)

@@ -19,6 +19,8 @@ correlation (MAC), not by sort order, so two families that cross keep their name
 
 from __future__ import annotations
 
+import concurrent.futures
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -52,6 +54,11 @@ LU_BACKWARD_ERROR = 1e-10
 #: (load average 17), one complex LU of the 6,000-DOF grillage sector took 0.03 s CPU
 #: on one thread and 1.36 s on two; ``eigsh`` was 2-5x faster on one thread too.
 SPARSE_THREADS = 1
+
+#: Nodal diameters solved at once, in threads (SuperLU releases the GIL in its
+#: factorisation and solves, where the build spends its time; each ND's Lanczos start
+#: vector is seeded by its ND, so the result does not depend on the order).
+ND_THREADS = min(2, os.cpu_count() or 1)
 
 
 def as_sparse(name: str, value, n: int | None = None) -> scipy.sparse.csr_array:
@@ -238,12 +245,14 @@ class SparseSector:
         :data:`LU_BACKWARD_ERROR` (an indefinite ``A`` with a tiny pivot, a shift
         inside the spectrum) it is redone with SuperLU's default partial pivoting.
         """
+        with _blas_threads():
+            return self._lu(nodal_diameter, shift)
+
+    def _lu(self, nodal_diameter: int, shift: float):
         key = ("lu", nodal_diameter, float(shift))
         if key not in self._cache:
             k, m = self.at(nodal_diameter)
-            a = scipy.sparse.csc_array(k - shift * m)
-            with _blas_threads():
-                self._cache[key] = _factor(a)
+            self._cache[key] = _factor(scipy.sparse.csc_array(k - shift * m))
         return self._cache[key]
 
     def modes(self, nodal_diameter: int, count: int, shift: float = 0.0):
@@ -262,16 +271,29 @@ class SparseSector:
         vec : ndarray, shape (n, count)
             Mass-normalised (``vec^H M(n) vec = I``); real at ND 0 and N/2.
         """
+        with _blas_threads():
+            return self._modes(nodal_diameter, count, shift)
+
+    def _modes(self, nodal_diameter: int, count: int, shift: float):
+        """:meth:`modes` without touching the BLAS threads (safe in worker threads)."""
         k, m = self.at(nodal_diameter)
         n = self.n_dofs
         count = min(int(count), n - 1)
-        lu = self.factor(nodal_diameter, shift)
+        lu = self._lu(nodal_diameter, shift)
         dtype = complex if np.iscomplexobj(k.data) else float
         op = scipy.sparse.linalg.LinearOperator(k.shape, matvec=lu.solve, dtype=dtype)
-        with _blas_threads():
-            lam, vec = scipy.sparse.linalg.eigsh(
-                k, count, m, sigma=shift, OPinv=op, which="LM", ncv=min(n, max(2 * count + 1, 20))
-            )
+        rng = np.random.default_rng(np.random.SeedSequence([22, nodal_diameter]))
+        v0 = rng.standard_normal(n) + (1j * rng.standard_normal(n) if dtype is complex else 0.0)
+        lam, vec = scipy.sparse.linalg.eigsh(
+            k,
+            count,
+            m,
+            sigma=shift,
+            OPinv=op,
+            which="LM",
+            ncv=min(n, max(2 * count + 1, 20)),
+            v0=v0,
+        )
         vec, lam = ritz(k, m, vec, rank_tol=1e-8)
         order = np.argsort(lam)[:count]
         lam, vec = lam[order], vec[:, order]
@@ -280,8 +302,8 @@ class SparseSector:
 
     def solve(self, nodal_diameter: int, rhs, shift: float = 0.0) -> np.ndarray:
         """``(K(n) - shift M(n))^-1 rhs`` with the cached factorisation, shape of rhs."""
-        lu = self.factor(nodal_diameter, shift)
         with _blas_threads():
+            lu = self._lu(nodal_diameter, shift)
             return _solve(lu, np.asarray(rhs), self.is_real(nodal_diameter))
 
     def coupling(self, a) -> scipy.sparse.csr_array:
@@ -313,10 +335,17 @@ class SparseSector:
         """``(lam, vec)`` per ND: the ``n_families + EXTRA_MODES`` modes above the shift."""
         key = ("solved", n_families, float(shift))
         if key not in self._cache:
-            self._cache[key] = [
-                self.modes(nd, n_families + EXTRA_MODES, shift)
-                for nd in range(self.n_blades // 2 + 1)
-            ]
+            nds = range(self.n_blades // 2 + 1)
+            count = n_families + EXTRA_MODES
+            for nd in nds:  # the folded matrices first (cached; not from two threads)
+                self.at(nd)
+            with _blas_threads():
+                if ND_THREADS > 1:
+                    with concurrent.futures.ThreadPoolExecutor(ND_THREADS) as pool:
+                        out = list(pool.map(lambda nd: self._modes(nd, count, shift), nds))
+                else:
+                    out = [self._modes(nd, count, shift) for nd in nds]
+            self._cache[key] = out
         return self._cache[key]
 
     def disc(self, full, values=None) -> scipy.sparse.csr_array:
