@@ -147,6 +147,8 @@ def test_ansys_sector_cdb_cyclic_frequencies_equal_the_whole_disc():
         whole.stiffness, 16, whole.mass, sigma=0.0, return_eigenvectors=False
     )
     np.testing.assert_allclose(np.sort(np.sqrt(lam)), cyclic, rtol=1e-9)
+    with pytest.raises(ValueError, match="element_order = 2 needs bricks with 8 distinct"):
+        mesh_sector(mesh, **steel, **FACES, element_order=2)
 
 
 def test_other_solid_cells_are_refused_by_name(tmp_path):

@@ -184,6 +184,12 @@ def _basis(pts: np.ndarray, cells: np.ndarray, order: int):
     t = new[cells[:, :nv]]
     p = pts[verts]
     if nv == 8:
+        collapsed = np.sort(t, axis=1)
+        if order == 2 and np.any(collapsed[:, 1:] == collapsed[:, :-1]):
+            raise ValueError(
+                "element_order = 2 needs bricks with 8 distinct vertices; the mesh has "
+                "collapsed (prism-form) bricks: use element_order = 1"
+            )
         mesh = skfem.MeshHex(p.T.copy(), _hex_cells(p, t).T.copy())
         elem = skfem.ElementHexS2() if order == 2 else skfem.ElementHex1()
         return mesh, skfem.Basis(mesh, skfem.ElementVector(elem)), new
