@@ -35,6 +35,7 @@ Times are wall-clock on a shared machine (the CPU time is printed too).
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -362,7 +363,7 @@ def speed(sizes=(26, 92, 140), former=False):
         _search.USE_BOUNDS = True
 
 
-if __name__ == "__main__":
+if __name__ == "__main__" and "--generalise" not in sys.argv:
     example()
     if "--skip-92" not in sys.argv:
         ninety_two()
@@ -375,3 +376,229 @@ if __name__ == "__main__":
         hit_rate((9,) if "--quick" in sys.argv else (9, 10, 11, 12))
     if "--speed" in sys.argv:
         speed(former="--former" in sys.argv)
+
+
+# -- 9. --generalise: the objective that generalises (issue 21, item 3) ------------------
+#
+#     python benchmarks/bench_sequence.py --generalise [--sets shipped,untuned,n20]
+#         [--candidates 0,1,2] [--gen-effort 0.3] [--measurement K] [--skip-table]
+#
+# For each candidate statistic of the perturbed objective (+-0.5 % measurement error,
+# the draws follow the blades) and each blade set: the searched order's percentile among
+# GEN_RANDOM random balanced orders in sample, and on the 10 fresh draw sets of the same
+# statistic (sequence.json's validation: streams 100..109); the issue's criterion is the
+# fresh rank within 5 percentiles of the in-sample one. Beside it, one yardstick common
+# to every candidate: the nominal response of the built disc on 200 fresh possible true
+# discs (measured deviations plus fresh errors, stream 500), the searched order against
+# balance-only. The blade sets: ``shipped`` (configs/sequence_blades.csv, the one the
+# example was tuned on), ``untuned`` (make_sequence_blades seed 77, 26 blades, fan26)
+# and ``n20`` (seed 5, 20 blades on a lumped disc, coupling 0.02, loss 0.003).
+
+GEN_CANDIDATES = (
+    ("worst of 20", {"n": 20, "statistic": "max"}),
+    ("mean of 20", {"n": 20, "statistic": "mean"}),
+    ("mean of 50", {"n": 50, "statistic": "mean"}),
+    ("90 % quantile of 50", {"n": 50, "statistic": "quantile", "q": 0.9}),
+    ("CVaR 20 % of 50", {"n": 50, "statistic": "cvar", "q": 0.8}),
+)
+#: Effort of each run (small: the table has many runs) and random balanced orders.
+GEN_EFFORT = 0.3
+GEN_RANDOM = 100
+GEN_RANGE = 0.005
+GEN_EOS = [3, 6, 13]
+GEN_LIMIT = 50.0
+
+
+def _lumped(n):
+    return patopt.LumpedDisc(
+        n_blades=n,
+        blade_mass=1.0,
+        disc_mass=1.0,
+        blade_stiffness=1.0,
+        disc_stiffness=1.0,
+        coupling_stiffness=0.02,
+        loss_factor=0.003,
+    )
+
+
+def _gen_set(name):
+    """``(model, blades, seed)`` of a named blade set."""
+    if name == "shipped":
+        cfg = load_config(ROOT / "configs" / "sequence_example.toml")
+        return cfg.model, read_blades(ROOT / "configs" / "sequence_blades.csv", 26), 2026
+    if name == "untuned":
+        cfg = load_config(ROOT / "configs" / "sequence_example.toml")
+        return cfg.model, _blades(26, 77), 77
+    if name == "n20":
+        return _lumped(20), _blades(20, 5), 5
+    raise SystemExit(f"--sets: unknown set {name!r}; allowed: shipped, untuned, n20")
+
+
+def _true_af(model, d, orders, delta):
+    """Nominal AF (max over GEN_EOS) of each order on each true disc, shape (O, R)."""
+    orders = np.atleast_2d(orders)
+    batch = d[orders][:, None, :] + delta[:, orders].transpose(1, 0, 2)
+    af = patopt.forced_response(model, batch.reshape(-1, d.size), GEN_EOS).amplification
+    return np.asarray(af).reshape(len(orders), len(delta), -1).max(axis=2)
+
+
+def _index(blades, serials):
+    pos = {s: i for i, s in enumerate(blades.serials)}
+    return np.array([pos[s] for s in serials])
+
+
+def _gen_run(model, blades, seed, kw, effort):
+    obj = objectives.Perturbed(range=GEN_RANGE, seed=seed, **kw)
+    res, wall, cpu = _timed(
+        lambda: patopt.sequence(
+            model, blades, GEN_EOS, objective=obj, balance_limit=GEN_LIMIT, seed=seed,
+            effort=effort, n_random=GEN_RANDOM,
+        )
+    )  # fmt: skip
+    v = res.validation
+    rec = _index(blades, (res.searched or {"order": res.order})["order"])
+    bal = _index(blades, res.baselines["balance_only"]["order"])
+    yard = objectives.Perturbed(n=200, range=GEN_RANGE, seed=seed, stream=500)
+    true = _true_af(model, blades.deviations, np.vstack([rec, bal]), yard.draws(blades.n_blades))
+    return {
+        "in": res.baselines["random"]["percentile"],
+        "fresh": v["percentile"]["mean"],
+        "sets": v["percentile_sets"],
+        "p_bal": v["p_beats_balance_only"],
+        "gain": v["gain_vs_balance_only"]["mean"],
+        "yard_gain": float(1 - true[0].mean() / true[1].mean()),
+        "yard_win": float(np.mean(true[0] < true[1])),
+        "sheet": res.recommended,
+        "wall": wall,
+        "cpu": cpu,
+        "evals": res.evaluations,
+        "load": os.getloadavg()[0],
+    }
+
+
+def generalise(sets, candidates, effort=GEN_EFFORT):
+    """The table of item 3 (see the section comment)."""
+    print(
+        f"9. the objective that generalises: effort {effort:g}, {GEN_RANDOM} random balanced "
+        f"orders, 10 fresh sets of the same statistic; +-{100 * GEN_RANGE:g} %, EOs {GEN_EOS}, "
+        f"limit {GEN_LIMIT:g} g*mm"
+    )
+    print(
+        "   set      statistic            in-sample  fresh mean [min, max]  |diff| <= 5  "
+        "P(beats bal)  gain (stat)  yardstick gain / win  sheet    wall (CPU) s  load"
+    )
+    rows = []
+    for name in sets:
+        model, blades, seed = _gen_set(name)
+        patopt.forced_response(model, blades.deviations, [3])  # compile
+        for i in candidates:
+            label, kw = GEN_CANDIDATES[i]
+            r = _gen_run(model, blades, seed, kw, effort)
+            ok = abs(r["fresh"] - r["in"]) <= 5
+            pb = r["p_bal"]
+            print(
+                f"   {name:8s} {label:20s} {r['in']:6.1f}     {r['fresh']:5.1f} "
+                f"[{min(r['sets']):4.0f}, {max(r['sets']):4.0f}]       {'yes' if ok else 'NO ':3s}"
+                f"          {100 * pb['p']:3.0f} % [{100 * pb['ci95'][0]:.0f}, "
+                f"{100 * pb['ci95'][1]:.0f}]  {100 * r['gain']:5.1f} %     "
+                f"{100 * r['yard_gain']:5.1f} % / {100 * r['yard_win']:3.0f} %       "
+                f"{r['sheet']:8s} {r['wall']:5.0f} ({r['cpu']:.0f})  {r['load']:.1f}",
+                flush=True,
+            )
+            rows.append((name, label, r))
+    return rows
+
+
+def _measured_blades(blades, sigma, k):
+    """The blades as measured with ``sigma`` rms (normal) error on each deviation."""
+    import dataclasses
+
+    rng = np.random.default_rng(np.random.SeedSequence([2026, 21, k]))
+    err = rng.normal(0.0, sigma, blades.n_blades)
+    return dataclasses.replace(blades, deviations=blades.deviations + err, frequencies=None)
+
+
+def measurement(k_runs=10, sigma=0.002, effort=GEN_EFFORT, n_true_random=200):
+    """Item 3's exhibit: the shipped blades' values taken as the truth, measured with
+    ``sigma`` rms error; the recommendation computed from the measured values (default
+    objective, ``frequency_uncertainty`` the uniform range of that rms) and scored on the
+    true ones: its percentile among random balanced orders and whether it beats
+    balance-only, against what sequence.json reported."""
+    from patopt.jobs.sequence import DEFAULT_OBJECTIVE
+    from patopt.sequencing import repair
+    from patopt.sequencing.validation import wilson
+
+    cfg = load_config(ROOT / "configs" / "sequence_example.toml")
+    truth = read_blades(ROOT / "configs" / "sequence_blades.csv", 26)
+    model, n = cfg.model, truth.n_blades
+    u = sigma * np.sqrt(3.0)  # U(-u, u) has rms sigma
+    rng = np.random.default_rng(np.random.SeedSequence([2026, 21, 999]))
+    rnd = []
+    while len(rnd) < n_true_random:
+        o, ok = repair(truth.weights, rng.permutation(n), GEN_LIMIT, 0j, None, truth.deviations)
+        if ok:
+            rnd.append(o)
+    rnd_true = _true_af(model, truth.deviations, np.array(rnd), np.zeros((1, n)))[:, 0]
+    kw = {k: v for k, v in DEFAULT_OBJECTIVE.items()}
+    print(
+        f"10. measurement error {100 * sigma:g} % rms on the shipped blades ({k_runs} "
+        f"realisations; objective {kw}, frequency_uncertainty {u:.5f}; effort {effort:g}):"
+    )
+    print(
+        "   k  reported: in-sample pct  fresh pct  P(beats bal) [CI]   true: pct  beats bal"
+        "  gain vs bal   wall (CPU) s  load"
+    )
+    wins, ps, pcts = [], [], []
+    for k in range(k_runs):
+        meas = _measured_blades(truth, sigma, k)
+        obj = objectives.Perturbed(range=u, seed=k, **kw)
+        res, wall, cpu = _timed(
+            lambda meas=meas, obj=obj, k=k: patopt.sequence(
+                model, meas, GEN_EOS, objective=obj, balance_limit=GEN_LIMIT, seed=k,
+                effort=effort, n_random=GEN_RANDOM,
+            )
+        )  # fmt: skip
+        rec = _index(truth, (res.searched or {"order": res.order})["order"])
+        bal = _index(truth, res.baselines["balance_only"]["order"])
+        t = _true_af(model, truth.deviations, np.vstack([rec, bal]), np.zeros((1, n)))[:, 0]
+        pct = 100 * float(np.mean(rnd_true < t[0]))
+        v = res.validation
+        pb = v["p_beats_balance_only"]
+        wins.append(bool(t[0] < t[1]))
+        ps.append(pb["p"])
+        pcts.append(pct)
+        print(
+            f"   {k}  {res.baselines['random']['percentile']:6.1f}             "
+            f"{v['percentile']['mean']:5.1f}      {100 * pb['p']:3.0f} % [{100 * pb['ci95'][0]:.0f}"
+            f", {100 * pb['ci95'][1]:.0f}]        {pct:5.1f}  {'yes' if wins[-1] else 'no ':3s}"
+            f"        {100 * (1 - t[0] / t[1]):+5.1f} %      {wall:5.0f} ({cpu:.0f})  "
+            f"{os.getloadavg()[0]:.1f}",
+            flush=True,
+        )
+    lo, hi = wilson(sum(wins), len(wins))
+    print(
+        f"   reported P(beats balance only), mean {100 * np.mean(ps):.0f} %; on the true values "
+        f"it beat balance-only in {sum(wins)}/{len(wins)} ({100 * lo:.0f} to {100 * hi:.0f} % "
+        f"Wilson); true percentile mean {np.mean(pcts):.1f} (range {min(pcts):.0f} to "
+        f"{max(pcts):.0f}) against {n_true_random} random balanced orders on the true values"
+    )
+    print(
+        "   former (issue 21, worst of 20): true percentile 24 (2 to 48), beats balance-only "
+        "7/10, reported percentile 0"
+    )
+
+
+def _arg(name, default):
+    return sys.argv[sys.argv.index(name) + 1] if name in sys.argv else default
+
+
+if __name__ == "__main__" and "--generalise" in sys.argv:
+    eff = float(_arg("--gen-effort", GEN_EFFORT))
+    if "--skip-table" not in sys.argv:
+        generalise(
+            _arg("--sets", "shipped,untuned").split(","),
+            [int(i) for i in _arg("--candidates", "0,1,2,3,4").split(",")],
+            eff,
+        )
+    if "--measurement" in sys.argv:
+        measurement(int(_arg("--measurement", 10)), effort=eff)

@@ -8,9 +8,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Score", "Objective", "STATISTICS", "AGGREGATES"]
+__all__ = ["Score", "Objective", "STATISTICS", "AGGREGATES", "cvar_count"]
 
-STATISTICS = ("max", "quantile", "mean")
+STATISTICS = ("max", "quantile", "mean", "cvar")
 AGGREGATES = ("max", "mean")
 
 
@@ -37,12 +37,25 @@ def _aggregate(per_eo, how):
     return per_eo.max(axis=1) if how == "max" else per_eo.mean(axis=1)
 
 
+def cvar_count(n: int, q: float) -> int:
+    """Draws the ``"cvar"`` statistic averages: the ``ceil((1 - q) n)`` largest of ``n``
+    (at least one; a small tolerance keeps ``q = 0.8, n = 50`` at 10, not 11)."""
+    return max(1, min(n, int(np.ceil((1.0 - q) * n - 1e-9))))
+
+
 def _statistic(af, statistic, q):
-    """Statistic over the draws axis 1 of (B, n, E)."""
+    """Statistic over the draws axis 1 of (B, n, E).
+
+    ``"cvar"``: the conditional value at risk at level ``q``, the mean of the
+    :func:`cvar_count` largest draws (the mean of the worst ``1 - q`` share).
+    """
     if statistic == "max":
         return af.max(axis=1)
     if statistic == "mean":
         return af.mean(axis=1)
+    if statistic == "cvar":
+        k = cvar_count(af.shape[1], q)
+        return np.partition(af, af.shape[1] - k, axis=1)[:, af.shape[1] - k :].mean(axis=1)
     return np.quantile(af, q, axis=1)
 
 

@@ -36,10 +36,11 @@ class Perturbed(_Drawn):
         Number of draws.
     range : float
         Perturbation range: each blade gets ``U(-range, range)`` added to its deviation.
-    statistic : {"max", "quantile", "mean"}
-        Over the draws, per engine order.
+    statistic : {"max", "quantile", "mean", "cvar"}
+        Over the draws, per engine order. ``"cvar"``: the mean of the worst ``1 - q``
+        share of the draws (the ``ceil((1 - q) n)`` largest AFs).
     q : float
-        Quantile for ``statistic="quantile"``.
+        Quantile for ``statistic="quantile"``; level for ``statistic="cvar"``.
     seed : int
     name, aggregate : str
     stream : int

@@ -205,6 +205,25 @@ def plausible(blades, spares, settings) -> None:
         check_plausible(spares, reference=blades)
 
 
+def service_limit(blades, settings) -> None:
+    """In the service (a job in its file sandbox), a blade set with moment weights needs
+    ``[sequence] balance_limit``: ConfigError (422) naming the key otherwise.
+
+    The page offers only configs with a limit (``GET /api/v1/configs?command=sequence``);
+    the API refuses the same jobs, so a fitter is never handed a sheet whose residual
+    unbalance nobody bounded (issue 19: |U| = 2,397 g*mm where 0.15 was reachable). A
+    blade set without moment weights has nothing to balance and is accepted (the result
+    says "balance limit: none"). The CLI keeps accepting a run without a limit.
+    """
+    if settings.balance_limit is not None or blades.moment_weights is None:
+        return
+    raise ConfigError(
+        f"[sequence] balance_limit: missing; {blades.source} has a moment_weight column, and "
+        "a sequence job on the server needs a limit on the residual unbalance (a number > 0 "
+        f"in {settings.moment_weight_unit}); the page offers only configs that set one"
+    )
+
+
 def _check_limit(blades, settings):
     """The balance limit is reachable (fast balance-only search), else ConfigError."""
 
@@ -264,6 +283,8 @@ def prepare(cfg, options, base_dir):
     if options.get("spares"):
         spares = read_spares(options["spares"], blades, settings, base=base_dir, where="--replace")
     plausible(blades, spares, settings)
+    if current_sandbox() is not None:
+        service_limit(blades, settings)
     if spares is not None:
         check_replace(blades, spares, settings)
     else:

@@ -21,6 +21,7 @@ __all__ = [
     "build_sheet",
     "slots",
     "csv_text",
+    "label_text",
     "spreadsheet_cell",
     "md_cell",
     "markdown",
@@ -82,11 +83,13 @@ def spreadsheet_cell(value) -> str:
 
 
 def csv_text(data) -> str:
-    """``sequence.csv``: a first line stating the slot convention, then
+    """``sequence.csv``: a first line stating the slot convention (and, when balance-only
+    is recommended, the 80 % rule's label: :func:`label_text`), then
     ``slot, serial, deviation, moment_weight, angle_deg`` through the ``csv`` module
     (quoted where needed; formula-like cells neutralised by :func:`spreadsheet_cell`)."""
     buf = io.StringIO()
-    buf.write(f"# {CONVENTION_TEXT}\n")
+    note = label_text(data)
+    buf.write(f"# {CONVENTION_TEXT}" + (f"; NOTE: {note}" if note else "") + "\n")
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(["slot", "serial", "deviation", "moment_weight", "angle_deg"])
     for j, s, d, w, a in build_sheet(data):
@@ -112,12 +115,19 @@ def _fig_line(name, f, unit):
     return f"| {name} | {f['objective']:.4f} | {nom} | {f['unbalance']:.4g} |"
 
 
-def _label(data) -> list:
-    """The warning lines when balance-only is recommended instead of the searched order."""
+def label_text(data) -> str | None:
+    """The 80 % rule's label (``validation.label``) when balance-only is recommended
+    instead of the searched order, else None: the same words in every output."""
     v = data.get("validation") or {}
     if data.get("recommended") != "balance_only" and v.get("better_than_balance_only", True):
-        return []
-    return [f"> **{v.get('label', 'not better than balance-only')}**", ""]
+        return None
+    return v.get("label", "not better than balance-only: balance-only is recommended")
+
+
+def _label(data) -> list:
+    """The warning lines when balance-only is recommended instead of the searched order."""
+    note = label_text(data)
+    return [] if note is None else [f"> **{md_cell(note)}**", ""]
 
 
 def _method_line(data) -> str:
@@ -174,7 +184,8 @@ def validation_lines(data) -> list:
         + (
             ""
             if not pr
-            else f", and less than the median random balanced order on {100 * pr['p']:.0f} %"
+            else f", and less than the median random balanced order on {100 * pr['p']:.0f} % "
+            f"(95 % interval {100 * pr['ci95'][0]:.0f} to {100 * pr['ci95'][1]:.0f} %)"
         ),
     ]
     if v.get("percentile"):

@@ -337,6 +337,57 @@ function sheetHead(job, r, slots) {
       <p>Fitted by: ____________ &nbsp; Checked by: ____________ &nbsp; Date: ____________</p></div>`;
 }
 
+// the 80 % rule: a searched order not better than balance-only with 80 % probability is
+// labelled, and the sheet is the balance-only order (sequence.json recommended/validation)
+function labelView(r) {
+  const v = r.validation || {};
+  if (r.recommended !== "balance_only" && v.better_than_balance_only !== false) return "";
+  return `<p class="partial" id="seq-not-better"><b>${esc(v.label || "not better than balance-only")}</b>. ` +
+    `The sheet below is the balance-only order.</p>`;
+}
+
+const pct = (x, d = 0) => (typeof x === "number" ? (100 * x).toFixed(d) + " %" : "-");
+const ci = (c, scale = 1, d = 4) => (c ? `${(scale * c[0]).toFixed(d)} to ${(scale * c[1]).toFixed(d)}` : "-");
+
+// out of sample: the orders re-scored on fresh draws the search never saw
+function validationView(r) {
+  const v = r.validation;
+  if (!v) return "";
+  const row = (name, f, id) => `<tr id="${id}"><th>${esc(name)}</th><td class="num">${f ? fmt(f.mean) : "-"}</td><td>${f ? ci(f.ci95) : "-"}</td></tr>`;
+  const pb = v.p_beats_balance_only, pr = v.p_beats_random_median;
+  const ins = ((r.baselines || {}).random || {}).percentile;
+  return `<h2>Out of sample</h2>
+    <p>${esc(v.n_sets)} fresh sets of ${esc(v.n_draws)} draws of the measurement error (frequency uncertainty ±${fmt(100 * v.frequency_uncertainty, 2)} %), never seen by the search; ${esc(v.n_random)} of the random balanced orders.</p>
+    <table id="seq-validation"><thead><tr><th>order</th><th class="num">objective on fresh draws (mean)</th><th>95 % interval</th></tr></thead><tbody>
+      ${row(r.searched ? "searched (not recommended)" : "recommended", v.recommended, "val-recommended")}
+      ${row("balance only", v.balance_only, "val-balance")}
+      ${row("random median", v.random_median, "val-random")}
+    </tbody></table>
+    <ul>
+      <li id="val-p-balance">P(searched order beats balance-only on the true disc) <b>${pct(pb.p)}</b> (95 % interval ${pct(pb.ci95[0])} to ${pct(pb.ci95[1])}; needs ${pct(v.threshold)})</li>
+      ${pr ? `<li id="val-p-random">P(beats the median random balanced order) <b>${pct(pr.p)}</b> (95 % interval ${pct(pr.ci95[0])} to ${pct(pr.ci95[1])})</li>` : ""}
+      ${v.percentile ? `<li id="val-percentile">percentile among random balanced orders: ${fmt(v.percentile.mean, 1)} on fresh draws, ${fmt(ins, 1)} in sample</li>` : ""}
+    </ul>`;
+}
+
+// why this order: the gain in plain words, the slots that matter most, the nearest pattern
+function whyView(r) {
+  const w = r.why;
+  if (!w) return "";
+  const v = r.validation;
+  let gainText = "";
+  if (v) {
+    const g = v.gain_vs_balance_only, pb = v.p_beats_balance_only;
+    gainText = `<p id="why-gain">Expected gain over balancing alone: <b>${fmt(100 * g.mean, 1)} %</b> lower objective on fresh draws (95 % interval ${ci(g.ci95, 100, 1)} %); on ${pct(pb.p)} of the possible true discs the searched order responds less than the balance-only one.</p>`;
+  }
+  const top = (w.top_slots || []).map((t) => `<tr><td class="num">${esc(t.slot)}</td><td>${esc(t.serial)}</td><td class="num">${(t.sensitivity >= 0 ? "+" : "") + t.sensitivity.toPrecision(3)}</td></tr>`).join("");
+  const near = w.nearest_pattern;
+  return `<h2>Why this order</h2>${gainText}
+    <p>The blades that matter most (the objective's sensitivity to each slot's deviation, per unit deviation):</p>
+    <table id="why-top"><thead><tr><th class="num">slot</th><th>serial</th><th class="num">sensitivity</th></tr></thead><tbody>${top}</tbody></table>
+    ${near ? `<p id="why-pattern">The arranged deviations resemble the <b>${esc(near.name)}</b> pattern most (correlation ${(near.correlation >= 0 ? "+" : "") + near.correlation.toFixed(2)}): a sanity check against the intentional-mistuning patterns.</p>` : ""}`;
+}
+
 function sequenceView(job, r) {
   const slots = slotsOf(r);
   const asListed = baselineObjective(r.baselines && r.baselines.as_listed);
@@ -363,6 +414,7 @@ function sequenceView(job, r) {
   const partial = job.partial || r.complete === false;
   return sheetHead(job, r, slots) +
     (r.balance_limit == null ? `<p class="partial" id="seq-nolimit"><b>No balance limit</b>: this order was not kept within any unbalance limit (|U| = ${fmt(r.unbalance, 3)} ${esc(r.moment_weight_unit || "")}); use a config with a [sequence] balance_limit before fitting.</p>` : "") +
+    labelView(r) +
     (partial ? `<p class="partial" id="seq-partial"><b>Partial result</b>: the job was ${esc(job.status)} before the search finished; this is the best balanced order found so far. Rerun it for the full search before fitting.</p>` : "") +
     `<h2>Slot order</h2>
     <p class="convention">${esc(CONVENTION)}</p>
@@ -380,6 +432,8 @@ function sequenceView(job, r) {
     </div>
     <p>Nominal AF: ${nom}</p>
     ${r.worst ? `<p>Worst balanced order: objective ${fmt(baselineObjective(r.worst))}</p>` : ""}
+    ${validationView(r)}
+    ${whyView(r)}
     <p class="noprint"><button class="print primary">Print build sheet</button></p>`;
 }
 
