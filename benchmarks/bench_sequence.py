@@ -35,6 +35,7 @@ Times are wall-clock on a shared machine (the CPU time is printed too).
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time
@@ -381,7 +382,8 @@ if __name__ == "__main__" and "--generalise" not in sys.argv:
 # -- 9. --generalise: the objective that generalises (issue 21, item 3) ------------------
 #
 #     python benchmarks/bench_sequence.py --generalise [--sets shipped,untuned,n20]
-#         [--candidates 0,1,2] [--gen-effort 0.3] [--measurement K] [--skip-table]
+#         [--candidates 0,1,2] [--gen-effort 0.3] [--measurement K] [--meas-candidate I]
+#         [--meas-factor F] [--skip-table]
 #
 # For each candidate statistic of the perturbed objective (+-0.5 % measurement error,
 # the draws follow the blades) and each blade set: the searched order's percentile among
@@ -518,7 +520,7 @@ def _measured_blades(blades, sigma, k):
     return dataclasses.replace(blades, deviations=blades.deviations + err, frequencies=None)
 
 
-def measurement(k_runs=10, sigma=0.002, effort=GEN_EFFORT, n_true_random=200):
+def measurement(k_runs=10, sigma=0.002, effort=GEN_EFFORT, n_true_random=200, kw=None, factor=None):
     """Item 3's exhibit: the shipped blades' values taken as the truth, measured with
     ``sigma`` rms error; the recommendation computed from the measured values (default
     objective, ``frequency_uncertainty`` the uniform range of that rms) and scored on the
@@ -531,7 +533,8 @@ def measurement(k_runs=10, sigma=0.002, effort=GEN_EFFORT, n_true_random=200):
     cfg = load_config(ROOT / "configs" / "sequence_example.toml")
     truth = read_blades(ROOT / "configs" / "sequence_blades.csv", 26)
     model, n = cfg.model, truth.n_blades
-    u = sigma * np.sqrt(3.0)  # U(-u, u) has rms sigma
+    factor = math.sqrt(3.0) if factor is None else factor
+    u = sigma * factor  # factor sqrt(3): U(-u, u) has the rms sigma of the rig's error
     rng = np.random.default_rng(np.random.SeedSequence([2026, 21, 999]))
     rnd = []
     while len(rnd) < n_true_random:
@@ -539,7 +542,7 @@ def measurement(k_runs=10, sigma=0.002, effort=GEN_EFFORT, n_true_random=200):
         if ok:
             rnd.append(o)
     rnd_true = _true_af(model, truth.deviations, np.array(rnd), np.zeros((1, n)))[:, 0]
-    kw = {k: v for k, v in DEFAULT_OBJECTIVE.items()}
+    kw = dict(DEFAULT_OBJECTIVE if kw is None else kw)
     print(
         f"10. measurement error {100 * sigma:g} % rms on the shipped blades ({k_runs} "
         f"realisations; objective {kw}, frequency_uncertainty {u:.5f}; effort {effort:g}):"
@@ -601,4 +604,7 @@ if __name__ == "__main__" and "--generalise" in sys.argv:
             eff,
         )
     if "--measurement" in sys.argv:
-        measurement(int(_arg("--measurement", 10)), effort=eff)
+        i = _arg("--meas-candidate", None)
+        kw = None if i is None else GEN_CANDIDATES[int(i)][1]
+        factor = float(_arg("--meas-factor", math.sqrt(3.0)))
+        measurement(int(_arg("--measurement", 10)), effort=eff, kw=kw, factor=factor)

@@ -12,7 +12,7 @@ import types
 
 import numpy as np
 import pytest
-from conftest import lumped_toml
+from conftest import ROOT, lumped_toml
 
 import objectives
 import patopt
@@ -86,7 +86,7 @@ def test_default_sequencing_objective_and_max_kept():
     assert obj.range == 0.004
     kept = sequence_objective({"kind": "perturbed", "statistic": "max"}, SequenceSettings())
     assert kept.statistic == "max"
-    cfg = patopt.load_config("configs/sequence_example.toml")
+    cfg = patopt.load_config(ROOT / "configs" / "sequence_example.toml")
     example = cfg.raw["objective"]
     assert all(example.get(k) == v for k, v in DEFAULT_OBJECTIVE.items()), example
 
@@ -349,6 +349,7 @@ def test_browser_shows_validation_why_and_label(tmp_path):
             assert page.locator("#why-top tbody tr").count() == 5
             near = data["why"]["nearest_pattern"]["name"]
             assert near in page.inner_text("#why-pattern")
+            page.screenshot(path=str(tmp_path / "sequence_why.png"), full_page=True)
             browser.close()
         assert not errors, errors
     finally:

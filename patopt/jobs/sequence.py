@@ -62,8 +62,11 @@ __all__ = [
 
 #: The sequencing objective's defaults (keys ``[objective]`` leaves out, kind perturbed):
 #: the mean response over 20 draws of the measurement error generalises to fresh draws
-#: (docs/guides/sequencing.md: the recommendation's rank among random balanced orders
-#: moves by < 1 percentile on fresh draws; the worst of 20 moves by 16).
+#: (docs/guides/assembly-shop.md, "The objective": on the shipped and an untuned blade
+#: set the recommendation's mean rank among random balanced orders moved by at most 0.5
+#: percentile on 10 fresh draw sets, the worst of 20 by 8.4 and 12.9; the mean of 50 did
+#: no better on the untuned set at 2.5 times the cost). ``benchmarks/bench_sequence.py
+#: --generalise`` measures it.
 DEFAULT_OBJECTIVE = {"n": 20, "statistic": "mean"}
 
 #: Moment-weight units ``[sequence] moment_weight_unit`` accepts (labels only).

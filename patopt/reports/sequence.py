@@ -25,6 +25,9 @@ __all__ = [
     "spreadsheet_cell",
     "md_cell",
     "markdown",
+    "gain_words",
+    "validation_lines",
+    "why_lines",
     "plot",
     "summary_lines",
 ]
@@ -202,6 +205,24 @@ def validation_lines(data) -> list:
     return lines
 
 
+def gain_words(v) -> str:
+    """The expected gain over balance-only and its uncertainty in plain words."""
+    g, pb = v["gain_vs_balance_only"], v["p_beats_balance_only"]
+    lo, hi = 100 * g["ci95"][0], 100 * g["ci95"][1]
+    size = (
+        f"{100 * g['mean']:.1f} % lower objective than balancing alone"
+        if g["mean"] >= 0
+        else f"{-100 * g['mean']:.1f} % higher (worse) objective than balancing alone"
+    )
+    return (
+        f"Expected gain over balancing alone: the searched order has a {size} on fresh "
+        f"draws (95 % interval of the gain {lo:.1f} to {hi:.1f} %); on {100 * pb['p']:.0f} % "
+        "of the possible true discs it responds less than the balance-only order "
+        f"({'enough' if v.get('better_than_balance_only') else 'not enough'}: the rule "
+        f"asks for {100 * v.get('threshold', 0.8):.0f} %)."
+    )
+
+
 def why_lines(data) -> list:
     """The "why this order" section in plain words."""
     w = data.get("why")
@@ -210,13 +231,7 @@ def why_lines(data) -> list:
     lines = ["", "## Why this order", ""]
     v = data.get("validation")
     if v:
-        g, pb = v["gain_vs_balance_only"], v["p_beats_balance_only"]
-        lines.append(
-            f"- Expected gain over balancing alone: {100 * g['mean']:.1f} % lower objective "
-            f"on fresh draws (95 % interval {100 * g['ci95'][0]:.1f} to "
-            f"{100 * g['ci95'][1]:.1f} %); on {100 * pb['p']:.0f} % of the possible true "
-            "discs the searched order responds less than the balance-only one."
-        )
+        lines.append(f"- {gain_words(v)}")
     top = ", ".join(
         f"slot {t['slot']} ({md_cell(t['serial'])}: {t['sensitivity']:+.3g} per unit deviation)"
         for t in w["top_slots"]

@@ -74,6 +74,18 @@ def _objective_of(p, dev_batch, order):
 def explain(p, order, serials, top: int = 5) -> dict:
     """The ``why`` block of sequence.json for ``order`` (module docstring).
 
+    Parameters
+    ----------
+    p : sequencing problem (``patopt.sequencing.search._Problem``)
+        Reads ``model``, ``d`` (blade deviations, shape (N,)), ``eos``, ``n`` and ``f``
+        (the :class:`~patopt.sequencing.search.ArrangementObjective` and its draws).
+    order : ndarray of int, shape (N,)
+        Slot j holds blade ``order[j]``.
+    serials : sequence of str
+        By blade (canonical index).
+    top : int
+        How many slots ``top_slots`` lists.
+
     Returns
     -------
     dict

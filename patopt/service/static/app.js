@@ -378,7 +378,9 @@ function whyView(r) {
   let gainText = "";
   if (v) {
     const g = v.gain_vs_balance_only, pb = v.p_beats_balance_only;
-    gainText = `<p id="why-gain">Expected gain over balancing alone: <b>${fmt(100 * g.mean, 1)} %</b> lower objective on fresh draws (95 % interval ${ci(g.ci95, 100, 1)} %); on ${pct(pb.p)} of the possible true discs the searched order responds less than the balance-only one.</p>`;
+    const size = g.mean >= 0 ? `<b>${fmt(100 * g.mean, 1)} % lower</b> objective than balancing alone`
+      : `<b>${fmt(-100 * g.mean, 1)} % higher (worse)</b> objective than balancing alone`;
+    gainText = `<p id="why-gain">Expected gain over balancing alone: the searched order has a ${size} on fresh draws (95 % interval of the gain ${ci(g.ci95, 100, 1)} %); on ${pct(pb.p)} of the possible true discs it responds less than the balance-only order (${v.better_than_balance_only ? "enough" : "not enough"}: the rule asks for ${pct(v.threshold)}).</p>`;
   }
   const top = (w.top_slots || []).map((t) => `<tr><td class="num">${esc(t.slot)}</td><td>${esc(t.serial)}</td><td class="num">${(t.sensitivity >= 0 ? "+" : "") + t.sensitivity.toPrecision(3)}</td></tr>`).join("");
   const near = w.nearest_pattern;
@@ -428,7 +430,7 @@ function sequenceView(job, r) {
       <div class="gain">gain over as-listed<b>${ga == null ? "-" : ga.toFixed(1) + " %"}</b><small>as listed ${fmt(asListed)}</small></div>
       <div class="gain">gain over balance-only<b>${gb == null ? "-" : gb.toFixed(1) + " %"}</b><small>balance only ${fmt(balOnly)}</small></div>
       <div class="gain">unbalance |U|<b>${fmt(r.unbalance, 3)} <small>${esc(r.moment_weight_unit || "")}</small></b><small>at ${fmt(r.unbalance_angle_deg, 0)}° from slot 1 · limit ${r.balance_limit == null ? "NONE" : fmt(r.balance_limit, 3) + " " + esc(r.moment_weight_unit || "")}</small></div>
-      ${rnd.p50 !== undefined ? `<div class="gain">random orders (median)<b>${fmt(rnd.p50)}</b><small>better than ${fmt(100 - (rnd.percentile ?? 0), 0)} % of ${esc(rnd.n)}</small></div>` : ""}
+      ${rnd.p50 !== undefined ? `<div class="gain">random orders (median)<b>${fmt(rnd.p50)}</b><small>${r.searched ? "searched order " : ""}better than ${fmt(100 - (rnd.percentile ?? 0), 0)} % of ${esc(rnd.n)} (in sample)</small></div>` : ""}
     </div>
     <p>Nominal AF: ${nom}</p>
     ${r.worst ? `<p>Worst balanced order: objective ${fmt(baselineObjective(r.worst))}</p>` : ""}
