@@ -181,7 +181,8 @@ def test_label_in_every_output_when_balance_only_is_recommended(tmp_path, capsys
     assert data["order"] == data["baselines"]["balance_only"]["order"]
     first = (tmp_path / "a" / "sequence.csv").read_text().splitlines()[0]
     assert first.startswith("# slots 1..N") and f"NOTE: {label}" in first
-    assert label in (tmp_path / "a" / "sequence.md").read_text()
+    md = (tmp_path / "a" / "sequence.md").read_text()
+    assert label in md and "the searched order (not recommended) is at the" in md
     assert f"NOTE: {label}" in out
 
 

@@ -214,7 +214,7 @@ def service_limit(blades, settings) -> None:
 
     The page offers only configs with a limit (``GET /api/v1/configs?command=sequence``);
     the API refuses the same jobs, so a fitter is never handed a sheet whose residual
-    unbalance nobody bounded (issue 19: |U| = 2,397 g*mm where 0.15 was reachable). A
+    unbalance nobody bounded (issue 19: ``|U|`` = 2,397 g*mm where 0.15 was reachable). A
     blade set without moment weights has nothing to balance and is accepted (the result
     says "balance limit: none"). The CLI keeps accepting a run without a limit.
     """

@@ -295,8 +295,10 @@ def markdown(data) -> str:
             "",
             f"Random baseline: {r['n']} random orders, each repaired to the balance limit by "
             "greedy swaps (random orders almost never meet a tight limit): objective 5/50/95 % "
-            f"= {r['p5']:.4f} / {r['p50']:.4f} / {r['p95']:.4f}; the recommendation is at the "
-            f"{r['percentile']:.1f}th percentile (the share of random balanced orders below it).",
+            f"= {r['p5']:.4f} / {r['p50']:.4f} / {r['p95']:.4f}; the "
+            f"{'searched order (not recommended)' if data.get('searched') else 'recommendation'}"
+            f" is at the {r['percentile']:.1f}th percentile (the share of random balanced "
+            "orders below it).",
         ]
     lines += validation_lines(data)
     lines += why_lines(data)
@@ -451,8 +453,9 @@ def summary_lines(data) -> list:
     if r.get("n"):
         lines.append(
             f"random balanced orders (n = {r['n']}, repaired to the limit): 5/50/95 % "
-            f"{r['p5']:.4f} / {r['p50']:.4f} / {r['p95']:.4f}; recommendation at percentile "
-            f"{r['percentile']:.1f}"
+            f"{r['p5']:.4f} / {r['p50']:.4f} / {r['p95']:.4f}; "
+            f"{'searched order (not recommended)' if data.get('searched') else 'recommendation'}"
+            f" at percentile {r['percentile']:.1f}"
         )
     if data.get("worst"):
         lines.append(f"worst balanced order: objective {data['worst']['objective']:.4f}")
