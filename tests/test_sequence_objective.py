@@ -132,9 +132,16 @@ def _run(tmp_path, name):
     return json.loads((tmp_path / name / "sequence.json").read_text())
 
 
-def test_validation_fields_and_why_in_json_and_md(tmp_path):
-    _write(tmp_path, 8, 0.03, 0.004)
-    data = _run(tmp_path, "a")
+@pytest.fixture(scope="module")
+def normal_run(tmp_path_factory):
+    """8 blades of +-3 % measured with +-0.4 % uncertainty: the folder and sequence.json."""
+    tmp = tmp_path_factory.mktemp("normal")
+    _write(tmp, 8, 0.03, 0.004)
+    return tmp, _run(tmp, "a")
+
+
+def test_validation_fields_and_why_in_json_and_md(normal_run):
+    tmp_path, data = normal_run
     v = data["validation"]
     assert VALIDATION_KEYS <= set(v), VALIDATION_KEYS - set(v)
     for key in ("recommended", "balance_only", "random_median", "gain_vs_balance_only"):
@@ -159,10 +166,10 @@ def test_validation_fields_and_why_in_json_and_md(tmp_path):
         assert "not better than balance-only" not in md
 
 
-def test_seed_changes_and_reproduces_the_fresh_figures(tmp_path):
+def test_another_seed_changes_the_fresh_figures(normal_run, tmp_path):
+    """(That the same seed reproduces them: test_sequence_exact.py.)"""
+    a = normal_run[1]
     _write(tmp_path, 8, 0.03, 0.004)
-    a, b = _run(tmp_path, "a"), _run(tmp_path, "b")
-    assert a["validation"] == b["validation"]
     text = (tmp_path / "c.toml").read_text().replace("seed = 6", "seed = 7")
     (tmp_path / "c.toml").write_text(text)
     c = _run(tmp_path, "c")
