@@ -357,6 +357,8 @@ def test_browser_shows_validation_why_and_label(tmp_path):
             assert page.locator("#why-top tbody tr").count() == 5
             near = data["why"]["nearest_pattern"]["name"]
             assert near in page.inner_text("#why-pattern")
+            method = page.inner_text("#seq-method")
+            assert ("Proven optimal" in method) == bool(data["optimal"]), method
             page.screenshot(path=str(tmp_path / "sequence_why.png"), full_page=True)
             browser.close()
         assert not errors, errors

@@ -349,6 +349,14 @@ function labelView(r) {
 const pct = (x, d = 0) => (typeof x === "number" ? (100 * x).toFixed(d) + " %" : "-");
 const ci = (c, scale = 1, d = 4) => (c ? `${(scale * c[0]).toFixed(d)} to ${(scale * c[1]).toFixed(d)}` : "-");
 
+// how the order was found: proven optimal (every feasible order evaluated) or a search
+function methodView(r) {
+  const ex = r.exact;
+  if (!ex) return "";
+  if (r.optimal) return `<p id="seq-method"><b>Proven optimal</b>: every one of the ${esc(ex.n_feasible)} distinct orders within the limit was evaluated.</p>`;
+  return `<p id="seq-method">Search result (not proven optimal; no bound on the gap): ${esc(ex.n_distinct)} distinct orders${ex.n_feasible == null ? "" : ", " + esc(ex.n_feasible) + " within the limit"}.</p>`;
+}
+
 // out of sample: the orders re-scored on fresh draws the search never saw
 function validationView(r) {
   const v = r.validation;
@@ -433,6 +441,7 @@ function sequenceView(job, r) {
       ${rnd.p50 !== undefined ? `<div class="gain">random orders (median)<b>${fmt(rnd.p50)}</b><small>${r.searched ? "searched order " : ""}better than ${fmt(100 - (rnd.percentile ?? 0), 0)} % of ${esc(rnd.n)} (in sample)</small></div>` : ""}
     </div>
     <p>Nominal AF: ${nom}</p>
+    ${methodView(r)}
     ${r.worst ? `<p>Worst balanced order: objective ${fmt(baselineObjective(r.worst))}</p>` : ""}
     ${validationView(r)}
     ${whyView(r)}
