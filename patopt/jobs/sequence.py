@@ -24,7 +24,9 @@ clockwise viewed from the front of the engine (looking aft); angles (a slot's, t
 unbalance's, ``disc_unbalance``'s) are in degrees clockwise from slot 1.
 
 Unless ``[sequence] accept_outliers = true``, blade data that is most likely a unit
-mix-up is refused (see :func:`patopt.sequencing.blades.check_plausible`).
+mix-up is refused (see :func:`patopt.sequencing.blades.check_plausible`). In the service
+a blade set with moment weights needs ``[sequence] balance_limit``
+(:func:`service_limit`).
 """
 
 from __future__ import annotations
@@ -58,6 +60,7 @@ __all__ = [
     "DEFAULT_OBJECTIVE",
     "UNITS",
     "write_outputs",
+    "service_limit",
 ]
 
 #: The sequencing objective's defaults (keys ``[objective]`` leaves out, kind perturbed):
