@@ -24,7 +24,9 @@ clockwise viewed from the front of the engine (looking aft); angles (a slot's, t
 unbalance's, ``disc_unbalance``'s) are in degrees clockwise from slot 1.
 
 Unless ``[sequence] accept_outliers = true``, blade data that is most likely a unit
-mix-up is refused (see :func:`patopt.sequencing.blades.check_plausible`).
+mix-up is refused (see :func:`patopt.sequencing.blades.check_plausible`). In the service
+a blade set with moment weights needs ``[sequence] balance_limit``
+(:func:`service_limit`).
 """
 
 from __future__ import annotations
@@ -58,12 +60,16 @@ __all__ = [
     "DEFAULT_OBJECTIVE",
     "UNITS",
     "write_outputs",
+    "service_limit",
 ]
 
 #: The sequencing objective's defaults (keys ``[objective]`` leaves out, kind perturbed):
 #: the mean response over 20 draws of the measurement error generalises to fresh draws
-#: (docs/guides/sequencing.md: the recommendation's rank among random balanced orders
-#: moves by < 1 percentile on fresh draws; the worst of 20 moves by 16).
+#: (docs/guides/assembly-shop.md, "The objective": on the shipped and an untuned blade
+#: set the recommendation's mean rank among random balanced orders moved by at most 0.5
+#: percentile on 10 fresh draw sets, the worst of 20 by 8.4 and 12.9; the mean of 50 did
+#: no better on the untuned set at 2.5 times the cost). ``benchmarks/bench_sequence.py
+#: --generalise`` measures it.
 DEFAULT_OBJECTIVE = {"n": 20, "statistic": "mean"}
 
 #: Moment-weight units ``[sequence] moment_weight_unit`` accepts (labels only).
@@ -205,6 +211,25 @@ def plausible(blades, spares, settings) -> None:
         check_plausible(spares, reference=blades)
 
 
+def service_limit(blades, settings) -> None:
+    """In the service (a job in its file sandbox), a blade set with moment weights needs
+    ``[sequence] balance_limit``: ConfigError (422) naming the key otherwise.
+
+    The page offers only configs with a limit (``GET /api/v1/configs?command=sequence``);
+    the API refuses the same jobs, so a fitter is never handed a sheet whose residual
+    unbalance nobody bounded (issue 19: ``|U|`` = 2,397 g*mm where 0.15 was reachable). A
+    blade set without moment weights has nothing to balance and is accepted (the result
+    says "balance limit: none"). The CLI keeps accepting a run without a limit.
+    """
+    if settings.balance_limit is not None or blades.moment_weights is None:
+        return
+    raise ConfigError(
+        f"[sequence] balance_limit: missing; {blades.source} has a moment_weight column, and "
+        "a sequence job on the server needs a limit on the residual unbalance (a number > 0 "
+        f"in {settings.moment_weight_unit}); the page offers only configs that set one"
+    )
+
+
 def _check_limit(blades, settings):
     """The balance limit is reachable (fast balance-only search), else ConfigError."""
 
@@ -264,6 +289,8 @@ def prepare(cfg, options, base_dir):
     if options.get("spares"):
         spares = read_spares(options["spares"], blades, settings, base=base_dir, where="--replace")
     plausible(blades, spares, settings)
+    if current_sandbox() is not None:
+        service_limit(blades, settings)
     if spares is not None:
         check_replace(blades, spares, settings)
     else:

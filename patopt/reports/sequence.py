@@ -21,9 +21,13 @@ __all__ = [
     "build_sheet",
     "slots",
     "csv_text",
+    "label_text",
     "spreadsheet_cell",
     "md_cell",
     "markdown",
+    "gain_words",
+    "validation_lines",
+    "why_lines",
     "plot",
     "summary_lines",
 ]
@@ -82,11 +86,13 @@ def spreadsheet_cell(value) -> str:
 
 
 def csv_text(data) -> str:
-    """``sequence.csv``: a first line stating the slot convention, then
+    """``sequence.csv``: a first line stating the slot convention (and, when balance-only
+    is recommended, the 80 % rule's label: :func:`label_text`), then
     ``slot, serial, deviation, moment_weight, angle_deg`` through the ``csv`` module
     (quoted where needed; formula-like cells neutralised by :func:`spreadsheet_cell`)."""
     buf = io.StringIO()
-    buf.write(f"# {CONVENTION_TEXT}\n")
+    note = label_text(data)
+    buf.write(f"# {CONVENTION_TEXT}" + (f"; NOTE: {note}" if note else "") + "\n")
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(["slot", "serial", "deviation", "moment_weight", "angle_deg"])
     for j, s, d, w, a in build_sheet(data):
@@ -112,12 +118,19 @@ def _fig_line(name, f, unit):
     return f"| {name} | {f['objective']:.4f} | {nom} | {f['unbalance']:.4g} |"
 
 
-def _label(data) -> list:
-    """The warning lines when balance-only is recommended instead of the searched order."""
+def label_text(data) -> str | None:
+    """The 80 % rule's label (``validation.label``) when balance-only is recommended
+    instead of the searched order, else None: the same words in every output."""
     v = data.get("validation") or {}
     if data.get("recommended") != "balance_only" and v.get("better_than_balance_only", True):
-        return []
-    return [f"> **{v.get('label', 'not better than balance-only')}**", ""]
+        return None
+    return v.get("label", "not better than balance-only: balance-only is recommended")
+
+
+def _label(data) -> list:
+    """The warning lines when balance-only is recommended instead of the searched order."""
+    note = label_text(data)
+    return [] if note is None else [f"> **{md_cell(note)}**", ""]
 
 
 def _method_line(data) -> str:
@@ -174,7 +187,8 @@ def validation_lines(data) -> list:
         + (
             ""
             if not pr
-            else f", and less than the median random balanced order on {100 * pr['p']:.0f} %"
+            else f", and less than the median random balanced order on {100 * pr['p']:.0f} % "
+            f"(95 % interval {100 * pr['ci95'][0]:.0f} to {100 * pr['ci95'][1]:.0f} %)"
         ),
     ]
     if v.get("percentile"):
@@ -191,6 +205,24 @@ def validation_lines(data) -> list:
     return lines
 
 
+def gain_words(v) -> str:
+    """The expected gain over balance-only and its uncertainty in plain words."""
+    g, pb = v["gain_vs_balance_only"], v["p_beats_balance_only"]
+    lo, hi = 100 * g["ci95"][0], 100 * g["ci95"][1]
+    size = (
+        f"{100 * g['mean']:.1f} % lower objective than balancing alone"
+        if g["mean"] >= 0
+        else f"{-100 * g['mean']:.1f} % higher (worse) objective than balancing alone"
+    )
+    return (
+        f"Expected gain over balancing alone: the searched order has a {size} on fresh "
+        f"draws (95 % interval of the gain {lo:.1f} to {hi:.1f} %); on {100 * pb['p']:.0f} % "
+        "of the possible true discs it responds less than the balance-only order "
+        f"({'enough' if v.get('better_than_balance_only') else 'not enough'}: the rule "
+        f"asks for {100 * v.get('threshold', 0.8):.0f} %)."
+    )
+
+
 def why_lines(data) -> list:
     """The "why this order" section in plain words."""
     w = data.get("why")
@@ -199,13 +231,7 @@ def why_lines(data) -> list:
     lines = ["", "## Why this order", ""]
     v = data.get("validation")
     if v:
-        g, pb = v["gain_vs_balance_only"], v["p_beats_balance_only"]
-        lines.append(
-            f"- Expected gain over balancing alone: {100 * g['mean']:.1f} % lower objective "
-            f"on fresh draws (95 % interval {100 * g['ci95'][0]:.1f} to "
-            f"{100 * g['ci95'][1]:.1f} %); on {100 * pb['p']:.0f} % of the possible true "
-            "discs the searched order responds less than the balance-only one."
-        )
+        lines.append(f"- {gain_words(v)}")
     top = ", ".join(
         f"slot {t['slot']} ({md_cell(t['serial'])}: {t['sensitivity']:+.3g} per unit deviation)"
         for t in w["top_slots"]
@@ -269,8 +295,10 @@ def markdown(data) -> str:
             "",
             f"Random baseline: {r['n']} random orders, each repaired to the balance limit by "
             "greedy swaps (random orders almost never meet a tight limit): objective 5/50/95 % "
-            f"= {r['p5']:.4f} / {r['p50']:.4f} / {r['p95']:.4f}; the recommendation is at the "
-            f"{r['percentile']:.1f}th percentile (the share of random balanced orders below it).",
+            f"= {r['p5']:.4f} / {r['p50']:.4f} / {r['p95']:.4f}; the "
+            f"{'searched order (not recommended)' if data.get('searched') else 'recommendation'}"
+            f" is at the {r['percentile']:.1f}th percentile (the share of random balanced "
+            "orders below it).",
         ]
     lines += validation_lines(data)
     lines += why_lines(data)
@@ -425,8 +453,9 @@ def summary_lines(data) -> list:
     if r.get("n"):
         lines.append(
             f"random balanced orders (n = {r['n']}, repaired to the limit): 5/50/95 % "
-            f"{r['p5']:.4f} / {r['p50']:.4f} / {r['p95']:.4f}; recommendation at percentile "
-            f"{r['percentile']:.1f}"
+            f"{r['p5']:.4f} / {r['p50']:.4f} / {r['p95']:.4f}; "
+            f"{'searched order (not recommended)' if data.get('searched') else 'recommendation'}"
+            f" at percentile {r['percentile']:.1f}"
         )
     if data.get("worst"):
         lines.append(f"worst balanced order: objective {data['worst']['objective']:.4f}")
