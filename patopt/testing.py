@@ -34,7 +34,10 @@ Every check raises ``AssertionError`` naming the model, the check and the number
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
+import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
@@ -234,6 +237,49 @@ def _check_dense(model, fr, d, eos, rtol) -> str:
 
 
 # -- the exact reference at scale ------------------------------------------------------
+#: Column ordering of the sparse LU factorisations (SuperLU ``permc_spec``). On the whole
+#: disc of the grillage sector (26 x 5,009 DOFs, ``K - sigma M``) COLAMD factors in 1.5 s
+#: with 15x fill where MMD_AT_PLUS_A had not finished after 3 minutes; on the single-beam
+#: sector both take 0.3 s (fill 1.7), NATURAL 0.45 s (fill 4.6).
+PERMC = "COLAMD"
+#: The window of disc modes must reach this many times farther from the shift than the
+#: band's farthest point (the series of the modes outside then converges as
+#: ``WINDOW_RATIO^-k``).
+WINDOW_RATIO = 2.0
+#: Relative size of the last series term kept (the modes outside the window).
+SERIES_TOL = 1e-15
+#: Largest number of series terms (more means a mode inside the window was missed).
+MAX_TERMS = 200
+#: Largest relative difference allowed between the reference's closed form and a fresh
+#: sparse LU solve of the whole disc at its peak (``confirm``). The two agree to 1e-11 on
+#: well-conditioned sectors; 3e-6 on the beam blade of 300 elements (its tuned
+#: frequencies differ by 1e-7 between solvers); on the 2,500-element beam (0.08 mm
+#: elements) the sparse LU's own answer at a resonance is wrong by 80 % (against
+#: long-double refinement), which this catches instead of returning a wrong AF.
+CONFIRM_TOL = 1e-4
+
+
+def _lu(a):
+    return scipy.sparse.linalg.splu(scipy.sparse.csc_array(a), permc_spec=PERMC)
+
+
+def _equilibration(k) -> np.ndarray:
+    """Symmetric diagonal scaling ``D = diag(K)^-1/2`` (n,): the same physics with every
+    DOF at unit stiffness, so deflections and rotations (m and rad) no longer differ by
+    the element length to some power. On the beam example refined to 600 elements it
+    takes the sparse LU's error at a resonance from 4e-5 to 7e-7 (against a solution
+    refined with long-double residuals)."""
+    diag = np.asarray(k.diagonal(), dtype=float)
+    if np.any(diag <= 0):
+        return np.ones_like(diag)
+    return 1.0 / np.sqrt(diag)
+
+
+def _scaled(a, scale: np.ndarray):
+    d = scipy.sparse.diags_array(scale)
+    return scipy.sparse.csc_array(d @ a @ d)
+
+
 def sparse_disc(model, deviations):
     """The whole mistuned disc of a :class:`~patopt.models.cmm.CMMModel`, sparse.
 
@@ -262,6 +308,18 @@ def sparse_disc(model, deviations):
 _sparse_disc = sparse_disc
 
 
+def _disc_force(model, sector, engine_order: int):
+    """The engine-order force on the whole disc (N n,) and the response rows (N r,)."""
+    nb, n = model.n_blades, sector.n_dofs
+    dofs = model._ops["dofs"]
+    f = np.zeros(nb * n, dtype=complex)
+    phase = np.exp(2j * np.pi * ((np.arange(nb) * int(engine_order)) % nb) / nb)
+    for dof in dofs["force_dofs"]:
+        f[np.arange(nb) * n + dof] += phase
+    rows = (np.arange(nb)[:, None] * n + dofs["response_dofs"][None, :]).ravel()
+    return f, rows
+
+
 def sparse_exact_response(model, deviations, engine_order: int, frequencies) -> np.ndarray:
     """Blade responses of the whole mistuned disc by sparse LU, no eigenvectors.
 
@@ -280,18 +338,13 @@ def sparse_exact_response(model, deviations, engine_order: int, frequencies) -> 
     ndarray, shape (F, N * n_response), complex
     """
     k, m, sector = _sparse_disc(model, deviations)
-    nb, n = model.n_blades, sector.n_dofs
-    dofs = model._ops["dofs"]
-    f = np.zeros(nb * n, dtype=complex)
-    phase = np.exp(2j * np.pi * ((np.arange(nb) * int(engine_order)) % nb) / nb)
-    for dof in dofs["force_dofs"]:
-        f[np.arange(nb) * n + dof] += phase
-    rows = (np.arange(nb)[:, None] * n + dofs["response_dofs"][None, :]).ravel()
-    kd = k * (1.0 + 1j * model.loss_factor)
+    f, rows = _disc_force(model, sector, engine_order)
+    scale = _equilibration(k)
+    kd = _scaled(k, scale) * (1.0 + 1j * model.loss_factor)
+    m = _scaled(m, scale)
     out = []
     for w in np.atleast_1d(np.asarray(frequencies, dtype=float)):
-        lu = scipy.sparse.linalg.splu(scipy.sparse.csc_array(kd - w**2 * m))
-        out.append(lu.solve(f)[rows])
+        out.append((scale * _lu(kd - w**2 * m).solve(scale * f))[rows])
     return np.array(out)
 
 
@@ -312,8 +365,9 @@ def _golden_max(fn, lo, hi, n_iter=40):
     return (c1, f1) if f1 > f2 else (c2, f2)
 
 
-def _sparse_peak(model, deviations, engine_order, band, candidates=None, n_candidates=3):
-    """Largest blade response amplitude in ``band`` by sparse LU, refined at the peaks.
+def _golden_peak(model, deviations, engine_order, band, candidates=None, n_candidates=3):
+    """The former reference (``method="golden"``): largest blade amplitude in ``band``
+    by a fresh sparse LU per frequency, golden sections around the candidate peaks.
 
     The mistuned natural frequencies in the band (shift-invert Lanczos on the sparse
     disc, one factorisation; or ``candidates``, rad/s) are the candidate peaks; the
@@ -344,16 +398,216 @@ def _sparse_peak(model, deviations, engine_order, band, candidates=None, n_candi
     return best
 
 
+def _reach(band, sigma: float, eta: float) -> float:
+    """Largest ``|z - sigma|`` over the band, ``z = w^2 / (1 + i eta)`` (at an edge)."""
+    z = np.asarray(band, dtype=float) ** 2 / (1.0 + 1j * eta)
+    return float(np.abs(z - sigma).max())
+
+
+class _DiscWindow:
+    """The modes of a whole disc (real symmetric sparse ``K``, ``M``) around a band, and
+    the modes outside as a power series, from one sparse LU of ``K - sigma M``.
+
+    With structural damping the undamped modes diagonalise the damped disc exactly:
+    ``(K (1 + i eta) - w^2 M)^-1 = sum_r phi_r phi_r^T / (lam_r (1 + i eta) - w^2)``. The
+    modes nearest ``sigma`` (the middle of the band in ``w^2``) come from shift-invert
+    Lanczos with that LU; the others, ``(1 + i eta)^-1 (K - z M)^-1`` on their
+    M-orthogonal complement with ``z = w^2 / (1 + i eta)``, are
+    ``sum_k (z - sigma)^k [(K - sigma M)^-1 M]^k (K - sigma M)^-1``, which converges in
+    the band because every mode outside the window lies at least ``WINDOW_RATIO`` times
+    farther from ``sigma`` than any ``z`` of the band. Nothing is truncated: the series
+    runs to ``SERIES_TOL``.
+    """
+
+    def __init__(self, k, m, band, count: int, eta: float):
+        lo, hi = (float(v) for v in band)
+        self.scale = _equilibration(k)
+        k, m = _scaled(k, self.scale), _scaled(m, self.scale)
+        self.k, self.m, self.eta = k, m, float(eta)
+        self.sigma = 0.5 * (lo**2 + hi**2)
+        self.reach = _reach((lo, hi), self.sigma, self.eta)
+        self.lu = _lu(k - self.sigma * m)
+        n = k.shape[0]
+        op = scipy.sparse.linalg.LinearOperator((n, n), matvec=self.lu.solve, dtype=float)
+        count = min(int(count), n - 2)
+        while True:
+            ncv = min(n - 1, max(2 * count + 1, 20))
+            lam, phi = scipy.sparse.linalg.eigsh(
+                k, count, m, sigma=self.sigma, OPinv=op, which="LM", ncv=ncv
+            )
+            self.radius = float(np.abs(lam - self.sigma).max())
+            if self.reach * WINDOW_RATIO <= self.radius or count >= n - 2:
+                break
+            count = min(2 * count, n - 2)
+        # Rayleigh-Ritz in the Lanczos vectors: exactly M-orthonormal
+        kk, mm = phi.T @ (k @ phi), phi.T @ (m @ phi)
+        self.lam, q = scipy.linalg.eigh((kk + kk.T) / 2, (mm + mm.T) / 2)
+        self.phi = phi @ q
+
+    def solve(self, f: np.ndarray, w: float) -> np.ndarray:
+        """``(K (1 + i eta) - w^2 M)^-1 f`` by a fresh sparse LU (the confirmation)."""
+        lu = _lu(self.k * (1.0 + 1j * self.eta) - w**2 * self.m)
+        return self.scale * lu.solve(self.scale * f)
+
+    def project(self, u: np.ndarray) -> np.ndarray:
+        """``u`` without its window-mode part, ``(I - Phi Phi^T M) u``."""
+        return u - self.phi @ (self.phi.T @ (self.m @ u))
+
+    def response(self, f: np.ndarray, rows: np.ndarray):
+        """The closed form of ``x(w)[rows]`` for the force ``f`` (complex, (n,)).
+
+        Returns a function of ``w`` (F,) giving the complex responses, shape (F, R).
+        """
+        f = self.scale * f
+        c = self.phi.T @ f  # modal forces (k,)
+        phi_rows = self.scale[rows, None] * self.phi[rows] * c[None, :]
+        g = f - self.m @ (self.phi @ c)
+        u = self.project(self.lu.solve(np.column_stack([g.real, g.imag])))
+        terms, norms = [], []
+        for i in range(MAX_TERMS):
+            terms.append(self.scale[rows] * (u[rows, 0] + 1j * u[rows, 1]) * self.reach**i)
+            norms.append(np.sqrt(max(float(np.sum(u * (self.m @ u))), 0.0)) * self.reach**i)
+            if norms[-1] <= SERIES_TOL * max(norms[0], 1e-300):
+                break
+            if i >= 4 and norms[-1] > 0.9 * norms[-2]:
+                raise RuntimeError(
+                    "sparse reference: the series of the modes outside the window does not "
+                    f"converge (term {i}: ratio {norms[-1] / norms[-2]:.2f}); a disc mode "
+                    "inside the window was missed by the Lanczos solve"
+                )
+            u = self.project(self.lu.solve(self.m @ u))
+        else:
+            raise RuntimeError(f"sparse reference: no convergence in {MAX_TERMS} terms")
+        terms = np.array(terms)  # (T, R), scaled by reach^i
+        poles = self.lam * (1.0 + 1j * self.eta)
+        self.n_terms = len(terms)
+
+        def x(w):
+            w2 = np.asarray(w, dtype=float) ** 2
+            modal = (1.0 / (poles[None, :] - w2[:, None])) @ phi_rows.T
+            t = (w2 / (1.0 + 1j * self.eta) - self.sigma) / self.reach
+            powers = t[:, None] ** np.arange(len(terms))[None, :]
+            return modal + (powers @ terms) / (1.0 + 1j * self.eta)
+
+        return x
+
+
+def _blade_peaks(x, band, centres, eta, n_refine: int = 60):
+    """Every response row's peak of ``|x(w)|`` over ``band``: (peaks (R,), at (R,)).
+
+    Sampled around every natural frequency in the band (quarter half-power widths over
+    six half-widths on each side) and on a uniform grid, then each row's three highest
+    local maxima refined by golden sections (vectorised over the brackets).
+    """
+    lo, hi = band
+    c = centres[(centres > lo) & (centres < hi)]
+    near = (c[:, None] * (1.0 + 0.5 * eta * np.linspace(-6.0, 6.0, 49))[None, :]).ravel()
+    w = np.unique(np.clip(np.concatenate([near, np.linspace(lo, hi, 2001)]), lo, hi))
+    amp = np.abs(x(w))  # (P, R)
+    peaks, at = amp.max(axis=0), w[amp.argmax(axis=0)]
+    inner = (amp[1:-1] >= amp[:-2]) & (amp[1:-1] >= amp[2:])
+    rows, lefts = [], []
+    for r in range(amp.shape[1]):
+        idx = np.flatnonzero(inner[:, r]) + 1
+        for i in idx[np.argsort(-amp[idx, r])[:3]]:
+            rows.append(r)
+            lefts.append(i)
+    if not rows:
+        return peaks, at
+    rows, lefts = np.array(rows), np.array(lefts)
+    a, b = w[lefts - 1], w[lefts + 1]
+    gr = (np.sqrt(5.0) - 1.0) / 2.0
+    pick = np.arange(len(rows))
+
+    def val(p):
+        return np.abs(x(p))[pick, rows]
+
+    c1, c2 = b - gr * (b - a), a + gr * (b - a)
+    f1, f2 = val(c1), val(c2)
+    for _ in range(n_refine):
+        left = f1 > f2
+        b = np.where(left, c2, b)
+        a = np.where(left, a, c1)
+        c2n = np.where(left, c1, a + gr * (b - a))
+        c1n = np.where(left, b - gr * (b - a), c2)
+        f2n = np.where(left, f1, np.nan)
+        f1n = np.where(left, np.nan, f2)
+        new = np.where(left, c1n, c2n)
+        fv = val(new)
+        c1, c2 = c1n, c2n
+        f1 = np.where(left, fv, f1n)
+        f2 = np.where(left, f2n, fv)
+    best_w = np.where(f1 > f2, c1, c2)
+    best = np.maximum(f1, f2)
+    for r, wv, v in zip(rows, best_w, best, strict=True):
+        if v > peaks[r]:
+            peaks[r], at[r] = v, wv
+    return peaks, at
+
+
+def _cache(model) -> dict:
+    return _CACHE.setdefault(model, {})
+
+
+_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _disc_peaks(model, deviations, engine_order: int, band, count: int, confirm: bool) -> dict:
+    """Blade peaks of the whole disc by :class:`_DiscWindow` (cached per model: the
+    tuned disc per band, the last mistuned pattern)."""
+    d = np.asarray(deviations, dtype=float).ravel()
+    key = ("window", d.tobytes(), tuple(band))
+    cache = _cache(model)
+    if key not in cache:
+        for old in [k for k in cache if k[0] == "window" and k[1].strip(b"\0")]:
+            del cache[old]  # keep the tuned windows, one mistuned one
+        k, m, _ = _sparse_disc(model, d)
+        cache[key] = _DiscWindow(k, m, band, count, model.loss_factor)
+    win = cache[key]
+    f, rows = _disc_force(model, model._ops["sector"], engine_order)
+    x = win.response(f, rows)
+    peaks, at = _blade_peaks(x, band, np.sqrt(np.abs(win.lam)), model.loss_factor)
+    out = dict(peaks=peaks, frequencies=at, n_modes=win.lam.size, n_terms=win.n_terms)
+    if confirm:
+        r = int(np.argmax(peaks))
+        exact = abs(win.solve(f, at[r])[rows[r]])
+        out["confirm_error"] = abs(peaks[r] / exact - 1.0)
+        if out["confirm_error"] > CONFIRM_TOL:
+            raise AssertionError(
+                f"sparse reference: the closed form {peaks[r]!r} differs from a sparse LU "
+                f"solve {exact!r} at {at[r]:g} rad/s by {out['confirm_error']:.1e} (more "
+                f"than {CONFIRM_TOL:g}): the disc is too ill-conditioned for a double-"
+                "precision reference (a much finer mesh than the physics needs?)"
+            )
+    return out
+
+
 def sparse_reference(
-    model, deviations, engine_order: int, band=None, candidates=None, n_candidates: int = 3
-) -> float:
+    model,
+    deviations,
+    engine_order: int,
+    band=None,
+    candidates=None,
+    n_candidates: int = 3,
+    *,
+    method: str = "modes",
+    confirm: bool = True,
+    details: bool = False,
+):
     """Amplification factor of one pattern by the sparse exact reference.
 
-    The whole mistuned disc by sparse LU (:func:`sparse_exact_response`) at the
-    mistuned resonances in the band, refined at the peaks; normalised by the tuned
-    disc's peak found the same way. Independent of the model's reduced basis: only its
-    FE sector, blade matrix, DOFs and damping are used. For checks on big sectors where
-    the dense exact model cannot go.
+    The whole mistuned disc, assembled sparse from the model's FE sector, blade matrix,
+    DOFs and damping only (independent of the model's reduced basis), for checks on big
+    sectors where the dense exact model cannot go. ``method="modes"`` (default): one
+    sparse LU of ``K - sigma M`` per disc, the disc modes around the band by
+    shift-invert Lanczos with it and the modes outside as a convergent power series with
+    the same LU (:class:`_DiscWindow`: exact, nothing truncated); every blade's peak of
+    that closed form found by sampling and golden sections, and the highest one
+    confirmed by a fresh sparse LU solve of ``K (1 + i eta) - w^2 M`` at its frequency
+    (``AssertionError`` beyond ``CONFIRM_TOL``). ``method="golden"``: the former
+    reference, a sparse LU per frequency and golden sections (minutes on big discs).
+    The mistuned peak is normalised by the tuned disc's, found the same way (cached per
+    model and band).
 
     Parameters
     ----------
@@ -363,15 +617,42 @@ def sparse_reference(
     band : (float, float), optional
         Excitation band, rad/s (default: the engine's band for this model).
     candidates : (array_like, array_like), optional
-        Tuned and mistuned peak frequency candidates, rad/s, instead of a Lanczos solve
-        of the whole disc (on very big discs; only where to look: the amplitudes and the
-        refined peaks are the sparse solve's).
+        ``method="golden"`` only: tuned and mistuned peak frequency candidates, rad/s.
     n_candidates : int
-        Candidate peaks refined.
+        ``method="golden"`` only: candidate peaks refined.
+    method : {"modes", "golden"}
+    confirm : bool
+        ``method="modes"``: check the mistuned and tuned peaks by a sparse LU solve.
+    details : bool
+        Return a dict instead of the AF: ``amplification``, ``blade_peaks`` (N r,
+        divided by the tuned peak), ``peak_frequencies`` (N r, rad/s), ``tuned_peak``,
+        ``n_modes`` and ``n_terms`` (window modes and series terms of the mistuned disc),
+        ``confirm_error`` (largest relative difference of the confirmations).
     """
     d = np.asarray(deviations, dtype=float).ravel()
     if band is None:
         band = forced_response(model, d, int(engine_order)).band
-    c0, c1 = (None, None) if candidates is None else candidates
-    tuned = _sparse_peak(model, np.zeros_like(d), engine_order, band, c0, n_candidates)
-    return _sparse_peak(model, d, engine_order, band, c1, n_candidates) / tuned
+    band = tuple(float(v) for v in np.asarray(band, dtype=float).reshape(-1)[:2])
+    if method == "golden":
+        c0, c1 = (None, None) if candidates is None else candidates
+        tuned = _golden_peak(model, np.zeros_like(d), engine_order, band, c0, n_candidates)
+        af = _golden_peak(model, d, engine_order, band, c1, n_candidates) / tuned
+        return dict(amplification=af, tuned_peak=tuned) if details else af
+    if method != "modes":
+        raise ValueError(f'method must be "modes" or "golden", got {method!r}')
+    count = model.n_blades * (len(model.target) + 2)
+    tuned = _disc_peaks(model, np.zeros_like(d), engine_order, band, count, confirm)
+    mist = _disc_peaks(model, d, engine_order, band, count, confirm)
+    t_peak = float(tuned["peaks"].max())
+    af = float(mist["peaks"].max()) / t_peak
+    if not details:
+        return af
+    return dict(
+        amplification=af,
+        blade_peaks=mist["peaks"] / t_peak,
+        peak_frequencies=mist["frequencies"],
+        tuned_peak=t_peak,
+        n_modes=mist["n_modes"],
+        n_terms=mist["n_terms"],
+        confirm_error=max(tuned.get("confirm_error", 0.0), mist.get("confirm_error", 0.0)),
+    )
