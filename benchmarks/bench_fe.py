@@ -43,6 +43,7 @@ import argparse
 import dataclasses
 import importlib.util
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -108,9 +109,24 @@ def _example_module():
     return mes
 
 
-def _cmm_of_size(mes, size: int):
+#: Sector variants of ``--sizes`` (``--sector``): the generator's beam/grillage sector, and
+#: two it was not tuned on (the CMM accuracy tests' unseen sectors at scale): a soft disc
+#: web (families 0 and 1 close: family 1 inside family 0's range at low ND) and a thin
+#: rim (a disc-dominated first family).
+SECTORS = {
+    "grillage": {},
+    "close": {"web_stiffness": 4.0e5},
+    "rim": {"ring_section": (0.030, 0.006)},
+}
+#: Mistuning ranges of the AF error columns.
+ERROR_RANGES = (0.05, 0.20)
+
+
+def _cmm_of_size(mes, size: int, sector: str = "grillage"):
     strips, elements = (1, max(1, (size - 6) // 2)) if size < 400 else (size // 200, 100)
-    s = mes.example_sector(sparse=True, blade_elements=elements, blade_strips=strips)
+    s = mes.example_sector(
+        sparse=True, blade_elements=elements, blade_strips=strips, **SECTORS[sector]
+    )
     keys = ("low_dofs", "high_dofs", "blade_dofs", "force_dofs", "response_dofs")
     return patopt.CMMModel(
         n_blades=26,
@@ -123,36 +139,57 @@ def _cmm_of_size(mes, size: int):
     )
 
 
-def one_size(size: int, n_reference: int, n_patterns: int = 64) -> dict:
-    """Build, time and check the CMM model of one sector size (run in its own process)."""
+def af_errors(model, n_reference: int, n_blades: int, eos, seed: int = 5) -> dict:
+    """AF error of ``model`` against :func:`patopt.testing.sparse_reference` at each of
+    :data:`ERROR_RANGES`: ``n_reference`` patterns per range (engine orders cycled), the
+    worst and mean ``|AF / AF_ref - 1|``, the reference's own self-check (largest
+    ``confirm_error``) and its time per pattern."""
     from patopt.testing import sparse_reference
 
+    out = {}
+    for r in ERROR_RANGES:
+        d = np.random.default_rng(np.random.SeedSequence([seed, int(r * 1000)])).uniform(
+            -r, r, (n_reference, n_blades)
+        )
+        errors, confirm, times = [], [], []
+        for i in range(n_reference):
+            e = eos[i % len(eos)]
+            af = patopt.forced_response(model, d[i], e).amplification.item()
+            t = time.perf_counter()
+            ref = sparse_reference(model, d[i], e, details=True)
+            times.append(time.perf_counter() - t)
+            errors.append(abs(af / ref["amplification"] - 1))
+            confirm.append(ref["confirm_error"])
+        key = f"{round(100 * r)}"
+        out[f"err{key}_max"] = max(errors) if errors else float("nan")
+        out[f"err{key}_mean"] = float(np.mean(errors)) if errors else float("nan")
+        out[f"ref{key}_confirm"] = max(confirm) if confirm else float("nan")
+        out[f"ref{key}_s"] = float(np.mean(times)) if times else float("nan")
+    return out
+
+
+def one_size(size: int, n_reference: int, sector: str = "grillage", n_patterns: int = 64) -> dict:
+    """Build, time and check the CMM model of one sector size (run in its own process)."""
     mes = _example_module()
     t = time.perf_counter()
-    model = _cmm_of_size(mes, size)  # the sector's assembly included
+    model = _cmm_of_size(mes, size, sector)  # the sector's assembly included
     t_build = time.perf_counter() - t
     d = patterns(n_patterns, 0.05, 5)
     patopt.forced_response(model, d[:4], EOS)  # warm
     t = time.perf_counter()
-    res = patopt.forced_response(model, d, EOS)
+    patopt.forced_response(model, d, EOS)
     per = (time.perf_counter() - t) / (len(d) * len(EOS))
-    errors = []
-    for i in range(n_reference):
-        e = EOS[i % len(EOS)]
-        tuned = patopt.forced_response(model, np.zeros(26), e)
-        ms = model.modal_system(np.vstack([np.zeros(26), d[i]]), np.array([e]))
-        w = np.sqrt(ms.poles.real)  # where to look only; amplitudes are the sparse solve's
-        ref = sparse_reference(model, d[i], e, band=tuned.band, candidates=(w[0], w[1]))
-        errors.append(abs(res.amplification[i, i % len(EOS)] / ref - 1))
+    warnings.simplefilter("ignore", patopt.models.reduced.ReducedRangeWarning)
     return dict(
         size=int(model._ops["sector"].n_dofs),
+        sector=sector,
         build_s=t_build,
         peak_gb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
         ms_per_pattern_eo=1e3 * per,
         n_reduced=model.n_reduced,
-        af_err_max=max(errors) if errors else float("nan"),
-        af_err_mean=float(np.mean(errors)) if errors else float("nan"),
         n_reference=n_reference,
+        load=os.getloadavg()[0],
+        **af_errors(model, n_reference, 26, EOS),
     )
 
 
@@ -178,35 +215,42 @@ def interleaved(sizes, repeat: int = 3) -> None:
         )
 
 
-def sizes_table(sizes, n_reference: int) -> None:
+def sizes_table(sizes, n_reference: int, sector: str = "grillage") -> None:
     """One process per size (its own peak memory), then the table."""
     rows = []
     for size in sizes:
-        out = subprocess.run(
-            [sys.executable, __file__, "--one-size", str(size), "--n-reference", str(n_reference)],
-            capture_output=True,
-            text=True,
-            check=True,
-        )
+        argv = [sys.executable, __file__, "--one-size", str(size)]
+        argv += ["--n-reference", str(n_reference), "--sector", sector]
+        out = subprocess.run(argv, capture_output=True, text=True, check=True)
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
         print(json.dumps(rows[-1]), flush=True)
     base = rows[0]["ms_per_pattern_eo"]
     print(
-        "\n| sector DOFs | whole disc | reduced DOFs | build | peak memory | per pattern x EO |"
-        " vs smallest | AF error max / mean (patterns) |"
+        f"\n{sector} sector; AF error against the sparse reference, worst / mean over "
+        f"{n_reference} patterns per range (reference self-check, s per pattern)\n"
+        "| sector DOFs | whole disc | reduced DOFs | build | peak memory | per pattern x EO |"
+        " vs smallest | AF error +-5 % | AF error +-20 % | load |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(
             f"| {r['size']:,} | {26 * r['size']:,} | {r['n_reduced']} | {r['build_s']:.1f} s | "
             f"{r['peak_gb']:.2f} GB | {r['ms_per_pattern_eo']:.2f} ms | "
-            f"{r['ms_per_pattern_eo'] / base:.2f}x | {r['af_err_max']:.1e} / "
-            f"{r['af_err_mean']:.1e} ({r['n_reference']}) |"
+            f"{r['ms_per_pattern_eo'] / base:.2f}x | {_err_cell(r, 5)} | {_err_cell(r, 20)} | "
+            f"{r['load']:.1f} |"
         )
 
 
-def mesh_table(grids) -> None:
-    """The mesh path on plate sectors of several meshes (see the module docstring)."""
+def _err_cell(r: dict, key: int) -> str:
+    return (
+        f"{r[f'err{key}_max']:.2%} / {r[f'err{key}_mean']:.3%} "
+        f"({r[f'ref{key}_confirm']:.0e}, {r[f'ref{key}_s']:.0f} s)"
+    )
+
+
+def mesh_table(grids, n_reference: int = 0) -> None:
+    """The mesh path on plate sectors of several meshes (see the module docstring); with
+    ``n_reference`` the AF error against the sparse reference too (:func:`af_errors`)."""
     import scipy.sparse.linalg
 
     from patopt.models.mesh import MeshSectorModel, annular_sector_mesh
@@ -214,9 +258,9 @@ def mesh_table(grids) -> None:
 
     print(
         "| bricks | sector DOFs | disc DOFs | build | per pattern x EO |"
-        " 12 lowest f, max / mean error |"
+        " 12 lowest f, max / mean error | AF error +-5 % | AF error +-20 % |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     for grid in grids:
         nr, nc = (int(v) for v in grid.split("x"))
         t = time.perf_counter()
@@ -249,9 +293,15 @@ def mesh_table(grids) -> None:
         exact = np.sort(np.sqrt(lam))[:12]
         red = np.sort(np.sqrt(model.modal_system(d[:1], [3]).poles[0].real))[:12]
         err = np.abs(red / exact - 1)
+        cells = ["-", "-"]
+        if n_reference:
+            warnings.simplefilter("ignore", patopt.models.reduced.ReducedRangeWarning)
+            r = af_errors(model, n_reference, 24, [2, 3, 5], seed=22)
+            cells = [_err_cell(r, 5), _err_cell(r, 20)]
         print(
             f"| {grid} | {model.sector.n_full:,} | {k.shape[0]:,} | {t_build:.1f} s | "
-            f"{1e3 * per:.2f} ms | {err.max():.1e} / {err.mean():.1e} |",
+            f"{1e3 * per:.2f} ms | {err.max():.1e} / {err.mean():.1e} | {cells[0]} | "
+            f"{cells[1]} |",
             flush=True,
         )
 
@@ -260,7 +310,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", help="sector sizes (DOFs) for the sparse CMM table, e.g. 200,2000")
     ap.add_argument("--one-size", type=int, help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--sector", default="grillage", choices=sorted(SECTORS), help="--sizes sector variant"
+    )
     ap.add_argument("--mesh", help="mesh-path plate sectors, radial x circ bricks: 8x2,12x3")
+    ap.add_argument(
+        "--mesh-reference", action="store_true", help="--mesh: AF errors against the reference"
+    )
     ap.add_argument(
         "--interleaved", help="sizes whose per-pattern cost is timed in one process, e.g. 200,2000"
     )
@@ -274,13 +330,13 @@ def main(argv=None):
     ap.add_argument("--kinds", default="mass,stiffness", help="mistuning kinds to run")
     args = ap.parse_args(argv)
     if args.mesh:
-        mesh_table(args.mesh.split(","))
+        mesh_table(args.mesh.split(","), args.n_reference if args.mesh_reference else 0)
         return
     if args.one_size:
-        print(json.dumps(one_size(args.one_size, args.n_reference)))
+        print(json.dumps(one_size(args.one_size, args.n_reference, args.sector)))
         return
     if args.sizes:
-        sizes_table([int(v) for v in args.sizes.split(",")], args.n_reference)
+        sizes_table([int(v) for v in args.sizes.split(",")], args.n_reference, args.sector)
         return
     if args.interleaved:
         interleaved([int(v) for v in args.interleaved.split(",")])

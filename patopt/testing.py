@@ -438,7 +438,7 @@ class _DiscWindow:
             self.radius = float(np.abs(lam - self.sigma).max())
             if self.reach * WINDOW_RATIO <= self.radius or count >= n - 2:
                 break
-            count = min(2 * count, n - 2)
+            count = min(int(1.5 * count) + 1, n - 2)
         # Rayleigh-Ritz in the Lanczos vectors: exactly M-orthonormal
         kk, mm = phi.T @ (k @ phi), phi.T @ (m @ phi)
         self.lam, q = scipy.linalg.eigh((kk + kk.T) / 2, (mm + mm.T) / 2)
@@ -552,6 +552,11 @@ def _cache(model) -> dict:
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
+def _tuned_band(model, d, engine_order: int):
+    band = forced_response(model, np.zeros_like(d), int(engine_order)).band
+    return tuple(float(v) for v in np.asarray(band, dtype=float).reshape(-1)[:2])
+
+
 def _disc_peaks(model, deviations, engine_order: int, band, count: int, confirm: bool) -> dict:
     """Blade peaks of the whole disc by :class:`_DiscWindow` (cached per model: the
     tuned disc per band, the last mistuned pattern)."""
@@ -630,6 +635,7 @@ def sparse_reference(
         ``confirm_error`` (largest relative difference of the confirmations).
     """
     d = np.asarray(deviations, dtype=float).ravel()
+    given = band is not None
     if band is None:
         band = forced_response(model, d, int(engine_order)).band
     band = tuple(float(v) for v in np.asarray(band, dtype=float).reshape(-1)[:2])
@@ -640,8 +646,12 @@ def sparse_reference(
         return dict(amplification=af, tuned_peak=tuned) if details else af
     if method != "modes":
         raise ValueError(f'method must be "modes" or "golden", got {method!r}')
-    count = model.n_blades * (len(model.target) + 2)
-    tuned = _disc_peaks(model, np.zeros_like(d), engine_order, band, count, confirm)
+    # the window: the targeted families' modes and a few more (grown until it reaches
+    # WINDOW_RATIO times past the band); the tuned disc in its own default band (as the
+    # engine's tuned reference) unless a band is given, cached per model
+    count = model.n_blades * len(model.target) + max(4, model.n_blades // 4)
+    t_band = band if given else _tuned_band(model, d, engine_order)
+    tuned = _disc_peaks(model, np.zeros_like(d), engine_order, t_band, count, confirm)
     mist = _disc_peaks(model, d, engine_order, band, count, confirm)
     t_peak = float(tuned["peaks"].max())
     af = float(mist["peaks"].max()) / t_peak

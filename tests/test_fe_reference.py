@@ -1,0 +1,112 @@
+"""The sparse exact reference at scale (issue 22, item 5): the window-of-modes reference
+against the former golden-section one and the dense exact path, mesh convergence on the
+refined beam (the 5,009-DOF discrepancy: an ill-conditioned disc, now refused), and CMM
+against it on a 5,000-DOF sector."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse
+from test_fe_sparse import MES
+
+import patopt
+from patopt.models.sparse_sector import SparseSector
+from patopt.testing import sparse_reference
+
+KEYS = ("low_dofs", "high_dofs", "blade_dofs", "force_dofs", "response_dofs")
+
+
+def _cmm(kind="mass", n_blades=8, **over):
+    s = MES.example_sector(sparse=True, n_blades=n_blades, **over)
+    return patopt.CMMModel(
+        sector_stiffness=s["stiffness"],
+        sector_mass=s["mass"],
+        n_blades=n_blades,
+        loss_factor=0.003,
+        mistuning=kind,
+        blade_mass_matrix=s["blade_mass"],
+        blade_stiffness_matrix=s["blade_stiffness"],
+        **{k: s[k] for k in KEYS},
+    )
+
+
+@pytest.mark.parametrize("kind", ["mass", "stiffness"])
+def test_modes_reference_equals_the_golden_reference_and_the_dense_path(kind):
+    """The closed form (disc modes + series from one LU) against a fresh sparse LU per
+    frequency with golden sections, and the dense exact CyclicModel, on a small sector."""
+    cmm = _cmm(kind, blade_elements=3)
+    s = MES.example_sector(n_blades=8, blade_elements=3)
+    exact = patopt.CyclicModel.from_sector(
+        s["stiffness"],
+        s["mass"],
+        n_blades=8,
+        loss_factor=0.003,
+        mistuning=kind,
+        blade_mass_matrix=s["blade_mass"],
+        blade_stiffness_matrix=s["blade_stiffness"],
+        **{k: s[k] for k in KEYS},
+    )
+    d = np.random.default_rng(np.random.SeedSequence(9)).uniform(-0.05, 0.05, 8)
+    for eo in (1, 3):
+        new = sparse_reference(cmm, d, eo, details=True)
+        old = sparse_reference(cmm, d, eo, method="golden")
+        assert abs(new["amplification"] / old - 1) < 1e-8, (eo, new["amplification"], old)
+        assert new["confirm_error"] < 1e-9
+        dense = patopt.forced_response(exact, d, eo)
+        np.testing.assert_allclose(new["amplification"], dense.amplification, rtol=1e-7)
+        np.testing.assert_allclose(new["blade_peaks"], np.ravel(dense.blade_peaks), rtol=1e-7)
+    band = (0.9 * cmm.tuned_family_frequencies().min(), 1.1 * cmm.tuned_family_frequencies().max())
+    a = sparse_reference(cmm, d, 2, band=band)
+    b = patopt.forced_response(exact, d, 2, band=band).amplification
+    assert abs(a / b - 1) < 1e-7
+    with pytest.raises(ValueError, match="method must be"):
+        sparse_reference(cmm, d, 2, method="lu")
+
+
+@pytest.fixture(scope="module")
+def beams():
+    """The beam blade at 7 and 600 elements (23 and 1,209 DOFs), 12 sectors."""
+    return {ne: _cmm(n_blades=12, blade_elements=ne) for ne in (7, 600)}
+
+
+def test_refined_beam_reference_is_mesh_converged(beams):
+    """The reference on the 600-element blade gives the 7-element blade's AF (the
+    physics converged long before): at 1,209 DOFs the disc is still well enough
+    conditioned for double precision once equilibrated."""
+    d = np.random.default_rng(np.random.SeedSequence(1)).uniform(-0.05, 0.05, 12)
+    coarse = sparse_reference(beams[7], d, 3)
+    fine = sparse_reference(beams[600], d, 3, details=True)
+    assert fine["confirm_error"] < 1e-4
+    assert abs(fine["amplification"] / coarse - 1) < 2e-4, (fine, coarse)
+    af = patopt.forced_response(beams[600], d, 3).amplification.item()
+    assert abs(af / fine["amplification"] - 1) < 5e-4
+
+
+def _stand_in(n_blades, **over):
+    """The few things the reference reads of a model, without building the CMM basis."""
+    s = MES.example_sector(sparse=True, n_blades=n_blades, **over)
+    sector = SparseSector(s["stiffness"], s["mass"], s["low_dofs"], s["high_dofs"], n_blades)
+    dofs = {k: sector.kept(k, s[k]) for k in ("force_dofs", "response_dofs")}
+    ops = {"sector": sector, "blade_matrix": scipy.sparse.csr_array(s["blade_mass"]), "dofs": dofs}
+    model = _StandIn()
+    model.__dict__.update(
+        n_blades=n_blades, loss_factor=0.003, mistuning="mass", target=np.array([0]), _ops=ops
+    )
+    return model
+
+
+class _StandIn:
+    """A weak-referenceable attribute holder (the reference caches per model)."""
+
+
+def test_reference_refuses_an_ill_conditioned_disc():
+    """The 5,009-DOF discrepancy (reference AF 2.52, CMM 1.135): the beam refined to
+    2,500 elements (0.08 mm) is too ill-conditioned for double precision (a sparse LU at
+    a resonance is 80 % off a long-double-refined solve). The reference now refuses it
+    with a clear message instead of returning a wrong AF."""
+    model = _stand_in(12, blade_elements=2500)
+    assert model._ops["sector"].n_full == 5009
+    d = np.random.default_rng(np.random.SeedSequence(1)).uniform(-0.05, 0.05, 12)
+    with pytest.raises(AssertionError, match="ill-conditioned"):
+        sparse_reference(model, d, 3, band=(350.0, 530.0))
