@@ -286,7 +286,10 @@ def sparse_disc(model, deviations):
     Parameters
     ----------
     model : CMMModel
-    deviations : array_like, shape (N,)
+    deviations : array_like, shape (N,) or (N, m)
+        Blade frequency deviations; ``(N, m)``: one per cantilevered blade mode (mode
+        k of blade j shifts by ``1 + d[j, k]``, the modes above the m-th with the last,
+        see :class:`~patopt.models.cmm.CMMModel` ``deviation_modes``).
 
     Returns
     -------
@@ -294,15 +297,49 @@ def sparse_disc(model, deviations):
     sector : SparseSector
     """
     sector = model._ops["sector"]
-    d = np.asarray(deviations, dtype=float).ravel()
+    d = np.asarray(deviations, dtype=float)
+    d = d.reshape(model.n_blades, -1) if d.ndim == 2 else d.reshape(-1, 1)
     k = sector.disc(sector.stiffness)
     m = sector.disc(sector.mass)
     bm = model._ops["blade_matrix"]
+    v = (1.0 + d) ** -2 - 1.0 if model.mistuning == "mass" else (1.0 + d) ** 2 - 1.0
+    change = sector.disc(bm, v[:, -1])
+    if d.shape[1] > 1:
+        change = change + _blade_mode_change(model, sector, v)
     if model.mistuning == "mass":
-        m = m + sector.disc(bm, (1.0 + d) ** -2 - 1.0)
+        m = m + change
     else:
-        k = k + sector.disc(bm, (1.0 + d) ** 2 - 1.0)
+        k = k + change
     return scipy.sparse.csc_array(k), scipy.sparse.csc_array(m), sector
+
+
+def _blade_mode_change(model, sector, v):
+    """The per-blade-mode part of the mistuning, ``sum_j sum_{k<m} (v_jk - v_jm) p_k
+    p_k^T`` on blade j (``p_k = Mbb psi_k``, times ``sqrt(lambda_k)`` for stiffness),
+    with the cantilevered blade's modes from a dense ``eigh`` (blades up to 3,000 DOFs;
+    the outer products are dense per blade)."""
+    blade = np.asarray(model._ops["dofs"]["blade_full"])
+    if len(blade) > 3000:
+        raise ValueError("per-blade-mode deviations: the reference takes blades <= 3,000 DOFs")
+    kbb = sector.stiffness[blade][:, blade].toarray()
+    mbb = sector.mass[blade][:, blade].toarray()
+    lam, psi = scipy.linalg.eigh(kbb, mbb, subset_by_index=[0, v.shape[1] - 2])
+    p = mbb @ psi
+    if model.mistuning == "stiffness":
+        p = p * np.sqrt(lam)[None, :]
+    kept = sector.kept("blade_dofs", blade)
+    n, nb = sector.n_dofs, model.n_blades
+    rows, cols, vals = [], [], []
+    for j in range(nb):
+        idx = j * n + kept
+        for i in range(p.shape[1]):
+            c = v[j, i] - v[j, -1]
+            rows.append(np.repeat(idx, len(idx)))
+            cols.append(np.tile(idx, len(idx)))
+            vals.append(c * np.outer(p[:, i], p[:, i]).ravel())
+    return scipy.sparse.csr_array(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(nb * n, nb * n)
+    )
 
 
 _sparse_disc = sparse_disc
@@ -553,14 +590,14 @@ _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _tuned_band(model, d, engine_order: int):
-    band = forced_response(model, np.zeros_like(d), int(engine_order)).band
+    band = forced_response(model, np.zeros(model.n_blades), int(engine_order)).band
     return tuple(float(v) for v in np.asarray(band, dtype=float).reshape(-1)[:2])
 
 
 def _disc_peaks(model, deviations, engine_order: int, band, count: int, confirm: bool) -> dict:
     """Blade peaks of the whole disc by :class:`_DiscWindow` (cached per model: the
     tuned disc per band, the last mistuned pattern)."""
-    d = np.asarray(deviations, dtype=float).ravel()
+    d = np.asarray(deviations, dtype=float)
     key = ("window", d.tobytes(), tuple(band))
     cache = _cache(model)
     if key not in cache:
@@ -634,14 +671,15 @@ def sparse_reference(
         ``n_modes`` and ``n_terms`` (window modes and series terms of the mistuned disc),
         ``confirm_error`` (largest relative difference of the confirmations).
     """
-    d = np.asarray(deviations, dtype=float).ravel()
+    d = np.asarray(deviations, dtype=float)
+    d = d.reshape(model.n_blades, -1) if d.ndim == 2 else d.ravel()
     given = band is not None
     if band is None:
         band = forced_response(model, d, int(engine_order)).band
     band = tuple(float(v) for v in np.asarray(band, dtype=float).reshape(-1)[:2])
     if method == "golden":
         c0, c1 = (None, None) if candidates is None else candidates
-        tuned = _golden_peak(model, np.zeros_like(d), engine_order, band, c0, n_candidates)
+        tuned = _golden_peak(model, np.zeros(model.n_blades), engine_order, band, c0, n_candidates)
         af = _golden_peak(model, d, engine_order, band, c1, n_candidates) / tuned
         return dict(amplification=af, tuned_peak=tuned) if details else af
     if method != "modes":
@@ -651,7 +689,7 @@ def sparse_reference(
     # engine's tuned reference) unless a band is given, cached per model
     count = model.n_blades * len(model.target) + max(4, model.n_blades // 4)
     t_band = band if given else _tuned_band(model, d, engine_order)
-    tuned = _disc_peaks(model, np.zeros_like(d), engine_order, t_band, count, confirm)
+    tuned = _disc_peaks(model, np.zeros(model.n_blades), engine_order, t_band, count, confirm)
     mist = _disc_peaks(model, d, engine_order, band, count, confirm)
     t_peak = float(tuned["peaks"].max())
     af = float(mist["peaks"].max()) / t_peak

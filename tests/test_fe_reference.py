@@ -110,3 +110,25 @@ def test_reference_refuses_an_ill_conditioned_disc():
     d = np.random.default_rng(np.random.SeedSequence(1)).uniform(-0.05, 0.05, 12)
     with pytest.raises(AssertionError, match="ill-conditioned"):
         sparse_reference(model, d, 3, band=(350.0, 530.0))
+
+
+@pytest.fixture(scope="module")
+def grillage_5000():
+    """The grillage blade (25 strips x 100 elements): a 5,009-DOF sector, 12 sectors (a
+    60,108-DOF disc), well conditioned (2 mm elements)."""
+    return _cmm(n_blades=12, blade_elements=100, blade_strips=25)
+
+
+def test_cmm_against_the_sparse_reference_at_5000_dofs(grillage_5000):
+    """The issue's "Show": CMM against the sparse exact reference on a 5,000-DOF sector,
+    AF error <= 0.5 % at +-5 % (one pattern, two engine orders: one mistuned window)."""
+    cmm = grillage_5000
+    assert cmm.sector.n_full == 5009
+    d = np.random.default_rng(np.random.SeedSequence(50)).uniform(-0.05, 0.05, 12)
+    errors = []
+    for eo in (3, 5):
+        ref = sparse_reference(cmm, d, eo, details=True)
+        assert ref["confirm_error"] < 1e-6
+        af = patopt.forced_response(cmm, d, eo).amplification.item()
+        errors.append(abs(af / ref["amplification"] - 1))
+    assert max(errors) <= 5e-3, errors

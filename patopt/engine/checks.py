@@ -140,33 +140,41 @@ def check_choice(name: str, value, choices) -> str:
     return value
 
 
-def as_deviations(deviations, n_blades: int) -> tuple[np.ndarray, bool]:
+def as_deviations(deviations, n_blades: int, modes: int = 1) -> tuple[np.ndarray, bool]:
     """Validate blade frequency deviations.
 
     Parameters
     ----------
-    deviations : array_like, shape (N,) or (B, N)
-        Blade-alone natural-frequency deviations as fractions (0.02 is +2 %).
+    deviations : array_like, shape (N,) or (B, N); or (N, m) or (B, N, m)
+        Blade-alone natural-frequency deviations as fractions (0.02 is +2 %); with a
+        last axis of ``m = modes`` values, one per blade mode (only for a model that
+        mistunes its blade modes one by one, ``modes > 1``).
     n_blades : int
         Number of blades N the model has.
+    modes : int
+        Blade modes the model mistunes one by one (its ``deviation_modes``; 1 for every
+        other model).
 
     Returns
     -------
-    d : ndarray, shape (B, N)
+    d : ndarray, shape (B, N) or (B, N, m)
         The deviations as a float64 batch.
     single : bool
-        True when the input was one pattern of shape (N,).
+        True when the input was one pattern of shape (N,) or (N, m).
     """
     try:
         d = np.asarray(deviations, dtype=float)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"deviations must be numbers, got {deviations!r}") from exc
-    single = d.ndim == 1
+    per_mode = modes > 1 and d.ndim >= 2 and d.shape[-1] == modes and d.shape[-2] == n_blades
+    per_mode = per_mode and not (d.ndim == 2 and d.shape[1] == n_blades == modes)
+    single = d.ndim == (2 if per_mode else 1)
     if single:
-        d = d[None, :]
-    if d.ndim != 2:
+        d = d[None]
+    if d.ndim != (3 if per_mode else 2):
+        shapes = "(N,) or (B, N)" + (f", (N, {modes}) or (B, N, {modes})" if modes > 1 else "")
         raise ValueError(
-            f"deviations must have shape (N,) or (B, N) with N = {n_blades}, got shape {d.shape}"
+            f"deviations must have shape {shapes} with N = {n_blades}, got shape {d.shape}"
         )
     if d.shape[1] != n_blades:
         raise ValueError(

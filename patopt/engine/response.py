@@ -370,7 +370,7 @@ def forced_response(model, deviations, engine_order, band=None) -> ForcedRespons
     """
     if hasattr(model, "order_tracking_response"):  # a speed sweep (models.tracking)
         return model.order_tracking_response(deviations, engine_order, band)
-    d, single = as_deviations(deviations, model.n_blades)
+    d, single = as_deviations(deviations, model.n_blades, getattr(model, "deviation_modes", 1))
     eos, single_eo = as_engine_orders(engine_order)
     band = _check_band(model, band)
     tuned, tuned_w = _tuned_reference(model, tuple(int(e) for e in eos), band)
@@ -424,7 +424,7 @@ def frequency_response(model, deviations, engine_order, frequencies) -> np.ndarr
     ndarray, shape (F, N)
         Blade amplitudes (largest over each blade's response DOFs) for force amplitude 1.
     """
-    d, _ = as_deviations(deviations, model.n_blades)
+    d, _ = as_deviations(deviations, model.n_blades, getattr(model, "deviation_modes", 1))
     eos, _ = as_engine_orders(engine_order)
     ms = model.modal_system(d[:1], eos[:1])
     coef = kernels.modal_coefficients(ms.response, ms.modal_force)

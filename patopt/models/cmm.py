@@ -70,6 +70,36 @@ def _wave_rows(rows: np.ndarray, nd: int, n_blades: int) -> np.ndarray:
     return np.sqrt(2.0) * np.concatenate([wave.real, wave.imag], axis=2)
 
 
+def blade_mode_loads(sector: SparseSector, blade: np.ndarray, count: int):
+    """The cantilevered blade's lowest modes and their mass loads.
+
+    Parameters
+    ----------
+    sector : SparseSector
+    blade : ndarray of int, shape (s,)
+        The blade DOFs (full numbering, root excluded: the blade is clamped there).
+    count : int
+
+    Returns
+    -------
+    lam : ndarray, shape (count,)
+        Squared cantilevered blade frequencies, (rad/s)^2, ascending.
+    loads : ndarray, shape (s, count)
+        ``Mbb psi_k`` on the blade DOFs, ``psi^T Mbb psi = I``.
+    """
+    kbb = scipy.sparse.csc_array(sector.stiffness[blade][:, blade])
+    mbb = scipy.sparse.csc_array(sector.mass[blade][:, blade])
+    if count >= len(blade) - 1:
+        raise ValueError(
+            f"deviation_modes must be below the blade's {len(blade)} DOFs, got {count + 1}"
+        )
+    lam, psi = scipy.sparse.linalg.eigsh(kbb, count, mbb, sigma=0.0, which="LM")
+    order = np.argsort(lam)
+    lam, psi = lam[order], psi[:, order]
+    psi = psi / np.sqrt(np.einsum("ik,ik->k", psi, mbb @ psi))[None, :]
+    return lam, mbb @ psi
+
+
 def _ritz(k, m, z: np.ndarray):
     return ritz(k, m, z, RANK_TOL)
 
@@ -123,6 +153,16 @@ class CMMModel(ReducedOperators):
     boundary_frame : {"cylindrical", "cartesian"}
         Frame of the cyclic boundary DOFs (:class:`~patopt.models.sparse_sector.SparseSector`);
         Cartesian boundary DOFs are (x, y, z) node triples, disc axis z.
+    deviation_modes : int
+        Cantilevered blade modes ``m`` whose frequency deviations may be given one by one
+        (default 1). With ``m > 1`` the model also takes deviations of shape
+        ``(B, N, m)``: ``d[b, j, k]`` shifts blade j's k-th cantilevered mode (ascending
+        frequency) by the factor ``1 + d[b, j, k]``, and every mode above the m-th
+        shifts with the last one; ``(B, N)`` keeps meaning every mode of blade j shifts
+        by ``d[b, j]``. Blade j's mistuning is then ``v_j,m Bm + sum_{k<m} (v_j,k -
+        v_j,m) p_k p_k^T`` with ``p_k = Mbb psi_k`` (mass) or ``sqrt(lambda_k) Mbb
+        psi_k`` (stiffness; ``psi_k``, ``lambda_k`` the cantilevered blade's modes,
+        ``psi^T Mbb psi = I``), exact for the blade's own matrix ``Bm``.
     """
 
     n_blades: int
@@ -144,6 +184,7 @@ class CMMModel(ReducedOperators):
     load_modes: int | None = None
     accurate_range: float = ACCURATE_RANGE
     boundary_frame: str = "cylindrical"
+    deviation_modes: int = 1
     _ops: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -173,6 +214,7 @@ class CMMModel(ReducedOperators):
         s(self, "shift", shift)
         loads = LOAD_SHAPES[self.mistuning] if self.load_modes is None else self.load_modes
         s(self, "load_modes", check_int("load_modes", loads, minimum=0))
+        s(self, "deviation_modes", check_int("deviation_modes", self.deviation_modes, minimum=1))
         families, target = self._families(sector.n_dofs)
         s(self, "families", np.array(families))
         s(self, "target", np.array(target))
@@ -284,6 +326,7 @@ class CMMModel(ReducedOperators):
             force.append(_wave_rows(fr, nd, nb)[:, 0, :])  # (N, q)
             resp.append(_wave_rows(x[dofs["response_dofs"]], nd, nb))
             factor.append(_wave_rows(b.T @ (bs @ full[nd]), nd, nb))
+        modes = self._mode_rows(per_nd, dofs)
         lam = np.concatenate(lam)
         order = np.argsort(lam, kind="stable")
         lam = lam[order]
@@ -300,6 +343,16 @@ class CMMModel(ReducedOperators):
             np.ones(b.shape[1]),
             np.zeros((0, lam.size)),
         )
+        mode_basis = None
+        if modes is not None:  # channels per blade: Bm (r rows), then p_k (padded to r)
+            nr = b.shape[1]
+            aug = np.zeros((nb, self.deviation_modes, nr, lam.size))
+            aug[:, 0] = factor.reshape(nb, nr, lam.size)
+            aug[:, 1:, 0, :] = np.concatenate(modes, axis=2)[:, :, order]
+            aug = aug.reshape(-1, lam.size) / scale[None, :]
+            mode_basis = _fastpath.TunedBasis(
+                self.mistuning, lam, np.ascontiguousarray(aug), np.ones(nr), np.zeros((0, lam.size))
+            )
         # the targeted modes: every tuned mode within the targeted families' frequency
         # range (N per family where families do not overlap; more where another family
         # crosses into that range, so the default band is the families' own range)
@@ -308,6 +361,7 @@ class CMMModel(ReducedOperators):
         last = int(np.searchsorted(lam, hi * (1 + 1e-9), side="right"))
         self._ops.update(
             basis=basis,
+            mode_basis=mode_basis,
             static_lam=np.zeros(0),
             lam=lam,
             scale=scale,
@@ -320,6 +374,35 @@ class CMMModel(ReducedOperators):
             warned=False,
             blade_rank=b.shape[1],
         )
+
+    def _mode_rows(self, per_nd, dofs):
+        """Per ND, the mode-channel rows ``p_k^T x`` of every blade (N, m - 1, q'), or
+        None for ``deviation_modes = 1`` (see the class docstring)."""
+        m = self.deviation_modes
+        if m == 1:
+            return None
+        lam, p = blade_mode_loads(self._ops["sector"], dofs["blade_full"], m - 1)
+        if self.mistuning == "stiffness":
+            p = p * np.sqrt(lam)[None, :]
+        blade = dofs["blade_dofs"]
+        return [_wave_rows(p.T @ x[blade], nd, self.n_blades) for nd, (x, _) in enumerate(per_nd)]
+
+    def _basis(self, d) -> _fastpath.TunedBasis:
+        if np.ndim(d) == 3:
+            if self._ops["mode_basis"] is None:
+                raise ValueError(
+                    f"deviations of shape {np.shape(d)} give several blade modes, but the "
+                    "model mistunes its blade modes together (deviation_modes = 1)"
+                )
+            return self._ops["mode_basis"]
+        return self._ops["basis"]
+
+    def _values(self, d):
+        v = super()._values(d)
+        if v.ndim == 2:
+            return v
+        last = v[:, :, -1:]
+        return np.concatenate([last, v[:, :, :-1] - last], axis=2).reshape(len(v), -1)
 
     @property
     def sector(self) -> SparseSector:

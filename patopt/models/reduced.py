@@ -75,13 +75,18 @@ class ReducedOperators(BladedDiscModel):
                 stacklevel=3,
             )
 
+    def _basis(self, d) -> _fastpath.TunedBasis:
+        """The tuned factorisation the deviations ``d`` (B, N) use (a model with
+        per-blade-mode deviations has a second one for (B, N, m))."""
+        return self._ops["basis"]
+
     def _values(self, d):
         d = np.asarray(d, dtype=float)
         self._check_range(d)
         return (1.0 + d) ** -2 - 1.0 if self.mistuning == "mass" else (1.0 + d) ** 2 - 1.0
 
     def _eig(self, deviations):
-        lam, coords = _fastpath.eig_coordinates(self._ops["basis"], self._values(deviations))
+        lam, coords = _fastpath.eig_coordinates(self._basis(deviations), self._values(deviations))
         if lam[:, 0].min() <= 0:
             raise ValueError("the mistuned reduced stiffness is not positive definite")
         static = self._ops["static_lam"]
@@ -122,7 +127,7 @@ class ReducedOperators(BladedDiscModel):
         """
 
         d = np.atleast_2d(np.asarray(deviations, dtype=float))
-        lam, coords = _fastpath.eig_coordinates(self._ops["basis"], self._values(d))
+        lam, coords = _fastpath.eig_coordinates(self._basis(d), self._values(d))
         if lam[:, 0].min() <= 0:
             raise ValueError("the mistuned reduced stiffness is not positive definite")
         force = self._force(np.atleast_1d(np.asarray(engine_orders)))  # (m_all, E)
@@ -178,8 +183,9 @@ class ReducedOperators(BladedDiscModel):
         In the reduced coordinates ``q`` (physical DOFs ``x = T q``, ``T^T M_t T = I``),
         with the residual-corrected blade mistuning values.
         """
-        basis = self._ops["basis"]
-        v = self._values(np.asarray(deviations, dtype=float).reshape(1, -1))[0][:, None]
+        d = np.asarray(deviations, dtype=float)[None]
+        basis = self._basis(d)
+        v = self._values(d)[0][:, None]
         if basis.flex is not None:
             v = v / (1.0 + v * basis.flex[None, :])
         w = (v * basis.sign[None, :]).ravel()

@@ -1,0 +1,113 @@
+"""Several blade-mode deviations per blade (issue 22, item 4: "a blade measured in two
+modes"): CMMModel(deviation_modes=m) takes deviations (B, N, m); the sparse reference
+applies the same physical mistuning mode by mode."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+import scipy.sparse.linalg
+from test_fe_sparse import MES
+
+import patopt
+from patopt.testing import sparse_disc, sparse_reference
+
+KEYS = ("low_dofs", "high_dofs", "blade_dofs", "force_dofs", "response_dofs")
+
+
+@pytest.fixture(scope="module", params=["mass", "stiffness"])
+def models(request):
+    """(deviation_modes 1, deviation_modes 2) on a grillage blade (3 strips: bending and
+    chordwise modes), 8 sectors."""
+    s = MES.example_sector(sparse=True, n_blades=8, blade_elements=7, blade_strips=3)
+    kw = dict(
+        sector_stiffness=s["stiffness"],
+        sector_mass=s["mass"],
+        n_blades=8,
+        loss_factor=0.003,
+        mistuning=request.param,
+        blade_mass_matrix=s["blade_mass"],
+        blade_stiffness_matrix=s["blade_stiffness"],
+        **{k: s[k] for k in KEYS},
+    )
+    return patopt.CMMModel(**kw), patopt.CMMModel(deviation_modes=2, **kw)
+
+
+def test_equal_mode_deviations_are_the_blade_deviation(models):
+    """(B, N, m) with equal columns, and (B, N), mean every blade mode shifts alike."""
+    one, two = models
+    d = np.random.default_rng(np.random.SeedSequence(4)).uniform(-0.05, 0.05, (3, 8))
+    a = patopt.forced_response(one, d, [1, 3]).amplification
+    b = patopt.forced_response(two, np.repeat(d[:, :, None], 2, axis=2), [1, 3]).amplification
+    c = patopt.forced_response(two, d, [1, 3]).amplification
+    np.testing.assert_allclose(b, a, rtol=1e-10)
+    np.testing.assert_allclose(c, a, rtol=1e-10)
+
+
+def test_reference_mistuning_shifts_each_cantilevered_blade_mode(models):
+    """The reference's blade j, clamped at its root: mode k's frequency moves by exactly
+    ``1 + d[j, k]``, the modes above by the last column's (the definition, checked on
+    the assembled disc without the reduced model)."""
+    _, two = models
+    d = np.array([[0.03, -0.04]] + [[0.0, 0.0]] * 7)
+    k0, m0, sector = sparse_disc(two, np.zeros(8))
+    k1, m1, _ = sparse_disc(two, d)
+    blade = sector.kept("blade_dofs", MES.example_sector(blade_strips=3)["blade_dofs"])
+    sub = np.ix_(blade, blade)
+    lam0 = scipy.linalg.eigh(k0[sub].toarray(), m0[sub].toarray(), eigvals_only=True)[:4]
+    lam1 = scipy.linalg.eigh(k1[sub].toarray(), m1[sub].toarray(), eigvals_only=True)[:4]
+    np.testing.assert_allclose(np.sqrt(lam1 / lam0), [1.03, 0.96, 0.96, 0.96], rtol=1e-9)
+
+
+def test_cmm_blade_mode_deviations_against_the_sparse_reference(models):
+    """Blades measured in two modes (independent +-5 % deviations per mode): CMM
+    against the sparse exact reference, AF within 0.05 %."""
+    _, two = models
+    d = np.random.default_rng(np.random.SeedSequence(8)).uniform(-0.05, 0.05, (8, 2))
+    for eo in (1, 3):
+        ref = sparse_reference(two, d, eo, details=True)
+        af = patopt.forced_response(two, d, eo).amplification.item()
+        assert abs(af / ref["amplification"] - 1) < 5e-4, (eo, af, ref["amplification"])
+    # both families' mistuned frequencies (the second blade mode drives family 1)
+    # against the whole disc's, and unlike those of the first column alone
+    k, m, _ = sparse_disc(two, d)
+    exact = np.sqrt(np.sort(scipy.sparse.linalg.eigsh(k, 16, m, sigma=0.0)[0]))
+    mine = np.sqrt(np.sort(two.modal_system(d[None], [1]).poles[0].real)[:16])
+    first = np.sqrt(np.sort(two.modal_system(d[None, :, 0], [1]).poles[0].real)[:16])
+    # (family 0: the 8 lowest; family 1 to 1,346 rad/s, the next family crosses above)
+    np.testing.assert_allclose(mine[:8], exact[:8], rtol=1e-6)
+    err = np.abs(mine[:13] / exact[:13] - 1).max()
+    assert err < 1e-4, err
+    assert np.abs(first[8:13] / exact[8:13] - 1).max() > 5 * err
+
+
+def test_blade_mode_deviation_shapes_are_checked(models):
+    one, two = models
+    with pytest.raises(ValueError, match=r"\(N, 2\) or \(B, N, 2\)"):
+        patopt.forced_response(two, np.zeros((2, 8, 3)), 1)
+    with pytest.raises(ValueError, match=r"shape \(N,\) or \(B, N\) with N = 8"):
+        patopt.forced_response(one, np.zeros((2, 8, 2)), 1)
+    with pytest.raises(ValueError, match="deviation_modes must be"):
+        patopt.CMMModel(**{**_kw(one), "deviation_modes": 0})
+    lumped = patopt.LumpedDisc(
+        n_blades=8,
+        blade_mass=1.0,
+        disc_mass=1.0,
+        blade_stiffness=1.0,
+        disc_stiffness=1.0,
+        coupling_stiffness=0.05,
+        loss_factor=0.003,
+    )
+    with pytest.raises(ValueError, match="8 values per pattern"):
+        patopt.forced_response(lumped, np.zeros((8, 2)), 1)
+    with pytest.raises(ValueError, match=r"shape \(N,\) or \(B, N\) with N = 8"):
+        patopt.forced_response(lumped, np.zeros((1, 8, 2)), 1)
+
+
+def _kw(model):
+    names = (
+        "n_blades sector_stiffness sector_mass low_dofs high_dofs blade_dofs force_dofs "
+        "response_dofs loss_factor mistuning blade_mass_matrix blade_stiffness_matrix"
+    )
+    return {k: getattr(model, k) for k in names.split()}
