@@ -70,7 +70,7 @@ def _wave_rows(rows: np.ndarray, nd: int, n_blades: int) -> np.ndarray:
     return np.sqrt(2.0) * np.concatenate([wave.real, wave.imag], axis=2)
 
 
-def blade_mode_loads(sector: SparseSector, blade: np.ndarray, count: int):
+def _blade_mode_loads(sector: SparseSector, blade: np.ndarray, count: int):
     """The cantilevered blade's lowest modes and their mass loads.
 
     Parameters
@@ -381,7 +381,7 @@ class CMMModel(ReducedOperators):
         m = self.deviation_modes
         if m == 1:
             return None
-        lam, p = blade_mode_loads(self._ops["sector"], dofs["blade_full"], m - 1)
+        lam, p = _blade_mode_loads(self._ops["sector"], dofs["blade_full"], m - 1)
         if self.mistuning == "stiffness":
             p = p * np.sqrt(lam)[None, :]
         blade = dofs["blade_dofs"]
