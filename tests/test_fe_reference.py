@@ -130,3 +130,18 @@ def test_cmm_against_the_sparse_reference_at_5000_dofs(grillage_5000):
     assert ref["confirm_error"] < 1e-6
     af = patopt.forced_response(cmm, d, 3).amplification.item()
     assert abs(af / ref["amplification"] - 1) <= 5e-3, (af, ref["amplification"])
+
+
+def test_refined_beam_targets_its_nd0_mode(beams):
+    """The Ritz value of the ND-0 mode (residual vectors included) lies below the
+    Lanczos family value by 2e-6 on the refined beam; the targeted modes matched them to
+    1e-9, dropped it, and the EO-0 band ([412, 512] rad/s) missed that resonance."""
+    cmm = beams[600]
+    f0 = cmm.family_table()[0, 0]
+    res = patopt.forced_response(cmm, np.zeros(12), 0)
+    assert res.band[0] < f0 < res.band[1]
+    assert abs(res.tuned_peak_frequency / f0 - 1) < 1e-4
+    # and the AF at EO 0 is the coarse blade's (whose reference is well conditioned)
+    d = np.random.default_rng(np.random.SeedSequence(2)).uniform(-0.05, 0.05, 12)
+    coarse = sparse_reference(beams[7], d, 0)
+    assert abs(patopt.forced_response(cmm, d, 0).amplification / coarse - 1) < 5e-4

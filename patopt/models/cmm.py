@@ -357,6 +357,10 @@ class CMMModel(ReducedOperators):
         # range (N per family where families do not overlap; more where another family
         # crosses into that range, so the default band is the families' own range)
         lo, hi = float(tuned.min()) ** 2, float(tuned.max()) ** 2
+        # (the Ritz values nearest the Lanczos range ends: on ill-conditioned sectors
+        # the two differ by more than rounding)
+        lo = min(lo, float(lam[np.argmin(np.abs(lam / lo - 1))]))
+        hi = max(hi, float(lam[np.argmin(np.abs(lam / hi - 1))]))
         first = int(np.searchsorted(lam, lo * (1 - 1e-9)))
         last = int(np.searchsorted(lam, hi * (1 + 1e-9), side="right"))
         self._ops.update(
