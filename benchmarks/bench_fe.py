@@ -19,9 +19,15 @@ With ``--sizes`` it measures the sparse path at scale instead: for each sector s
 elements; 26 sectors) the component-mode-mistuning model (:class:`patopt.CMMModel`,
 families 0 and 1, mass mistuning): its build time and peak memory (each size in its own
 process, ``ru_maxrss``), the per-pattern cost (ms per pattern and engine order, and its
-ratio to the smallest size's in the same run), and the AF error at +-5 % against the
-sparse exact reference (:func:`patopt.testing.sparse_reference`: sparse LU of the whole
-mistuned disc, refined at the peaks).
+ratio to the smallest size's in the same run), and the AF error at +-5 % and +-20 %
+(worst and mean over ``--n-reference`` patterns per range) against the sparse exact
+reference (:func:`patopt.testing.sparse_reference`: the whole mistuned disc's modes
+around the band plus the series of the others from one sparse LU, confirmed by a
+sparse LU solve at the peak; its self-check and time per pattern are printed beside).
+``--sector close`` and ``--sector rim`` run the same sizes on two sectors nothing was
+tuned on (a soft disc web: families 0 and 1 close; a thin rim: a disc-dominated first
+family); ``--mesh ... --mesh-reference`` adds the same AF error columns to the mesh
+plate's table.
 
 With ``--mesh`` (needs the ``mesh`` extra) it measures the mesh path on the flat annular
 plate of tests/test_fe_mesh.py (24 sectors, 10-node tetrahedra; a sector nothing was
@@ -35,6 +41,8 @@ Usage::
     python benchmarks/bench_fe.py --mesh 8x2,12x3
     python benchmarks/bench_fe.py --n-target 200 --n 50 --quick
     python benchmarks/bench_fe.py --sizes 200,2000,20000 --n-reference 2
+    python benchmarks/bench_fe.py --sizes 200,2000 --n-reference 3 --sector close
+    python benchmarks/bench_fe.py --mesh 8x2 --mesh-reference --n-reference 2
 """
 
 from __future__ import annotations
