@@ -111,3 +111,40 @@ def _kw(model):
         "response_dofs loss_factor mistuning blade_mass_matrix blade_stiffness_matrix"
     )
     return {k: getattr(model, k) for k in names.split()}
+
+
+def test_evaluate_reads_mode_deviations_blade_by_blade(tmp_path):
+    """``patopt evaluate`` with ``deviation_modes = 2``: a file of rows of N x 2 values
+    (blade by blade) holds (N, 2) patterns; rows of N values still mean every mode
+    alike; any other row length is refused (exit 2) naming both."""
+    import json
+
+    import scipy.io
+    import scipy.sparse
+
+    from patopt.cli import main
+    from patopt.config import load_config
+
+    s = MES.example_sector(n_blades=8, blade_elements=7, blade_strips=3)
+    for name, key in (("K", "stiffness"), ("M", "mass"), ("Mb", "blade_mass")):
+        scipy.io.mmwrite(tmp_path / f"{name}.mtx", scipy.sparse.coo_array(s[key]))
+    dofs = "\n".join(f"{k} = {s[k]}" for k in KEYS)
+    (tmp_path / "c.toml").write_text(
+        f'[model]\ntype = "cmm"\nn_blades = 8\nsector_stiffness = "K.mtx"\n'
+        f'sector_mass = "M.mtx"\nblade_mass_matrix = "Mb.mtx"\n{dofs}\n'
+        "loss_factor = 0.003\ndeviation_modes = 2\n[excitation]\nengine_orders = [1, 3]\n"
+    )
+    d = np.random.default_rng(np.random.SeedSequence(12)).uniform(-0.05, 0.05, (8, 2))
+    d = np.round(d, 6)
+    model = load_config(tmp_path / "c.toml").model
+    for label, dev in (("two", d), ("one", d[:, 0])):
+        csv = tmp_path / f"{label}.csv"
+        csv.write_text(label + "," + ",".join(f"{v:.6f}" for v in dev.ravel()) + "\n")
+        out = tmp_path / f"{label}.json"
+        argv = ["evaluate", str(tmp_path / "c.toml"), "--deviations", str(csv), "--json"]
+        assert main([*argv, str(out)]) == 0
+        row = json.loads(out.read_text())["patterns"][0]
+        want = patopt.forced_response(model, dev, [1, 3]).amplification
+        np.testing.assert_allclose([row["amplification"][k] for k in ("1", "3")], want, rtol=1e-10)
+    csv.write_text(",".join(["0.01"] * 12) + "\n")
+    assert main(["evaluate", str(tmp_path / "c.toml"), "--deviations", str(csv)]) == 2

@@ -44,17 +44,37 @@ def evaluate_result(cfg, names, d, res) -> dict:
     }
 
 
+def _read_deviations(path, n_blades: int, modes: int):
+    """Patterns of N values; for a model with ``deviation_modes = m > 1`` also rows of
+    N m values, blade by blade (blade 0's m mode deviations, then blade 1's, ...),
+    shape (B, N, m)."""
+    try:
+        return read_patterns(path, n_blades)
+    except ValueError as exc:
+        if modes == 1:
+            raise
+        try:
+            names, d = read_patterns(path, n_blades * modes)
+        except ValueError:
+            raise ValueError(
+                f"{exc} (or {n_blades * modes} values per row: {modes} mode deviations per "
+                f"blade, blade by blade, for deviation_modes = {modes})"
+            ) from None
+        return names, d.reshape(len(d), n_blades, modes)
+
+
 def prepare(cfg, options, base_dir):
 
     model = cfg.model
 
+    modes = getattr(model, "deviation_modes", 1)
     if options.get("deviations"):
-        names, d = read_patterns(
-            resolve(base_dir, options["deviations"], "--deviations"), model.n_blades
+        names, d = _read_deviations(
+            resolve(base_dir, options["deviations"], "--deviations"), model.n_blades, modes
         )
     else:
         names, d = ["tuned"], np.zeros((1, model.n_blades))
-    as_deviations(d, model.n_blades)  # finite, in (-1, MAX_DEVIATION]: fails before any work
+    as_deviations(d, model.n_blades, modes)  # finite, in (-1, MAX_DEVIATION]: before any work
     guard_memory(model, len(d), len(cfg.engine_orders), "--deviations")
 
     def run(job, out_dir, progress, cancel):
