@@ -89,10 +89,6 @@ def _blade_mode_loads(sector: SparseSector, blade: np.ndarray, count: int):
     """
     kbb = scipy.sparse.csc_array(sector.stiffness[blade][:, blade])
     mbb = scipy.sparse.csc_array(sector.mass[blade][:, blade])
-    if count >= len(blade) - 1:
-        raise ValueError(
-            f"deviation_modes must be below the blade's {len(blade)} DOFs, got {count + 1}"
-        )
     lam, psi = scipy.sparse.linalg.eigsh(kbb, count, mbb, sigma=0.0, which="LM")
     order = np.argsort(lam)
     lam, psi = lam[order], psi[:, order]
@@ -221,6 +217,11 @@ class CMMModel(ReducedOperators):
         dofs = {k: sector.kept(k, getattr(self, k)) for k in ("blade_dofs", "force_dofs")}
         dofs["response_dofs"] = sector.kept("response_dofs", self.response_dofs)
         dofs["blade_full"] = np.asarray(self.blade_dofs, dtype=int)
+        if self.deviation_modes >= len(dofs["blade_full"]) - 1:
+            raise ValueError(
+                f"deviation_modes must be less than {len(dofs['blade_full']) - 1} (the blade "
+                f"has {len(dofs['blade_full'])} DOFs), got {self.deviation_modes}"
+            )
         bm = self._blade_matrix(sector, dofs["blade_full"])
         self._ops.update(sector=sector, blade_matrix=bm, dofs=dofs)
         per_nd, tuned = self._nd_bases(sector, families, target, dofs, bm)
