@@ -251,7 +251,7 @@ def sizes_table(sizes, n_reference: int, sector: str = "grillage") -> None:
 
 def _err_cell(r: dict, key: int) -> str:
     return (
-        f"{r[f'err{key}_max']:.2%} / {r[f'err{key}_mean']:.3%} "
+        f"{r[f'err{key}_max']:.1e} / {r[f'err{key}_mean']:.1e} "
         f"({r[f'ref{key}_confirm']:.0e}, {r[f'ref{key}_s']:.0f} s)"
     )
 
