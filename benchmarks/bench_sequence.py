@@ -35,6 +35,7 @@ Times are wall-clock on a shared machine (the CPU time is printed too).
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -283,22 +284,65 @@ def _small(n, k):
     return model, blade_set(rows, n), tight
 
 
-def hit_rate(sizes=(9, 10, 11, 12), n_sets=5, n_seeds=5):
+#: Ground truths of the hit-rate table (enumeration), cached between runs.
+TRUTH_CACHE = Path("/tmp/seqfast_truth.json")
+#: Enumerations larger than this many feasible orders are skipped (not measured).
+TRUTH_MAX = 2_500_000
+
+
+def _truth(n, k, tight):
+    """The enumerated best of blade set k at N = n (free or tight), cached in
+    :data:`TRUTH_CACHE`: ``(best, n_feasible, n_distinct)`` or None when too large."""
+    import json
+
+    from patopt.sequencing import search as _s
+    from patopt.sequencing.exact import _feasible, distinct_orders, enumerate_extremes, n_distinct
+
+    cache = json.loads(TRUTH_CACHE.read_text()) if TRUTH_CACHE.exists() else {}
+    key = f"{n}/{k}/{'tight' if tight else 'free'}"
+    if key in cache:
+        return cache[key]
+    model, blades, lim = _small(n, k)
+    obj = objectives.Nominal()
+    b, eos, obj = _s._check_inputs(model, blades, [2, 3], obj, 1.0, 0)
+    p, _, _ = _s._balanced_problem(
+        model, b, eos, obj, None, lim if tight else None, 0j, 0.0, 0, "g*mm"
+    )
+    total = n_distinct(n, p.symmetries)
+    feas = sum(len(_feasible(x, p.w, p.eff, p.disc)) for x in
+               distinct_orders(p.base, p.free, p.symmetries)) if tight else total  # fmt: skip
+    if feas > TRUTH_MAX:
+        return None
+    t = time.perf_counter()
+    _, _, best, _, done, _ = enumerate_extremes(p)
+    cache = json.loads(TRUTH_CACHE.read_text()) if TRUTH_CACHE.exists() else {}
+    cache[key] = [float(best), int(done), int(total)]
+    TRUTH_CACHE.write_text(json.dumps(cache, indent=1))
+    print(f"   (ground truth {key}: {done} orders in {time.perf_counter() - t:.0f} s)", flush=True)
+    return cache[key]
+
+
+def hit_rate(sizes=(9, 10, 11, 12), n_sets=5, n_seeds=5, first_set=0):
     print("6. search vs enumeration (lumped disc, coupling 0.05, 2 and 3EO, nominal AF):")
-    print("   N  limit  best found  mean gap  max gap  feasible  time/run  (default effort)")
+    print(f"   blade sets {first_set}..{first_set + n_sets - 1} (_small(n, k)); ground truths")
+    print(f"   cached in {TRUTH_CACHE}; a set whose enumeration exceeds {TRUTH_MAX} orders is")
+    print("   left out (the 'sets' column says how many were measured)")
+    print("   N  limit  best found  mean gap  max gap  feasible  time/run  sets (default effort)")
     for n in sizes:
         for tight in (False, True):
-            hits_b, gaps, times, feas = 0, [], [], []
-            for k in range(n_sets):
+            hits_b, gaps, times, feas, n_done = 0, [], [], [], 0
+            for k in range(first_set, first_set + n_sets):
                 model, blades, lim = _small(n, k)
                 common = dict(
                     objective=objectives.Nominal(),
                     balance_limit=lim if tight else None,
                     n_random=0,
                 )
-                ref = patopt.sequence(model, blades, [2, 3], effort=1e4, **common)
-                assert ref.optimal
-                feas.append(ref.exact["n_feasible"] / ref.exact["n_distinct"])
+                truth = _truth(n, k, tight)
+                if truth is None:
+                    continue
+                n_done += 1
+                feas.append(truth[1] / truth[2])
                 for s in range(n_seeds):
                     r, wall, _ = _timed(
                         lambda s=s, common=common, model=model, blades=blades: patopt.sequence(
@@ -306,14 +350,17 @@ def hit_rate(sizes=(9, 10, 11, 12), n_sets=5, n_seeds=5):
                         )
                     )
                     b = searched(r)
-                    hits_b += b <= ref.exact["best"] + 1e-9
-                    gaps.append(100 * (b / ref.exact["best"] - 1))
+                    hits_b += b <= truth[0] * (1 + 1e-9)
+                    gaps.append(100 * (b / truth[0] - 1))
                     times.append(wall)
-            runs = n_sets * n_seeds
+            if not n_done:
+                print(f"   {n:2d}  {'tight' if tight else 'none ':5s}  not measured (too large)")
+                continue
+            runs = n_done * n_seeds
             print(
                 f"   {n:2d}  {'tight' if tight else 'none ':5s}  {hits_b:2d}/{runs}       "
                 f"{np.mean(gaps):.3f} %  {np.max(gaps):.3f} %  {100 * np.mean(feas):.1f} %"
-                f"     {np.mean(times):.1f} s",
+                f"     {np.mean(times):.1f} s  {n_done}, load {os.getloadavg()[0]:.1f}",
                 flush=True,
             )
     print("   former (before the incremental bounds, same table at N = 9, effort 1): 16/25")

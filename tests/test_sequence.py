@@ -12,6 +12,7 @@ import pytest
 
 import objectives
 import patopt
+import patopt.sequencing.search
 from patopt.cli import main
 from patopt.sequencing import (
     balance_search,
@@ -136,7 +137,9 @@ def test_best_and_worst_are_the_exhaustive_ones(tmp_path, eos, symmetries):
         ref = patopt.forced_response(_disc(), dev[o], eos).amplification
         assert [fig["nominal_amplification"][str(e)] for e in eos] == pytest.approx(ref, rel=1e-9)
     rnd = res["baselines"]["random"]
-    assert rnd["n"] == 1000 and rnd["p5"] <= rnd["p50"] <= rnd["p95"]
+    assert rnd["n"] == patopt.sequencing.search.N_RANDOM and rnd["p5"] <= rnd["p50"] <= rnd["p95"]
+    lo, hi = rnd["percentile_ci95"]
+    assert 0.0 <= lo <= rnd["percentile"] <= hi <= 100.0 and hi - lo < 20.0
     assert true_best - 1e-9 <= rnd["p5"] and rnd["p95"] <= true_worst + 1e-9
     sheet = (tmp_path / "res" / "sequence.csv").read_text().splitlines()
     assert sheet[0].startswith("# slots 1..N: slot 1 at the reference mark")

@@ -209,9 +209,10 @@ def test_effort_is_monotone_and_spends_more(monkeypatch, fill):
     assert runs[1].exact["method"] == "search"
     assert runs[3].searched is None and runs[1].searched is None
     assert runs[3].objective <= runs[1].objective + 1e-12
-    assert 1.8 * runs[1].evaluations <= runs[3].evaluations <= 3.5 * runs[1].evaluations
-    if fill:
-        assert runs[3].evaluations >= 3 * 100 * n  # the budget is spent
+    cost = {e: r.exact["cost"] for e, r in runs.items()}  # exact evaluations + estimates
+    assert 1.8 * cost[1] <= cost[3] <= 3.5 * cost[1]
+    if fill:  # the budget is spent (exact evaluations, and estimates at their cost)
+        assert runs[3].exact["cost"] >= 3 * 100 * n
     again = patopt.sequence(_disc(n, 0.02), blades, [3, 5], effort=1, **common)
     assert again.order == runs[1].order and again.evaluations == runs[1].evaluations
 

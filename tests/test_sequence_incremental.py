@@ -104,6 +104,74 @@ def test_bounds_never_above_the_exact_response(make, eos):
     assert np.median(lb / exact) > 0.95  # and close: a useful bound
 
 
+@pytest.mark.parametrize("make,eos,tol", [(_fan, EOS, 0.2), (_untuned, [2, 5], 0.05)])
+def test_estimates_against_the_engine(make, eos, tol):
+    """The second-order estimates of swapped patterns: never below the anchor bound,
+    and close to the engine (most to 1e-6; the fan's closely spaced modes let a peak
+    leave its anchor's resonance more often, hence its looser tail)."""
+    model = make()
+    n = model.n_blades
+    rng = np.random.default_rng(np.random.SeedSequence([9, n]))
+    d = rng.uniform(-0.03, 0.03, n)[None, :] + rng.uniform(-0.005, 0.005, (4, n))
+    ev = SwapEvaluator(model, eos)
+    st = ev.state(d)
+    pairs = np.array([(a, b) for a in range(n) for b in range(a + 1, n)])[::2]
+    new = d[:, pairs].transpose(1, 0, 2)[:, :, ::-1]
+    est = ev.estimate(st, pairs, new)
+    lb = ev.bounds(st, pairs, new)
+    moved = np.repeat(d[None], len(pairs), axis=0)
+    for c, (a, b) in enumerate(pairs):
+        moved[c][:, [a, b]] = moved[c][:, [b, a]]
+    exact = patopt.forced_response(model, moved.reshape(-1, n), eos).amplification
+    exact = exact.reshape(est.shape)
+    assert np.all(est >= lb * (1 - 1e-12))
+    err = np.abs(est / exact - 1)
+    assert np.median(err) < 1e-5 and np.percentile(err, 75) < tol
+    # a rank-3 move (a reversal of three slots) through the general branch
+    slots = np.array([[2, 3, 4]])
+    rev = d[:, [4, 3, 2]][None]
+    moved3 = d.copy()
+    moved3[:, [2, 3, 4]] = d[:, [4, 3, 2]]
+    ex3 = patopt.forced_response(model, moved3, eos).amplification
+    assert np.all(ev.estimate(st, slots, rev)[0] >= ev.bounds(st, slots, rev)[0] * (1 - 1e-12))
+    assert np.median(np.abs(ev.estimate(st, slots, rev)[0] / ex3 - 1)) < tol
+
+
+def test_search_on_estimates_reports_engine_values(monkeypatch):
+    """With the estimates driving the annealing (trusted here by force), every figure
+    of the result is the engine's own value of the reported order."""
+    import objectives
+    from patopt.sequencing import blade_set
+    from patopt.sequencing import search as s
+
+    monkeypatch.setattr(s, "TRUST_TOL", np.inf)
+    monkeypatch.setattr(s, "ESTIMATE_MIN_BLADES", 0)
+    model = _untuned()
+    n = model.n_blades
+    rng = np.random.default_rng(np.random.SeedSequence([12, n]))
+    dev, w = rng.uniform(-0.03, 0.03, n), rng.normal(1000.0, 20.0, n)
+    rows = [
+        (
+            i + 2,
+            {"serial": f"S{i:02d}", "deviation": repr(float(x)), "moment_weight": repr(float(y))},
+        )
+        for i, (x, y) in enumerate(zip(dev, w))
+    ]
+    blades = blade_set(rows, n)
+    obj = objectives.Perturbed(n=4, range=0.005, seed=3, statistic="mean")
+    res = patopt.sequence(
+        model, blades, [2, 5], objective=obj, effort=0.3, n_random=10, exact=False, seed=1
+    )
+    assert res.exact["estimates"] > 0 and res.exact["estimate_error"] is not None
+    fig = res.searched or {"order": res.order, "objective": res.objective}
+    o = np.array([blades.serials.index(x) for x in fig["order"]])
+    delta = obj.draws(n)
+    af = patopt.forced_response(model, dev[o][None, :] + delta[:, o], [2, 5]).amplification
+    assert fig["objective"] == pytest.approx(af.mean(axis=0).max(), rel=1e-9)  # max EO of mean
+    bal = res.baselines["balance_only"]
+    assert fig["objective"] <= bal["objective"] + 1e-12
+
+
 def test_unsupported_models_are_named():
     fam = patopt.LumpedDisc(
         n_blades=8,

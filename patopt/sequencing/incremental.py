@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from patopt.engine.response import forced_response
+from patopt.engine.response import _single_threaded_blas, forced_response
 from patopt.models.cyclic import CyclicModel, CyclicWrapper
 
 __all__ = ["SwapEvaluator", "OrderBounds", "supports"]
@@ -40,7 +40,10 @@ __all__ = ["SwapEvaluator", "OrderBounds", "supports"]
 #: Anchor frequencies kept per pattern and engine order (the highest blade peaks).
 N_ANCHORS = 3
 #: Memory of the states :class:`OrderBounds` keeps (bytes).
-KEEP_BYTES = 64 * 2**20
+KEEP_BYTES = 320 * 2**20
+#: :meth:`SwapEvaluator.estimate` trusts its quadratic model only for a peak within this
+#: many half-power widths of the anchor (farther, the anchor's own value is the estimate).
+ESTIMATE_REACH = 0.5
 #: Newton steps of :meth:`SwapEvaluator.refine`.
 REFINE_STEPS = 12
 
@@ -251,6 +254,112 @@ class SwapEvaluator:
             out[i : i + chunk] = x[None] - corr
         return out
 
+    def estimate(self, st, slots, new_deviations, chunk=None):
+        """Second-order estimates of the AF of moved patterns, from the anchors of ``st``.
+
+        At each anchor the moved response ``x'`` and its first two z-derivatives come
+        from the Woodbury form of the moved inverse (no new solve); each blade's peak
+        is then the minimum of the quadratic model of ``1/|x'|^2`` (one Newton step,
+        exact for an isolated resonance), the step clipped to one half-power width.
+
+        Parameters
+        ----------
+        st : dict
+            :meth:`state` of P patterns.
+        slots : ndarray of int, shape (C, R)
+            As :meth:`bounds`.
+        new_deviations : ndarray, shape (C, P, R)
+
+        Returns
+        -------
+        af : ndarray, shape (C, P, E)
+            Estimated AF (max over blades and anchors, divided by the tuned peak); not
+            a bound: the search confirms every value it keeps with the exact engine.
+        """
+        s = np.atleast_2d(np.asarray(slots))
+        if chunk is None:
+            size = int(np.prod(st["x"].shape))
+            chunk = max(1, int(2**21 // max(size, 1)))
+        with _single_threaded_blas():  # threaded OpenBLAS is 10 x slower on these sizes
+            out = [
+                self._estimate(st, s[i : i + chunk], np.asarray(new_deviations)[i : i + chunk])
+                for i in range(0, len(s), chunk)
+            ]
+        return np.concatenate(out, axis=0)
+
+    def _derivative_columns(self, st):
+        if "h1" not in st:
+            _, h1, h2 = self._columns(st["z"], order=2)
+            st["fh1"], st["fh2"] = np.fft.fft(h1, axis=-1), np.fft.fft(h2, axis=-1)
+            st["h1"] = True
+        return st["fh1"], st["fh2"]
+
+    def _estimate(self, st, s, new_deviations):
+        # layout (P, E, K, C, N): the candidates inside, so B w is one product per anchor
+        c, r = s.shape
+        z, x = st["z"], st["x"]  # (P, E, K), (P, E, K, N)
+        inv_t = st.get("inv_t")
+        if inv_t is None:  # B^T, contiguous: (B w)^T = w^T B^T
+            inv_t = st["inv_t"] = np.ascontiguousarray(np.swapaxes(st["inv"], -1, -2))
+        fh1, fh2 = self._derivative_columns(st)
+        p_idx = np.arange(z.shape[0])[:, None, None]
+        first = np.ones_like(s, dtype=bool)
+        for k in range(1, r):
+            first[:, k] = ~(s[:, :k] == s[:, k : k + 1]).any(axis=1)
+        vals = self.values(np.swapaxes(new_deviations, 0, 1))  # (P, C, R)
+        du = (vals - st["u"][p_idx, s[None]]) * first[None]  # (P, C, R)
+        u_new = np.repeat(st["u"][:, None, :], c, axis=1)  # (P, C, N)
+        for k in range(r):
+            u_new[:, np.arange(c), s[:, k]] = np.where(
+                first[None, :, k], vals[..., k], u_new[:, np.arange(c), s[:, k]]
+            )
+        dd = -(z * self.mbb)[..., None, None] * du[:, None, None]  # (P, E, K, C, R)
+        rows = [inv_t[..., s[:, k], :] for k in range(r)]  # B[:, s_k]^T: (P, E, K, C, N)
+        cidx = np.arange(c)
+        b_ss = [[rows[j][..., cidx, s[:, i]] for j in range(r)] for i in range(r)]  # B[s_i, s_j]
+        mat = np.empty((*dd.shape, r), dtype=complex)
+        for i in range(r):
+            for j in range(r):
+                mat[..., i, j] = (i == j) + dd[..., i] * b_ss[i][j]
+        m_inv = np.linalg.inv(mat) if r > 2 else None
+        if r == 2:
+            det = mat[..., 0, 0] * mat[..., 1, 1] - mat[..., 0, 1] * mat[..., 1, 0]
+            m_inv = np.empty_like(mat)
+            m_inv[..., 0, 0], m_inv[..., 1, 1] = mat[..., 1, 1] / det, mat[..., 0, 0] / det
+            m_inv[..., 0, 1], m_inv[..., 1, 0] = -mat[..., 0, 1] / det, -mat[..., 1, 0] / det
+
+        def moved(bw):  # B' w from B w (P, E, K, C, N)
+            rhs = [dd[..., k] * bw[..., cidx, s[:, k]] for k in range(r)]
+            out = bw.copy()
+            for i in range(r):
+                y = sum(m_inv[..., i, j] * rhs[j] for j in range(r))
+                out -= rows[i] * y[..., None]
+            return out
+
+        def circ(fh, v):
+            return np.fft.ifft(fh[..., None, :] * np.fft.fft(v, axis=-1), axis=-1)
+
+        uu = self.mbb * u_new[:, None, None]  # (P, 1, 1, C, N)
+        x0 = moved(np.repeat(x[..., None, :], c, axis=-2))
+        x1 = -moved(np.matmul(circ(fh1, x0) - uu * x0, inv_t))
+        a2 = circ(fh2, x0) + 2.0 * (circ(fh1, x1) - uu * x1)
+        x2 = -moved(np.matmul(a2, inv_t))
+        sq = (x0 * x0.conj()).real
+        s1 = 2.0 * (x0.conj() * x1).real
+        s2 = 2.0 * ((x0.conj() * x2).real + (x1 * x1.conj()).real)
+        # F = 1/s: F' = -s1/s^2, F'' = (2 s1^2 - s s2)/s^3; the quadratic model's minimum
+        f1 = -s1 / sq**2
+        f2 = (2.0 * s1**2 - sq * s2) / sq**3
+        half = (np.abs(self.poles.imag).min() / np.abs(self.poles.real).min()) * z
+        # trusted only where the peak is in the anchor's resonance: a convex model whose
+        # step stays within ESTIMATE_REACH half-power widths; elsewhere the anchor value
+        step = -f1 / np.where(f2 > 0, f2, 1.0)
+        fq = 1.0 / sq + 0.5 * f1 * step
+        ok = (f2 > 0) & (np.abs(step) <= ESTIMATE_REACH * half[..., None, None]) & (fq > 0)
+        peak2 = np.maximum(np.where(ok, 1.0 / np.where(ok, fq, 1.0), sq), sq)
+        af = np.sqrt(peak2.max(axis=(-1, 2)))  # (P, E, C)
+        return np.moveaxis(af, -1, 0) / self.tuned[None, None, :]
+
     def update(self, st, slots, new_deviations):
         """The state after one move (rank-r update of every stored inverse, no solve).
 
@@ -272,7 +381,10 @@ class SwapEvaluator:
         corr = np.linalg.solve(m, dd[..., :, None] * rows)  # (P, E, K, R, N)
         inv = inv - bs @ corr
         x = (inv @ self.force.T[None, :, None, :, None])[..., 0]
-        return {"z": z, "inv": inv, "x": x, "u": u_new, "af": None}
+        out = {"z": z, "inv": inv, "x": x, "u": u_new, "af": None}
+        if "h1" in st:  # the same anchors: the same derivative columns
+            out.update(h1=True, fh1=st["fh1"], fh2=st["fh2"])
+        return out
 
     # -- peak refinement ----------------------------------------------------------------
     def refine(self, z, deviations, steps=REFINE_STEPS):
@@ -351,6 +463,7 @@ class OrderBounds:
         self.max_rank, self.refresh, self.keep = int(max_rank), int(refresh), int(keep)
         self.states: dict = {}
         self.n_bounds = 0
+        self.n_estimates = 0
 
     def patterns(self, orders):
         """The deviations of each draw of each order, shape (C, P, N)."""
@@ -376,13 +489,63 @@ class OrderBounds:
         if st is None:
             st = self.ev.state(self.patterns(order)[0])
             st["age"] = 0
+        self._keep(key, st)
+        return st
+
+    def value(self, st) -> float:
+        """The exact objective of a state made by the engine (``st["af"]``)."""
+        f = self.f
+        af = st["af"][None]  # (1, P, E)
+        per_eo = f.objective._statistic_of(af) if f.delta is not None else af[:, 0, :]
+        return float(f.aggregate(per_eo)[0])
+
+    def fresh(self, orders) -> np.ndarray:
+        """The states of ``orders`` (O, N) from one exact engine call (new anchors at
+        their own peaks), kept; returns their exact objective values, shape (O,)."""
+        orders = np.atleast_2d(np.asarray(orders))
+        pats = self.patterns(orders)  # (O, P, N)
+        o, n_p = pats.shape[:2]
+        big = self.ev.state(pats.reshape(o * n_p, -1))
+        out = np.empty(o)
+        for i in range(o):
+            part = slice(i * n_p, (i + 1) * n_p)
+            st = {k: big[k][part] for k in ("z", "inv", "x", "u", "af")}
+            st["age"] = 0
+            self._keep(orders[i].tobytes(), st)
+            out[i] = self.value(st)
+        return out
+
+    def _keep(self, key, st):
         size = st["inv"].nbytes + st["x"].nbytes
+        self.states.pop(key, None)
         while self.states and (
             len(self.states) >= self.keep or size * len(self.states) > KEEP_BYTES
         ):
             self.states.pop(next(iter(self.states)))
         self.states[key] = st
-        return st
+
+    def estimate(self, cur, cands) -> np.ndarray:
+        """Estimated objective of ``cands`` (C, N) near ``cur`` (:meth:`SwapEvaluator.estimate`
+        at the kept state of ``cur``), shape (C,); NaN beyond ``max_rank`` moved slots."""
+        cur = np.asarray(cur)
+        cands = np.atleast_2d(np.asarray(cands))
+        diff = cands != cur[None, :]
+        rank = diff.sum(axis=1)
+        out = np.full(len(cands), np.nan)
+        ok = np.flatnonzero((rank > 0) & (rank <= self.max_rank))
+        if not len(ok):
+            return out
+        st = self.state(cur)
+        f = self.f
+        for r in np.unique(rank[ok]):
+            grp = ok[rank[ok] == r]
+            slots = np.array([np.flatnonzero(diff[i]) for i in grp]).reshape(len(grp), -1)
+            new = np.take_along_axis(self.patterns(cands[grp]), slots[:, None, :], axis=2)
+            af = self.ev.estimate(st, slots, new)  # (C, P, E)
+            per_eo = f.objective._statistic_of(af) if f.delta is not None else af[:, 0, :]
+            out[grp] = f.aggregate(per_eo)
+        self.n_estimates += len(ok)
+        return out
 
     def _group(self, st, cands, diff, r):
         slots = np.empty((len(cands), r), dtype=int)

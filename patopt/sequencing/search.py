@@ -39,7 +39,7 @@ from patopt.sequencing.exact import enumerate_extremes, n_distinct
 from patopt.sequencing.exact import plan as exact_plan
 from patopt.sequencing.explain import explain
 from patopt.sequencing.incremental import OrderBounds, supports
-from patopt.sequencing.validation import validate
+from patopt.sequencing.validation import validate, wilson
 
 __all__ = [
     "SequenceResult",
@@ -81,8 +81,29 @@ BOUND_KEEP = 4
 REPAIRED_SHARE = 0.0
 #: Use the incremental bounds where the model allows (False: the former nominal screen).
 USE_BOUNDS = True
-#: Random balanced orders of the ``random`` baseline.
-N_RANDOM = 1000
+#: With the incremental evaluator: the annealing scores its proposals by the estimates
+#: of :meth:`~patopt.sequencing.incremental.OrderBounds.estimate` and calls the exact
+#: engine only to confirm a would-be best (False: the bound screen, every kept
+#: candidate evaluated exactly).
+USE_ESTIMATES = True
+#: Estimates that cost one order evaluation in the search budget (their measured cost
+#: ratio to an exact evaluation of the same candidate, 20 draws, 3 EOs: 5 at 26 blades,
+#: 20 at 92, 33 at 140).
+ESTIMATE_COST = 16
+#: Below this many movable blades the exact engine costs about what an estimate does
+#: (and on a 9-blade disc under a tight limit the estimated annealing missed the
+#: optimum by 1.8 % where the exact one found it): the estimates drive the annealing
+#: only from here on.
+ESTIMATE_MIN_BLADES = 40
+#: Proposals each chain estimates per annealing step.
+ESTIMATE_PROPOSALS = 16
+#: The annealing stops after this many steps that score no new order.
+STALL_STEPS = 50
+#: Random balanced orders of the ``random`` baseline (each scored by the exact engine
+#: on every draw: 1,000 cost 7 s of the 26-blade example's 65 s and 9 minutes at 140
+#: blades). sequence.json states the recommendation's percentile with its 95 % Wilson
+#: interval over these orders (``percentile_ci95``: +-3 points at the 5th percentile).
+N_RANDOM = 200
 #: Independent seed streams (SeedSequence([seed, stream])).
 _STREAM_BALANCE, _STREAM_BEST, _STREAM_WORST, _STREAM_RANDOM, _STREAM_EXACT = 1, 2, 3, 4, 5
 
@@ -363,6 +384,7 @@ class _Problem:
         self.pair_ok = self.movable[:, None] & self.movable[None, :]
         np.fill_diagonal(self.pair_ok, False)
         self.last_report = None
+        self.trust, self.trust_error = None, None
         self.bounds = None
         if USE_BOUNDS and band is None and supports(model):
             self.bounds = OrderBounds(self.f)
@@ -443,10 +465,17 @@ class _Chains:
     complete: bool = True
 
 
+def _used(p) -> float:
+    """The search budget spent: exact evaluations plus estimates at
+    :data:`ESTIMATE_COST` per evaluation."""
+    est = p.bounds.n_estimates if p.bounds is not None else 0
+    return p.f.n_evaluations + est / ESTIMATE_COST
+
+
 def _report(progress, p, used0, budget, label, best_v, phase=""):
     """Report the search's progress; a line equal to the last one is not repeated (a
     screened step that evaluates nothing new would print it again)."""
-    used = p.f.n_evaluations - used0
+    used = int(_used(p) - used0)
     line = f"sequence {label}{phase}: {used}/{budget} evaluations, {label} objective {best_v:.4f}"
     if line == p.last_report:
         return
@@ -539,13 +568,146 @@ def _anneal(p, starts, sa_budget, rng, sign, cancel, report):
     return ch
 
 
+def _confirm(p, orders, estimates=None) -> np.ndarray:
+    """Exact objectives of ``orders`` (one engine call for those not cached), shape (O,).
+
+    An order whose exact value differs from its estimate by more than
+    :data:`REANCHOR_TOL` (relative; the peak left its anchor's resonance), or that has
+    no estimate, gets a fresh incremental state at its own peaks from the same call;
+    the others keep the rank-r update of their parent's state (the caller's)."""
+    f = p.f
+    orders = np.atleast_2d(np.asarray(orders))
+    keys = [k.tobytes() for k in canonical(orders, p.symmetries)]
+    est = np.full(len(orders), np.nan) if estimates is None else np.asarray(estimates, float)
+    known = np.array([k in f.cache for k in keys])
+    near = np.abs(est - np.array([f.cache.get(k, np.nan) for k in keys]))
+    fresh = ~known | ~(near <= REANCHOR_TOL * np.abs(est))
+    if fresh.any():
+        vals = p.bounds.fresh(orders[fresh])
+        for k, v in zip(np.array(keys, dtype=object)[fresh], vals):
+            if k not in f.cache:
+                f.cache[k] = float(v)
+                f.n_evaluations += 1
+    return np.array([f.cache[k] for k in keys])
+
+
+#: An estimate within this relative distance of the exact value counts as exact (the
+#: chain keeps its updated state); beyond it the chain re-anchors.
+REANCHOR_TOL = 1e-9
+
+
+def _estimates(p, cur, cands):
+    """Scores of ``cands`` near ``cur``: the exact value where cached, else the estimate
+    (NaN where there is none); and which were exact."""
+    keys = [k.tobytes() for k in canonical(cands, p.symmetries)]
+    exact = np.array([p.f.cache.get(k, np.nan) for k in keys])
+    known = ~np.isnan(exact)
+    if not known.all():  # only the unknown ones are estimated (and charged)
+        exact[~known] = p.bounds.estimate(cur, cands[~known])
+    return exact, known
+
+
+#: The estimates drive the annealing only when, on a sample of
+#: :data:`TRUST_SAMPLE` balanced swaps of the first start, their median relative error
+#: against the exact engine is at most this (else the bound screen of :func:`_anneal`).
+#: Measured (median, objective level): 26-blade fan 7e-3 (not trusted), 92-blade lumped
+#: disc 3e-4, 140 blades 1e-6.
+TRUST_TOL = 1e-3
+TRUST_SAMPLE = 16
+
+
+def _trust_estimates(p, start, rng) -> bool:
+    """Whether the incremental estimates are accurate enough here (decided once per
+    problem, on swaps of the first start evaluated exactly: those stay cached)."""
+    if p.bounds is None or not USE_ESTIMATES or len(p.free) < ESTIMATE_MIN_BLADES:
+        return False
+    if p.trust is None:
+        props = _balanced_moves(p, np.array(start), rng, TRUST_SAMPLE, False)
+        if not props:
+            return False
+        props = np.array(props)
+        start = np.asarray(start)
+        _confirm(p, start[None])
+        est = p.bounds.estimate(start, props)
+        ok = ~np.isnan(est)
+        exact = p.f(props[ok])
+        err = np.abs(est[ok] / exact - 1.0)
+        p.trust = bool(len(err) and np.median(err) <= TRUST_TOL)
+        p.trust_error = float(np.median(err)) if len(err) else None
+    return p.trust
+
+
+def _chain_step(p, ch, c, rng, sign, temp, reversal):
+    """Chain c's proposal and Metropolis decision: ``(order, score, exact)`` or None."""
+    props = _balanced_moves(p, ch.cur[c], rng, ESTIMATE_PROPOSALS, reversal)
+    if not props:
+        return None
+    props = np.array(props)
+    score, known = _estimates(p, ch.cur[c], props)
+    score = np.where(np.isnan(score), np.inf * sign, score)
+    j = int(np.argmin(sign * score))
+    if not np.isfinite(score[j]):
+        return None
+    if temp[0] is None:
+        fin = score[np.isfinite(score)]
+        temp[0] = max(float(np.median(np.abs(fin - ch.cur_v[c]))), 1e-6)
+    delta = sign * (score[j] - ch.cur_v[c])
+    if delta <= 0 or rng.random() < math.exp(-delta / (temp[0] * temp[1])):
+        return props[j], float(score[j]), bool(known[j])
+    return None
+
+
+def _anneal_estimated(p, starts, sa_budget, rng, sign, cancel, report):
+    """The annealing chains of :func:`_anneal`, each step scoring
+    :data:`ESTIMATE_PROPOSALS` balanced moves per chain by the incremental estimates.
+
+    A chain takes its best-scored move by the Metropolis rule on the estimate. Moves
+    that would become the new best are confirmed by the exact engine, all chains' in
+    one call (:func:`_confirm`, which re-anchors a chain whose estimate was off), so
+    every value the search keeps as best is the engine's; other accepted moves update
+    the chain's state by a rank-r correction (refreshed from the engine every few)."""
+    bnd = p.bounds
+    used0 = _used(p)
+    cur = [np.array(o) for o in starts]
+    cur_v = list(_confirm(p, np.array(cur)))
+    i = int(np.argmin([sign * v for v in cur_v]))
+    ch = _Chains(cur, cur_v, cur[i].copy(), cur_v[i])
+    reversal = len(p.free) == p.n
+    temp, stall = [None, 1.0], 0
+    while _used(p) - used0 < sa_budget and stall < STALL_STEPS:
+        if cancel is not None and cancel.is_set():
+            ch.complete = False
+            break
+        before = _used(p)
+        temp[1] = 0.01 ** min(1.0, (before - used0) / sa_budget)
+        moves = {c: _chain_step(p, ch, c, rng, sign, temp, reversal) for c in range(len(ch.cur))}
+        moves = {c: m for c, m in moves.items() if m is not None}
+        check = [c for c, (_, v, ex) in moves.items() if not ex and sign * v < sign * ch.best_v]
+        for c in moves:
+            if c not in check:
+                bnd.state(moves[c][0], parent=ch.cur[c])
+        if check:
+            for c in check:  # the update first: kept unless the engine disagrees
+                bnd.state(moves[c][0], parent=ch.cur[c])
+            vals = _confirm(p, np.array([moves[c][0] for c in check]), [moves[c][1] for c in check])
+            for c, v in zip(check, vals):
+                moves[c] = (moves[c][0], float(v), True)
+        for c, (o, v, ex) in moves.items():
+            ch.cur[c], ch.cur_v[c] = o, v
+            if ex and sign * v < sign * ch.best_v - 1e-12:
+                ch.best, ch.best_v = o.copy(), v
+        stall = 0 if _used(p) > before else stall + 1  # a step that scored nothing new
+        report(ch.best_v, "")
+    return ch
+
+
 def _polish(p, best, best_v, budget, used0, rng, sign, cancel, report):
     """Steepest descent over the swap neighbourhood (512 sampled pairs for large N)."""
     f = p.f
     pairs = [(a, b) for i, a in enumerate(p.free) for b in p.free[i + 1 :]]
     screen = SCREEN if f.delta is not None else 1
     improved, complete = True, True
-    while improved and f.n_evaluations - used0 < budget:
+    while improved and _used(p) - used0 < budget:
         if cancel is not None and cancel.is_set():
             complete = False
             break
@@ -614,12 +776,13 @@ def _search(p: _Problem, starts, budget, seed, sign, progress, cancel, label):
     if len(p.free) < 2:
         o = starts[0]
         return o, float(f(o)[0]), True
-    used0 = f.n_evaluations
+    used0 = _used(p)
 
     def report(best_v, phase):
         _report(progress, p, used0, budget, label, best_v, phase)
 
-    ch = _anneal(p, starts, SA_SHARE * budget, rng, sign, cancel, report)
+    anneal = _anneal_estimated if _trust_estimates(p, starts[0], rng) else _anneal
+    ch = anneal(p, starts, SA_SHARE * budget, rng, sign, cancel, report)
     best, best_v, complete = ch.best, ch.best_v, ch.complete
     if complete:
         best, best_v, complete = _polish(p, best, best_v, budget, used0, rng, sign, cancel, report)
@@ -641,7 +804,7 @@ def _more_rounds(p, used0, r, effort, added) -> bool:
     orders; else for ``floor(effort)`` rounds."""
     if not FILL_BUDGET:
         return r < max(1, int(math.floor(effort)))
-    return added > 0 and p.f.n_evaluations - used0 < effort * EVALS_PER_BLADE * p.n
+    return added > 0 and _used(p) - used0 < effort * EVALS_PER_BLADE * p.n
 
 
 def _search_rounds(p, starts, effort, seed, stream, sign, progress, cancel, label):
@@ -655,21 +818,21 @@ def _search_rounds(p, starts, effort, seed, stream, sign, progress, cancel, labe
     """
     ss = np.random.SeedSequence
     budget = max(int(min(effort, 1.0) * EVALS_PER_BLADE * p.n), 10)
-    used0 = p.f.n_evaluations
+    used0 = _used(p)
     best, best_v, complete = _search(
         p, starts, budget, ss([seed, stream]), sign, progress, cancel, label
     )
-    r, added = 1, p.f.n_evaluations - used0
+    r, added = 1, _used(p) - used0
     while complete and _more_rounds(p, used0, r, effort, added):
         rng = np.random.default_rng(ss([seed, stream, r, 1]))
         kicks = [_kick(p, best, rng, max(2, p.n // 6))[0] for _ in range(2)]
         fresh = [p.repair(p.random_order(rng))[0] for _ in range(2)]
         cand = [o for o in kicks + fresh if abs(p.unbalance(o)) <= p.eff] or [best]
-        before = p.f.n_evaluations
+        before = _used(p)
         o, v, complete = _search(
             p, cand, budget, ss([seed, stream, r]), sign, progress, cancel, f"{label} {r + 1}"
         )
-        r, added = r + 1, p.f.n_evaluations - before
+        r, added = r + 1, _used(p) - before
         if sign * v < sign * best_v - 1e-12:
             best, best_v = o, v
     return best, best_v, complete
@@ -792,6 +955,14 @@ def _random_baseline(p, n_random, seed, progress, cancel):
     return np.array(vals, dtype=float), orders, n_fail, complete
 
 
+def _percentile_interval(rnd) -> None:
+    """Add the 95 % Wilson interval of the recommendation's percentile among the random
+    orders (``percentile_ci95``, percentile points), in place."""
+    if rnd.get("n") and "percentile" in rnd:
+        k = rnd["percentile"] * rnd["n"] / 100.0
+        rnd["percentile_ci95"] = [100.0 * x for x in wilson(k, rnd["n"])]
+
+
 def _random_figures(rand_vals, n_fail, objective_value) -> dict:
     rnd = {
         "n": int(len(rand_vals)),
@@ -885,8 +1056,12 @@ def sequence(
         p, bal, seed, effort if exact else 0.0, worst, progress, cancel, effort
     )
     n_searched = int(p.f.n_evaluations)  # the searches' (the baselines' not counted)
+    exact["estimates"] = int(p.bounds.n_estimates) if p.bounds is not None else 0
+    exact["cost"] = float(_used(p))
+    exact["estimate_error"] = p.trust_error
     rand = _random_baseline(p, n_random, seed, progress, cancel)
     res = _assemble(p, blades, best, canonical(bal, p.symmetries), worst_order, rand, objective)
+    _percentile_interval(res["baselines"]["random"])
     eff = None if balance_limit is None else float(p.eff)
     return SequenceResult(
         **res, complete=complete and rand[3], balance_limit=balance_limit, effective_limit=eff,
