@@ -3,9 +3,9 @@
     python benchmarks/bench_sequence.py [--convergence] [--skip-92] [--effort] [--hit-rate]
         [--quick] [--speed] [--former]
 
-``--former`` runs every timed item a second time with the incremental bounds switched
-off (``patopt.sequencing.search.USE_BOUNDS = False``: the nominal screen of the former
-search), in the same process, and prints the ratio.
+``--former`` runs the ``--speed`` items a second time with the incremental estimates
+switched off (``patopt.sequencing.search.USE_ESTIMATES = False``: the bound screen of
+the former search, every kept candidate evaluated exactly), in the same process.
 
 1. The shipped example (configs/sequence_example.toml, 26 measured blades, worst of 20
    +-0.5 % perturbations, 3, 6 and 13EO, balance limit 50 g*mm): wall and CPU time,
@@ -393,7 +393,7 @@ def speed(sizes=(26, 92, 140), former=False):
         model, blades = _speed_case(n)
         patopt.forced_response(model, blades.deviations, [3])  # compile
         for use in (True, False) if former else (True,):
-            _search.USE_BOUNDS = use
+            _search.USE_ESTIMATES = use
             obj = objectives.Perturbed(n=20, range=0.005, seed=2026, statistic="mean")
             res, wall, cpu = _timed(
                 lambda model=model, blades=blades, obj=obj: patopt.sequence(
@@ -402,11 +402,12 @@ def speed(sizes=(26, 92, 140), former=False):
             )
             print(
                 f"   {n:3d} blades{'' if use else ' (former search)'}: {wall:.1f} s wall "
-                f"({cpu:.1f} s CPU; target {targets.get(n, float('nan')):g} s), "
-                f"{res.evaluations} orders, objective {searched(res):.4f}",
+                f"({cpu:.1f} s CPU, load {os.getloadavg()[0]:.1f}; target "
+                f"{targets.get(n, float('nan')):g} s), {res.evaluations} orders evaluated "
+                f"exactly, {res.exact['estimates']} estimated, objective {searched(res):.4f}",
                 flush=True,
             )
-        _search.USE_BOUNDS = True
+        _search.USE_ESTIMATES = True
 
 
 if __name__ == "__main__":

@@ -186,3 +186,38 @@ def test_unsupported_models_are_named():
     assert not supports(fam)
     with pytest.raises(ValueError, match="mass mistuning"):
         SwapEvaluator(fam, [1])
+
+
+def test_balanced_moves_are_single_swaps_within_the_limit():
+    """The annealing's proposals: each one swap of two movable slots of the current
+    order, within the limit by a plain sum over the slots (not the closed form)."""
+    import objectives
+    from patopt.sequencing import blade_set
+    from patopt.sequencing import search as s
+
+    n = 14
+    rng = np.random.default_rng(np.random.SeedSequence([3, n]))
+    dev, w = rng.uniform(-0.03, 0.03, n), rng.normal(1000.0, 20.0, n)
+    rows = [
+        (
+            i + 2,
+            {"serial": f"S{i:02d}", "deviation": repr(float(a)), "moment_weight": repr(float(b))},
+        )
+        for i, (a, b) in enumerate(zip(dev, w))
+    ]
+    blades = blade_set(rows, n)
+    model = patopt.LumpedDisc(
+        n_blades=n, blade_mass=1.0, disc_mass=1.0, blade_stiffness=1.0, disc_stiffness=1.0,
+        coupling_stiffness=0.05, loss_factor=0.01,
+    )  # fmt: skip
+    p, bal, _ = s._balanced_problem(
+        model, blades, [2], objectives.Nominal(), None, 15.0, 0j, 0.0, 0, "g*mm"
+    )
+    z = np.exp(2j * np.pi * np.arange(n) / n)
+    for _ in range(20):
+        moves = s._balanced_moves(p, bal, rng, 16, False)
+        assert len(moves) == 16
+        for o in moves:
+            assert sorted(o) == list(range(n)) and np.count_nonzero(o != bal) == 2
+            assert abs(np.sum(w[o] * z)) <= 15.0 + 1e-9
+        bal = moves[0]

@@ -55,6 +55,9 @@ __all__ = [
 
 #: Order evaluations per blade at ``effort = 1`` for one search (best or worst).
 EVALS_PER_BLADE = 100
+#: ... but at least this many (:func:`_search_budget`): below 26 blades the extra
+#: budget buys restarts.
+MIN_SEARCH_EVALS = 0
 #: Distinct feasible orders enumerated per blade at ``effort = 1`` (every one evaluated,
 #: the best and worst proven): ``EXACT_PER_BLADE * N`` orders cost about what the best
 #: and worst searches cost with their balance repairs; more effort enumerates more.
@@ -427,6 +430,13 @@ def _balanced_moves(p, order, rng, k, reversal: bool) -> list:
     u = p.unbalance(order)
     ok = np.abs(u + swap_deltas(p.w, order)) <= p.eff
     ia, ib = np.nonzero(np.triu(ok & p.pair_ok, 1))
+    if REPAIRED_SHARE == 0 and len(ia):  # all balanced swaps: drawn at once
+        pick = rng.integers(len(ia), size=k)
+        out = np.repeat(np.asarray(order)[None, :], k, axis=0)
+        rows = np.arange(k)
+        a, b = ia[pick], ib[pick]
+        out[rows, a], out[rows, b] = out[rows, b], out[rows, a].copy()
+        return list(out)
     out = []
     for _ in range(k):
         if rng.random() < REPAIRED_SHARE or not len(ia):
@@ -798,13 +808,19 @@ def _kick(p, order, rng, n_swaps):
     return p.repair(o)
 
 
+def _search_budget(n_blades: int) -> int:
+    """Order evaluations of one search (best or worst) at ``effort = 1``:
+    ``max(EVALS_PER_BLADE * N, MIN_SEARCH_EVALS)`` (small discs get more restarts)."""
+    return max(EVALS_PER_BLADE * int(n_blades), MIN_SEARCH_EVALS)
+
+
 def _more_rounds(p, used0, r, effort, added) -> bool:
     """Whether :func:`_search_rounds` runs round ``r``: with :data:`FILL_BUDGET` while the
-    evaluations stay below ``effort * EVALS_PER_BLADE * N`` and the last round found new
+    evaluations stay below ``effort * _search_budget(N)`` and the last round found new
     orders; else for ``floor(effort)`` rounds."""
     if not FILL_BUDGET:
         return r < max(1, int(math.floor(effort)))
-    return added > 0 and _used(p) - used0 < effort * EVALS_PER_BLADE * p.n
+    return added > 0 and _used(p) - used0 < effort * _search_budget(p.n)
 
 
 def _search_rounds(p, starts, effort, seed, stream, sign, progress, cancel, label):
@@ -960,7 +976,9 @@ def _percentile_interval(rnd) -> None:
     orders (``percentile_ci95``, percentile points), in place."""
     if rnd.get("n") and "percentile" in rnd:
         k = rnd["percentile"] * rnd["n"] / 100.0
-        rnd["percentile_ci95"] = [100.0 * x for x in wilson(k, rnd["n"])]
+        lo, hi = (100.0 * x for x in wilson(k, rnd["n"]))
+        pct = rnd["percentile"]
+        rnd["percentile_ci95"] = [min(lo, pct), max(hi, pct)]  # rounding at 0 and 100
 
 
 def _random_figures(rand_vals, n_fail, objective_value) -> dict:
