@@ -288,7 +288,8 @@ class SequenceResult:
     baselines : dict
         ``as_listed``, ``balance_only`` (same figures) and ``random`` (distribution of
         the objective over random orders repaired to the limit: ``n``, ``percentile``
-        of the recommendation, ``p5``, ``p50``, ``p95``, ...).
+        of the recommendation with its 95 % Wilson interval ``percentile_ci95``,
+        ``p5``, ``p50``, ``p95``, ...).
     worst : dict or None
         The worst balanced order and its figures, when asked for.
     complete : bool
@@ -315,7 +316,11 @@ class SequenceResult:
         How the result was found: ``method`` ("enumeration" or "search"), ``n_distinct``
         (orders under the symmetries), ``n_feasible`` (within the limit; None when not
         counted), ``budget``, ``reason``, ``gap`` (best-known gap to the optimum, None
-        when no bound is known) and, enumerated, ``best`` and ``worst`` objectives.
+        when no bound is known), ``estimates`` (candidates the annealing scored by the
+        incremental estimates, never reported), ``cost`` (the budget spent: exact
+        evaluations plus estimates at :data:`ESTIMATE_COST` each), ``estimate_error``
+        (the estimates' median relative error on the engine-checked sample, None when
+        not tried) and, enumerated, ``best`` and ``worst`` objectives.
     validation : dict or None
         Out-of-sample figures on fresh draws
         (:func:`patopt.sequencing.validation.validate`).
