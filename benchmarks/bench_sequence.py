@@ -4,8 +4,8 @@
         [--quick] [--speed] [--former]
 
 ``--former`` runs the ``--speed`` items a second time with the incremental estimates
-switched off (``patopt.sequencing.search.USE_ESTIMATES = False``: the bound screen of
-the former search, every kept candidate evaluated exactly), in the same process.
+switched on (``patopt.sequencing.search.USE_ESTIMATES = True``; the default is the
+bound screen, every kept candidate evaluated exactly), in the same process.
 
 1. The shipped example (configs/sequence_example.toml, 26 measured blades, worst of 20
    +-0.5 % perturbations, 3, 6 and 13EO, balance limit 50 g*mm): wall and CPU time,
@@ -392,7 +392,7 @@ def speed(sizes=(26, 92, 140), former=False):
     for n in sizes:
         model, blades = _speed_case(n)
         patopt.forced_response(model, blades.deviations, [3])  # compile
-        for use in (True, False) if former else (True,):
+        for use in (False, True) if former else (False,):
             _search.USE_ESTIMATES = use
             obj = objectives.Perturbed(n=20, range=0.005, seed=2026, statistic="mean")
             res, wall, cpu = _timed(
@@ -401,13 +401,13 @@ def speed(sizes=(26, 92, 140), former=False):
                 )
             )
             print(
-                f"   {n:3d} blades{'' if use else ' (former search)'}: {wall:.1f} s wall "
+                f"   {n:3d} blades{' (estimated annealing)' if use else ''}: {wall:.1f} s wall "
                 f"({cpu:.1f} s CPU, load {os.getloadavg()[0]:.1f}; target "
                 f"{targets.get(n, float('nan')):g} s), {res.evaluations} orders evaluated "
                 f"exactly, {res.exact['estimates']} estimated, objective {searched(res):.4f}",
                 flush=True,
             )
-        _search.USE_ESTIMATES = True
+        _search.USE_ESTIMATES = False
 
 
 if __name__ == "__main__":

@@ -138,12 +138,13 @@ def test_estimates_against_the_engine(make, eos, tol):
 
 
 def test_search_on_estimates_reports_engine_values(monkeypatch):
-    """With the estimates driving the annealing (trusted here by force), every figure
+    """With the estimates driving the annealing (switched on and trusted by force), every figure
     of the result is the engine's own value of the reported order."""
     import objectives
     from patopt.sequencing import blade_set
     from patopt.sequencing import search as s
 
+    monkeypatch.setattr(s, "USE_ESTIMATES", True)
     monkeypatch.setattr(s, "TRUST_TOL", np.inf)
     monkeypatch.setattr(s, "ESTIMATE_MIN_BLADES", 0)
     model = _untuned()

@@ -87,8 +87,11 @@ USE_BOUNDS = True
 #: With the incremental evaluator: the annealing scores its proposals by the estimates
 #: of :meth:`~patopt.sequencing.incremental.OrderBounds.estimate` and calls the exact
 #: engine only to confirm a would-be best (False: the bound screen, every kept
-#: candidate evaluated exactly).
-USE_ESTIMATES = True
+#: candidate evaluated exactly). Off by default: on an untuned 92-blade lumped disc
+#: (nominal AF, effort 0.1) the estimated annealing reached 1.3628 in 27 s CPU where
+#: the bound-screened one reached 1.3304 in 22 s (estimate error 1.5e-10: the
+#: estimates were right; the search built on them was worse).
+USE_ESTIMATES = False
 #: Estimates that cost one order evaluation in the search budget (their measured cost
 #: ratio to an exact evaluation of the same candidate, 20 draws, 3 EOs: 5 at 26 blades,
 #: 20 at 92, 33 at 140).
