@@ -56,8 +56,9 @@ __all__ = [
 #: Order evaluations per blade at ``effort = 1`` for one search (best or worst).
 EVALS_PER_BLADE = 100
 #: ... but at least this many (:func:`_search_budget`): below 26 blades the extra
-#: budget buys restarts.
-MIN_SEARCH_EVALS = 0
+#: budget buys restarts. Measured at N = 9 without a limit (blade sets 5-9 of the
+#: ``--hit-rate`` bench, 5 seeds each): 21/25 optimal at 100 N, 25/25 with this floor.
+MIN_SEARCH_EVALS = 2600
 #: Distinct feasible orders enumerated per blade at ``effort = 1`` (every one evaluated,
 #: the best and worst proven): ``EXACT_PER_BLADE * N`` orders cost about what the best
 #: and worst searches cost with their balance repairs; more effort enumerates more.
