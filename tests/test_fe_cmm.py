@@ -231,10 +231,10 @@ def test_cmm_bad_inputs_name_the_field(change, match):
 def test_cmm_against_the_sparse_reference_on_a_finer_sector():
     """A 609-DOF sector (300 blade elements, 12 sectors: a 7,308-DOF disc) against the
     sparse exact reference at +-5 %, and the same AF as the 7-element blade's (the blade
-    mesh converged: the reduced model's answer does not move with the mesh). The issue
-    asks for 5,000 DOFs; the sparse reference takes minutes there, and the beam example
-    refined to 2,500 elements (5,009 DOFs) is ill-conditioned (0.08 mm elements: its
-    tuned frequencies drift by 3e-4), so this is the biggest that runs in CI time."""
+    mesh converged: the reduced model's answer does not move with the mesh). The beam
+    refined to 2,500 elements (5,009 DOFs) is too ill-conditioned for double precision
+    (the reference refuses it, tests/test_fe_reference.py); the 5,000-DOF check runs on
+    the grillage sector there."""
     d = np.random.default_rng(np.random.SeedSequence(1)).uniform(-0.05, 0.05, 12)
     afs = []
     for elements in (7, 300):
