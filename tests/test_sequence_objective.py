@@ -12,7 +12,7 @@ import types
 
 import numpy as np
 import pytest
-from conftest import ROOT, lumped_toml
+from conftest import ROOT, lumped, lumped_toml
 
 import objectives
 import patopt
@@ -23,16 +23,8 @@ from patopt.sequencing.explain import explain
 from patopt.sequencing.search import ArrangementObjective
 
 
-def _disc(n, coupling=0.05):
-    return patopt.LumpedDisc(
-        n_blades=n,
-        blade_mass=1.0,
-        disc_mass=1.0,
-        blade_stiffness=1.0,
-        disc_stiffness=1.0,
-        coupling_stiffness=coupling,
-        loss_factor=0.01,
-    )
+def _disc(n):
+    return lumped(n, eta=0.01)
 
 
 # -- the statistic -------------------------------------------------------------------------
