@@ -103,6 +103,44 @@ engine_orders = [2]
 """
 
 
+def sequence_case(tmp_path, n: int, spread: float, uncertainty: float, seed: int = 31):
+    """Blades ``b.csv`` (deviations within +-spread, moment weights about 1000) and a
+    lumped sequencing config ``c.toml`` in ``tmp_path``; returns the deviations."""
+    rng = np.random.default_rng(seed)
+    dev, w = rng.uniform(-spread, spread, n), rng.normal(1000.0, 20.0, n)
+    lines = ["serial,deviation,moment_weight"] + [
+        f"S{i:02d},{float(dev[i])!r},{float(w[i])!r}" for i in range(n)
+    ]
+    (tmp_path / "b.csv").write_text("\n".join(lines) + "\n")
+    (tmp_path / "c.toml").write_text(
+        lumped_toml(n)
+        + f"""
+[objective]
+kind = "perturbed"
+n = 5
+[sequence]
+balance_limit = 60.0
+frequency_uncertainty = {uncertainty}
+seed = 6
+effort = 0.2
+[output]
+directory = "out"
+"""
+    )
+    return dev
+
+
+def run_sequence(tmp_path, name: str) -> dict:
+    """``patopt sequence`` on :func:`sequence_case`'s files, in-process: its sequence.json."""
+    import json
+
+    from patopt.cli import main
+
+    argv = ["sequence", str(tmp_path / "c.toml"), "--blades", str(tmp_path / "b.csv")]
+    assert main([*argv, "--output", str(tmp_path / name)]) == 0
+    return json.loads((tmp_path / name / "sequence.json").read_text())
+
+
 def start_patopt(*args):
     """``python -m patopt ARGS`` as a real process in its own session (for Ctrl-C tests)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}

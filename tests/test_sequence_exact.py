@@ -9,7 +9,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import lumped_toml
+from conftest import lumped_toml, run_sequence, sequence_case
 
 import objectives
 import patopt
@@ -217,41 +217,10 @@ def test_effort_is_monotone_and_spends_more(monkeypatch, fill):
     assert again.order == runs[1].order and again.evaluations == runs[1].evaluations
 
 
-def _config(tmp_path, n, spread, uncertainty):
-    blades, dev, w = _blades(n, seed=31, spread=spread)
-    lines = ["serial,deviation,moment_weight"] + [
-        f"S{i:02d},{float(dev[i])!r},{float(w[i])!r}" for i in range(n)
-    ]
-    (tmp_path / "b.csv").write_text("\n".join(lines) + "\n")
-    text = (
-        lumped_toml(n)
-        + f"""
-[objective]
-kind = "perturbed"
-n = 5
-[sequence]
-balance_limit = 60.0
-frequency_uncertainty = {uncertainty}
-seed = 6
-effort = 0.2
-[output]
-directory = "out"
-"""
-    )
-    (tmp_path / "c.toml").write_text(text)
-    return dev
-
-
-def _run(tmp_path, name):
-    argv = ["sequence", str(tmp_path / "c.toml"), "--blades", str(tmp_path / "b.csv")]
-    assert main([*argv, "--output", str(tmp_path / name)]) == 0
-    return json.loads((tmp_path / name / "sequence.json").read_text())
-
-
 def test_validation_reproduces_and_matches_a_direct_rescoring(tmp_path):
     n = 8
-    dev = _config(tmp_path, n, 0.03, 0.004)
-    a, b = _run(tmp_path, "a"), _run(tmp_path, "b")
+    dev = sequence_case(tmp_path, n, 0.03, 0.004)
+    a, b = run_sequence(tmp_path, "a"), run_sequence(tmp_path, "b")
     assert a["validation"] == b["validation"] and a["order"] == b["order"]
     v = a["validation"]
     assert v["n_sets"] == N_SETS and v["n_draws"] == 5 and v["frequency_uncertainty"] == 0.004
@@ -288,8 +257,8 @@ def test_validation_reproduces_and_matches_a_direct_rescoring(tmp_path):
 
 def test_a_recommendation_lost_in_the_noise_gives_balance_only(tmp_path):
     """Blades within +-0.01 % measured with +-1 % uncertainty: the order is noise."""
-    _config(tmp_path, 8, 0.0001, 0.01)
-    res = _run(tmp_path, "a")
+    sequence_case(tmp_path, 8, 0.0001, 0.01)
+    res = run_sequence(tmp_path, "a")
     v = res["validation"]
     assert v["p_beats_balance_only"]["p"] < 0.8 and not v["better_than_balance_only"]
     assert res["order"] == res["baselines"]["balance_only"]["order"]

@@ -12,7 +12,7 @@ import types
 
 import numpy as np
 import pytest
-from conftest import ROOT, lumped, lumped_toml
+from conftest import ROOT, lumped, lumped_toml, run_sequence, sequence_case
 
 import objectives
 import patopt
@@ -94,42 +94,12 @@ VALIDATION_KEYS = {
 }  # fmt: skip
 
 
-def _write(tmp_path, n, spread, uncertainty, seed=31):
-    rng = np.random.default_rng(seed)
-    dev, w = rng.uniform(-spread, spread, n), rng.normal(1000.0, 20.0, n)
-    lines = ["serial,deviation,moment_weight"] + [
-        f"S{i:02d},{float(dev[i])!r},{float(w[i])!r}" for i in range(n)
-    ]
-    (tmp_path / "b.csv").write_text("\n".join(lines) + "\n")
-    (tmp_path / "c.toml").write_text(
-        lumped_toml(n)
-        + f"""
-[objective]
-kind = "perturbed"
-n = 5
-[sequence]
-balance_limit = 60.0
-frequency_uncertainty = {uncertainty}
-seed = 6
-effort = 0.2
-[output]
-directory = "out"
-"""
-    )
-
-
-def _run(tmp_path, name):
-    argv = ["sequence", str(tmp_path / "c.toml"), "--blades", str(tmp_path / "b.csv")]
-    assert main([*argv, "--output", str(tmp_path / name)]) == 0
-    return json.loads((tmp_path / name / "sequence.json").read_text())
-
-
 @pytest.fixture(scope="module")
 def normal_run(tmp_path_factory):
     """8 blades of +-3 % measured with +-0.4 % uncertainty: the folder and sequence.json."""
     tmp = tmp_path_factory.mktemp("normal")
-    _write(tmp, 8, 0.03, 0.004)
-    return tmp, _run(tmp, "a")
+    sequence_case(tmp, 8, 0.03, 0.004)
+    return tmp, run_sequence(tmp, "a")
 
 
 def test_validation_fields_and_why_in_json_and_md(normal_run):
@@ -161,17 +131,17 @@ def test_validation_fields_and_why_in_json_and_md(normal_run):
 def test_another_seed_changes_the_fresh_figures(normal_run, tmp_path):
     """(That the same seed reproduces them: test_sequence_exact.py.)"""
     a = normal_run[1]
-    _write(tmp_path, 8, 0.03, 0.004)
+    sequence_case(tmp_path, 8, 0.03, 0.004)
     text = (tmp_path / "c.toml").read_text().replace("seed = 6", "seed = 7")
     (tmp_path / "c.toml").write_text(text)
-    c = _run(tmp_path, "c")
+    c = run_sequence(tmp_path, "c")
     assert c["validation"]["recommended"] != a["validation"]["recommended"]
 
 
 def test_label_in_every_output_when_balance_only_is_recommended(tmp_path, capsys):
     """Blades within +-0.01 % measured with +-1 % uncertainty: the order is noise."""
-    _write(tmp_path, 8, 0.0001, 0.01)
-    data = _run(tmp_path, "a")
+    sequence_case(tmp_path, 8, 0.0001, 0.01)
+    data = run_sequence(tmp_path, "a")
     out = capsys.readouterr().out
     v = data["validation"]
     assert not v["better_than_balance_only"] and data["recommended"] == "balance_only"
@@ -313,7 +283,7 @@ def test_browser_shows_validation_why_and_label(tmp_path):
     if not Path(chromium).exists() and not shutil.which(chromium):
         pytest.skip(f"no Chromium at {chromium} (apt-get install chromium; .ci/run does)")
     sync_api = pytest.importorskip("playwright.sync_api", reason="needs playwright")
-    _write(tmp_path, 8, 0.0001, 0.01)
+    sequence_case(tmp_path, 8, 0.0001, 0.01)
     srv = Server(tmp_path / "serve", workers=1)
     srv.start()
     try:
