@@ -524,22 +524,26 @@ class OrderBounds:
             self.states.pop(next(iter(self.states)))
         self.states[key] = st
 
+    def _moved(self, cur, cands):
+        """``(cands (C, N), moved slots (C, N) bool, rank (C,), usable indices, NaN out)``:
+        a candidate is usable when it moves between 1 and ``max_rank`` slots."""
+        cands = np.atleast_2d(np.asarray(cands))
+        diff = cands != np.asarray(cur)[None, :]
+        rank = diff.sum(axis=1)
+        ok = np.flatnonzero((rank > 0) & (rank <= self.max_rank))
+        return cands, diff, rank, ok, np.full(len(cands), np.nan)
+
     def estimate(self, cur, cands) -> np.ndarray:
         """Estimated objective of ``cands`` (C, N) near ``cur`` (:meth:`SwapEvaluator.estimate`
         at the kept state of ``cur``), shape (C,); NaN beyond ``max_rank`` moved slots."""
-        cur = np.asarray(cur)
-        cands = np.atleast_2d(np.asarray(cands))
-        diff = cands != cur[None, :]
-        rank = diff.sum(axis=1)
-        out = np.full(len(cands), np.nan)
-        ok = np.flatnonzero((rank > 0) & (rank <= self.max_rank))
+        cands, diff, rank, ok, out = self._moved(cur, cands)
         if not len(ok):
             return out
         st = self.state(cur)
         f = self.f
         for r in np.unique(rank[ok]):
             grp = ok[rank[ok] == r]
-            slots = np.array([np.flatnonzero(diff[i]) for i in grp]).reshape(len(grp), -1)
+            slots = np.nonzero(diff[grp])[1].reshape(len(grp), r)  # row-major: per row
             new = np.take_along_axis(self.patterns(cands[grp]), slots[:, None, :], axis=2)
             af = self.ev.estimate(st, slots, new)  # (C, P, E)
             per_eo = f.objective._statistic_of(af) if f.delta is not None else af[:, 0, :]
@@ -564,12 +568,7 @@ class OrderBounds:
 
         NaN for a candidate that changes more than ``max_rank`` slots (or none).
         """
-        cur = np.asarray(cur)
-        cands = np.atleast_2d(np.asarray(cands))
-        diff = cands != cur[None, :]
-        rank = diff.sum(axis=1)
-        out = np.full(len(cands), np.nan)
-        ok = np.flatnonzero((rank > 0) & (rank <= self.max_rank))
+        cands, diff, rank, ok, out = self._moved(cur, cands)
         if not len(ok):
             return out
         st = self.state(cur)
