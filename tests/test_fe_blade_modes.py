@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 import scipy.sparse.linalg
+from conftest import lumped
 from test_fe_sparse import MES
 
 import patopt
@@ -90,19 +91,11 @@ def test_blade_mode_deviation_shapes_are_checked(models):
         patopt.forced_response(one, np.zeros((2, 8, 2)), 1)
     with pytest.raises(ValueError, match="deviation_modes must be"):
         patopt.CMMModel(**{**_kw(one), "deviation_modes": 0})
-    lumped = patopt.LumpedDisc(
-        n_blades=8,
-        blade_mass=1.0,
-        disc_mass=1.0,
-        blade_stiffness=1.0,
-        disc_stiffness=1.0,
-        coupling_stiffness=0.05,
-        loss_factor=0.003,
-    )
+    disc = lumped(8)
     with pytest.raises(ValueError, match="8 values per pattern"):
-        patopt.forced_response(lumped, np.zeros((8, 2)), 1)
+        patopt.forced_response(disc, np.zeros((8, 2)), 1)
     with pytest.raises(ValueError, match=r"shape \(N,\) or \(B, N\) with N = 8"):
-        patopt.forced_response(lumped, np.zeros((1, 8, 2)), 1)
+        patopt.forced_response(disc, np.zeros((1, 8, 2)), 1)
 
 
 def _kw(model):
