@@ -247,3 +247,87 @@ def refine_peaks(
         peak2[b, r] = top_f
         peak_s[b, r] = top_s
     return peak2, peak_s
+
+
+@numba.njit(parallel=True, cache=True)
+def row_best(sampled):  # pragma: no cover - compiled
+    """Largest sampled ``|x|^2`` of every row, shape (B, R), float32 (NaN: a non-finite
+    sample in the row).
+
+    Parameters
+    ----------
+    sampled : ndarray, shape (B, R, P), complex64
+        As :func:`refine_peaks`.
+    """
+    n_b, n_r, p_n = sampled.shape
+    out = np.empty((n_b, n_r), np.float32)
+    for job in numba.prange(n_b * n_r):
+        b = job // n_r
+        r = job % n_r
+        best = np.float32(0.0)
+        bad = False
+        for p in range(p_n):
+            v = sampled[b, r, p]
+            a2 = v.real * v.real + v.imag * v.imag
+            if not np.isfinite(a2):
+                bad = True
+            if a2 > best:
+                best = a2
+        out[b, r] = np.float32(np.nan) if bad else best
+    return out
+
+
+@numba.njit(parallel=True, cache=True)
+def refine_rows(
+    sampled, pts, resp, modal_force, poles, rel, s_lo, s_hi, margin, tol, max_iter, jobs
+):  # pragma: no cover
+    """:func:`refine_peaks` for the rows ``jobs`` only (flat indices ``b * R + r``).
+
+    The same seeds and the same Newton iteration as :func:`refine_peaks`, row by row, so
+    a row's peak is the one :func:`refine_peaks` finds (``tests/test_engine_amplification.py``
+    checks it bit for bit).
+
+    Returns
+    -------
+    peak2, peak_s : ndarray, shape (J,)
+        ``|x|^2`` at each listed row's peak and where it is.
+    """
+    n_b, n_r, p_n = sampled.shape
+    n_e = modal_force.shape[2]
+    m = poles.shape[1]
+    n_j = len(jobs)
+    peak2 = np.empty(n_j)
+    peak_s = np.empty(n_j)
+    for i in numba.prange(n_j):
+        job = jobs[i]
+        b = job // n_r
+        r = job % n_r
+        coef = np.empty(m, np.complex128)
+        for k in range(m):
+            coef[k] = resp[b, r // n_e, k] * modal_force[b, k, r % n_e]
+        row = np.empty(p_n, np.float32)
+        best = np.float32(0.0)
+        for p in range(p_n):
+            v = sampled[b, r, p]
+            a2 = v.real * v.real + v.imag * v.imag
+            row[p] = a2
+            if a2 > best:
+                best = a2
+        floor = (1.0 - margin) * best
+        top_f = -1.0
+        top_s = 0.0
+        for p in range(p_n):
+            v = row[p]
+            if v < floor:
+                continue
+            if p > 0 and row[p - 1] > v:
+                continue
+            if p < p_n - 1 and row[p + 1] > v:
+                continue
+            s, f = _newton(coef, poles[b], rel, pts[b, p], s_lo[b], s_hi[b], tol, max_iter)
+            if f > top_f:
+                top_f = f
+                top_s = s
+        peak2[i] = top_f
+        peak_s[i] = top_s
+    return peak2, peak_s

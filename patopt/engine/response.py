@@ -38,7 +38,13 @@ from patopt.engine import kernels
 from patopt.engine.checks import as_deviations, as_engine_orders
 from patopt.engine.modal import ModalSystem
 
-__all__ = ["ForcedResponse", "forced_response", "frequency_response", "modal_peaks"]
+__all__ = [
+    "ForcedResponse",
+    "amplification",
+    "forced_response",
+    "frequency_response",
+    "modal_peaks",
+]
 
 #: Default band half-padding, in units of the half-power bandwidth ``eta * w``.
 BAND_PADDING = 5.0
@@ -51,6 +57,15 @@ SEED_MARGIN = 0.3
 MAX_NEWTON = 30
 #: Newton stops when no seed moves more than this times the half-power width.
 NEWTON_TOL = 1e-2
+#: :func:`amplification` needs only the largest peak of each pattern and engine order:
+#: a row (a blade's response DOF) whose best sample is below this fraction of the best
+#: sample of any row of the same pattern and EO is not refined. Newton raises a row's
+#: ``|x|^2`` above its best sample by a few per cent (samples every quarter half-power
+#: width around every pole); the per-row seeds already assume less than 1 / (1 - 0.3).
+#: Over 60,000 fan, lumped and cyclic patterns the AF was bit-identical to
+#: :func:`forced_response`'s while about a fifth of the rows were refined
+#: (``tests/test_engine_amplification.py``).
+ROW_MARGIN = 0.5
 #: Patterns per chunk: bounds the memory of the modal-sum arrays (about 50 MB for a
 #: 26-blade lumped disc and 3 EOs); larger chunks amortise fixed costs.
 CHUNK = 512
@@ -405,6 +420,80 @@ def forced_response(model, deviations, engine_order, band=None) -> ForcedRespons
         band=band_w[0] if single else band_w,
         engine_orders=eos,
     )
+
+
+def _amplification_chunk(model, d, engine_orders, band):
+    """``max |x|^2`` over the rows of each pattern and EO, shape (B, E) (NaN: not finite)."""
+    ms = _modal_system(model, d, engine_orders)
+    s_lo, s_hi, pts = _band_and_seeds(ms, band)
+    sampled = _sampled_response(ms, pts, band)
+    n_b, n_e = len(d), ms.modal_force.shape[2]
+    best = kernels.row_best(sampled).reshape(n_b, -1, n_e)  # rows r * E + e
+    top = best.max(axis=1)  # NaN when a row is not finite
+    keep = best >= np.float32(1.0 - ROW_MARGIN) * top[:, None, :]
+    jobs = np.flatnonzero(keep.reshape(n_b, -1))
+    peak2, _ = kernels.refine_rows(
+        sampled, pts, ms.response, ms.modal_force, ms.poles, ms.relative_width,
+        s_lo, s_hi, SEED_MARGIN, NEWTON_TOL, MAX_NEWTON, jobs,
+    )  # fmt: skip
+    rows = np.full(best.size, -np.inf)
+    rows[jobs] = peak2
+    out = rows.reshape(n_b, -1, n_e).max(axis=1)
+    out[np.isnan(top)] = np.nan
+    return out
+
+
+def amplification(model, deviations, engine_order, band=None) -> np.ndarray:
+    """The amplification factor alone: :func:`forced_response`'s, bit for bit, cheaper.
+
+    Only the rows (blade response DOFs) whose sampled response comes within
+    :data:`ROW_MARGIN` of the pattern's best sample are refined by Newton's method
+    (the blade peaks of the others are not needed for the largest one); the refined
+    rows are seeded and iterated exactly as :func:`forced_response` does.
+
+    Parameters
+    ----------
+    model : bladed-disc model
+    deviations : array_like, shape (N,) or (B, N)
+    engine_order : int or sequence of int
+    band : (float, float), optional
+        As :func:`forced_response`.
+
+    Returns
+    -------
+    ndarray, shape (B, n_eo)
+        The amplification factor; the batch axis is dropped for one (N,) pattern and the
+        EO axis for one int engine order, as in :class:`ForcedResponse`.
+
+    Raises
+    ------
+    ValueError
+        As :func:`forced_response`.
+    """
+    if hasattr(model, "order_tracking_response"):
+        return forced_response(model, deviations, engine_order, band).amplification
+    d, single = as_deviations(deviations, model.n_blades, getattr(model, "deviation_modes", 1))
+    eos, single_eo = as_engine_orders(engine_order)
+    band = _check_band(model, band)
+    tuned, _ = _tuned_reference(model, tuple(int(e) for e in eos), band)
+    with _single_threaded_blas():
+        parts = [
+            _amplification_chunk(model, d[i : i + CHUNK], eos, band)
+            for i in range(0, len(d), CHUNK)
+        ]
+        peak2 = np.concatenate(parts)
+    amp = np.sqrt(peak2) / tuned[None, :]
+    bad = ~np.isfinite(amp).all(axis=1)
+    if bad.any():
+        idx = np.flatnonzero(bad)
+        raise ValueError(
+            f"deviations: the response of pattern {', '.join(map(str, idx[:5]))}"
+            f"{' ...' if len(idx) > 5 else ''} is not finite (the mistuned system is "
+            "singular or overflows); use smaller deviations"
+        )
+    if single_eo:
+        amp = amp[:, 0]
+    return amp[0] if single else amp
 
 
 def frequency_response(model, deviations, engine_order, frequencies) -> np.ndarray:

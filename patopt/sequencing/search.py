@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 import objectives as _objectives
-from patopt.engine.response import forced_response
+from patopt.engine.response import amplification
 from patopt.models import CyclicModel, FamilyModel, LumpedDisc
 from patopt.sequencing.balance import (
     balance_search,
@@ -219,15 +219,15 @@ class ArrangementObjective:
         self.n_evaluations = 0
 
     def _per_eo(self, orders):
+        # the engine's AF alone (:func:`patopt.engine.response.amplification`: bit for
+        # bit forced_response's, without the blade peaks nobody reads here)
         d = self.d[orders]
         if self.delta is None:
-            af = forced_response(self.model, d, self.eos, band=self.band).amplification
-            return np.atleast_2d(af)
+            return np.atleast_2d(amplification(self.model, d, self.eos, band=self.band))
         b, n = orders.shape
         batch = d[:, None, :] + self.delta[:, orders].transpose(1, 0, 2)
-        af = forced_response(self.model, batch.reshape(-1, n), self.eos, band=self.band)
-        af = af.amplification.reshape(b, -1, len(self.eos))
-        return self.objective._statistic_of(af)
+        af = amplification(self.model, batch.reshape(-1, n), self.eos, band=self.band)
+        return self.objective._statistic_of(af.reshape(b, -1, len(self.eos)))
 
     def aggregate(self, per_eo):
         """Objective values from per-EO values, shape (B,)."""
@@ -268,7 +268,7 @@ class ArrangementObjective:
                 todo[k] = o
         if todo:
             d = self.d[np.array(list(todo.values()))]
-            af = forced_response(self.model, d, self.eos, band=self.band).amplification
+            af = amplification(self.model, d, self.eos, band=self.band)
             for k, v in zip(todo, np.atleast_2d(af)):
                 cache[k] = v
         return np.array([cache[k] for k in keys])

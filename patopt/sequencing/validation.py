@@ -29,7 +29,7 @@ import numpy as np
 from scipy import stats
 
 import objectives as _objectives
-from patopt.engine.response import forced_response
+from patopt.engine.response import amplification
 
 __all__ = ["validate", "N_SETS", "N_RANDOM_FRESH", "P_BETTER", "FRESH_STREAM", "wilson"]
 
@@ -78,7 +78,7 @@ def _true_response(p, orders, delta, chunk=8192):
     batch = batch.reshape(-1, n)
     out = []
     for k in range(0, len(batch), chunk):
-        af = forced_response(p.model, batch[k : k + chunk], p.eos, band=p.f.band).amplification
+        af = amplification(p.model, batch[k : k + chunk], p.eos, band=p.f.band)
         out.append(np.atleast_2d(af).reshape(-1, len(p.eos)))
     return np.concatenate(out).reshape(n_o, r, len(p.eos))
 
