@@ -222,3 +222,23 @@ def test_balanced_moves_are_single_swaps_within_the_limit():
             assert sorted(o) == list(range(n)) and np.count_nonzero(o != bal) == 2
             assert abs(np.sum(w[o] * z)) <= 15.0 + 1e-9
         bal = moves[0]
+
+
+@pytest.mark.parametrize("make,eos", [(_fan, EOS), (_untuned, [2, 5])])
+def test_compiled_swap_bounds_equal_the_woodbury_responses(make, eos):
+    """The compiled rank-2 bounds (``_swap_peaks``) against ``max |x'|`` of the moved
+    responses of :meth:`SwapEvaluator._moved` (numpy, the general-rank path), with a
+    padded (repeated-slot) candidate that moves nothing."""
+    model = make()
+    n = model.n_blades
+    rng = np.random.default_rng(np.random.SeedSequence([8, n]))
+    d = rng.uniform(-0.03, 0.03, (3, n))
+    ev = SwapEvaluator(model, eos)
+    st = ev.state(d)
+    pairs = np.array([(a, b) for a in range(n) for b in range(a + 1, n)])[::2]
+    pairs = np.vstack([pairs, [[4, 4]]])
+    new = d[:, pairs].transpose(1, 0, 2)[:, :, ::-1]
+    lb = ev.bounds(st, pairs, new)
+    ref = np.abs(ev._moved(st, pairs, new)).max(axis=(-1, -2)) / ev.tuned[None, None, :]
+    assert np.allclose(lb, ref, rtol=1e-13, atol=0)
+    assert np.allclose(lb[-1], st["af"], rtol=1e-8)  # nothing moved: the engine's AF

@@ -30,6 +30,7 @@ the exact engine's (:func:`patopt.forced_response`).
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from patopt.engine.response import _single_threaded_blas, forced_response
@@ -201,8 +202,31 @@ class SwapEvaluator:
             ``max |x'|`` over blades and anchors divided by the tuned peak: at most the
             moved pattern's AF (equal when its peak is at an anchor).
         """
-        x = self._moved(st, np.atleast_2d(slots), new_deviations)
+        s = np.atleast_2d(np.asarray(slots))
+        if s.shape[1] == 2:  # swaps: compiled, without the (C, P, E, K, N) responses
+            du = self._slot_changes(st, s, new_deviations)
+            zz = -st["z"] * self.mbb
+            peak = _swap_peaks(self._inv_t(st), st["x"], zz, s, np.ascontiguousarray(du))
+            return peak / self.tuned[None, None, :]
+        x = self._moved(st, s, new_deviations)
         return np.abs(x).max(axis=(-1, -2)) / self.tuned[None, None, :]
+
+    @staticmethod
+    def _inv_t(st):
+        """Columns of ``A^-1`` as contiguous rows (kept in the state)."""
+        if st.get("inv_t") is None:
+            st["inv_t"] = np.ascontiguousarray(np.swapaxes(st["inv"], -1, -2))
+        return st["inv_t"]
+
+    def _slot_changes(self, st, s, new_deviations):
+        """``du`` of each candidate, draw and moved slot, shape (C, P, R); a repeated slot
+        (padding) changes nothing."""
+        p_idx = np.arange(st["z"].shape[0])[None, :, None]
+        du = self.values(new_deviations) - st["u"][p_idx, s[:, None, :]]  # (C, P, R)
+        first = np.ones_like(s, dtype=bool)
+        for k in range(1, s.shape[1]):
+            first[:, k] = ~(s[:, :k] == s[:, k : k + 1]).any(axis=1)
+        return du * first[:, None, :]
 
     def _moved(self, st, slots, new_deviations, chunk=64):
         """Responses at the anchors of every candidate move, shape (C, P, E, K, N).
@@ -437,6 +461,49 @@ class SwapEvaluator:
         x = self.response(z, deviations)
         peak = np.abs(x).max(axis=(-1, -2))
         return peak / self.tuned[None, :], z
+
+
+@numba.njit(parallel=True, cache=True)
+def _swap_peaks(inv_t, x, zz, slots, du):  # pragma: no cover - compiled
+    """``max |x'|`` over anchors and blades of every swap, shape (C, P, E).
+
+    The rank-2 branch of :meth:`SwapEvaluator._moved` (the closed-form 2 x 2 inverse),
+    one (candidate, draw, EO) per job, the moved responses never stored.
+    ``inv_t`` (P, E, K, N, N): ``inv_t[..., j, :]`` is column j of ``A^-1``; ``x``
+    (P, E, K, N) the responses; ``zz`` (P, E, K) ``-z m_b``; ``slots`` (C, 2);
+    ``du`` (C, P, 2) the changes of ``u`` there.
+    """
+    n_c = slots.shape[0]
+    n_p, n_e, n_k, n = x.shape
+    out = np.empty((n_c, n_p, n_e))
+    for job in numba.prange(n_c * n_p * n_e):
+        c = job // (n_p * n_e)
+        p = (job // n_e) % n_p
+        e = job % n_e
+        s0 = slots[c, 0]
+        s1 = slots[c, 1]
+        top = 0.0
+        for k in range(n_k):
+            col0 = inv_t[p, e, k, s0]
+            col1 = inv_t[p, e, k, s1]
+            dd0 = zz[p, e, k] * du[c, p, 0]
+            dd1 = zz[p, e, k] * du[c, p, 1]
+            rhs0 = dd0 * x[p, e, k, s0]
+            rhs1 = dd1 * x[p, e, k, s1]
+            m00 = 1.0 + dd0 * col0[s0]
+            m01 = dd0 * col1[s0]
+            m10 = dd1 * col0[s1]
+            m11 = 1.0 + dd1 * col1[s1]
+            det = m00 * m11 - m01 * m10
+            y0 = (m11 * rhs0 - m01 * rhs1) / det
+            y1 = (m00 * rhs1 - m10 * rhs0) / det
+            for j in range(n):
+                v = x[p, e, k, j] - (col0[j] * y0 + col1[j] * y1)
+                a2 = v.real * v.real + v.imag * v.imag
+                if a2 > top:
+                    top = a2
+        out[c, p, e] = np.sqrt(top)
+    return out
 
 
 class OrderBounds:
