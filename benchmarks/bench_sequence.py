@@ -2,6 +2,7 @@
 
     python benchmarks/bench_sequence.py [--convergence] [--skip-92] [--effort] [--hit-rate]
         [--quick] [--speed] [--former]
+    python benchmarks/bench_sequence.py --speed-only [--sizes 26,92,140] [--cap SECONDS]
 
 ``--former`` runs the ``--speed`` items a second time with the incremental estimates
 switched on (``patopt.sequencing.search.USE_ESTIMATES = True``; the default is the
@@ -24,9 +25,13 @@ bound screen, every kept candidate evaluated exactly), in the same process.
    (the 3 % quantile of |U| over random orders: about 3 % of orders feasible): how
    often the search at default effort finds the proven best, and the mean and largest
    gap.
-8. ``--speed``: 26, 92 and 140 blades (the perturbed default objective, mean of 20
-   draws, 3 EOs; best with every baseline and the out-of-sample validation) at default
-   effort against the targets 5 s, 30 s and 60 s.
+8. ``--speed`` (``--speed-only``: this alone): 26, 92 and 140 blades (the perturbed
+   default objective, mean of 20 draws, 3 EOs; best with every baseline and the
+   out-of-sample validation) at default effort against the targets 5 s, 30 s and 60 s,
+   end to end (wall, CPU, load, the search and the rest separately; a run is cancelled
+   after ``--cap`` seconds, default 600), beside the former 26-blade figure, and the
+   engine's cost per (order, draw) pattern: the former full engine against the AF-only
+   path on the same patterns.
 7. Out of sample (always, from 1.): the recommendation, balance-only and the random
    median re-scored on 10 fresh draw sets.
 
@@ -384,34 +389,107 @@ def _speed_case(n, seed=2026):
     return m, _blades(n, seed)
 
 
-def speed(sizes=(26, 92, 140), former=False):
-    """Best + baselines + validation at default effort, the default objective."""
+#: The former figures of the 26-blade example (main at 9b70dc7, before the AF-only
+#: scoring path and the compiled swap bounds): measured by seqspeed's step 0, one run
+#: under cProfile at load 3.7 -> 5.4, and by the previous session (issue 21 item 5).
+FORMER_26 = (
+    "former 26 blades: 89.1 s wall, 80.9 s CPU (cProfile on, load 3.7 -> 5.4; search 69.4 s, "
+    "random baseline 2.1 s, validation 9.4 s; eigh 21.3 s, peak search 30 s, bound screen "
+    "12.2 s); previous session: 176 s wall, 98 s CPU at load 7.7"
+)
+#: Seconds after which an end-to-end run is cancelled (its rate is still measured).
+SPEED_CAP = 600.0
+
+
+def _per_solve(model, n):
+    """Engine cost per (order, draw) pattern: the former full engine against the AF-only
+    path, the same 240 patterns in this process (and the two equal bit for bit)."""
+    from patopt.engine.response import amplification
+
+    d = np.random.default_rng(np.random.SeedSequence([2026, n])).uniform(-0.02, 0.02, (240, n))
+    eos = [3, 6, 13]
+    amplification(model, d[:8], eos)  # compile, tuned reference
+    full, w0, c0 = _timed(lambda: patopt.forced_response(model, d, eos).amplification)
+    fast, w1, c1 = _timed(lambda: amplification(model, d, eos))
+    print(
+        f"   {n:3d} blades, engine per pattern: former forced_response {1e3 * w0 / 240:.2f} ms "
+        f"wall ({1e3 * c0 / 240:.2f} ms CPU), amplification {1e3 * w1 / 240:.2f} ms wall "
+        f"({1e3 * c1 / 240:.2f} ms CPU), CPU ratio {c0 / c1:.2f}, load "
+        f"{os.getloadavg()[0]:.1f}; identical: {bool(np.array_equal(full, fast))}",
+        flush=True,
+    )
+    return c1 / 240
+
+
+def _phases():
+    """A progress callback that notes when each phase starts (wall clock)."""
+    marks = {"start": time.perf_counter()}
+
+    def progress(fraction, message):
+        for key, prefix in (("random", "sequence random"), ("search", "sequence best")):
+            if key not in marks and message.startswith(prefix):
+                marks[key] = time.perf_counter()
+
+    return marks, progress
+
+
+def _arg_early(name, default):
+    return sys.argv[sys.argv.index(name) + 1] if name in sys.argv else default
+
+
+def speed(sizes=(26, 92, 140), former=False, cap=SPEED_CAP):
+    """Best + baselines + validation at default effort, the default objective, end to
+    end; each run cancelled after ``cap`` seconds (then its rate is what is measured)."""
+    import threading
+
     from patopt.sequencing import search as _search
 
     targets = {26: 5.0, 92: 30.0, 140: 60.0}
     print("8. speed (default objective: mean of 20 draws, 3, 6, 13EO, limit 50 g*mm):")
+    print(f"   {FORMER_26}")
     for n in sizes:
         model, blades = _speed_case(n)
-        patopt.forced_response(model, blades.deviations, [3])  # compile
+        _per_solve(model, n)
         for use in (False, True) if former else (False,):
             _search.USE_ESTIMATES = use
             obj = objectives.Perturbed(n=20, range=0.005, seed=2026, statistic="mean")
+            marks, progress = _phases()
+            cancel = threading.Event()
+            timer = threading.Timer(cap, cancel.set)
+            timer.start()
             res, wall, cpu = _timed(
-                lambda model=model, blades=blades, obj=obj: patopt.sequence(
-                    model, blades, [3, 6, 13], objective=obj, balance_limit=50.0, seed=2026
+                lambda model=model, blades=blades, obj=obj, pr=progress, ev=cancel: (
+                    patopt.sequence(
+                        model, blades, [3, 6, 13], objective=obj, balance_limit=50.0,
+                        seed=2026, progress=pr, cancel=ev,
+                    )
                 )
-            )
+            )  # fmt: skip
+            timer.cancel()
+            t_end = marks["start"] + wall
+            search_s = marks.get("random", t_end) - marks["start"]
+            rest = t_end - marks.get("random", t_end)
+            budget = max(_search.EVALS_PER_BLADE * n, _search.MIN_SEARCH_EVALS)
+            state = "complete" if res.complete else f"CANCELLED after {cap:g} s"
             print(
                 f"   {n:3d} blades{' (estimated annealing)' if use else ''}: {wall:.1f} s wall "
                 f"({cpu:.1f} s CPU, load {os.getloadavg()[0]:.1f}; target "
-                f"{targets.get(n, float('nan')):g} s), {res.evaluations} orders evaluated "
-                f"exactly, {res.exact['estimates']} estimated, objective {searched(res):.4f}",
+                f"{targets.get(n, float('nan')):g} s), {state}: search {search_s:.1f} s, "
+                f"random baseline + validation + report {rest:.1f} s; {res.evaluations} "
+                f"orders evaluated exactly (budget {budget}), {res.exact['estimates']} "
+                f"estimated, objective {searched(res):.4f}",
                 flush=True,
             )
         _search.USE_ESTIMATES = False
 
 
-if __name__ == "__main__" and "--generalise" not in sys.argv:
+if __name__ == "__main__" and "--speed-only" in sys.argv:
+    speed(
+        tuple(int(n) for n in _arg_early("--sizes", "26,92,140").split(",")),
+        former="--former" in sys.argv,
+        cap=float(_arg_early("--cap", SPEED_CAP)),
+    )
+elif __name__ == "__main__" and "--generalise" not in sys.argv:
     example()
     if "--skip-92" not in sys.argv:
         ninety_two()

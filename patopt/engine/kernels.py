@@ -7,8 +7,16 @@ for it, which cost 5-10x more on this size of problem.
 
 from __future__ import annotations
 
-import numba
-import numpy as np
+import os
+
+# GNU OpenMP (numba's threading layer here) spins its idle threads; on a shared,
+# oversubscribed machine the spinning steals the cores the other thread needs: at load
+# 16 on 2 cores the sequencing engine took twice the wall and CPU time of PASSIVE
+# (benchmarks/bench_sequence.py --speed). A user's own setting wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
 
 
 @numba.njit(parallel=True, cache=True)
