@@ -31,12 +31,23 @@ from scipy import stats
 import objectives as _objectives
 from patopt.engine.response import amplification
 
-__all__ = ["validate", "N_SETS", "N_RANDOM_FRESH", "P_BETTER", "FRESH_STREAM", "wilson"]
+__all__ = [
+    "validate",
+    "N_SETS",
+    "N_RANDOM_FRESH",
+    "P_BETTER",
+    "FRESH_STREAM",
+    "wilson",
+    "median_interval",
+]
 
 #: Fresh draw sets (like 10 fresh seeds of the objective).
 N_SETS = 10
 #: Random balanced orders (the first of the random baseline) scored on the fresh draws.
-N_RANDOM_FRESH = 100
+#: 50, not 100: at 100 they were a quarter of the 26-blade example's engine solves (each is
+#: scored on every fresh draw); the median of the random orders' fresh figure carries its
+#: distribution-free 95 % interval over the orders (``random_median_orders_ci95``).
+N_RANDOM_FRESH = 50
 #: The recommendation must beat balance-only on the true disc with this probability.
 P_BETTER = 0.8
 #: First fresh stream of the objective's draws (the search uses 0, spares 1).
@@ -81,6 +92,20 @@ def _true_response(p, orders, delta, chunk=8192):
         af = amplification(p.model, batch[k : k + chunk], p.eos, band=p.f.band)
         out.append(np.atleast_2d(af).reshape(-1, len(p.eos)))
     return np.concatenate(out).reshape(n_o, r, len(p.eos))
+
+
+def median_interval(x, level=0.95) -> list:
+    """Distribution-free interval of the population median from the sample ``x``
+    (order statistics ``k`` and ``n + 1 - k`` with ``k`` the binomial(n, 1/2) quantile),
+    as ``[low, high]``; the sample's range below 6 values."""
+    x = np.sort(np.asarray(x, dtype=float))
+    n = len(x)
+    if n == 0:
+        return [math.nan, math.nan]
+    k = int(stats.binom.ppf((1.0 - level) / 2.0, n, 0.5))  # 0-based: x[k - 1] ... x[n - k]
+    if k < 1:
+        return [float(x[0]), float(x[-1])]
+    return [float(x[k - 1]), float(x[n - k])]
 
 
 def _probability(a, b) -> dict:
@@ -143,6 +168,9 @@ def validate(p, recommended, balance_only, random_orders, objective, seed, n_bla
         "recommended": _mean_ci(rec),
         "balance_only": _mean_ci(bal),
         "random_median": _mean_ci(med) if has_random else None,
+        "random_median_orders_ci95": (
+            median_interval(stat[2:].mean(axis=1)) if has_random else None
+        ),
         "gain_vs_balance_only": _mean_ci((bal - rec) / bal),
         "percentile": _mean_ci(pct) if pct else None,
         "percentile_sets": pct,
