@@ -3,6 +3,7 @@
     python benchmarks/bench_sequence.py [--convergence] [--skip-92] [--effort] [--hit-rate]
         [--quick] [--speed] [--former]
     python benchmarks/bench_sequence.py --speed-only [--sizes 26,92,140] [--cap SECONDS]
+        [--former-scoring]
 
 ``--former`` runs the ``--speed`` items a second time with the incremental estimates
 switched on (``patopt.sequencing.search.USE_ESTIMATES = True``; the default is the
@@ -31,7 +32,8 @@ bound screen, every kept candidate evaluated exactly), in the same process.
    end to end (wall, CPU, load, the search and the rest separately; a run is cancelled
    after ``--cap`` seconds, default 600), beside the former 26-blade figure, and the
    engine's cost per (order, draw) pattern: the former full engine against the AF-only
-   path on the same patterns.
+   path on the same patterns. ``--former-scoring`` first runs each size with the former
+   scoring path patched in (:class:`_FormerScoring`), in the same process.
 7. Out of sample (always, from 1.): the recommendation, balance-only and the random
    median re-scored on 10 fresh draw sets.
 
@@ -40,6 +42,7 @@ Times are wall-clock on a shared machine (the CPU time is printed too).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import sys
@@ -437,7 +440,39 @@ def _arg_early(name, default):
     return sys.argv[sys.argv.index(name) + 1] if name in sys.argv else default
 
 
-def speed(sizes=(26, 92, 140), former=False, cap=SPEED_CAP):
+class _FormerScoring:
+    """The scoring path before this round, patched in (same process, same load): the
+    full engine for every objective value and validation, the numpy Woodbury bounds,
+    100 random orders re-scored out of sample. (Not undone: OMP_WAIT_POLICY, read when
+    OpenMP starts.)"""
+
+    def __enter__(self):
+        from patopt.sequencing import incremental, search, validation
+
+        def full(model, d, eos, band=None):
+            return patopt.forced_response(model, d, eos, band=band).amplification
+
+        def bounds(ev, st, slots, new):
+            x = ev._moved(st, np.atleast_2d(slots), new)
+            return np.abs(x).max(axis=(-1, -2)) / ev.tuned[None, None, :]
+
+        self.saved = [
+            (search, "amplification", search.amplification),
+            (validation, "amplification", validation.amplification),
+            (validation, "N_RANDOM_FRESH", validation.N_RANDOM_FRESH),
+            (incremental.SwapEvaluator, "bounds", incremental.SwapEvaluator.bounds),
+        ]
+        search.amplification = validation.amplification = full
+        validation.N_RANDOM_FRESH = 100
+        incremental.SwapEvaluator.bounds = bounds
+        return self
+
+    def __exit__(self, *exc):
+        for owner, name, value in self.saved:
+            setattr(owner, name, value)
+
+
+def speed(sizes=(26, 92, 140), former=False, cap=SPEED_CAP, former_scoring=False):
     """Best + baselines + validation at default effort, the default objective, end to
     end; each run cancelled after ``cap`` seconds (then its rate is what is measured)."""
     import threading
@@ -450,21 +485,24 @@ def speed(sizes=(26, 92, 140), former=False, cap=SPEED_CAP):
     for n in sizes:
         model, blades = _speed_case(n)
         _per_solve(model, n)
-        for use in (False, True) if former else (False,):
+        variants = [(False, False)] + [(True, False)] * former + [(False, True)] * former_scoring
+        for use, old in variants[::-1]:
             _search.USE_ESTIMATES = use
+            scoring = _FormerScoring() if old else contextlib.nullcontext()
             obj = objectives.Perturbed(n=20, range=0.005, seed=2026, statistic="mean")
             marks, progress = _phases()
             cancel = threading.Event()
             timer = threading.Timer(cap, cancel.set)
             timer.start()
-            res, wall, cpu = _timed(
-                lambda model=model, blades=blades, obj=obj, pr=progress, ev=cancel: (
-                    patopt.sequence(
-                        model, blades, [3, 6, 13], objective=obj, balance_limit=50.0,
-                        seed=2026, progress=pr, cancel=ev,
+            with scoring:
+                res, wall, cpu = _timed(
+                    lambda model=model, blades=blades, obj=obj, pr=progress, ev=cancel: (
+                        patopt.sequence(
+                            model, blades, [3, 6, 13], objective=obj, balance_limit=50.0,
+                            seed=2026, progress=pr, cancel=ev,
+                        )
                     )
-                )
-            )  # fmt: skip
+                )  # fmt: skip
             timer.cancel()
             t_end = marks["start"] + wall
             search_s = marks.get("random", t_end) - marks["start"]
@@ -472,12 +510,14 @@ def speed(sizes=(26, 92, 140), former=False, cap=SPEED_CAP):
             budget = max(_search.EVALS_PER_BLADE * n, _search.MIN_SEARCH_EVALS)
             state = "complete" if res.complete else f"CANCELLED after {cap:g} s"
             print(
-                f"   {n:3d} blades{' (estimated annealing)' if use else ''}: {wall:.1f} s wall "
+                f"   {n:3d} blades{' (estimated annealing)' if use else ''}"
+                f"{' (FORMER scoring path)' if old else ''}: {wall:.1f} s wall "
                 f"({cpu:.1f} s CPU, load {os.getloadavg()[0]:.1f}; target "
                 f"{targets.get(n, float('nan')):g} s), {state}: search {search_s:.1f} s, "
                 f"random baseline + validation + report {rest:.1f} s; {res.evaluations} "
                 f"orders evaluated exactly (budget {budget}), {res.exact['estimates']} "
-                f"estimated, objective {searched(res):.4f}",
+                f"estimated, objective {searched(res):.4f}, recommended {res.objective:.6f} "
+                f"({res.recommended})",
                 flush=True,
             )
         _search.USE_ESTIMATES = False
@@ -488,6 +528,7 @@ if __name__ == "__main__" and "--speed-only" in sys.argv:
         tuple(int(n) for n in _arg_early("--sizes", "26,92,140").split(",")),
         former="--former" in sys.argv,
         cap=float(_arg_early("--cap", SPEED_CAP)),
+        former_scoring="--former-scoring" in sys.argv,
     )
 elif __name__ == "__main__" and "--generalise" not in sys.argv:
     example()
