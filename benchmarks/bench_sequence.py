@@ -377,6 +377,9 @@ def hit_rate(sizes=(9, 10, 11, 12), n_sets=5, n_seeds=5, first_set=0):
 
 
 def _speed_case(n, seed=2026):
+    if n == "26u":  # the fan with a blade set nobody tuned on (make_sequence_blades seed 77)
+        cfg = load_config(ROOT / "configs" / "sequence_example.toml")
+        return cfg.model, _blades(26, 77)
     if n == 26:
         cfg = load_config(ROOT / "configs" / "sequence_example.toml")
         return cfg.model, read_blades(ROOT / "configs" / "sequence_blades.csv", 26)
@@ -484,7 +487,7 @@ def speed(sizes=(26, 92, 140), former=False, cap=SPEED_CAP, former_scoring=False
     print(f"   {FORMER_26}")
     for n in sizes:
         model, blades = _speed_case(n)
-        _per_solve(model, n)
+        _per_solve(model, model.n_blades)
         variants = [(False, False)] + [(True, False)] * former + [(False, True)] * former_scoring
         for use, old in variants[::-1]:
             _search.USE_ESTIMATES = use
@@ -507,13 +510,14 @@ def speed(sizes=(26, 92, 140), former=False, cap=SPEED_CAP, former_scoring=False
             t_end = marks["start"] + wall
             search_s = marks.get("random", t_end) - marks["start"]
             rest = t_end - marks.get("random", t_end)
-            budget = max(_search.EVALS_PER_BLADE * n, _search.MIN_SEARCH_EVALS)
+            budget = max(_search.EVALS_PER_BLADE * model.n_blades, _search.MIN_SEARCH_EVALS)
             state = "complete" if res.complete else f"CANCELLED after {cap:g} s"
             print(
-                f"   {n:3d} blades{' (estimated annealing)' if use else ''}"
+                f"   {n!s:>3} blades{' (estimated annealing)' if use else ''}"
                 f"{' (FORMER scoring path)' if old else ''}: {wall:.1f} s wall "
                 f"({cpu:.1f} s CPU, load {os.getloadavg()[0]:.1f}; target "
-                f"{targets.get(n, float('nan')):g} s), {state}: search {search_s:.1f} s, "
+                f"{targets.get(model.n_blades, float('nan')):g} s), {state}: search "
+                f"{search_s:.1f} s, "
                 f"random baseline + validation + report {rest:.1f} s; {res.evaluations} "
                 f"orders evaluated exactly (budget {budget}), {res.exact['estimates']} "
                 f"estimated, objective {searched(res):.4f}, recommended {res.objective:.6f} "
@@ -525,7 +529,9 @@ def speed(sizes=(26, 92, 140), former=False, cap=SPEED_CAP, former_scoring=False
 
 if __name__ == "__main__" and "--speed-only" in sys.argv:
     speed(
-        tuple(int(n) for n in _arg_early("--sizes", "26,92,140").split(",")),
+        tuple(
+            n if n.endswith("u") else int(n) for n in _arg_early("--sizes", "26,92,140").split(",")
+        ),
         former="--former" in sys.argv,
         cap=float(_arg_early("--cap", SPEED_CAP)),
         former_scoring="--former-scoring" in sys.argv,
