@@ -62,9 +62,11 @@ NEWTON_TOL = 1e-2
 #: sample of any row of the same pattern and EO is not refined. Newton raises a row's
 #: ``|x|^2`` above its best sample by a few per cent (samples every quarter half-power
 #: width around every pole); the per-row seeds already assume less than 1 / (1 - 0.3).
-#: Over 60,000 fan, lumped and cyclic patterns the AF was bit-identical to
-#: :func:`forced_response`'s while about a fifth of the rows were refined
-#: (``tests/test_engine_amplification.py``).
+#: On 22,000 patterns (62,000 pattern-EO values; the fan, lumped discs of 33 and 40
+#: blades, a 3-DOF cyclic sector, a family model; deviations +-0.5 to +-5 %) the AF was
+#: bit-identical to :func:`forced_response`'s, with a third (fan) to a fifth (92-blade
+#: lumped disc) of the rows refined (``tests/test_engine_amplification.py`` checks a
+#: subset).
 ROW_MARGIN = 0.5
 #: Patterns per chunk: bounds the memory of the modal-sum arrays (about 50 MB for a
 #: 26-blade lumped disc and 3 EOs); larger chunks amortise fixed costs.
