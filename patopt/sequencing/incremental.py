@@ -399,12 +399,10 @@ class SwapEvaluator:
         du = u_new[:, s] - st["u"][:, s]  # (P, R)
         z, inv = st["z"], st["inv"]
         dd = -z[..., None] * self.mbb * du[:, None, None, :]  # (P, E, K, R)
-        bs = inv[..., :, s]  # (P, E, K, N, R)
         rows = inv[..., s, :]  # (P, E, K, R, N)
         m = np.eye(len(s)) + dd[..., :, None] * inv[..., s, :][..., :, s]
         corr = np.linalg.solve(m, dd[..., :, None] * rows)  # (P, E, K, R, N)
-        inv = inv - bs @ corr
-        x = (inv @ self.force.T[None, :, None, :, None])[..., 0]
+        inv, x = _low_rank_update(inv, s, corr, np.ascontiguousarray(self.force.T))
         out = {"z": z, "inv": inv, "x": x, "u": u_new, "af": None}
         if "h1" in st:  # the same anchors: the same derivative columns
             out.update(h1=True, fh1=st["fh1"], fh2=st["fh2"])
@@ -461,6 +459,35 @@ class SwapEvaluator:
         x = self.response(z, deviations)
         peak = np.abs(x).max(axis=(-1, -2))
         return peak / self.tuned[None, :], z
+
+
+@numba.njit(parallel=True, cache=True)
+def _low_rank_update(inv, slots, corr, force_t):  # pragma: no cover - compiled
+    """``inv - inv[..., :, slots] @ corr`` and its responses to the forces, in one pass.
+
+    ``inv`` (P, E, K, N, N), ``slots`` (R,), ``corr`` (P, E, K, R, N), ``force_t`` (E, N).
+    Returns the updated inverses and ``x = inv' @ force_e``, shape (P, E, K, N): the
+    rank-R Woodbury update of :meth:`SwapEvaluator.update` without the (P, E, K, N, N)
+    temporaries (at 92 blades they cost most of its time).
+    """
+    n_p, n_e, n_k, n, _ = inv.shape
+    r = len(slots)
+    out = np.empty_like(inv)
+    x = np.empty((n_p, n_e, n_k, n), inv.dtype)
+    for job in numba.prange(n_p * n_e * n_k):
+        p = job // (n_e * n_k)
+        e = (job // n_k) % n_e
+        k = job % n_k
+        for i in range(n):
+            acc = 0j
+            for j in range(n):
+                v = inv[p, e, k, i, j]
+                for q in range(r):
+                    v -= inv[p, e, k, i, slots[q]] * corr[p, e, k, q, j]
+                out[p, e, k, i, j] = v
+                acc += v * force_t[e, j]
+            x[p, e, k, i] = acc
+    return out, x
 
 
 @numba.njit(parallel=True, cache=True)
