@@ -179,8 +179,9 @@ class SwapEvaluator:
 
     def _at(self, z, d, af=None):
         u = self.values(d)
-        inv = np.linalg.inv(self.matrix(z, u[:, None, None, :]))
-        x = inv @ self.force.T[None, :, None, :, None]
+        with _single_threaded_blas():  # threaded OpenBLAS: 10 x slower on these sizes
+            inv = np.linalg.inv(self.matrix(z, u[:, None, None, :]))
+            x = inv @ self.force.T[None, :, None, :, None]
         return {"z": z, "inv": inv, "x": x[..., 0], "u": u, "af": af}
 
     def bounds(self, st, slots, new_deviations):
@@ -401,7 +402,8 @@ class SwapEvaluator:
         dd = -z[..., None] * self.mbb * du[:, None, None, :]  # (P, E, K, R)
         rows = inv[..., s, :]  # (P, E, K, R, N)
         m = np.eye(len(s)) + dd[..., :, None] * inv[..., s, :][..., :, s]
-        corr = np.linalg.solve(m, dd[..., :, None] * rows)  # (P, E, K, R, N)
+        with _single_threaded_blas():
+            corr = np.linalg.solve(m, dd[..., :, None] * rows)  # (P, E, K, R, N)
         inv, x = _low_rank_update(inv, s, corr, np.ascontiguousarray(self.force.T))
         out = {"z": z, "inv": inv, "x": x, "u": u_new, "af": None}
         if "h1" in st:  # the same anchors: the same derivative columns
