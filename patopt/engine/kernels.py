@@ -257,7 +257,7 @@ def refine_peaks(
     return peak2, peak_s
 
 
-@numba.njit(parallel=True, cache=True)
+@numba.njit(cache=True)
 def row_best(sampled):  # pragma: no cover - compiled
     """Largest sampled ``|x|^2`` of every row, shape (B, R), float32 (NaN: a non-finite
     sample in the row).
@@ -269,7 +269,9 @@ def row_best(sampled):  # pragma: no cover - compiled
     """
     n_b, n_r, p_n = sampled.shape
     out = np.empty((n_b, n_r), np.float32)
-    for job in numba.prange(n_b * n_r):
+    # serial: a few microseconds per pattern, less than a parallel launch costs on a
+    # loaded machine (4 ms per call at load 21, profiled)
+    for job in range(n_b * n_r):
         b = job // n_r
         r = job % n_r
         best = np.float32(0.0)
