@@ -275,19 +275,20 @@ def _err_cell(r: dict, key: int) -> str:
     )
 
 
-def mesh_table(grids, bricks: bool = False, n_reference: int = 0) -> None:
+def mesh_table(grids, bricks: bool = False, n_reference: int = 0, shape_loads=None) -> None:
     """The mesh path on plate sectors of several meshes (see the module docstring); with
-    ``n_reference`` the AF error against the sparse reference too (:func:`af_errors`)."""
+    ``n_reference`` the AF error against the sparse reference too (:func:`af_errors`);
+    ``shape_loads`` overrides the model's default (``0``: the previous round's basis)."""
     import scipy.sparse.linalg
 
     from patopt.models.mesh import MeshSectorModel, annular_sector_mesh
     from patopt.testing import sparse_disc
 
     print(
-        "| bricks | sector DOFs | disc DOFs | build | per pattern x EO |"
-        " 12 lowest f, max / mean error | AF error +-5 % | AF error +-20 % |"
+        "| bricks | sector DOFs | disc DOFs | reduced DOFs | build | per pattern x EO (CPU,"
+        " load) | 12 lowest f, max / mean error | AF error +-5 % | AF error +-20 % |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     for grid in grids:
         nr, nc = (int(v) for v in grid.split("x"))
         t, c = time.perf_counter(), time.process_time()
@@ -308,14 +309,17 @@ def mesh_table(grids, bricks: bool = False, n_reference: int = 0) -> None:
             loss_factor=0.003,
             mistuning="stiffness",
             families=[0, 1],
+            shape_loads=shape_loads,
         )
         t_build, c_build = time.perf_counter() - t, time.process_time() - c
         rng = np.random.default_rng(np.random.SeedSequence(22))
         d = rng.uniform(-0.05, 0.05, (16, 24))
         patopt.forced_response(model, d[:2], [2, 3, 5])
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         patopt.forced_response(model, d, [2, 3, 5])
         per = (time.perf_counter() - t) / (len(d) * 3)
+        per_cpu = (time.process_time() - c) / (len(d) * 3)
+        load = os.getloadavg()[0]
         k, m, _ = sparse_disc(model, d[0])
         low = model.family_table()[:, 0].min()
         lam = scipy.sparse.linalg.eigsh(k, 16, m, sigma=(0.9 * low) ** 2, return_eigenvectors=False)
@@ -328,9 +332,10 @@ def mesh_table(grids, bricks: bool = False, n_reference: int = 0) -> None:
             r = af_errors(model, n_reference, 24, [2, 3, 5], seed=22)
             cells = [_err_cell(r, 5), _err_cell(r, 20)]
         print(
-            f"| {grid} | {model.sector.n_full:,} | {k.shape[0]:,} | {t_build:.1f} s "
-            f"({c_build:.1f} s CPU, load {os.getloadavg()[0]:.1f}) | "
-            f"{1e3 * per:.2f} ms | {err.max():.1e} / {err.mean():.1e} | {cells[0]} | "
+            f"| {grid} | {model.sector.n_full:,} | {k.shape[0]:,} | {model.n_reduced} | "
+            f"{t_build:.1f} s ({c_build:.1f} s CPU, load {os.getloadavg()[0]:.1f}) | "
+            f"{1e3 * per:.2f} ms ({1e3 * per_cpu:.2f} ms, {load:.1f}) | "
+            f"{err.max():.1e} / {err.mean():.1e} | {cells[0]} | "
             f"{cells[1]} |",
             flush=True,
         )
@@ -346,6 +351,11 @@ def main(argv=None):
     ap.add_argument("--mesh", help="mesh-path plate sectors, radial x circ bricks: 8x2,12x3")
     ap.add_argument(
         "--bricks", action="store_true", help="--mesh with 20-node bricks (default 10-node tets)"
+    )
+    ap.add_argument(
+        "--shape-loads",
+        type=int,
+        help="--mesh: CMM shape_loads (default the model's: 8 for stiffness; 0 = before)",
     )
     ap.add_argument(
         "--mesh-reference", action="store_true", help="--mesh: AF errors against the reference"
@@ -364,7 +374,10 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.mesh:
         mesh_table(
-            args.mesh.split(","), args.bricks, args.n_reference if args.mesh_reference else 0
+            args.mesh.split(","),
+            args.bricks,
+            args.n_reference if args.mesh_reference else 0,
+            args.shape_loads,
         )
         return
     if args.one_size:

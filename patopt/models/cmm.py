@@ -7,9 +7,11 @@ The per-pattern cost does not depend on the mesh. Built once, from the sparse se
    Lanczos, families tracked across NDs by MAC (any mode interleaved below the highest
    kept one at an ND is kept too, so no resonance inside the band is left out);
 2. the static residual correction: per ND, ``(K(n) - sigma M(n))^-1 l`` minus its
-   kept-mode part for the engine-order force ``l`` and for the mistuning loads of the
-   cantilevered blade's own modes (``Mb psi`` or ``Kb psi``, ``load_modes`` of them),
-   then Rayleigh-Ritz in that span;
+   kept-mode part for the engine-order force ``l``, for the mistuning loads of the
+   cantilevered blade's own modes (``Mb psi`` or ``Kb psi``, ``load_modes`` of them)
+   and for the mistuning loads ``Bm y`` of the dominant blade shapes ``y`` of the kept
+   modes over all NDs (``shape_loads`` of them: the first-order change of the kept
+   modes under blade mistuning), then Rayleigh-Ritz in that span;
 3. the blade mistuning projected once onto a blade component basis: the cantilevered
    blade motion of every reduced basis vector, ``Bm``-orthonormalised and compressed
    (``Bm`` the blade's mass or stiffness matrix); blade j's mistuning ``v_j Bm`` is then
@@ -47,6 +49,15 @@ __all__ = ["CMMModel"]
 
 #: Relative Bm-energy below which a direction of the blade component basis is dropped.
 BLADE_TOL = 1e-13
+#: Default ``shape_loads`` by mistuning kind: the dominant blade shapes of the kept tuned
+#: modes whose mistuning loads ``Bm y`` get static residuals at every ND. Stiffness
+#: mistuning of a solid blade needs them (set by experiment, benchmarks/bench_fe.py
+#: ``--levers``: on the 720-DOF tetrahedral plate at +-20 % the worst AF error falls
+#: from 1.7e-2 with the cantilevered-mode loads alone to below 1e-3 with 8); mass
+#: mistuning does not (the beam and grillage sectors meet the targets without them).
+SHAPE_LOADS = {"mass": 0, "stiffness": 8}
+#: Relative Bm-energy below which a kept-mode blade shape gives no load (rank).
+SHAPE_TOL = 1e-10
 
 
 def _wave_rows(rows: np.ndarray, nd: int, n_blades: int) -> np.ndarray:
@@ -142,8 +153,20 @@ class CMMModel(ReducedOperators):
     residual : bool
         Static residual correction (default True).
     load_modes : int, optional
-        Cantilevered blade modes whose mistuning loads get residual vectors (default
-        0 for mass, 1 for stiffness mistuning).
+        Cantilevered blade modes whose mistuning loads ``Bm psi`` get residual vectors
+        (default 0 for mass, 1 for stiffness mistuning).
+    shape_loads : int, optional
+        Blade shapes of the kept tuned modes whose mistuning loads get residual vectors
+        at every ND (default :data:`SHAPE_LOADS`: 0 for mass, 8 for stiffness
+        mistuning). The shapes are the blade motion (``Bm``'s support, full sector) of
+        every kept mode at every ND, real and imaginary parts; the ``shape_loads``
+        directions of most ``Bm``-energy among them (eigenvectors of their ``Bm`` Gram
+        matrix) give loads ``Bm y``, folded onto each ND. A kept mode's first-order
+        change under blade mistuning is the static response to exactly such loads (at
+        every ND: a mistuning pattern couples all of them), whereas the cantilevered
+        blade's modes (``load_modes``) have no motion at the blade root and the cyclic
+        faces, where a solid blade's modes do. Each adds one Ritz vector per ND
+        (``N`` reduced DOFs).
     accurate_range : float
         Largest ``|deviation|`` treated as accurate (warned beyond).
     boundary_frame : {"cylindrical", "cartesian"}
@@ -178,6 +201,7 @@ class CMMModel(ReducedOperators):
     shift: float = 0.0
     residual: bool = True
     load_modes: int | None = None
+    shape_loads: int | None = None
     accurate_range: float = ACCURATE_RANGE
     boundary_frame: str = "cylindrical"
     deviation_modes: int = 1
@@ -210,6 +234,8 @@ class CMMModel(ReducedOperators):
         s(self, "shift", shift)
         loads = LOAD_SHAPES[self.mistuning] if self.load_modes is None else self.load_modes
         s(self, "load_modes", check_int("load_modes", loads, minimum=0))
+        shapes = SHAPE_LOADS[self.mistuning] if self.shape_loads is None else self.shape_loads
+        s(self, "shape_loads", check_int("shape_loads", shapes, minimum=0))
         s(self, "deviation_modes", check_int("deviation_modes", self.deviation_modes, minimum=1))
         families, target = self._families(sector.n_dofs)
         s(self, "families", np.array(families))
@@ -285,20 +311,44 @@ class CMMModel(ReducedOperators):
         """Per ND: Ritz vectors (n, q) and values (q,) of the kept modes + residuals."""
         nf = max(families) + 1
         lam_t, vec_t = sector.tuned_families(nf, self.shift)
-        solved = sector.solved_modes(nf, self.shift)
-        loads = self._loads(sector, dofs, bm) if self.residual else None
-        out = []
-        for nd, (lam, vec) in enumerate(solved):
+        kept = []
+        for nd, (lam, vec) in enumerate(sector.solved_modes(nf, self.shift)):
             top = lam_t[nd, families].max() * (1 + 1e-9)
             y = np.column_stack([vec_t[nd][:, families], vec[:, lam <= top]])
             k, m = sector.at(nd)
-            x, theta = _ritz(k, m, y)  # the kept modes, M-orthonormal, deduplicated
-            if loads is not None:
-                full = sector.solve(nd, loads, self.shift)
-                r = full - x @ ((x.conj().T @ loads) / (theta - self.shift)[:, None])
-                x, theta = _ritz(k, m, np.column_stack([x, r]))
-            out.append((x, theta))
+            kept.append(_ritz(k, m, y))  # the kept modes, M-orthonormal, deduplicated
+        if not self.residual:
+            return kept, np.sqrt(lam_t[:, target])
+        loads = self._loads(sector, dofs, bm)
+        shapes = self._shape_loads(sector, kept, bm)
+        out = []
+        for nd, (x, theta) in enumerate(kept):
+            k, m = sector.at(nd)
+            lnd = loads
+            if shapes is not None:
+                lnd = np.column_stack([loads, sector.transform(nd).conj().T @ shapes])
+            full = sector.solve(nd, lnd, self.shift)
+            r = full - x @ ((x.conj().T @ lnd) / (theta - self.shift)[:, None])
+            out.append(_ritz(k, m, np.column_stack([x, r])))
         return out, np.sqrt(lam_t[:, target])
+
+    def _shape_loads(self, sector: SparseSector, kept, bm):
+        """The mistuning loads ``Bm y`` (n_full, p) of the ``shape_loads`` dominant blade
+        shapes ``y`` of the kept modes (see the class docstring), or None."""
+        if not self.shape_loads:
+            return None
+        support = np.flatnonzero(np.asarray(abs(bm).sum(axis=0)).ravel() > 0)
+        bs = scipy.sparse.csr_array(bm[support][:, support])
+        parts = []
+        for nd, (x, _) in enumerate(kept):
+            f = (sector.transform(nd) @ x)[support]
+            parts += [f.real, f.imag] if np.iscomplexobj(f) else [f]
+        s_mat = np.column_stack(parts)
+        gram = s_mat.T @ (bs @ s_mat)
+        e, u = np.linalg.eigh((gram + gram.T) / 2)
+        keep = np.flatnonzero(e > SHAPE_TOL * e.max())[::-1][: self.shape_loads]
+        y = s_mat @ (u[:, keep] / np.sqrt(e[keep]))
+        return bm[:, support] @ y
 
     def _blade_basis(self, full, bs) -> np.ndarray:
         """The blade component basis B (s, r), ``B^T Bs B = I``, spanning the blade

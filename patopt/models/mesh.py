@@ -545,8 +545,21 @@ class MeshSectorModel(CMMModel):
         The blade response node (default the force node), same direction.
     element_order : {1, 2}, optional
         Linear or quadratic tetrahedra or bricks (default: from the file).
-    loss_factor, mistuning, families, target, shift, residual, load_modes, accurate_range
+    loss_factor, mistuning, families, target, shift, residual, accurate_range
         As :class:`~patopt.models.cmm.CMMModel`.
+    load_modes, shape_loads : int, optional
+        Residual vectors of the blade's mistuning loads, as
+        :class:`~patopt.models.cmm.CMMModel`: cantilevered blade modes (default 1 for
+        stiffness mistuning) and blade shapes of the kept tuned modes (default 8 for
+        stiffness mistuning, 0 for mass). A solid blade under stiffness mistuning needs
+        the shape loads beyond about +-5 %: on the 720-DOF plate of
+        ``tests/test_fe_mesh.py`` at +-20 % the AF error against the sparse reference
+        is 1.7e-2 with ``shape_loads = 0`` and 1.3e-3 with the default
+        (docs/guides/fe-user.md, "Accuracy").
+    deviation_modes : int
+        Cantilevered blade modes whose frequency deviations may be given one by one
+        (default 1: every blade mode of blade j shifts by ``d[j]``); with ``m > 1``
+        deviations of shape ``(B, N, m)`` (see :class:`~patopt.models.cmm.CMMModel`).
     """
 
     mesh: object
