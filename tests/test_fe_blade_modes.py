@@ -4,6 +4,8 @@ applies the same physical mistuning mode by mode."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -141,3 +143,36 @@ def test_evaluate_reads_mode_deviations_blade_by_blade(tmp_path):
         np.testing.assert_allclose([row["amplification"][k] for k in ("1", "3")], want, rtol=1e-10)
     csv.write_text(",".join(["0.01"] * 12) + "\n")
     assert main(["evaluate", str(tmp_path / "c.toml"), "--deviations", str(csv)]) == 2
+
+
+def test_run_and_mc_apply_each_blade_value_to_every_blade_mode(tmp_path):
+    """``patopt run`` and ``patopt mc`` on a ``deviation_modes = 2`` model: patterns and
+    random draws are one value per blade, applied to every blade mode alike (the
+    ``(B, N)`` meaning), so they give the ``deviation_modes = 1`` model's numbers."""
+    import shutil
+    from pathlib import Path
+
+    from patopt.cli import main
+
+    root = Path(__file__).resolve().parents[1]
+    shutil.copytree(root / "configs" / "sectors", tmp_path / "sectors")
+    text = (root / "configs" / "fe_cmm.toml").read_text()
+    extra = (
+        '\n[pattern]\nfamily = "pseudo_linear"\n[pattern.search]\namplitude = [0.005, 0.1]\n'
+        'levels = [2, 6]\n[objective]\nkind = "nominal"\n[search]\nsampler = "tpe"\n'
+        "n_trials = 2\nseed = 1\n[mc]\nn_samples = 10\nseed = 3\nranges = [0.05]\n"
+    )
+    out = {}
+    for m in (1, 2):
+        cfg = tmp_path / f"c{m}.toml"
+        cfg.write_text(
+            text.replace("families = [0, 1]", f"deviation_modes = {m}\nfamilies = [0, 1]") + extra
+        )
+        assert main(["run", str(cfg), "--output", str(tmp_path / f"run{m}")]) == 0
+        assert main(["mc", str(cfg), "--output", str(tmp_path / f"mc{m}")]) == 0
+        best = json.loads((tmp_path / f"run{m}" / "best.json").read_text())
+        samples = np.genfromtxt(tmp_path / f"mc{m}" / "samples.csv", delimiter=",", names=True)
+        out[m] = (best["objective"], best["deviations"], samples["max"])
+    assert out[2][0] == pytest.approx(out[1][0], rel=1e-9)
+    np.testing.assert_allclose(out[2][1], out[1][1], rtol=0, atol=0)
+    np.testing.assert_allclose(out[2][2], out[1][2], rtol=1e-9)

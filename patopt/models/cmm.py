@@ -157,7 +157,7 @@ class CMMModel(ReducedOperators):
         (default 0 for mass, 1 for stiffness mistuning).
     shape_loads : int, optional
         Blade shapes of the kept tuned modes whose mistuning loads get residual vectors
-        at every ND (default :data:`SHAPE_LOADS`: 0 for mass, 8 for stiffness
+        at every ND (default ``SHAPE_LOADS``: 0 for mass, 8 for stiffness
         mistuning). The shapes are the blade motion (``Bm``'s support, full sector) of
         every kept mode at every ND, real and imaginary parts; the ``shape_loads``
         directions of most ``Bm``-energy among them (eigenvectors of their ``Bm`` Gram

@@ -46,6 +46,10 @@ __all__ = ["MeshArrays", "MeshSector", "MeshSectorModel", "annular_sector_mesh",
 
 #: Relative distance (to the mesh size) within which two boundary nodes coincide.
 MATCH_TOL = 1e-6
+#: Default ``accurate_range`` of :class:`MeshSectorModel`, ``|deviation|``: solid blades
+#: under stiffness mistuning were measured to +-20 % (worst AF error 2.5e-3 over eight
+#: plate sectors against the sparse reference, docs/guides/fe-user.md), not beyond.
+SOLID_ACCURATE_RANGE = 0.20
 _AXES = {"x": 0, "y": 1, "z": 2}
 
 
@@ -545,8 +549,11 @@ class MeshSectorModel(CMMModel):
         The blade response node (default the force node), same direction.
     element_order : {1, 2}, optional
         Linear or quadratic tetrahedra or bricks (default: from the file).
-    loss_factor, mistuning, families, target, shift, residual, accurate_range
+    loss_factor, mistuning, families, target, shift, residual
         As :class:`~patopt.models.cmm.CMMModel`.
+    accurate_range : float
+        Largest ``|deviation|`` treated as accurate, warned beyond (default
+        ``SOLID_ACCURATE_RANGE``, 0.20: the range measured on solid blades).
     load_modes, shape_loads : int, optional
         Residual vectors of the blade's mistuning loads, as
         :class:`~patopt.models.cmm.CMMModel`: cantilevered blade modes (default 1 for
@@ -575,6 +582,7 @@ class MeshSectorModel(CMMModel):
     force_direction: str = "z"
     response_point: object = None
     element_order: int | None = None
+    accurate_range: float = SOLID_ACCURATE_RANGE
     sector_stiffness: object = None
     sector_mass: object = None
     low_dofs: object = None
