@@ -181,7 +181,9 @@ class CMMModel(ReducedOperators):
         by ``d[b, j]``. Blade j's mistuning is then ``v_j,m Bm + sum_{k<m} (v_j,k -
         v_j,m) p_k p_k^T`` with ``p_k = Mbb psi_k`` (mass) or ``sqrt(lambda_k) Mbb
         psi_k`` (stiffness; ``psi_k``, ``lambda_k`` the cantilevered blade's modes,
-        ``psi^T Mbb psi = I``), exact for the blade's own matrix ``Bm``.
+        ``psi^T Mbb psi = I``), exact for the blade's own matrix ``Bm``. The search,
+        Monte Carlo and study commands give one value per blade (every mode alike);
+        only ``patopt evaluate --deviations`` reads ``N x m`` values per pattern.
     """
 
     n_blades: int
