@@ -51,9 +51,9 @@ __all__ = ["CMMModel"]
 BLADE_TOL = 1e-13
 #: Default ``shape_loads`` by mistuning kind: the dominant blade shapes of the kept tuned
 #: modes whose mistuning loads ``Bm y`` get static residuals at every ND. Stiffness
-#: mistuning of a solid blade needs them (set by experiment, benchmarks/bench_fe.py
-#: ``--levers``: on the 720-DOF tetrahedral plate at +-20 % the worst AF error falls
-#: from 1.7e-2 with the cantilevered-mode loads alone to below 1e-3 with 8); mass
+#: mistuning of a solid blade needs them (set by experiment,
+#: benchmarks/bench_fe_levers.py: on the 720-DOF tetrahedral plate at +-20 % the worst AF
+#: error falls from 1.7e-2 with the cantilevered-mode load alone to 1.3e-3 with 8); mass
 #: mistuning does not (the beam and grillage sectors meet the targets without them).
 SHAPE_LOADS = {"mass": 0, "stiffness": 8}
 #: Relative Bm-energy below which a kept-mode blade shape gives no load (rank).

@@ -47,7 +47,7 @@ __all__ = ["MeshArrays", "MeshSector", "MeshSectorModel", "annular_sector_mesh",
 #: Relative distance (to the mesh size) within which two boundary nodes coincide.
 MATCH_TOL = 1e-6
 #: Default ``accurate_range`` of :class:`MeshSectorModel`, ``|deviation|``: solid blades
-#: under stiffness mistuning were measured to +-20 % (worst AF error 2.5e-3 over eight
+#: under stiffness mistuning were measured to +-20 % (worst AF error 2.5e-3 over nine
 #: plate sectors against the sparse reference, docs/guides/fe-user.md), not beyond.
 SOLID_ACCURATE_RANGE = 0.20
 _AXES = {"x": 0, "y": 1, "z": 2}
