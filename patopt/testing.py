@@ -40,6 +40,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
+import threadpoolctl
 
 from patopt.engine.response import forced_response
 
@@ -47,6 +48,7 @@ __all__ = [
     "CHECKS",
     "check_model",
     "dense_peaks",
+    "disc_order",
     "sparse_disc",
     "sparse_exact_response",
     "sparse_reference",
@@ -259,8 +261,106 @@ MAX_TERMS = 200
 CONFIRM_TOL = 1e-4
 
 
-def _lu(a):
-    return scipy.sparse.linalg.splu(scipy.sparse.csc_array(a), permc_spec=PERMC)
+#: SuperLU options of a disc factorisation in :func:`disc_order`'s order: that order kept
+#: (``NATURAL``, symmetric mode, diagonal pivots). Measured on the grillage discs (26
+#: sectors, ``K - sigma M`` equilibrated, one core): at 52,156 DOFs 1.63 M factor entries
+#: and 3.9 ms per solve against COLAMD's 2.39 M and 6.4 ms; at 520,156 DOFs 31.9 M
+#: entries, 2.0 s CPU to factor and 81 ms per solve (COLAMD per sector interior instead
+#: of minimum degree: 57.7 M, 136 ms; minimum degree with partial pivoting: 398 M).
+_SYMMETRIC = dict(diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+DISC_LU = dict(permc_spec="NATURAL", **_SYMMETRIC)
+#: Largest backward error ``|A x - b| / (|A| |x| + |b|)`` (infinity norms) of a probe
+#: solve with a :data:`DISC_LU` factor (no pivoting); beyond it the disc is factored
+#: again with :data:`PERMC` and partial pivoting.
+LU_BACKWARD_ERROR = 1e-10
+#: BLAS threads inside the reference (SuperLU, ARPACK and the dense products). Measured
+#: on the 2,006-DOF grillage (a 52,156-DOF disc), one pattern at load 4: 31.1 s wall
+#: (23.9 s CPU) with OpenBLAS's default two threads, 7.1 s (4.7 s CPU) with one (ARPACK's
+#: many small BLAS calls lose to the threads' overhead).
+BLAS_THREADS = 1
+
+
+def disc_order(sector) -> np.ndarray:
+    """A fill-reducing order of the whole disc's DOFs, sector by sector (a nested
+    dissection along the ring): every sector's interior (its kept DOFs but the low
+    face) in one minimum-degree order of a sector interior, then every low face (the
+    separators between neighbouring sectors). Only the sector's sparsity pattern is
+    used, so one order serves the tuned and every mistuned disc.
+
+    Parameters
+    ----------
+    sector : SparseSector
+
+    Returns
+    -------
+    ndarray of int, shape (N n,)
+        Disc DOF indices (``j n + i``), new position -> old index.
+    """
+    n, nb = sector.n_dofs, sector.n_blades
+    low = np.asarray(sector._cache["pos"], dtype=np.int64)
+    inner = np.setdiff1d(np.arange(n), low)
+    # a sector's interior couples to its own low face and the next sector's (its high
+    # face) only: its block of the disc is the sector's own block at those DOFs
+    full = sector._cache["keep"][inner]
+    pattern = abs(scipy.sparse.csr_array(sector.stiffness)) + abs(
+        scipy.sparse.csr_array(sector.mass)
+    )
+    block = scipy.sparse.csc_array(pattern[full][:, full])
+    # a diagonally dominant matrix of the same pattern: the ordering's by-product
+    # factorisation never meets a zero pivot
+    dominant = block + scipy.sparse.diags_array(np.asarray(abs(block).sum(axis=1)).ravel() + 1.0)
+    lu = scipy.sparse.linalg.splu(
+        scipy.sparse.csc_array(dominant), permc_spec="MMD_AT_PLUS_A", **_SYMMETRIC
+    )
+    first = inner[np.argsort(lu.perm_c)]  # SuperLU's perm_c: old index -> new position
+    starts = np.arange(nb, dtype=np.int64)[:, None] * n
+    return np.concatenate([(starts + first[None, :]).ravel(), (starts + low[None, :]).ravel()])
+
+
+class _LU:
+    """Sparse LU of a whole-disc matrix ``a`` (n, n), in ``order`` (:func:`disc_order`,
+    :data:`DISC_LU`) when given and its probe solve is accurate, else SuperLU's COLAMD
+    with partial pivoting (:data:`PERMC`). ``solve`` takes (n,) or (n, k)."""
+
+    def __init__(self, a, order=None):
+        with _threads():
+            self._factor(scipy.sparse.csc_array(a), order)
+
+    def _factor(self, a, order) -> None:
+        self.order = None
+        if order is not None:
+            ap = scipy.sparse.csc_array(a[order][:, order])
+            try:
+                lu = scipy.sparse.linalg.splu(ap, **DISC_LU)
+            except RuntimeError:  # an exactly zero pivot on the diagonal
+                lu = None
+            if lu is not None and _backward_error(ap, lu) <= LU_BACKWARD_ERROR:
+                self.lu, self.order = lu, np.asarray(order)
+                return
+        self.lu = scipy.sparse.linalg.splu(a, permc_spec=PERMC)
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        if self.order is None:
+            return self.lu.solve(np.ascontiguousarray(b))
+        y = self.lu.solve(np.ascontiguousarray(b[self.order]))
+        x = np.empty_like(y)
+        x[self.order] = y
+        return x
+
+
+def _backward_error(a, lu) -> float:
+    """Backward error of ``lu`` on a seeded random probe (the infinity norms)."""
+    b = np.random.default_rng(np.random.SeedSequence(22)).standard_normal(a.shape[0])
+    x = lu.solve(b.astype(a.dtype))
+    norm_a = float(scipy.sparse.linalg.norm(a, np.inf))
+    err = np.linalg.norm(a @ x - b, np.inf) / (
+        norm_a * np.linalg.norm(x, np.inf) + np.linalg.norm(b, np.inf)
+    )
+    return float(err) if np.isfinite(err) else np.inf
+
+
+def _lu(a, order=None):
+    return _LU(a, order)
 
 
 def _equilibration(k) -> np.ndarray:
@@ -379,10 +479,24 @@ def sparse_exact_response(model, deviations, engine_order: int, frequencies) -> 
     scale = _equilibration(k)
     kd = _scaled(k, scale) * (1.0 + 1j * model.loss_factor)
     m = _scaled(m, scale)
+    order = _order(model)
     out = []
-    for w in np.atleast_1d(np.asarray(frequencies, dtype=float)):
-        out.append((scale * _lu(kd - w**2 * m).solve(scale * f))[rows])
+    with _threads():
+        for w in np.atleast_1d(np.asarray(frequencies, dtype=float)):
+            out.append((scale * _lu(kd - w**2 * m, order).solve(scale * f))[rows])
     return np.array(out)
+
+
+def _threads():
+    return threadpoolctl.threadpool_limits(BLAS_THREADS, user_api="blas")
+
+
+def _order(model) -> np.ndarray:
+    """:func:`disc_order` of the model's sector (cached per model)."""
+    cache = _cache(model)
+    if "order" not in cache:
+        cache["order"] = disc_order(model._ops["sector"])
+    return cache["order"]
 
 
 def _golden_max(fn, lo, hi, n_iter=40):
@@ -456,14 +570,15 @@ class _DiscWindow:
     runs to ``SERIES_TOL``.
     """
 
-    def __init__(self, k, m, band, count: int, eta: float, start=None):
+    def __init__(self, k, m, band, count: int, eta: float, start=None, order=None):
         lo, hi = (float(v) for v in band)
         self.scale = _equilibration(k)
         k, m = _scaled(k, self.scale), _scaled(m, self.scale)
         self.k, self.m, self.eta = k, m, float(eta)
         self.sigma = 0.5 * (lo**2 + hi**2)
         self.reach = _reach((lo, hi), self.sigma, self.eta)
-        self.lu = _lu(k - self.sigma * m)
+        self.order = order
+        self.lu = _lu(k - self.sigma * m, order)
         n = k.shape[0]
         op = scipy.sparse.linalg.LinearOperator((n, n), matvec=self.lu.solve, dtype=float)
         count = min(int(count), n - 2)
@@ -492,7 +607,7 @@ class _DiscWindow:
 
     def solve(self, f: np.ndarray, w: float) -> np.ndarray:
         """``(K (1 + i eta) - w^2 M)^-1 f`` by a fresh sparse LU (the confirmation)."""
-        lu = _lu(self.k * (1.0 + 1j * self.eta) - w**2 * self.m)
+        lu = _lu(self.k * (1.0 + 1j * self.eta) - w**2 * self.m, self.order)
         return self.scale * lu.solve(self.scale * f)
 
     def project(self, u: np.ndarray) -> np.ndarray:
@@ -615,7 +730,7 @@ def _disc_peaks(model, deviations, engine_order: int, band, count: int, confirm:
         k, m, _ = _sparse_disc(model, d)
         tuned = [w for kk, w in cache.items() if kk[0] == "window" and not kk[1].strip(b"\0")]
         start = tuned[0].start() if tuned else None
-        cache[key] = _DiscWindow(k, m, band, count, model.loss_factor, start)
+        cache[key] = _DiscWindow(k, m, band, count, model.loss_factor, start, _order(model))
     win = cache[key]
     f, rows = _disc_force(model, model._ops["sector"], engine_order)
     x = win.response(f, rows)
@@ -700,8 +815,9 @@ def sparse_reference(
     # engine's tuned reference) unless a band is given, cached per model
     count = model.n_blades * len(model.target) + max(4, model.n_blades // 4)
     t_band = band if given else _tuned_band(model, d, engine_order)
-    tuned = _disc_peaks(model, np.zeros(model.n_blades), engine_order, t_band, count, confirm)
-    mist = _disc_peaks(model, d, engine_order, band, count, confirm)
+    with _threads():
+        tuned = _disc_peaks(model, np.zeros(model.n_blades), engine_order, t_band, count, confirm)
+        mist = _disc_peaks(model, d, engine_order, band, count, confirm)
     t_peak = float(tuned["peaks"].max())
     af = float(mist["peaks"].max()) / t_peak
     if not details:

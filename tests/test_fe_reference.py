@@ -5,14 +5,19 @@ against it on a 5,000-DOF sector."""
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
 import scipy.sparse
+import scipy.sparse.linalg
+import threadpoolctl
 from test_fe_sparse import MES
 
 import patopt
+from patopt import testing
 from patopt.models.sparse_sector import SparseSector
-from patopt.testing import sparse_reference
+from patopt.testing import disc_order, sparse_disc, sparse_reference
 
 KEYS = ("low_dofs", "high_dofs", "blade_dofs", "force_dofs", "response_dofs")
 
@@ -62,6 +67,88 @@ def test_modes_reference_equals_the_golden_reference_and_the_dense_path(kind):
     assert abs(a / b - 1) < 1e-7
     with pytest.raises(ValueError, match="method must be"):
         sparse_reference(cmm, d, 2, method="lu")
+
+
+def _scaled_shifted(model, d, eta=0.0):
+    """The equilibrated ``K (1 + i eta) - sigma M`` of the whole mistuned disc, sigma in
+    the middle of the family-0 range (indefinite: the shift lies among the modes)."""
+    k, m, _ = sparse_disc(model, d)
+    scale = testing._equilibration(k)
+    f0 = np.asarray(model.tuned_family_frequencies()).ravel()
+    sigma = (0.5 * (f0.min() + f0.max())) ** 2
+    return testing._scaled(k, scale) * (1 + 1j * eta if eta else 1) - sigma * testing._scaled(
+        m, scale
+    )
+
+
+def test_disc_order_factors_the_disc_like_a_dense_solve():
+    """The sector-by-sector order (interiors, then the cyclic faces; no pivoting) is a
+    permutation with every low face last, and its LU solves the indefinite, real and
+    complex disc as numpy's dense solve does, on the beam sector and on a 3-D mesh
+    sector (Cartesian faces, 72 face DOFs); with fewer factor entries than COLAMD on a
+    grillage blade."""
+    beam = _cmm(n_blades=8, blade_elements=20, blade_strips=3)
+    models = [beam]
+    if importlib.util.find_spec("skfem") and importlib.util.find_spec("meshio"):
+        from patopt.models.mesh import MeshSectorModel, annular_sector_mesh
+
+        mesh = annular_sector_mesh(0.03, 0.3, 0.006, 12, 4, 1, 1, grading=3.0, blade_radius=0.18)
+        models.append(
+            MeshSectorModel(
+                mesh=mesh,
+                n_blades=12,
+                young_modulus=200e9,
+                poisson_ratio=0.3,
+                density=7800.0,
+                low_group="low",
+                high_group="high",
+                clamped_group="hub",
+                blade_group="blade",
+                force_point=[0.3, 0.0, 0.006],
+                loss_factor=0.003,
+                mistuning="stiffness",
+                families=[0],
+            )
+        )
+    for model in models:
+        sector = model._ops["sector"]
+        n, nb = sector.n_dofs, model.n_blades
+        order = disc_order(sector)
+        assert np.array_equal(np.sort(order), np.arange(n * nb))
+        n_low = nb * len(sector.low_dofs)
+        assert np.array_equal(
+            np.sort(order[-n_low:] % n), np.sort(np.tile(sector._cache["pos"], nb))
+        )
+        d = np.random.default_rng(np.random.SeedSequence(4)).uniform(-0.05, 0.05, nb)
+        b = np.random.default_rng(np.random.SeedSequence(5)).standard_normal((n * nb, 2))
+        for eta in (0.0, 0.003):
+            a = _scaled_shifted(model, d, eta)
+            lu = testing._LU(a, order)
+            assert lu.order is not None  # the ordered factor passed its probe
+            x = lu.solve(b.astype(a.dtype))
+            with threadpoolctl.threadpool_limits(1, "blas"):  # (a loaded machine)
+                exact = np.linalg.solve(a.toarray(), b)
+            assert np.abs(x - exact).max() <= 1e-8 * np.abs(exact).max()
+    a = scipy.sparse.csc_array(_scaled_shifted(beam, np.zeros(8)))
+    ordered = testing._LU(a, disc_order(beam._ops["sector"])).lu
+    colamd = scipy.sparse.linalg.splu(a, permc_spec="COLAMD")
+    assert ordered.L.nnz + ordered.U.nnz < colamd.L.nnz + colamd.U.nnz
+
+
+def test_disc_lu_falls_back_to_pivoting_on_a_tiny_diagonal():
+    """A symmetric matrix whose first diagonal entry in the given order is tiny: the
+    diagonal-pivot factor takes it (growth 1e13) and fails its probe; the COLAMD factor
+    with partial pivoting then solves the system as numpy's dense solve does."""
+    rng = np.random.default_rng(np.random.SeedSequence(6))
+    a = rng.standard_normal((30, 30))
+    a = a + a.T + 10 * np.eye(30)
+    a[0, 0] = 1e-13
+    lu = testing._LU(scipy.sparse.csc_array(a), np.arange(30))
+    assert lu.order is None
+    b = rng.standard_normal(30)
+    np.testing.assert_allclose(lu.solve(b), np.linalg.solve(a, b), rtol=1e-10, atol=1e-12)
+    ordered = scipy.sparse.linalg.splu(scipy.sparse.csc_array(a), **testing.DISC_LU)
+    assert testing._backward_error(scipy.sparse.csc_array(a), ordered) > testing.LU_BACKWARD_ERROR
 
 
 @pytest.fixture(scope="module")
