@@ -207,16 +207,24 @@ def grillage_5000():
 
 
 def test_cmm_against_the_sparse_reference_at_5000_dofs(grillage_5000):
-    """The issue's "Show": CMM against the sparse exact reference on a 5,000-DOF sector,
-    AF error <= 0.5 % at +-5 % (one pattern, one engine order: 53 s CPU for two EOs on
-    the loaded machine, so one; the bench measures more patterns)."""
+    """The issue's "Show": CMM against the sparse exact reference on a 5,000-DOF sector
+    (12 sectors: a 60,108-DOF disc), AF and every blade's peak within 0.5 % at +-5 %, two
+    patterns x engine orders 3 and 5. The reference factors the disc sector by sector on
+    one BLAS thread: this test took 15.2 s wall (10.2 s CPU) at load 16; one pattern at
+    one EO took 12.6 s (6.7 s CPU) at load 14, against 35.6 s (19.4 s CPU) for the former
+    reference at the same load (86 s at load 20)."""
     cmm = grillage_5000
     assert cmm.sector.n_full == 5009
-    d = np.random.default_rng(np.random.SeedSequence(50)).uniform(-0.05, 0.05, 12)
-    ref = sparse_reference(cmm, d, 3, details=True)
-    assert ref["confirm_error"] < 1e-6
-    af = patopt.forced_response(cmm, d, 3).amplification.item()
-    assert abs(af / ref["amplification"] - 1) <= 5e-3, (af, ref["amplification"])
+    rng = np.random.default_rng(np.random.SeedSequence(50))
+    for d in rng.uniform(-0.05, 0.05, (2, 12)):
+        for eo in (3, 5):
+            ref = sparse_reference(cmm, d, eo, details=True)
+            assert ref["confirm_error"] < 1e-6
+            res = patopt.forced_response(cmm, d, eo)
+            af = res.amplification.item()
+            assert abs(af / ref["amplification"] - 1) <= 5e-3, (eo, af, ref["amplification"])
+            peaks = np.ravel(res.blade_peaks)
+            assert np.abs(peaks / ref["blade_peaks"] - 1).max() <= 5e-3, eo
 
 
 def test_refined_beam_targets_its_nd0_mode(beams):
