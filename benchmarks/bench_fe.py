@@ -149,37 +149,132 @@ def _cmm_of_size(mes, size: int, sector: str = "grillage"):
     )
 
 
-def af_errors(model, n_reference: int, n_blades: int, eos, seed: int = 5) -> dict:
+def af_errors(
+    model,
+    n_reference,
+    n_blades: int,
+    eos,
+    seed: int = 5,
+    max_gb=None,
+    expect_gb: float = 0.0,
+    every_eo: bool = False,
+) -> dict:
     """AF error of ``model`` against :func:`patopt.testing.sparse_reference` at each of
-    :data:`ERROR_RANGES`: ``n_reference`` patterns per range (engine orders cycled), the
-    worst and mean ``|AF / AF_ref - 1|``, the reference's own self-check (largest
-    ``confirm_error``) and its time per pattern."""
+    :data:`ERROR_RANGES`: ``n_reference`` patterns per range (an int, or one count per
+    range), engine orders ``eos`` cycled (``every_eo``: each pattern at every one of
+    them); the worst and mean
+    ``|AF / AF_ref - 1|``, the reference's own self-check (largest ``confirm_error``)
+    and its time per pattern and engine order. The ranges' patterns are interleaved
+    (+-5 % #1, +-20 % #1, +-5 % #2, ...) and every result is printed to stderr as it
+    comes (a long run cut short keeps what it measured). With ``max_gb``, a pattern is
+    skipped with a printed note when the process's peak memory so far plus the
+    largest growth of one reference call would pass it (before the first call:
+    ``expect_gb``, :func:`reference_gb`)."""
     from patopt.testing import sparse_reference
 
-    out = {}
-    for r in ERROR_RANGES:
-        d = np.random.default_rng(np.random.SeedSequence([seed, int(r * 1000)])).uniform(
-            -r, r, (n_reference, n_blades)
+    counts = [n_reference] * len(ERROR_RANGES) if np.ndim(n_reference) == 0 else n_reference
+    draws = {
+        r: np.random.default_rng(np.random.SeedSequence([seed, int(r * 1000)])).uniform(
+            -r, r, (int(c), n_blades)
         )
-        errors, confirm, times = [], [], []
-        for i in range(n_reference):
-            e = eos[i % len(eos)]
-            af = patopt.forced_response(model, d[i], e).amplification.item()
-            t = time.perf_counter()
-            ref = sparse_reference(model, d[i], e, details=True)
-            times.append(time.perf_counter() - t)
-            errors.append(abs(af / ref["amplification"] - 1))
-            confirm.append(ref["confirm_error"])
+        for r, c in zip(ERROR_RANGES, counts, strict=True)
+    }
+    rows = {r: dict(errors=[], confirm=[], times=[], cpu=[], skipped=0) for r in ERROR_RANGES}
+    growth = float(expect_gb)
+    for i in range(max(counts, default=0)):
+        for r in ERROR_RANGES:
+            if i >= len(draws[r]):
+                continue
+            for e in eos if every_eo else [eos[i % len(eos)]]:
+                peak = _peak_gb()
+                if max_gb is not None and peak + growth > max_gb:
+                    rows[r]["skipped"] += 1
+                    _note(
+                        f"skipped +-{r:.0%} #{i} EO {e}: peak {peak:.2f} GB + {growth:.2f} GB "
+                        f"> {max_gb} GB"
+                    )
+                    continue
+                af = patopt.forced_response(model, draws[r][i], e).amplification.item()
+                t, c = time.perf_counter(), time.process_time()
+                ref = sparse_reference(model, draws[r][i], e, details=True)
+                row = rows[r]
+                row["times"].append(time.perf_counter() - t)
+                row["cpu"].append(time.process_time() - c)
+                row["errors"].append(abs(af / ref["amplification"] - 1))
+                row["confirm"].append(ref["confirm_error"])
+                growth = max(growth if row["errors"][:-1] else 0.0, _peak_gb() - peak)
+                _note(
+                    f"+-{r:.0%} #{i} EO {e}: AF {af:.7f}, reference {ref['amplification']:.7f}, "
+                    f"error {row['errors'][-1]:.1e}, self-check {ref['confirm_error']:.0e}; "
+                    f"{row['times'][-1]:.0f} s wall, {row['cpu'][-1]:.0f} s CPU, load "
+                    f"{os.getloadavg()[0]:.1f}, peak {_peak_gb():.2f} GB"
+                )
+    out = {}
+    for r, row in rows.items():
         key = f"{round(100 * r)}"
+        errors = row["errors"]
         out[f"err{key}_max"] = max(errors) if errors else float("nan")
         out[f"err{key}_mean"] = float(np.mean(errors)) if errors else float("nan")
-        out[f"ref{key}_confirm"] = max(confirm) if confirm else float("nan")
-        out[f"ref{key}_s"] = float(np.mean(times)) if times else float("nan")
+        out[f"err{key}_n"] = len(errors)
+        out[f"err{key}_skipped"] = row["skipped"]
+        out[f"ref{key}_confirm"] = max(row["confirm"]) if errors else float("nan")
+        out[f"ref{key}_s"] = float(np.mean(row["times"])) if errors else float("nan")
+        out[f"ref{key}_cpu_s"] = float(np.mean(row["cpu"])) if errors else float("nan")
     return out
 
 
-def one_size(size: int, n_reference: int, sector: str = "grillage", n_patterns: int = 64) -> dict:
+def _peak_gb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+
+
+def _note(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+#: Engine orders of the AF error columns (every pattern at each).
+REFERENCE_EOS = (3, 6)
+#: Bytes of reference memory per entry of the disc's LU factor (:func:`reference_gb`),
+#: from the growth of the process's peak over the first reference call (the tuned and a
+#: mistuned disc, each window's real LU kept, a complex LU for the confirmation): 2.2 GB
+#: at 32.0 M entries (20,006 DOFs, grillage), 0.22 GB at 1.6 M (2,006 DOFs).
+BYTES_PER_ENTRY = 70.0
+
+
+def reference_gb(model) -> tuple[float, int]:
+    """The reference's expected memory growth on its first call (GB) and the disc LU's
+    entries, from one sector interior's minimum-degree factor times the sectors (the
+    sector-by-sector order of :func:`patopt.testing.disc_order`)."""
+    import scipy.sparse
+    import scipy.sparse.linalg
+
+    sector = model._ops["sector"]
+    inner = np.setdiff1d(np.arange(sector.n_dofs), sector._cache["pos"])
+    full = sector._cache["keep"][inner]
+    a = abs(scipy.sparse.csr_array(sector.stiffness)) + abs(scipy.sparse.csr_array(sector.mass))
+    block = scipy.sparse.csc_array(a[full][:, full])
+    block = block + scipy.sparse.diags_array(np.asarray(block.sum(axis=1)).ravel() + 1.0)
+    lu = scipy.sparse.linalg.splu(
+        scipy.sparse.csc_array(block),
+        permc_spec="MMD_AT_PLUS_A",
+        diag_pivot_thresh=0.0,
+        options={"SymmetricMode": True},
+    )
+    entries = model.n_blades * (lu.L.nnz + lu.U.nnz)
+    return 0.2 + BYTES_PER_ENTRY * entries / 2**30, int(entries)
+
+
+def one_size(
+    size: int,
+    n_reference,
+    sector: str = "grillage",
+    n_patterns: int = 64,
+    eos=REFERENCE_EOS,
+    max_gb=None,
+) -> dict:
     """Build, time and check the CMM model of one sector size (run in its own process)."""
+    if max_gb is not None:  # a runaway allocation fails here instead of on the machine
+        cap = int((max_gb + 4.0) * 2**30)
+        resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
     mes = _example_module()
     load0 = os.getloadavg()[0]
     t, c = time.perf_counter(), time.process_time()
@@ -192,6 +287,12 @@ def one_size(size: int, n_reference: int, sector: str = "grillage", n_patterns: 
     patopt.forced_response(model, d, EOS)
     per = (time.perf_counter() - t) / (len(d) * len(EOS))
     warnings.simplefilter("ignore", patopt.models.reduced.ReducedRangeWarning)
+    expect, entries = reference_gb(model) if np.any(np.asarray(n_reference)) else (0.0, 0)
+    _note(
+        f"{size} DOFs ({sector}): built in {t_build:.1f} s ({c_build:.1f} s CPU, load "
+        f"{load0:.1f} / {load1:.1f}), peak {_peak_gb():.2f} GB; {1e3 * per:.2f} ms per pattern "
+        f"x EO; the reference's disc LU {entries:,} entries, expected growth {expect:.2f} GB"
+    )
     return dict(
         size=int(model._ops["sector"].n_dofs),
         sector=sector,
@@ -202,8 +303,13 @@ def one_size(size: int, n_reference: int, sector: str = "grillage", n_patterns: 
         ms_per_pattern_eo=1e3 * per,
         n_reduced=model.n_reduced,
         n_reference=n_reference,
+        reference_eos=list(eos),
         load=os.getloadavg()[0],
-        **af_errors(model, n_reference, 26, EOS),
+        reference_entries=entries,
+        reference_expected_gb=expect,
+        **af_errors(model, n_reference, 26, eos, max_gb=max_gb, expect_gb=expect, every_eo=True),
+        reference_peak_gb=_peak_gb(),
+        reference_load=os.getloadavg()[0],
     )
 
 
@@ -229,19 +335,20 @@ def interleaved(sizes, repeat: int = 3) -> None:
         )
 
 
-def sizes_table(sizes, n_reference: int, sector: str = "grillage") -> None:
+def sizes_table(sizes, n_reference, sector: str = "grillage", extra=()) -> None:
     """One process per size (its own peak memory), then the table."""
     rows = []
+    counts = ",".join(str(v) for v in np.atleast_1d(n_reference))
     for size in sizes:
         argv = [sys.executable, __file__, "--one-size", str(size)]
-        argv += ["--n-reference", str(n_reference), "--sector", sector]
-        out = subprocess.run(argv, capture_output=True, text=True, check=True)
+        argv += ["--n-reference", counts, "--sector", sector, *extra]
+        out = subprocess.run(argv, stdout=subprocess.PIPE, text=True, check=True)
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
         print(json.dumps(rows[-1]), flush=True)
     base = rows[0]["ms_per_pattern_eo"]
     print(
         f"\n{sector} sector; AF error against the sparse reference, worst / mean over "
-        f"{n_reference} patterns per range (reference self-check, s per pattern)\n"
+        f"{counts} patterns per range (reference self-check, s per pattern and EO)\n"
         "| sector DOFs | whole disc | reduced DOFs | build | peak memory | per pattern x EO |"
         " vs smallest | AF error +-5 % | AF error +-20 % | load |"
     )
@@ -269,9 +376,13 @@ def build_timings(rows) -> None:
 
 
 def _err_cell(r: dict, key: int) -> str:
+    n, skipped = r.get(f"err{key}_n"), r.get(f"err{key}_skipped", 0)
+    if n == 0:
+        return f"not measured ({skipped} skipped: memory)" if skipped else "not measured"
+    count = "" if n is None else f"{n} pattern x EO, "
     return (
         f"{r[f'err{key}_max']:.1e} / {r[f'err{key}_mean']:.1e} "
-        f"({r[f'ref{key}_confirm']:.0e}, {r[f'ref{key}_s']:.0f} s)"
+        f"({count}{r[f'ref{key}_confirm']:.0e}, {r[f'ref{key}_s']:.0f} s)"
     )
 
 
@@ -357,21 +468,41 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=200, help="patterns at the other ranges")
     ap.add_argument("--n-speed", type=int, default=64, help="patterns for the exact timing")
     ap.add_argument("--ranges", default="0.05,0.1,0.2,0.3,0.4")
-    ap.add_argument("--n-reference", type=int, default=4, help="patterns for the refined solve")
+    ap.add_argument(
+        "--n-reference",
+        default="4",
+        help="patterns for the refined solve; --sizes: per range (+-5 %%, +-20 %%), e.g. 3,2",
+    )
+    ap.add_argument(
+        "--reference-eos", default="3,6", help="--sizes: engine orders of every reference pattern"
+    )
+    ap.add_argument(
+        "--max-gb", type=float, help="--sizes: skip reference patterns past this peak memory (GB)"
+    )
     ap.add_argument("--repeat", type=int, default=3, help="interleaved timing repeats (best of)")
     ap.add_argument("--quick", action="store_true", help="speed only for mass mistuning")
     ap.add_argument("--kinds", default="mass,stiffness", help="mistuning kinds to run")
     args = ap.parse_args(argv)
+    counts = [int(v) for v in str(args.n_reference).split(",")]
+    args.n_reference = counts[0] if len(counts) == 1 else counts
     if args.mesh:
         mesh_table(
             args.mesh.split(","), args.bricks, args.n_reference if args.mesh_reference else 0
         )
         return
     if args.one_size:
-        print(json.dumps(one_size(args.one_size, args.n_reference, args.sector)))
+        eos = [int(v) for v in args.reference_eos.split(",")]
+        print(
+            json.dumps(
+                one_size(args.one_size, args.n_reference, args.sector, eos=eos, max_gb=args.max_gb)
+            )
+        )
         return
     if args.sizes:
-        sizes_table([int(v) for v in args.sizes.split(",")], args.n_reference, args.sector)
+        extra = ["--reference-eos", args.reference_eos]
+        extra += [] if args.max_gb is None else ["--max-gb", str(args.max_gb)]
+        sizes = [int(v) for v in args.sizes.split(",")]
+        sizes_table(sizes, args.n_reference, args.sector, extra)
         return
     if args.interleaved:
         interleaved([int(v) for v in args.interleaved.split(",")])
