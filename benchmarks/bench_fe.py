@@ -168,7 +168,8 @@ def af_errors(
     (+-5 % #1, +-20 % #1, +-5 % #2, ...) and every result is printed to stderr as it
     comes (a long run cut short keeps what it measured). With ``max_gb``, a pattern is
     skipped with a printed note when the process's peak memory so far plus the
-    largest growth of one reference call would pass it (before the first call:
+    largest growth of one reference call would pass it, or that growth the machine's
+    available memory less 1 GB (a shared machine) (before the first call:
     ``expect_gb``, :func:`reference_gb`)."""
     from patopt.testing import sparse_reference
 
@@ -186,12 +187,12 @@ def af_errors(
             if i >= len(draws[r]):
                 continue
             for e in eos if every_eo else [eos[i % len(eos)]]:
-                peak = _peak_gb()
-                if max_gb is not None and peak + growth > max_gb:
+                peak, free = _peak_gb(), _available_gb()
+                if max_gb is not None and (peak + growth > max_gb or growth > free - 1.0):
                     rows[r]["skipped"] += 1
                     _note(
                         f"skipped +-{r:.0%} #{i} EO {e}: peak {peak:.2f} GB + {growth:.2f} GB "
-                        f"> {max_gb} GB"
+                        f"> {max_gb} GB, or more than the machine's {free:.1f} GB available - 1"
                     )
                     continue
                 af = patopt.forced_response(model, draws[r][i], e).amplification.item()
@@ -225,6 +226,17 @@ def af_errors(
 
 def _peak_gb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+
+
+def _available_gb() -> float:
+    """The machine's available memory (``MemAvailable``, GB; infinite if unknown)."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return float(line.split()[1]) / 2**20
+    except OSError:
+        pass
+    return float("inf")
 
 
 def _note(text: str) -> None:
