@@ -20,10 +20,15 @@ elements; 26 sectors) the component-mode-mistuning model (:class:`patopt.CMMMode
 families 0 and 1, mass mistuning): its build time and peak memory (each size in its own
 process, ``ru_maxrss``), the per-pattern cost (ms per pattern and engine order, and its
 ratio to the smallest size's in the same run), and the AF error at +-5 % and +-20 %
-(worst and mean over ``--n-reference`` patterns per range) against the sparse exact
-reference (:func:`patopt.testing.sparse_reference`: the whole mistuned disc's modes
-around the band plus the series of the others from one sparse LU, confirmed by a
-sparse LU solve at the peak; its self-check and time per pattern are printed beside).
+(worst and mean over ``--n-reference`` patterns per range, e.g. ``3,2``, each at every
+engine order of ``--reference-eos``) against the sparse exact reference
+(:func:`patopt.testing.sparse_reference`: the whole mistuned disc's modes around the
+band plus the series of the others from one sparse LU, confirmed by a sparse LU solve
+at the peak; its self-check and time per pattern are printed beside, and every result
+to stderr as it comes). ``--max-gb`` skips, with a printed note, a reference pattern
+that would pass it or the machine's available memory (the first call's need
+extrapolated from the disc LU's entries, :func:`reference_gb`), and a watchdog stops
+the process if its resident memory passes it anyway.
 ``--sector close`` and ``--sector rim`` run the same sizes on two sectors nothing was
 tuned on (a soft disc web: families 0 and 1 close; a thin rim: a disc-dominated first
 family); ``--mesh ... --mesh-reference`` adds the same AF error columns to the mesh
@@ -42,7 +47,7 @@ Usage::
     python benchmarks/bench_fe.py --mesh 8x2,12x3
     python benchmarks/bench_fe.py --mesh 8x2,12x3 --bricks
     python benchmarks/bench_fe.py --n-target 200 --n 50 --quick
-    python benchmarks/bench_fe.py --sizes 200,2000,20000 --n-reference 2
+    python benchmarks/bench_fe.py --sizes 200,2000,20000 --n-reference 3,2 --max-gb 11
     python benchmarks/bench_fe.py --sizes 200,2000 --n-reference 3 --sector close
     python benchmarks/bench_fe.py --mesh 8x2 --mesh-reference --n-reference 2
 """
@@ -228,6 +233,30 @@ def _peak_gb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
 
 
+def _watch_memory(max_gb: float, every: float = 0.5) -> None:
+    """Stop the process (exit code 3, a note on stderr) as soon as its resident memory
+    passes ``max_gb`` or the machine's available memory falls below 1 GB: a watchdog
+    thread, since an address-space cap does not fit SuperLU (its virtual size was 4x
+    its resident peak on the 20,006-DOF disc: 11.4 GB against 2.9 GB)."""
+    import threading
+
+    page = os.sysconf("SC_PAGE_SIZE")
+
+    def watch():
+        while True:
+            rss = int(Path("/proc/self/statm").read_text().split()[1]) * page / 2**30
+            free = _available_gb()
+            if rss > max_gb or free < 1.0:
+                _note(
+                    f"memory watchdog: resident {rss:.2f} GB (cap {max_gb} GB), "
+                    f"{free:.1f} GB available"
+                )
+                os._exit(3)
+            time.sleep(every)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
 def _available_gb() -> float:
     """The machine's available memory (``MemAvailable``, GB; infinite if unknown)."""
     try:
@@ -284,9 +313,8 @@ def one_size(
     max_gb=None,
 ) -> dict:
     """Build, time and check the CMM model of one sector size (run in its own process)."""
-    if max_gb is not None:  # a runaway allocation fails here instead of on the machine
-        cap = int((max_gb + 4.0) * 2**30)
-        resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
+    if max_gb is not None:
+        _watch_memory(max_gb)
     mes = _example_module()
     load0 = os.getloadavg()[0]
     t, c = time.perf_counter(), time.process_time()
