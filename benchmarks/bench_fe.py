@@ -172,10 +172,11 @@ def af_errors(
     and its time per pattern and engine order. The ranges' patterns are interleaved
     (+-5 % #1, +-20 % #1, +-5 % #2, ...) and every result is printed to stderr as it
     comes (a long run cut short keeps what it measured). With ``max_gb``, a pattern is
-    skipped with a printed note when the process's peak memory so far plus the
-    largest growth of one reference call would pass it, or that growth the machine's
-    available memory less 1 GB (a shared machine) (before the first call:
-    ``expect_gb``, :func:`reference_gb`)."""
+    skipped with a printed note when the memory it is expected to reach would pass
+    ``max_gb``, or its growth over the resident memory now the machine's available
+    memory less 1 GB (a shared machine): before the first call, the resident memory
+    plus ``expect_gb`` (:func:`reference_gb`); after it, the peak so far (every call
+    on one model needs about the same; the first one also holds the tuned disc)."""
     from patopt.testing import sparse_reference
 
     counts = [n_reference] * len(ERROR_RANGES) if np.ndim(n_reference) == 0 else n_reference
@@ -186,18 +187,20 @@ def af_errors(
         for r, c in zip(ERROR_RANGES, counts, strict=True)
     }
     rows = {r: dict(errors=[], confirm=[], times=[], cpu=[], skipped=0) for r in ERROR_RANGES}
-    growth = float(expect_gb)
+    done = 0
     for i in range(max(counts, default=0)):
         for r in ERROR_RANGES:
             if i >= len(draws[r]):
                 continue
             for e in eos if every_eo else [eos[i % len(eos)]]:
-                peak, free = _peak_gb(), _available_gb()
-                if max_gb is not None and (peak + growth > max_gb or growth > free - 1.0):
+                now, free = _resident_gb(), _available_gb()
+                need = _peak_gb() if done else now + float(expect_gb)
+                if max_gb is not None and (need > max_gb or need - now > free - 1.0):
                     rows[r]["skipped"] += 1
                     _note(
-                        f"skipped +-{r:.0%} #{i} EO {e}: peak {peak:.2f} GB + {growth:.2f} GB "
-                        f"> {max_gb} GB, or more than the machine's {free:.1f} GB available - 1"
+                        f"skipped +-{r:.0%} #{i} EO {e}: expected {need:.2f} GB (resident "
+                        f"{now:.2f} GB) > {max_gb} GB, or its growth more than the machine's "
+                        f"{free:.1f} GB available - 1"
                     )
                     continue
                 af = patopt.forced_response(model, draws[r][i], e).amplification.item()
@@ -208,7 +211,7 @@ def af_errors(
                 row["cpu"].append(time.process_time() - c)
                 row["errors"].append(abs(af / ref["amplification"] - 1))
                 row["confirm"].append(ref["confirm_error"])
-                growth = max(growth if row["errors"][:-1] else 0.0, _peak_gb() - peak)
+                done += 1
                 _note(
                     f"+-{r:.0%} #{i} EO {e}: AF {af:.7f}, reference {ref['amplification']:.7f}, "
                     f"error {row['errors'][-1]:.1e}, self-check {ref['confirm_error']:.0e}; "
@@ -229,6 +232,11 @@ def af_errors(
     return out
 
 
+def _resident_gb() -> float:
+    page = os.sysconf("SC_PAGE_SIZE")
+    return int(Path("/proc/self/statm").read_text().split()[1]) * page / 2**30
+
+
 def _peak_gb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
 
@@ -240,11 +248,9 @@ def _watch_memory(max_gb: float, every: float = 0.5) -> None:
     its resident peak on the 20,006-DOF disc: 11.4 GB against 2.9 GB)."""
     import threading
 
-    page = os.sysconf("SC_PAGE_SIZE")
-
     def watch():
         while True:
-            rss = int(Path("/proc/self/statm").read_text().split()[1]) * page / 2**30
+            rss = _resident_gb()
             free = _available_gb()
             if rss > max_gb or free < 1.0:
                 _note(
