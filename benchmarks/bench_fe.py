@@ -163,6 +163,7 @@ def af_errors(
     max_gb=None,
     expect_gb: float = 0.0,
     every_eo: bool = False,
+    start: int = 0,
 ) -> dict:
     """AF error of ``model`` against :func:`patopt.testing.sparse_reference` at each of
     :data:`ERROR_RANGES`: ``n_reference`` patterns per range (an int, or one count per
@@ -176,7 +177,8 @@ def af_errors(
     ``max_gb``, or its growth over the resident memory now the machine's available
     memory less 1 GB (a shared machine): before the first call, the resident memory
     plus ``expect_gb`` (:func:`reference_gb`); after it, the peak so far (every call
-    on one model needs about the same; the first one also holds the tuned disc)."""
+    on one model needs about the same; the first one also holds the tuned disc).
+    ``start``: the first pattern per range (a later run continuing an earlier one)."""
     from patopt.testing import sparse_reference
 
     counts = [n_reference] * len(ERROR_RANGES) if np.ndim(n_reference) == 0 else n_reference
@@ -188,7 +190,7 @@ def af_errors(
     }
     rows = {r: dict(errors=[], confirm=[], times=[], cpu=[], skipped=0) for r in ERROR_RANGES}
     done = 0
-    for i in range(max(counts, default=0)):
+    for i in range(int(start), max(counts, default=0)):
         for r in ERROR_RANGES:
             if i >= len(draws[r]):
                 continue
@@ -317,6 +319,7 @@ def one_size(
     n_patterns: int = 64,
     eos=REFERENCE_EOS,
     max_gb=None,
+    start: int = 0,
 ) -> dict:
     """Build, time and check the CMM model of one sector size (run in its own process)."""
     if max_gb is not None:
@@ -353,7 +356,10 @@ def one_size(
         load=os.getloadavg()[0],
         reference_entries=entries,
         reference_expected_gb=expect,
-        **af_errors(model, n_reference, 26, eos, max_gb=max_gb, expect_gb=expect, every_eo=True),
+        reference_start=int(start),
+        **af_errors(
+            model, n_reference, 26, eos, max_gb=max_gb, expect_gb=expect, every_eo=True, start=start
+        ),
         reference_peak_gb=_peak_gb(),
         reference_load=os.getloadavg()[0],
     )
@@ -523,6 +529,12 @@ def main(argv=None):
         "--reference-eos", default="3,6", help="--sizes: engine orders of every reference pattern"
     )
     ap.add_argument(
+        "--reference-start",
+        type=int,
+        default=0,
+        help="--one-size: the first reference pattern per range (continue an earlier run)",
+    )
+    ap.add_argument(
         "--max-gb", type=float, help="--sizes: skip reference patterns past this peak memory (GB)"
     )
     ap.add_argument("--repeat", type=int, default=3, help="interleaved timing repeats (best of)")
@@ -540,7 +552,14 @@ def main(argv=None):
         eos = [int(v) for v in args.reference_eos.split(",")]
         print(
             json.dumps(
-                one_size(args.one_size, args.n_reference, args.sector, eos=eos, max_gb=args.max_gb)
+                one_size(
+                    args.one_size,
+                    args.n_reference,
+                    args.sector,
+                    eos=eos,
+                    max_gb=args.max_gb,
+                    start=args.reference_start,
+                )
             )
         )
         return
