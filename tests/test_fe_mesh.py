@@ -149,8 +149,9 @@ def shipped():
 def test_shipped_mesh_cmm_against_the_sparse_exact_disc(shipped):
     """The CMM model of the shipped mesh (an unseen sector: nothing was tuned on it)
     against the whole mistuned disc solved sparse: the mistuned family-0 frequencies
-    (shift-invert Lanczos on the sparse disc; a sparse LU of the complex disc per
-    frequency, for responses, takes minutes at this size and is left to the benchmark)."""
+    (shift-invert Lanczos on the sparse disc). The response check against
+    :func:`patopt.testing.sparse_reference` (about 12 s of CPU per pattern on this mesh,
+    AF error 7.5e-4 at EO 3) is left to ``benchmarks/bench_fe.py --mesh``."""
     model = shipped
     d = np.random.default_rng(np.random.SeedSequence(22)).uniform(-0.05, 0.05, 24)
     k, m, _ = sparse_disc(model, d)
