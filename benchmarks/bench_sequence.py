@@ -1,7 +1,7 @@
 """Blade-assembly sequencing: speed and quality (``patopt sequence``).
 
     python benchmarks/bench_sequence.py [--convergence] [--skip-92] [--effort] [--hit-rate]
-        [--quick] [--speed] [--former]
+        [--quick] [--default-path] [--speed] [--former]
 
 ``--former`` runs the ``--speed`` items a second time with the incremental estimates
 switched on (``patopt.sequencing.search.USE_ESTIMATES = True``; the default is the
@@ -17,13 +17,17 @@ bound screen, every kept candidate evaluated exactly), in the same process.
    ratio to the classic fixed-opposition heuristic.
 4. ``--convergence``: the 26-blade example from three seeds at effort 1 against one run at
    effort 10: the gap in per cent (the issue asks for <= 1 %).
-5. ``--effort``: the quality/time curve of the example over effort 1, 2, 5, 10 (distinct
-   orders evaluated, searched objective, time, out-of-sample P(beats balance-only)).
-6. ``--hit-rate``: search (never enumerating) against enumeration at N = 9, 10, 11, 12
-   (``--quick``: N = 9 only), 5 blade sets x 5 seeds, free and under a tight limit
-   (the 3 % quantile of |U| over random orders: about 3 % of orders feasible): how
+5. ``--effort``: the quality/time curve of the example and of an untuned set over effort
+   0.5, 1, 2, 5, 10 (best search only, default objective: distinct orders evaluated,
+   searched objective, wall and CPU time, load).
+6. ``--hit-rate``: search (never enumerating; ``--default-path``: the default, which
+   enumerates where the feasible orders fit the budget) against enumeration at N = 9, 10,
+   11, 12 (``--quick``: N = 9 only), blade sets 10-14 x 5 seeds, free and under a tight
+   limit (the 3 % quantile of |U| over random orders: about 3 % of orders feasible): how
    often the search at default effort finds the proven best, and the mean and largest
-   gap.
+   gap. The truths are read from ``benchmarks/data/sequence_truth.json`` (committed;
+   ``benchmarks/sequence_truth.py`` computes missing ones); a set without one is left
+   out of its cell.
 8. ``--speed``: 26, 92 and 140 blades (the perturbed default objective, mean of 20
    draws, 3 EOs; best with every baseline and the out-of-sample validation) at default
    effort against the targets 5 s, 30 s and 60 s.
@@ -57,6 +61,9 @@ from patopt.sequencing import (
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from make_sequence_blades import make_blades  # noqa: E402
+from sequence_truth import TRUTH_FILE, small_case  # noqa: E402
+from sequence_truth import key as truth_key  # noqa: E402
+from sequence_truth import load as truth_load  # noqa: E402
 
 
 def _timed(fn):
@@ -237,9 +244,14 @@ def effort_curve(efforts=(0.5, 1, 2, 5, 10)):
 
 
 def _effort_rows(cfg, seq, blades, label, efforts):
-    print(f"5. effort on {label} (seed 2026): effort, orders evaluated, searched objective")
+    """One line per effort: the best search alone (no random baseline), the default
+    objective (mean of 20 draws), seed 2026."""
+    print(f"5. effort on {label} (seed 2026, mean of 20 draws, best search only):")
+    patopt.forced_response(cfg.model, blades.deviations, [3])  # compile
     for e in efforts:
-        obj = objectives.Perturbed(n=20, range=seq["frequency_uncertainty"], seed=seq["seed"])
+        obj = objectives.Perturbed(
+            n=20, range=seq["frequency_uncertainty"], seed=seq["seed"], statistic="mean"
+        )
         res, wall, cpu = _timed(
             lambda obj=obj, e=e: patopt.sequence(
                 cfg.model,
@@ -249,123 +261,76 @@ def _effort_rows(cfg, seq, blades, label, efforts):
                 balance_limit=seq["balance_limit"],
                 seed=seq["seed"],
                 effort=e,
-                n_random=100,
+                n_random=0,
             )
         )
-        pb = res.validation["p_beats_balance_only"]["p"]
         print(
-            f"   effort {e:g}: {res.evaluations} orders, objective {searched(res):.4f}, "
-            f"{wall:.0f} s wall ({cpu:.0f} s CPU), P(beats balance only) {100 * pb:.0f} %",
+            f"   effort {e:g}: objective {searched(res):.6f}, {res.evaluations} orders "
+            f"evaluated (cost {res.exact['cost']:.0f}), {wall:.0f} s wall, {cpu:.0f} s CPU, "
+            f"load {os.getloadavg()[0]:.1f}",
             flush=True,
         )
 
 
 def _small(n, k):
-    rng = np.random.default_rng(np.random.SeedSequence([n, k, 21]))
-    dev, w = rng.uniform(-0.03, 0.03, n), rng.normal(1000.0, 20.0, n)
-    rows = [
-        (
-            i + 2,
-            {"serial": f"S{i:02d}", "deviation": repr(float(d)), "moment_weight": repr(float(x))},
-        )
-        for i, (d, x) in enumerate(zip(dev, w))
-    ]
-    tight = float(
-        np.quantile(np.abs(unbalance(w, [rng.permutation(n) for _ in range(4000)])), 0.03)
-    )
-    model = patopt.LumpedDisc(
-        n_blades=n,
-        blade_mass=1.0,
-        disc_mass=1.0,
-        blade_stiffness=1.0,
-        disc_stiffness=1.0,
-        coupling_stiffness=0.05,
-        loss_factor=0.01,
-    )
-    return model, blade_set(rows, n), tight
-
-
-#: Ground truths of the hit-rate table (enumeration), cached between runs.
-TRUTH_CACHE = Path("/tmp/seqfast_truth.json")
-#: Enumerations larger than this many feasible orders are skipped (not measured).
-TRUTH_MAX = 2_500_000
+    """The hit-rate blade set k at N = n (:func:`sequence_truth.small_case`)."""
+    return small_case(n, k)
 
 
 def _truth(n, k, tight):
-    """The enumerated best of blade set k at N = n (free or tight), cached in
-    :data:`TRUTH_CACHE`: ``(best, n_feasible, n_distinct)`` or None when too large."""
-    import json
-
-    from patopt.sequencing import search as _s
-    from patopt.sequencing.exact import _feasible, distinct_orders, enumerate_extremes, n_distinct
-
-    cache = json.loads(TRUTH_CACHE.read_text()) if TRUTH_CACHE.exists() else {}
-    key = f"{n}/{k}/{'tight' if tight else 'free'}"
-    if key in cache:
-        return cache[key]
-    model, blades, lim = _small(n, k)
-    obj = objectives.Nominal()
-    b, eos, obj = _s._check_inputs(model, blades, [2, 3], obj, 1.0, 0)
-    p, _, _ = _s._balanced_problem(
-        model, b, eos, obj, None, lim if tight else None, 0j, 0.0, 0, "g*mm"
-    )
-    total = n_distinct(n, p.symmetries)
-    feas = sum(len(_feasible(x, p.w, p.eff, p.disc)) for x in
-               distinct_orders(p.base, p.free, p.symmetries)) if tight else total  # fmt: skip
-    if feas > TRUTH_MAX:
-        return None
-    t = time.perf_counter()
-    _, _, best, _, done, _ = enumerate_extremes(p)
-    cache = json.loads(TRUTH_CACHE.read_text()) if TRUTH_CACHE.exists() else {}
-    cache[key] = [float(best), int(done), int(total)]
-    TRUTH_CACHE.write_text(json.dumps(cache, indent=1))
-    print(f"   (ground truth {key}: {done} orders in {time.perf_counter() - t:.0f} s)", flush=True)
-    return cache[key]
+    """The enumerated truth of blade set k at N = n (free or tight) from the committed
+    :data:`sequence_truth.TRUTH_FILE`, or None when it was never computed there
+    (``python benchmarks/sequence_truth.py N:free|tight:K0-K1`` computes it)."""
+    return truth_load()["cases"].get(truth_key(n, k, tight))
 
 
-def hit_rate(sizes=(9, 10, 11, 12), n_sets=5, n_seeds=5, first_set=0):
-    print("6. search vs enumeration (lumped disc, coupling 0.05, 2 and 3EO, nominal AF):")
-    print(f"   blade sets {first_set}..{first_set + n_sets - 1} (_small(n, k)); ground truths")
-    print(f"   cached in {TRUTH_CACHE}; a set whose enumeration exceeds {TRUTH_MAX} orders is")
-    print("   left out (the 'sets' column says how many were measured)")
-    print("   N  limit  best found  mean gap  max gap  feasible  time/run  sets (default effort)")
+def hit_rate(sizes=(9, 10, 11, 12), n_sets=5, n_seeds=5, first_set=10, exact=False):
+    """The search (``exact=False``: never enumerating) or the default path (``exact=True``:
+    enumerating where :func:`patopt.sequencing.exact.plan` says) at default effort against
+    the committed enumerations; a cell without a truth for a set leaves that set out."""
+    what = "the default path" if exact else "the search alone (never enumerating)"
+    print(f"6. {what} vs enumeration (lumped disc, coupling 0.05, 2 and 3EO, nominal AF):")
+    print(f"   blade sets {first_set}..{first_set + n_sets - 1} (small_case(n, k)); ground truths")
+    print(f"   from {TRUTH_FILE.relative_to(ROOT)} (benchmarks/sequence_truth.py computes them)")
+    print("   N  limit  best found  mean gap  max gap  feasible  CPU/run  wall/run  load  sets")
     for n in sizes:
         for tight in (False, True):
-            hits_b, gaps, times, feas, n_done = 0, [], [], [], 0
-            for k in range(first_set, first_set + n_sets):
-                model, blades, lim = _small(n, k)
-                common = dict(
-                    objective=objectives.Nominal(),
-                    balance_limit=lim if tight else None,
-                    n_random=0,
+            _hit_cell(n, tight, range(first_set, first_set + n_sets), n_seeds, exact)
+    print("   former: N = 9, sets 5-9 (which informed MIN_SEARCH_EVALS = 2600): 25/25 free and")
+    print("   25/25 tight; issue 21: 13/25 free and 7/25 tight at N = 9, 9/25 and 1/25 at N = 10")
+
+
+def _hit_cell(n, tight, sets, n_seeds, exact):
+    hits, gaps, cpus, walls, feas, n_done = 0, [], [], [], [], 0
+    for k in sets:
+        truth = _truth(n, k, tight)
+        if truth is None:
+            continue
+        model, blades, lim = _small(n, k)
+        n_done += 1
+        feas.append(truth["n_feasible"] / truth["n_distinct"])
+        for s in range(n_seeds):
+            r, wall, cpu = _timed(
+                lambda s=s, model=model, blades=blades, lim=lim: patopt.sequence(
+                    model, blades, [2, 3], objective=objectives.Nominal(), seed=s, n_random=0,
+                    balance_limit=lim if tight else None, exact=exact,
                 )
-                truth = _truth(n, k, tight)
-                if truth is None:
-                    continue
-                n_done += 1
-                feas.append(truth[1] / truth[2])
-                for s in range(n_seeds):
-                    r, wall, _ = _timed(
-                        lambda s=s, common=common, model=model, blades=blades: patopt.sequence(
-                            model, blades, [2, 3], seed=s, exact=False, **common
-                        )
-                    )
-                    b = searched(r)
-                    hits_b += b <= truth[0] * (1 + 1e-9)
-                    gaps.append(100 * (b / truth[0] - 1))
-                    times.append(wall)
-            if not n_done:
-                print(f"   {n:2d}  {'tight' if tight else 'none ':5s}  not measured (too large)")
-                continue
-            runs = n_done * n_seeds
-            print(
-                f"   {n:2d}  {'tight' if tight else 'none ':5s}  {hits_b:2d}/{runs}       "
-                f"{np.mean(gaps):.3f} %  {np.max(gaps):.3f} %  {100 * np.mean(feas):.1f} %"
-                f"     {np.mean(times):.1f} s  {n_done}, load {os.getloadavg()[0]:.1f}",
-                flush=True,
-            )
-    print("   former (before the incremental bounds, same table at N = 9, effort 1): 16/25")
-    print("   free; issue 21: 13/25 free and 7/25 tight at N = 9, 9/25 and 1/25 at N = 10")
+            )  # fmt: skip
+            b = searched(r)
+            hits += b <= truth["best"] * (1 + 1e-9)
+            gaps.append(100 * (b / truth["best"] - 1))
+            cpus.append(cpu)
+            walls.append(wall)
+    label = "tight" if tight else "none "
+    if not n_done:
+        print(f"   {n:2d}  {label}  not measured (no enumerated truth)")
+        return
+    print(
+        f"   {n:2d}  {label}  {hits:2d}/{n_done * n_seeds:<2d}       {np.mean(gaps):.3f} %  "
+        f"{np.max(gaps):.3f} %  {100 * np.mean(feas):5.1f} %  {np.mean(cpus):5.1f} s  "
+        f"{np.mean(walls):6.1f} s  {os.getloadavg()[0]:4.1f}  {n_done}",
+        flush=True,
+    )
 
 
 def _speed_case(n, seed=2026):
@@ -421,7 +386,8 @@ if __name__ == "__main__" and "--generalise" not in sys.argv:
     if "--effort" in sys.argv:
         effort_curve()
     if "--hit-rate" in sys.argv:
-        hit_rate((9,) if "--quick" in sys.argv else (9, 10, 11, 12))
+        sizes = (9,) if "--quick" in sys.argv else (9, 10, 11, 12)
+        hit_rate(sizes, exact="--default-path" in sys.argv)
     if "--speed" in sys.argv:
         speed(former="--former" in sys.argv)
 

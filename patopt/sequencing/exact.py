@@ -23,7 +23,14 @@ import numpy as np
 
 from patopt.sequencing.balance import unbalance
 
-__all__ = ["ExactPlan", "n_distinct", "distinct_orders", "plan", "enumerate_extremes"]
+__all__ = [
+    "ExactPlan",
+    "n_distinct",
+    "distinct_orders",
+    "feasible_count",
+    "plan",
+    "enumerate_extremes",
+]
 
 #: At most this many orders (before the balance filter) are generated to count the
 #: feasible ones; beyond it the search runs (N = 11 with reflection is 1,814,400).
@@ -120,6 +127,16 @@ def _feasible(batch, weights, limit, disc):
     return batch[np.abs(unbalance(weights, batch, disc)) <= limit]
 
 
+def feasible_count(p) -> int:
+    """Distinct orders of ``p`` (a sequencing problem) within its balance limit, counted
+    by generating them all (:func:`distinct_orders`)."""
+    if not math.isfinite(p.eff):
+        return n_distinct(len(p.free), p.symmetries)
+    return sum(
+        len(_feasible(b, p.w, p.eff, p.disc)) for b in distinct_orders(p.base, p.free, p.symmetries)
+    )
+
+
 def plan(p, budget: int, rng) -> ExactPlan:
     """Decide whether to enumerate ``p`` (a sequencing problem) within ``budget`` evaluations.
 
@@ -145,9 +162,7 @@ def plan(p, budget: int, rng) -> ExactPlan:
             return ExactPlan(
                 False, total, None, budget, f"about {share * total:.0f} feasible orders"
             )
-    count = sum(
-        len(_feasible(b, p.w, p.eff, p.disc)) for b in distinct_orders(p.base, p.free, p.symmetries)
-    )
+    count = feasible_count(p)
     if count <= budget:
         return ExactPlan(True, total, count, budget, "every feasible order fits the budget")
     return ExactPlan(False, total, count, budget, "more feasible orders than the budget")
