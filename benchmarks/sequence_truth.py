@@ -28,8 +28,11 @@ import patopt
 from patopt.sequencing import blade_set, unbalance
 
 ROOT = Path(__file__).resolve().parent.parent
-#: The committed ground truths.
-TRUTH_FILE = ROOT / "benchmarks" / "data" / "sequence_truth.json"
+#: The committed ground truths (``PATOPT_TRUTH_FILE`` names another file, e.g. for
+#: truths of tuning sets kept out of the committed table).
+TRUTH_FILE = Path(
+    os.environ.get("PATOPT_TRUTH_FILE", ROOT / "benchmarks" / "data" / "sequence_truth.json")
+)
 #: The engine orders and the model of every case.
 EOS = [2, 3]
 DISC = dict(

@@ -204,7 +204,9 @@ def test_effort_is_monotone_and_spends_more(monkeypatch, fill):
     monkeypatch.setattr(patopt.sequencing.search, "FILL_BUDGET", fill)
     n = 11
     blades, dev, w = _blades(n, seed=4)
-    common = dict(objective=objectives.Nominal(), balance_limit=25.0, n_random=20, seed=3)
+    common = dict(
+        objective=objectives.Nominal(), balance_limit=25.0, n_random=20, seed=3, exact=False
+    )  # the search at both efforts (effort 3 would enumerate its 251,934 feasible orders)
     runs = {e: patopt.sequence(_disc(n, 0.02), blades, [3, 5], effort=e, **common) for e in (1, 3)}
     assert runs[1].exact["method"] == "search"
     assert runs[3].searched is None and runs[1].searched is None
@@ -377,3 +379,72 @@ def test_search_finds_the_enumerated_optimum_at_n9(tight):
         assert res.exact["method"] == "search" and not res.optimal
         found = (res.searched or {"objective": res.objective})["objective"]
         assert found == pytest.approx(af[ok].min(), abs=1e-10)
+
+
+def _feasible_brute(n, seed, eos, q=0.03):
+    """Every order with blade 0 in slot 0 whose |U| (a plain sum over the slots) is within
+    its ``q`` quantile over all of them, and their nominal AF (max over the EOs)."""
+    _, dev, w = _blades(n, seed)
+    perms = np.array([(0, *p) for p in itertools.permutations(range(1, n))], dtype=np.int8)
+    u = np.zeros(len(perms), complex)
+    for j in range(n):
+        u += w[perms[:, j]] * complex(np.cos(2 * np.pi * j / n), np.sin(2 * np.pi * j / n))
+    u = np.abs(u)
+    limit = float(np.quantile(u, q))
+    ok = perms[u <= limit].astype(int)
+    af = patopt.forced_response(_disc(n), dev[ok], list(eos)).amplification
+    return limit, ok, af.reshape(len(ok), -1).max(axis=1)
+
+
+def test_n10_tight_is_enumerated_and_the_search_finds_the_optimum():
+    """N = 10 under a tight limit (3 % of the 362,880 orders): the default path enumerates
+    the feasible orders (best and worst proven); the search alone (never enumerating,
+    default effort) finds the same best on two seeds."""
+    n, eos = 10, (2, 3)
+    blades, _, _ = _blades(n, seed=n)
+    limit, ok, af = _feasible_brute(n, n, eos)
+    common = dict(objective=objectives.Nominal(), balance_limit=limit, n_random=0)
+    res = patopt.sequence(_disc(n), blades, list(eos), worst=True, **common)
+    assert res.optimal is True and res.exact["method"] == "enumeration"
+    assert res.symmetries == ["rotation"] and res.exact["n_feasible"] == len(ok)
+    assert res.exact["best"] == pytest.approx(af.min(), abs=1e-10)
+    assert res.worst["objective"] == pytest.approx(af.max(), abs=1e-10)
+    for seed in (0, 1):
+        r = patopt.sequence(_disc(n), blades, list(eos), seed=seed, exact=False, **common)
+        assert r.exact["method"] == "search" and not r.optimal
+        assert (r.searched or {"objective": r.objective})["objective"] == pytest.approx(
+            af.min(), abs=1e-10
+        )
+
+
+@pytest.mark.parametrize("tight", [False, True])
+def test_deep_polish_moves_are_every_3_cycle_and_insertion(tight):
+    """The deep polish neighbourhood of an order: every order that differs in exactly 3
+    slots (a 3-cycle) and every insertion of one blade 3 or more slots away, within the
+    limit; against a brute force over all 7! orders."""
+    from patopt.sequencing.search import _deep_moves, _Problem
+
+    n = 7
+    blades, dev, w = _blades(n, seed=3)
+    z = np.exp(2j * np.pi * np.arange(n) / n)
+    perms = np.array(list(itertools.permutations(range(n))))
+    u = np.abs((w[perms] * z).sum(axis=1))
+    limit = float(np.quantile(u, 0.3)) if tight else None
+    sym = frozenset({"rotation"})
+    p = _Problem(_disc(n), blades, [2], objectives.Nominal(), None, limit, 0j, 0.0, sym)
+    rng = np.random.default_rng(0)
+    order = np.array([0, 3, 6, 2, 5, 1, 4])
+    got = {tuple(o) for o in _deep_moves(p, order, rng, 10**6)}
+    want = set()
+    for q in perms:
+        if (q != order).sum() == 3:
+            want.add(tuple(q))
+    for a in range(n):
+        for b in range(n):
+            if abs(a - b) >= 3:
+                rest = [x for i, x in enumerate(order) if i != a]
+                want.add(tuple(rest[:b] + [order[a]] + rest[b:]))
+    if tight:
+        want = {q for q in want if abs((w[list(q)] * z).sum()) <= limit}
+    assert got == want and len(want) > 0
+    assert len(_deep_moves(p, order, rng, 5)) == min(5, len(want))  # a sample of the room

@@ -128,8 +128,21 @@ def _feasible(batch, weights, limit, disc):
 
 
 def feasible_count(p) -> int:
-    """Distinct orders of ``p`` (a sequencing problem) within its balance limit, counted
-    by generating them all (:func:`distinct_orders`)."""
+    """Distinct orders of a sequencing problem within its balance limit.
+
+    Counted by generating them all in blocks (:func:`patopt.sequencing.exact.distinct_orders`),
+    so the memory stays bounded; without a limit, :func:`patopt.sequencing.exact.n_distinct`.
+
+    Parameters
+    ----------
+    p : patopt.sequencing.search._Problem
+        The problem: ``base``, ``free``, ``symmetries``, moment weights ``w``, the
+        enforced limit ``eff`` (moment-weight unit; ``inf`` for none) and ``disc``.
+
+    Returns
+    -------
+    int
+    """
     if not math.isfinite(p.eff):
         return n_distinct(len(p.free), p.symmetries)
     return sum(

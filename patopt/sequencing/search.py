@@ -19,6 +19,7 @@ is then a function of the arrangement alone and the symmetries hold exactly.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import asdict, dataclass, field
 
@@ -59,10 +60,16 @@ EVALS_PER_BLADE = 100
 #: budget buys restarts. Measured at N = 9 without a limit (blade sets 5-9 of the
 #: ``--hit-rate`` bench, 5 seeds each): 21/25 optimal at 100 N, 25/25 with this floor.
 MIN_SEARCH_EVALS = 2600
-#: Distinct feasible orders enumerated per blade at ``effort = 1`` (every one evaluated,
-#: the best and worst proven): ``EXACT_PER_BLADE * N`` orders cost about what the best
-#: and worst searches cost with their balance repairs; more effort enumerates more.
-EXACT_PER_BLADE = 400
+#: Patterns (order x perturbation draw) enumerated per blade at ``effort = 1``: every
+#: distinct feasible order is evaluated (the best and worst proven) when there are at most
+#: ``effort * EXACT_PER_BLADE * N / n_draws`` (:func:`_exact_budget`). Enumeration scores
+#: 4,096 orders per engine call, the search a few dozen with its balance repairs and
+#: bounds: measured at N = 10 (nominal AF, one engine thread, load 13) 0.05 ms of CPU
+#: per enumerated order against 3 ms per searched one (7.9 s for the 2,620 evaluations of
+#: one search), so the budget is about what one search costs. (Was 400 orders per blade
+#: whatever the draws: a tight 10-blade case with 11,000 feasible orders, enumerated in
+#: 1.6 s, was searched for 8-21 s.)
+EXACT_PER_BLADE = 12_000
 #: With a perturbed objective, each chain draws this many times more candidate moves and
 #: evaluates only the most promising by the nominal objective (a twentieth of the cost
 #: for 20 draws).
@@ -721,39 +728,100 @@ def _anneal_estimated(p, starts, sa_budget, rng, sign, cancel, report):
 
 
 def _polish(p, best, best_v, budget, used0, rng, sign, cancel, report):
-    """Steepest descent over the swap neighbourhood (512 sampled pairs for large N)."""
+    """Steepest descent over the swap neighbourhood (512 sampled pairs for large N); at a
+    swap-local optimum, one step over the larger :func:`_deep_moves` neighbourhood
+    (3-cycles and insertions), then swaps again, until neither improves."""
     f = p.f
-    pairs = [(a, b) for i, a in enumerate(p.free) for b in p.free[i + 1 :]]
-    screen = SCREEN if f.delta is not None else 1
-    improved, complete = True, True
-    while improved and _used(p) - used0 < budget:
+    complete, deep = True, True
+    while _used(p) - used0 < budget:
         if cancel is not None and cancel.is_set():
             complete = False
             break
-        improved = False
-        sel = pairs
-        if len(pairs) > 512:
-            sel = [pairs[i] for i in rng.choice(len(pairs), 512, replace=False)]
-        cands = []
-        for a, b in sel:
-            o = best.copy()
-            o[[a, b]] = o[[b, a]]
-            o, ok = p.repair(o)
-            if ok:
-                cands.append(o)
-        if not cands:
-            break
-        if screen > 1 and POLISH_KEEP and len(cands) > POLISH_KEEP:
+        cands = _swap_neighbours(p, best, rng)
+        if f.delta is not None and POLISH_KEEP and len(cands) > POLISH_KEEP:
             pre = sign * f.aggregate(f.nominal(np.array(cands)))
             cands = [cands[i] for i in np.argsort(pre, kind="stable")[:POLISH_KEEP]]
-        vals = _pruned(p, best, np.array(cands), sign)
-        j = int(np.argmin(sign * vals))
-        if sign * vals[j] < sign * best_v - 1e-12:
-            if p.bounds is not None:
-                p.bounds.state(cands[j], parent=best)
-            best, best_v, improved = cands[j], float(vals[j]), True
+        improved = False
+        if cands:
+            vals = _pruned(p, best, np.array(cands), sign)
+            j = int(np.argmin(sign * vals))
+            improved = sign * vals[j] < sign * best_v - 1e-12
+        if not improved and deep:  # a swap-local optimum: the larger neighbourhood
+            cands = _deep_moves(p, best, rng, int(budget - (_used(p) - used0)))
+            deep = bool(len(cands))
+            if deep:
+                vals = _pruned(p, best, cands, sign)
+                j = int(np.argmin(sign * vals))
+                improved = sign * vals[j] < sign * best_v - 1e-12
+                deep = improved  # after a deep step that finds nothing: stop
+        if not improved:
+            break
+        if p.bounds is not None:
+            p.bounds.state(cands[j], parent=best)
+        best, best_v = np.array(cands[j]), float(vals[j])
         report(best_v, " (polish)")
     return best, best_v, complete
+
+
+def _swap_neighbours(p, best, rng) -> list:
+    """The swaps of two movable slots of ``best`` (512 sampled pairs beyond that many),
+    each repaired to the balance limit (those that cannot be: left out)."""
+    pairs = [(a, b) for i, a in enumerate(p.free) for b in p.free[i + 1 :]]
+    if len(pairs) > 512:
+        pairs = [pairs[i] for i in rng.choice(len(pairs), 512, replace=False)]
+    cands = []
+    for a, b in pairs:
+        o = best.copy()
+        o[[a, b]] = o[[b, a]]
+        o, ok = p.repair(o)
+        if ok:
+            cands.append(o)
+    return cands
+
+
+#: The deep polish step (:func:`_deep_moves`) evaluates at most this many moves (a
+#: sample beyond; every 3-cycle and insertion up to about 14 movable blades) ...
+DEEP_MOVES = 1024
+#: ... and runs only up to this many movable blades (above, the swap polish alone: the
+#: 26-blade example's search, measured before this step existed, is unchanged).
+DEEP_MAX_BLADES = 16
+
+
+def _deep_moves(p, order, rng, room) -> np.ndarray:
+    """The 3-cycles and insertions of the movable slots of ``order`` within the balance
+    limit (not repaired), shape (C, N): at most ``min(DEEP_MOVES, room)``, sampled.
+
+    A 3-cycle moves the blades of slots (a, b, c) to (b, c, a) or (c, a, b); an insertion
+    takes the blade of slot a out and puts it in slot b, the blades between shifting by
+    one slot (a and b at least 3 slots apart: nearer, it is a swap or a 3-cycle; among
+    the movable slots only, so fixed slots keep their blades). Up to
+    :data:`DEEP_MOVES` moves all are generated, beyond that a random sample of them."""
+    free = np.asarray(p.free)
+    m = len(free)
+    cap = min(DEEP_MOVES, int(room))
+    if m < 4 or m > DEEP_MAX_BLADES or cap <= 0:
+        return np.empty((0, p.n), dtype=int)
+    tri = np.array(list(itertools.combinations(range(m), 3)))
+    ins = np.argwhere(np.abs(np.subtract.outer(np.arange(m), np.arange(m))) > 2)
+    n_moves = 2 * len(tri) + len(ins)
+    pick = np.arange(n_moves)
+    if n_moves > 4 * cap:  # large N: a sample of the moves before building them
+        pick = np.sort(rng.choice(n_moves, 4 * cap, replace=False))
+    base = np.asarray(order)[free]
+    moved = np.repeat(base[None, :], len(pick), axis=0)
+    cyc = pick[pick < 2 * len(tri)]
+    t = tri[cyc % len(tri)]
+    src = np.where((cyc < len(tri))[:, None], t[:, [1, 2, 0]], t[:, [2, 0, 1]])
+    moved[np.arange(len(t))[:, None], t] = base[src]
+    for r, (i, j) in zip(range(len(t), len(pick)), ins[pick[len(t) :] - 2 * len(tri)]):
+        moved[r] = np.insert(np.delete(base, i), j, base[i])
+    out = np.repeat(np.asarray(order)[None, :], len(moved), axis=0)
+    out[:, free] = moved
+    if math.isfinite(p.eff):
+        out = out[np.abs(unbalance(p.w, out, p.disc)) <= p.eff]
+    if len(out) > cap:
+        out = out[np.sort(rng.choice(len(out), cap, replace=False))]
+    return out
 
 
 #: Candidates evaluated exactly per batch of the pruned polish.
@@ -919,13 +987,20 @@ def _balanced_problem(model, blades, eos, objective, band, limit, disc, uncertai
     return p, bal, bal_u
 
 
+def _exact_budget(p, effort) -> int:
+    """Distinct feasible orders an enumeration may evaluate at ``effort``:
+    ``effort * EXACT_PER_BLADE * N / n_draws`` (``n_draws`` = 1 for a nominal objective)."""
+    draws = 1 if p.f.delta is None else len(p.f.delta)
+    return int(effort * EXACT_PER_BLADE * p.n / draws)
+
+
 def _extremes(p, bal, seed, exact_effort, worst, progress, cancel, effort):
     """Best (and worst) order: by enumeration when the feasible orders fit the budget
-    (``exact_effort * EXACT_PER_BLADE * N``), else by :func:`_search_rounds` at
+    (:func:`_exact_budget` at ``exact_effort``), else by :func:`_search_rounds` at
     ``effort``. Returns ``(best, worst or None, complete, exact)``."""
     ss = np.random.SeedSequence
     rng = np.random.default_rng(ss([seed, _STREAM_EXACT]))
-    plan = exact_plan(p, int(exact_effort * EXACT_PER_BLADE * p.n), rng)
+    plan = exact_plan(p, _exact_budget(p, exact_effort), rng)
     exact = {
         "method": "enumeration" if plan.enumerate else "search",
         "n_distinct": int(plan.n_distinct),
@@ -1054,8 +1129,8 @@ def sequence(
         ``|U|`` below the limit less the 95 % margin of :func:`weight_margin`.
     seed : int
     effort : float
-        At most ``effort * EXACT_PER_BLADE * N`` feasible orders: all evaluated (proven
-        optimal); else :func:`_search_rounds` (``floor(effort)`` rounds).
+        At most ``effort * EXACT_PER_BLADE * N / n_draws`` distinct feasible orders: all
+        evaluated (proven optimal); else :func:`_search_rounds` (``floor(effort)`` rounds).
     worst : bool
         Also search the worst balanced order.
     n_random : int
