@@ -59,16 +59,21 @@ EVALS_PER_BLADE = 100
 #: ... but at least this many (:func:`_search_budget`): below 26 blades the extra
 #: budget buys restarts. Measured at N = 9 without a limit (blade sets 5-9 of the
 #: ``--hit-rate`` bench, 5 seeds each): 21/25 optimal at 100 N, 25/25 with this floor.
+#: Kept: the small discs it slowed down are now enumerated in less time than the search
+#: took (:data:`EXACT_PER_BLADE`); where the search still runs, on blade sets 10-14 that
+#: informed nothing: N = 10 free 25/25, N = 11 tight 11/11, N = 12 tight 2/5 (set 10;
+#: effort 3: 2/4), see docs/guides/sequencing.md.
 MIN_SEARCH_EVALS = 2600
 #: Patterns (order x perturbation draw) enumerated per blade at ``effort = 1``: every
 #: distinct feasible order is evaluated (the best and worst proven) when there are at most
 #: ``effort * EXACT_PER_BLADE * N / n_draws`` (:func:`_exact_budget`). Enumeration scores
 #: 4,096 orders per engine call, the search a few dozen with its balance repairs and
-#: bounds: measured at N = 10 (nominal AF, one engine thread, load 13) 0.05 ms of CPU
-#: per enumerated order against 3 ms per searched one (7.9 s for the 2,620 evaluations of
-#: one search), so the budget is about what one search costs. (Was 400 orders per blade
-#: whatever the draws: a tight 10-blade case with 11,000 feasible orders, enumerated in
-#: 1.6 s, was searched for 8-21 s.)
+#: bounds: measured at N = 10 (nominal AF, one engine thread, load 15-20) 0.06 ms of CPU
+#: per enumerated order against about 1 ms per searched one (2.8 s for the 2,900
+#: evaluations of one search), so the budget costs about what the best and worst
+#: searches cost. (Was 400 orders per blade whatever the draws: a tight 10-blade case
+#: with 11,000 feasible orders, now enumerated in 1.1 s for the proven best and worst,
+#: was searched.)
 EXACT_PER_BLADE = 12_000
 #: With a perturbed objective, each chain draws this many times more candidate moves and
 #: evaluates only the most promising by the nominal objective (a twentieth of the cost
