@@ -62,8 +62,7 @@ EVALS_PER_BLADE = 100
 #: Kept: the small discs it slowed down are now enumerated in less time than the search
 #: took (:data:`EXACT_PER_BLADE`); where the search still runs, on blade sets 10-14 that
 #: informed nothing: N = 10 free 25/25, N = 11 free 10/10 and tight 11/11, N = 12 tight
-#: 9/25 (effort 3
-#: on set 10: 3/5 against 2/5), see docs/guides/sequencing.md.
+#: 9/25 (effort 3 on set 10: 3/5 against 2/5), see docs/guides/sequencing.md.
 MIN_SEARCH_EVALS = 2600
 #: Patterns (order x perturbation draw) enumerated per blade at ``effort = 1``: every
 #: distinct feasible order is evaluated (the best and worst proven) when there are at most
