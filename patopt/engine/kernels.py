@@ -181,6 +181,44 @@ def _newton(coef, poles, rel, s, lo, hi, tol, max_iter):  # pragma: no cover - c
     return s, f
 
 
+@numba.njit(cache=True)
+def _refine_row(
+    sampled, pts, resp, modal_force, poles, rel, s_lo, s_hi, margin, tol, max_iter, b, r
+):  # pragma: no cover - compiled
+    """Peak ``(|x|^2, s)`` of row ``r`` of pattern ``b``: Newton from every sampled local
+    maximum within ``margin`` of the row's best (the arguments as :func:`refine_peaks`)."""
+    p_n = sampled.shape[2]
+    n_e = modal_force.shape[2]
+    m = poles.shape[1]
+    coef = np.empty(m, np.complex128)
+    for k in range(m):
+        coef[k] = resp[b, r // n_e, k] * modal_force[b, k, r % n_e]
+    row = np.empty(p_n, np.float32)
+    best = np.float32(0.0)
+    for p in range(p_n):
+        v = sampled[b, r, p]
+        a2 = v.real * v.real + v.imag * v.imag
+        row[p] = a2
+        if a2 > best:
+            best = a2
+    floor = (1.0 - margin) * best
+    top_f = -1.0
+    top_s = 0.0
+    for p in range(p_n):
+        v = row[p]
+        if v < floor:
+            continue
+        if p > 0 and row[p - 1] > v:
+            continue
+        if p < p_n - 1 and row[p + 1] > v:
+            continue
+        s, f = _newton(coef, poles[b], rel, pts[b, p], s_lo[b], s_hi[b], tol, max_iter)
+        if f > top_f:
+            top_f = f
+            top_s = s
+    return top_f, top_s
+
+
 @numba.njit(parallel=True, cache=True)
 def refine_peaks(
     sampled, pts, resp, modal_force, poles, rel, s_lo, s_hi, margin, tol, max_iter
@@ -218,40 +256,15 @@ def refine_peaks(
     peak2, peak_s : ndarray, shape (B, R)
         ``|x|^2`` at each row's peak and where it is.
     """
-    n_b, n_r, p_n = sampled.shape
-    n_e = modal_force.shape[2]
-    m = poles.shape[1]
+    n_b, n_r = sampled.shape[:2]
     peak2 = np.empty((n_b, n_r))
     peak_s = np.empty((n_b, n_r))
     for job in numba.prange(n_b * n_r):
         b = job // n_r
         r = job % n_r
-        coef = np.empty(m, np.complex128)
-        for k in range(m):
-            coef[k] = resp[b, r // n_e, k] * modal_force[b, k, r % n_e]
-        row = np.empty(p_n, np.float32)
-        best = np.float32(0.0)
-        for p in range(p_n):
-            v = sampled[b, r, p]
-            a2 = v.real * v.real + v.imag * v.imag
-            row[p] = a2
-            if a2 > best:
-                best = a2
-        floor = (1.0 - margin) * best
-        top_f = -1.0
-        top_s = 0.0
-        for p in range(p_n):
-            v = row[p]
-            if v < floor:
-                continue
-            if p > 0 and row[p - 1] > v:
-                continue
-            if p < p_n - 1 and row[p + 1] > v:
-                continue
-            s, f = _newton(coef, poles[b], rel, pts[b, p], s_lo[b], s_hi[b], tol, max_iter)
-            if f > top_f:
-                top_f = f
-                top_s = s
+        top_f, top_s = _refine_row(
+            sampled, pts, resp, modal_force, poles, rel, s_lo, s_hi, margin, tol, max_iter, b, r
+        )
         peak2[b, r] = top_f
         peak_s[b, r] = top_s
     return peak2, peak_s
@@ -293,18 +306,16 @@ def refine_rows(
 ):  # pragma: no cover
     """:func:`refine_peaks` for the rows ``jobs`` only (flat indices ``b * R + r``).
 
-    The same seeds and the same Newton iteration as :func:`refine_peaks`, row by row, so
-    a row's peak is the one :func:`refine_peaks` finds (``tests/test_engine_amplification.py``
-    checks it bit for bit).
+    Both kernels run :func:`_refine_row` per row, so a row's peak is the one
+    :func:`refine_peaks` finds (``tests/test_engine_amplification.py`` checks it bit for
+    bit).
 
     Returns
     -------
     peak2, peak_s : ndarray, shape (J,)
         ``|x|^2`` at each listed row's peak and where it is.
     """
-    n_b, n_r, p_n = sampled.shape
-    n_e = modal_force.shape[2]
-    m = poles.shape[1]
+    n_r = sampled.shape[1]
     n_j = len(jobs)
     peak2 = np.empty(n_j)
     peak_s = np.empty(n_j)
@@ -312,32 +323,9 @@ def refine_rows(
         job = jobs[i]
         b = job // n_r
         r = job % n_r
-        coef = np.empty(m, np.complex128)
-        for k in range(m):
-            coef[k] = resp[b, r // n_e, k] * modal_force[b, k, r % n_e]
-        row = np.empty(p_n, np.float32)
-        best = np.float32(0.0)
-        for p in range(p_n):
-            v = sampled[b, r, p]
-            a2 = v.real * v.real + v.imag * v.imag
-            row[p] = a2
-            if a2 > best:
-                best = a2
-        floor = (1.0 - margin) * best
-        top_f = -1.0
-        top_s = 0.0
-        for p in range(p_n):
-            v = row[p]
-            if v < floor:
-                continue
-            if p > 0 and row[p - 1] > v:
-                continue
-            if p < p_n - 1 and row[p + 1] > v:
-                continue
-            s, f = _newton(coef, poles[b], rel, pts[b, p], s_lo[b], s_hi[b], tol, max_iter)
-            if f > top_f:
-                top_f = f
-                top_s = s
+        top_f, top_s = _refine_row(
+            sampled, pts, resp, modal_force, poles, rel, s_lo, s_hi, margin, tol, max_iter, b, r
+        )
         peak2[i] = top_f
         peak_s[i] = top_s
     return peak2, peak_s
