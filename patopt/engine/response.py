@@ -342,6 +342,28 @@ def _tuned_reference(model, engine_orders: tuple, band):
     return peaks[0][k, e], freqs[0][k, e]
 
 
+def _check_finite(bad: np.ndarray) -> None:
+    """Refuse patterns whose response is not finite.
+
+    Parameters
+    ----------
+    bad : ndarray of bool, shape (B,)
+        True for a pattern with a non-finite peak.
+
+    Raises
+    ------
+    ValueError
+        Naming up to five such patterns.
+    """
+    if bad.any():
+        idx = np.flatnonzero(bad)
+        raise ValueError(
+            f"deviations: the response of pattern {', '.join(map(str, idx[:5]))}"
+            f"{' ...' if len(idx) > 5 else ''} is not finite (the mistuned system is "
+            "singular or overflows); use smaller deviations"
+        )
+
+
 def forced_response(model, deviations, engine_order, band=None) -> ForcedResponse:
     """Mistuned forced response and amplification factor of a batch of patterns.
 
@@ -393,14 +415,7 @@ def forced_response(model, deviations, engine_order, band=None) -> ForcedRespons
     tuned, tuned_w = _tuned_reference(model, tuple(int(e) for e in eos), band)
     peaks, peak_w, band_w = _peaks(model, d, eos, band)
     blade_peaks = peaks / tuned[None, None, :]
-    bad = ~np.isfinite(blade_peaks).all(axis=(1, 2))
-    if bad.any():
-        idx = np.flatnonzero(bad)
-        raise ValueError(
-            f"deviations: the response of pattern {', '.join(map(str, idx[:5]))}"
-            f"{' ...' if len(idx) > 5 else ''} is not finite (the mistuned system is "
-            "singular or overflows); use smaller deviations"
-        )
+    _check_finite(~np.isfinite(blade_peaks).all(axis=(1, 2)))
     k = blade_peaks.argmax(axis=1)
     amp = np.take_along_axis(blade_peaks, k[:, None, :], axis=1)[:, 0, :]
     amp_w = np.take_along_axis(peak_w, k[:, None, :], axis=1)[:, 0, :]
@@ -485,14 +500,7 @@ def amplification(model, deviations, engine_order, band=None) -> np.ndarray:
         ]
         peak2 = np.concatenate(parts)
     amp = np.sqrt(peak2) / tuned[None, :]
-    bad = ~np.isfinite(amp).all(axis=1)
-    if bad.any():
-        idx = np.flatnonzero(bad)
-        raise ValueError(
-            f"deviations: the response of pattern {', '.join(map(str, idx[:5]))}"
-            f"{' ...' if len(idx) > 5 else ''} is not finite (the mistuned system is "
-            "singular or overflows); use smaller deviations"
-        )
+    _check_finite(~np.isfinite(amp).all(axis=1))
     if single_eo:
         amp = amp[:, 0]
     return amp[0] if single else amp
