@@ -818,8 +818,11 @@ def _deep_moves(p, order, rng, room) -> np.ndarray:
     t = tri[cyc % len(tri)]
     src = np.where((cyc < len(tri))[:, None], t[:, [1, 2, 0]], t[:, [2, 0, 1]])
     moved[np.arange(len(t))[:, None], t] = base[src]
-    for r, (i, j) in zip(range(len(t), len(pick)), ins[pick[len(t) :] - 2 * len(tri)]):
-        moved[r] = np.insert(np.delete(base, i), j, base[i])
+    i, j = ins[pick[len(t) :] - 2 * len(tri)].T[:, :, None]  # (I, 1) each
+    k = np.arange(m)[None, :]
+    # insertion a -> b: the slots between shift by one towards a, slot b takes a's blade
+    src = k + ((i < j) & (k >= i) & (k < j)) - ((i > j) & (k > j) & (k <= i))
+    moved[len(t) :] = base[np.where(k == j, i, src)]
     out = np.repeat(np.asarray(order)[None, :], len(moved), axis=0)
     out[:, free] = moved
     if math.isfinite(p.eff):
