@@ -98,13 +98,19 @@ def _blade_mode_loads(sector: SparseSector, blade: np.ndarray, count: int):
     loads : ndarray, shape (s, count)
         ``Mbb psi_k`` on the blade DOFs, ``psi^T Mbb psi = I``.
     """
+    lam, psi, mbb = _cantilever_modes(sector, blade, count)
+    psi = psi / np.sqrt(np.einsum("ik,ik->k", psi, mbb @ psi))[None, :]
+    return lam, mbb @ psi
+
+
+def _cantilever_modes(sector: SparseSector, blade: np.ndarray, count: int):
+    """The cantilevered blade's ``count`` lowest modes: ``(lam, psi, Mbb)``, ascending,
+    ``psi`` (s, count) as shift-invert Lanczos returns them (about Mbb-orthonormal)."""
     kbb = scipy.sparse.csc_array(sector.stiffness[blade][:, blade])
     mbb = scipy.sparse.csc_array(sector.mass[blade][:, blade])
     lam, psi = scipy.sparse.linalg.eigsh(kbb, count, mbb, sigma=0.0, which="LM")
     order = np.argsort(lam)
-    lam, psi = lam[order], psi[:, order]
-    psi = psi / np.sqrt(np.einsum("ik,ik->k", psi, mbb @ psi))[None, :]
-    return lam, mbb @ psi
+    return lam[order], psi[:, order], mbb
 
 
 def _ritz(k, m, z: np.ndarray):
@@ -301,10 +307,8 @@ class CMMModel(ReducedOperators):
         if not self.load_modes:
             return force
         blade = dofs["blade_full"]
-        kbb = scipy.sparse.csc_array(sector.stiffness[blade][:, blade])
-        mbb = scipy.sparse.csc_array(sector.mass[blade][:, blade])
         count = min(self.load_modes, len(blade) - 1)
-        _, psi = scipy.sparse.linalg.eigsh(kbb, count, mbb, sigma=0.0, which="LM")
+        _, psi, _ = _cantilever_modes(sector, blade, count)
         full = np.zeros((sector.n_full, count))
         full[blade] = psi
         return np.column_stack([force, sector.transform(0).T @ (bm @ full)])
