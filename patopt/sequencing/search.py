@@ -36,7 +36,7 @@ from patopt.sequencing.balance import (
     weight_margin,
 )
 from patopt.sequencing.blades import BladeSet, read_blades
-from patopt.sequencing.exact import enumerate_extremes, n_distinct
+from patopt.sequencing.exact import PRUNED_PER_BLADE, enumerate_extremes, n_distinct, pruned_best
 from patopt.sequencing.exact import plan as exact_plan
 from patopt.sequencing.explain import explain
 from patopt.sequencing.incremental import OrderBounds, supports
@@ -1008,7 +1008,8 @@ def _extremes(p, bal, seed, exact_effort, worst, progress, cancel, effort):
     ``effort``. Returns ``(best, worst or None, complete, exact)``."""
     ss = np.random.SeedSequence
     rng = np.random.default_rng(ss([seed, _STREAM_EXACT]))
-    plan = exact_plan(p, _exact_budget(p, exact_effort), rng)
+    pruned_budget = int(exact_effort * PRUNED_PER_BLADE * p.n)
+    plan = exact_plan(p, _exact_budget(p, exact_effort), rng, pruned_budget)
     exact = {
         "method": "enumeration" if plan.enumerate else "search",
         "n_distinct": int(plan.n_distinct),
@@ -1017,9 +1018,12 @@ def _extremes(p, bal, seed, exact_effort, worst, progress, cancel, effort):
         "reason": plan.reason,
         "gap": None,
     }
+    if plan.pruned:
+        return _pruned_extremes(p, bal, seed, worst, progress, cancel, effort, rng, exact)
     if plan.enumerate:
         b, w, b_v, w_v, n_done, complete = enumerate_extremes(p, progress, cancel)
         exact.update({"optimal": complete, "best": b_v, "worst": w_v, "n_evaluated": n_done})
+        exact["gap"] = 0.0 if complete else None
         if b is not None:
             return b, (w if worst else None), complete, exact
         exact["optimal"] = False  # cancelled before the first batch: fall back to balance
@@ -1038,6 +1042,35 @@ def _extremes(p, bal, seed, exact_effort, worst, progress, cancel, effort):
         complete = complete and ok
     exact["optimal"] = False
     return best, worst_order, complete, exact
+
+
+def _pruned_extremes(p, bal, seed, worst, progress, cancel, effort, rng, exact):
+    """:func:`_extremes` by a bound-pruned enumeration (the best proven; the worst, when
+    asked for, searched: a lower bound cannot prune for the highest objective)."""
+    b, b_v, n_feas, n_exact, complete = pruned_best(
+        p, bal, float(p.f(bal)[0]), rng, progress, cancel
+    )
+    exact.update(
+        {
+            "method": "pruned enumeration",
+            "n_feasible": int(n_feas) if complete else None,
+            "n_evaluated": int(n_exact),
+            "optimal": bool(complete),
+            "best": float(b_v),
+            "worst": None,
+            "gap": 0.0 if complete else None,
+        }
+    )
+    worst_order = None
+    if worst and complete:
+        ss = np.random.SeedSequence
+        wrng = np.random.default_rng(ss([seed, _STREAM_BEST, 0]))
+        starts = [bal] + [p.repair(p.random_order(wrng))[0] for _ in range(3)]
+        starts = [s for s in starts if abs(p.unbalance(s)) <= p.eff] or [bal]
+        worst_order, _, complete = _search_rounds(
+            p, starts, effort, seed, _STREAM_WORST, -1.0, progress, cancel, "worst"
+        )
+    return canonical(b, p.symmetries), worst_order, complete, exact
 
 
 def _random_baseline(p, n_random, seed, progress, cancel):
