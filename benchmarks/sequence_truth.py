@@ -1,6 +1,8 @@
 """Ground truths of the sequencing hit-rate table: every distinct order, enumerated.
 
     python benchmarks/sequence_truth.py N:LIMIT:K0-K1 [N:LIMIT:K0-K1 ...] [--max ORDERS]
+    python benchmarks/sequence_truth.py N:LIMIT:K0-K1 ... --pruned   # best only, pruned
+    python benchmarks/sequence_truth.py N:LIMIT:K0-K1 ... --check    # pruned vs full
 
 ``LIMIT`` is ``free`` (no balance limit) or ``tight`` (the 3 % quantile of ``|U|`` over
 4,000 random orders). Each case is the blade set :func:`small_case` ``(N, k)``: a lumped
@@ -26,6 +28,7 @@ import numpy as np
 import objectives
 import patopt
 from patopt.sequencing import blade_set, unbalance
+from patopt.sequencing.balance import balance_search
 
 ROOT = Path(__file__).resolve().parent.parent
 #: The committed ground truths (``PATOPT_TRUTH_FILE`` names another file, e.g. for
@@ -147,8 +150,66 @@ def compute(n, k, tight, max_orders=None):
     return entry
 
 
+def compute_pruned(n, k, tight):
+    """One case by the bound-pruned enumeration (:func:`patopt.sequencing.exact.pruned_best`:
+    the best proven, no worst), stored with ``"method": "pruned enumeration"``. For the
+    cases a full enumeration cannot afford (N = 12 without a limit: 39.9 M orders, about
+    80 CPU-minutes); checked against the full enumeration on every committed case it
+    could be compared with (tests/test_sequence_exact.py and ``--check``)."""
+    from patopt.sequencing.exact import n_distinct, pruned_best
+
+    p, lim = problem(n, k, tight)
+    total = n_distinct(len(p.free), p.symmetries)
+    t, c = time.perf_counter(), time.process_time()
+    start = p.base.copy()
+    if tight:
+        start, _ = balance_search(p.w, p.base, p.disc, p.movable, restarts=8, seed=0)
+    rng = np.random.default_rng(np.random.SeedSequence([n, k, 22]))
+    best, best_v, n_feas, n_exact, done = pruned_best(p, start, float(p.f(start)[0]), rng)
+    assert done
+    entry = {
+        "best": float(best_v),
+        "worst": None,
+        "best_order": [int(x) for x in best],
+        "worst_order": None,
+        "n_feasible": int(n_feas),
+        "n_distinct": int(total),
+        "n_exact": int(n_exact),
+        "method": "pruned enumeration",
+        "limit": float(lim) if tight else None,
+        "symmetries": sorted(p.symmetries),
+        "wall_s": round(time.perf_counter() - t, 1),
+        "cpu_s": round(time.process_time() - c, 1),
+        "load": round(os.getloadavg()[0], 1),
+    }
+    return entry
+
+
 def main(argv):
     max_orders = None
+    if "--pruned" in argv:  # the best by the bound-pruned enumeration, stored
+        argv = [a for a in argv if a != "--pruned"]
+        for n, k, tight in _cases(argv):
+            if key(n, k, tight) not in load()["cases"]:
+                entry = compute_pruned(n, k, tight)
+                _save(key(n, k, tight), entry)
+                print(f"{key(n, k, tight)}: {entry}", flush=True)
+        return
+    if "--check" in argv:  # the pruned enumeration against the stored full ones
+        for n, k, tight in _cases([a for a in argv if a != "--check"]):
+            ref = load()["cases"].get(key(n, k, tight))
+            if ref is None or ref.get("method") == "pruned enumeration":
+                continue
+            e = compute_pruned(n, k, tight)
+            same = abs(e["best"] - ref["best"]) <= 1e-10 * ref["best"]
+            same = same and e["n_feasible"] == ref["n_feasible"]
+            print(
+                f"{key(n, k, tight)}: pruned {e['best']:.12f} ({e['n_exact']} exact of "
+                f"{e['n_feasible']}, {e['cpu_s']} s CPU, load {e['load']}) full "
+                f"{ref['best']:.12f} ({ref['cpu_s']} s CPU): {'same' if same else 'DIFFERENT'}",
+                flush=True,
+            )
+        return
     if "--max" in argv:
         i = argv.index("--max")
         max_orders = int(argv[i + 1])
@@ -161,6 +222,14 @@ def main(argv):
             if key(int(n), k, lim == "tight") in load()["cases"]:
                 continue
             compute(int(n), k, lim == "tight", max_orders)
+
+
+def _cases(specs):
+    for spec in specs:
+        n, lim, ks = spec.split(":")
+        k0, k1 = (int(x) for x in ks.split("-"))
+        for k in range(k0, k1 + 1):
+            yield int(n), k, lim == "tight"
 
 
 if __name__ == "__main__":

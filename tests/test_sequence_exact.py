@@ -448,3 +448,117 @@ def test_deep_polish_moves_are_every_3_cycle_and_insertion(tight):
         want = {q for q in want if abs((w[list(q)] * z).sum()) <= limit}
     assert got == want and len(want) > 0
     assert len(_deep_moves(p, order, rng, 5)) == min(5, len(want))  # a sample of the room
+
+
+def _nominal_problem(n, blades, eos, limit):
+    """The search's problem of a blade set (nominal AF), and its balance-only order."""
+    s = patopt.sequencing.search
+    b, e, obj = s._check_inputs(_disc(n), blades, eos, objectives.Nominal(), 1.0, 0)
+    p, bal, _ = s._balanced_problem(_disc(n), b, e, obj, None, limit, 0j, 0.0, 0, "g*mm")
+    return p, bal
+
+
+@pytest.mark.parametrize("tight", [False, True])
+def test_pruned_enumeration_equals_the_brute_force(monkeypatch, tight):
+    """With the plain enumeration's budget taken away, the default path prunes: its best
+    is the brute force's (N = 9, EOs 2 and 7: rotation and reflection), proven, with far
+    fewer exact evaluations than feasible orders."""
+    monkeypatch.setattr(patopt.sequencing.search, "EXACT_PER_BLADE", 1)
+    n = 9
+    blades, _, _ = _blades(n, seed=n)
+    u, af = _brute(n, n, (2, 7))
+    limit = float(np.quantile(u, 0.03)) if tight else None
+    ok = np.ones(len(u), bool) if limit is None else u <= limit
+    res = patopt.sequence(
+        _disc(n), blades, [2, 7], objective=objectives.Nominal(), balance_limit=limit,
+        n_random=0, seed=2,
+    )  # fmt: skip
+    assert res.exact["method"] == "pruned enumeration" and res.optimal is True
+    assert res.symmetries == ["reflection", "rotation"]
+    assert res.exact["n_feasible"] == int(ok.sum()) // 2
+    found = (res.searched or {"objective": res.objective})["objective"]
+    assert found == pytest.approx(af[ok].min(), abs=1e-10)
+    assert res.exact["best"] == pytest.approx(af[ok].min(), abs=1e-10)
+    assert res.exact["gap"] == 0.0 and res.exact["worst"] is None
+    assert res.exact["n_evaluated"] <= res.exact["n_feasible"] // 4
+
+
+def test_pruned_enumeration_with_a_fixed_slot_and_disc_unbalance():
+    """No symmetry (a fixed slot, the disc's own unbalance): the pruned best equals the
+    brute force over the 7! orders of the free blades within a tight limit."""
+    from patopt.sequencing.exact import pruned_best
+
+    n = 8
+    _, dev, w = _blades(n, seed=23)
+    rows = [
+        (i + 2, {"serial": f"S{i:02d}", "deviation": repr(float(dev[i])),
+                 "moment_weight": repr(float(w[i])), "fixed_slot": "6" if i == 3 else ""})
+        for i in range(n)
+    ]  # fmt: skip
+    blades = blade_set(rows, n)
+    disc = 40.0 + 15.0j
+    others, slots = [b for b in range(n) if b != 3], [s for s in range(n) if s != 5]
+    perms = np.array([np.insert(np.array(q), 5, 3) for q in itertools.permutations(others)])
+    assert (perms[:, slots] >= 0).all() and (perms[:, 5] == 3).all()
+    z = np.exp(2j * np.pi * np.arange(n) / n)
+    u = np.abs((w[perms] * z).sum(axis=1) + disc)
+    limit = float(np.quantile(u, 0.05))
+    af = patopt.forced_response(_disc(n), dev[perms], [2, 3]).amplification.max(axis=1)
+    s = patopt.sequencing.search
+    b, e, obj = s._check_inputs(_disc(n), blades, [2, 3], objectives.Nominal(), 1.0, 0)
+    p, bal, _ = s._balanced_problem(_disc(n), b, e, obj, None, limit, disc, 0.0, 0, "g*mm")
+    assert p.symmetries == frozenset()
+    best, best_v, n_feas, n_exact, done = pruned_best(
+        p, bal, float(p.f(bal)[0]), np.random.default_rng(0)
+    )
+    ok = u <= limit
+    assert done and n_feas == int(ok.sum())
+    assert best_v == pytest.approx(af[ok].min(), abs=1e-10)
+    assert abs(p.unbalance(best)) <= limit and best[5] == 3
+
+
+def test_the_bound_grid_gives_lower_bounds():
+    """Every order's bound (all grid frequencies, no early stop) is at most its exact AF,
+    and close to it (the grid spans the peaks)."""
+    from patopt.sequencing.exact import _perm_table, _scan_block, bound_grid
+
+    n = 9
+    blades, dev, _ = _blades(n, seed=5)
+    p, _ = _nominal_problem(n, blades, [2, 3], None)
+    grid = bound_grid(p, np.random.default_rng(1))
+    table = _perm_table(8)[::37]
+    nf, orders, lb, _ = _scan_block(
+        np.arange(n), 0j, np.arange(1, n), np.arange(1, n), table, np.zeros(n),
+        np.ones(n, complex), np.inf, False, grid, np.inf, 0,
+    )  # fmt: skip
+    assert nf == len(table) == len(orders)
+    af = patopt.forced_response(_disc(n), dev[orders], [2, 3]).amplification.max(axis=1)
+    assert (lb <= af * (1 + 1e-9)).all()
+    assert np.median(lb / af) > 0.98
+
+
+def test_n12_tight_default_finds_the_enumerated_truth():
+    """N = 12 under the tight limit (blade set 10 of the hit-rate bench: 1,290,908 of
+    39.9 M orders feasible; its best from the full enumeration committed in
+    benchmarks/data/sequence_truth.json): the default path (pruned enumeration) returns
+    that best, proven."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    truth = json.loads((root / "benchmarks" / "data" / "sequence_truth.json").read_text())
+    t = truth["cases"]["12/10/tight"]
+    rng = np.random.default_rng(np.random.SeedSequence([12, 10, 21]))
+    dev, w = rng.uniform(-0.03, 0.03, 12), rng.normal(1000.0, 20.0, 12)
+    rows = [
+        (i + 2, {"serial": f"S{i:02d}", "deviation": repr(float(d)),
+                 "moment_weight": repr(float(x))})
+        for i, (d, x) in enumerate(zip(dev, w))
+    ]  # fmt: skip
+    res = patopt.sequence(
+        _disc(12), blade_set(rows, 12), [2, 3], objective=objectives.Nominal(),
+        balance_limit=t["limit"], n_random=0, seed=4,
+    )  # fmt: skip
+    assert res.exact["method"] == "pruned enumeration" and res.optimal
+    assert res.exact["n_feasible"] == t["n_feasible"]
+    assert res.exact["best"] == pytest.approx(t["best"], rel=1e-10)
+    assert [int(s[1:]) for s in res.order] == t["best_order"] or res.recommended != "searched"
