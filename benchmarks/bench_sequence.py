@@ -22,8 +22,9 @@ bound screen, every kept candidate evaluated exactly), in the same process.
 5. ``--effort``: the quality/time curve of the example and of an untuned set over effort
    0.5, 1, 2, 5, 10 (best search only, default objective: distinct orders evaluated,
    searched objective, wall and CPU time, load).
-6. ``--hit-rate``: search (never enumerating; ``--default-path``: the default, which
-   enumerates where the feasible orders fit the budget) against enumeration at N = 9, 10,
+6. ``--hit-rate`` (``--hit-only``: this alone, see its block for the options): search
+   (never enumerating; ``--default-path``: the default, which enumerates where the
+   feasible orders fit the budget, fully or bound-pruned) against enumeration at N = 9, 10,
    11, 12 (``--quick``: N = 9 only), blade sets 10-14 x 5 seeds, free and under a tight
    limit (the 3 % quantile of |U| over random orders: about 3 % of orders feasible): how
    often the search at default effort finds the proven best, and the mean and largest
@@ -292,30 +293,38 @@ def _truth(n, k, tight):
     return truth_load()["cases"].get(truth_key(n, k, tight))
 
 
-def hit_rate(sizes=(9, 10, 11, 12), n_sets=5, n_seeds=5, first_set=10, exact=False):
+def hit_rate(sizes=(9, 10, 11, 12), n_sets=5, n_seeds=5, first_set=10, exact=False, limits=None):
     """The search (``exact=False``: never enumerating) or the default path (``exact=True``:
-    enumerating where :func:`patopt.sequencing.exact.plan` says) at default effort against
-    the committed enumerations; a cell without a truth for a set leaves that set out."""
+    enumerating, fully or bound-pruned, where :func:`patopt.sequencing.exact.plan` says)
+    at default effort against the committed truths; a cell without a truth for a set
+    leaves that set out. ``limits``: the cells (False: free, True: tight; default both)."""
     what = "the default path" if exact else "the search alone (never enumerating)"
     print(f"6. {what} vs enumeration (lumped disc, coupling 0.05, 2 and 3EO, nominal AF):")
     print(f"   blade sets {first_set}..{first_set + n_sets - 1} (small_case(n, k)); ground truths")
     print(f"   from {TRUTH_FILE.relative_to(ROOT)} (benchmarks/sequence_truth.py computes them)")
-    print("   N  limit  best found  mean gap  max gap  feasible  CPU/run  wall/run  load  sets")
+    print(
+        "   N  limit  best found  mean gap  max gap  feasible  CPU/run  wall/run  load  sets"
+        "  method (runs)  proven  truth"
+    )
     for n in sizes:
-        for tight in (False, True):
+        for tight in (False, True) if limits is None else limits:
             _hit_cell(n, tight, range(first_set, first_set + n_sets), n_seeds, exact)
     print("   former: N = 9, sets 5-9 (which informed MIN_SEARCH_EVALS = 2600): 25/25 free and")
-    print("   25/25 tight; issue 21: 13/25 free and 7/25 tight at N = 9, 9/25 and 1/25 at N = 10")
+    print("   25/25 tight; issue 21: 13/25 free and 7/25 tight at N = 9, 9/25 and 1/25 at N = 10;")
+    print("   main at 62a701c (default path, sets 10-14): N = 10 free 25/25 (search), N = 11")
+    print("   free 10/10 (search), N = 12 tight 9/25 (search: mean gap 0.87 %, worst 3.3 %)")
 
 
 def _hit_cell(n, tight, sets, n_seeds, exact):
     hits, gaps, cpus, walls, feas, n_done = 0, [], [], [], [], 0
+    methods, proven, truths = {}, 0, set()
     for k in sets:
         truth = _truth(n, k, tight)
         if truth is None:
             continue
         model, blades, lim = _small(n, k)
         n_done += 1
+        truths.add(truth.get("method", "full"))
         feas.append(truth["n_feasible"] / truth["n_distinct"])
         for s in range(n_seeds):
             r, wall, cpu = _timed(
@@ -329,16 +338,42 @@ def _hit_cell(n, tight, sets, n_seeds, exact):
             gaps.append(100 * (b / truth["best"] - 1))
             cpus.append(cpu)
             walls.append(wall)
+            methods[r.exact["method"]] = methods.get(r.exact["method"], 0) + 1
+            proven += bool(r.optimal)
     label = "tight" if tight else "none "
     if not n_done:
         print(f"   {n:2d}  {label}  not measured (no enumerated truth)")
         return
+    how = ", ".join(f"{m} ({c})" for m, c in methods.items())
     print(
         f"   {n:2d}  {label}  {hits:2d}/{n_done * n_seeds:<2d}       {np.mean(gaps):.3f} %  "
         f"{np.max(gaps):.3f} %  {100 * np.mean(feas):5.1f} %  {np.mean(cpus):5.1f} s  "
-        f"{np.mean(walls):6.1f} s  {os.getloadavg()[0]:4.1f}  {n_done}",
+        f"{np.mean(walls):6.1f} s  {os.getloadavg()[0]:4.1f}  {n_done}  {how}  {proven}"
+        f"  {'/'.join(sorted(truths))}",
         flush=True,
     )
+
+
+def _hit_sets(text):
+    k0, k1 = (int(x) for x in text.split("-"))
+    return k0, k1 - k0 + 1
+
+
+if __name__ == "__main__" and "--hit-only" in sys.argv:
+    #     python benchmarks/bench_sequence.py --hit-only [--default-path] [--hit-sizes 12]
+    #         [--hit-sets 10-14] [--hit-limit tight|free] [--hit-seeds 5]
+    def _opt(name, default):
+        return sys.argv[sys.argv.index(name) + 1] if name in sys.argv else default
+
+    _first, _count = _hit_sets(_opt("--hit-sets", "10-14"))
+    _lim = _opt("--hit-limit", "both")
+    hit_rate(
+        tuple(int(x) for x in _opt("--hit-sizes", "9,10,11,12").split(",")),
+        n_sets=_count, n_seeds=int(_opt("--hit-seeds", "5")), first_set=_first,
+        exact="--default-path" in sys.argv,
+        limits=None if _lim == "both" else (_lim == "tight",),
+    )  # fmt: skip
+    raise SystemExit(0)
 
 
 def _speed_case(n, seed=2026):

@@ -562,3 +562,25 @@ def test_n12_tight_default_finds_the_enumerated_truth():
     assert res.exact["n_feasible"] == t["n_feasible"]
     assert res.exact["best"] == pytest.approx(t["best"], rel=1e-10)
     assert [int(s[1:]) for s in res.order] == t["best_order"] or res.recommended != "searched"
+
+
+def test_cli_reports_a_pruned_enumeration(tmp_path, monkeypatch):
+    """``patopt sequence`` on a pruned result: sequence.json says how (method, orders
+    bounded and evaluated, gap 0) and sequence.md says the best was proven by bounds."""
+    monkeypatch.setattr(patopt.sequencing.search, "EXACT_PER_BLADE", 1)
+    n = 9
+    _, dev, w = _blades(n, seed=7)
+    lines = ["serial,deviation,moment_weight"] + [
+        f"S{i:02d},{float(dev[i])!r},{float(w[i])!r}" for i in range(n)
+    ]
+    (tmp_path / "b.csv").write_text("\n".join(lines) + "\n")
+    (tmp_path / "c.toml").write_text(
+        lumped_toml(n, (2, 3)) + '[objective]\nkind = "nominal"\n[sequence]\nseed = 1\n'
+        '[output]\ndirectory = "out"\n'
+    )  # fmt: skip
+    data = run_sequence(tmp_path, "o")
+    ex = data["exact"]
+    assert data["optimal"] is True and ex["method"] == "pruned enumeration"
+    assert ex["n_feasible"] == 40320 and 0 < ex["n_evaluated"] < 40320 and ex["gap"] == 0.0
+    md = (tmp_path / "o" / "sequence.md").read_text()
+    assert "was bounded" in md and f"the {ex['n_evaluated']} whose bound" in md

@@ -135,6 +135,13 @@ def _label(data) -> list:
 
 def _method_line(data) -> str:
     ex = data.get("exact") or {}
+    if data.get("optimal") and ex.get("method") == "pruned enumeration":
+        return (
+            f"- **proven optimal**: every one of the {ex.get('n_feasible')} distinct orders "
+            f"within the limit was bounded, and the {ex.get('n_evaluated')} whose bound could "
+            f"beat the best were evaluated (best {ex.get('best', 0):.4f}; the worst not "
+            "proven)"
+        )
     if data.get("optimal"):
         return (
             f"- **proven optimal**: every one of the {ex.get('n_feasible')} distinct orders "
@@ -459,7 +466,12 @@ def summary_lines(data) -> list:
         )
     if data.get("worst"):
         lines.append(f"worst balanced order: objective {data['worst']['objective']:.4f}")
-    if data.get("optimal"):
+    if data.get("optimal") and data["exact"].get("method") == "pruned enumeration":
+        lines.append(
+            f"proven optimal: all {data['exact']['n_feasible']} distinct orders bounded, "
+            f"{data['exact']['n_evaluated']} evaluated"
+        )
+    elif data.get("optimal"):
         lines.append(f"proven optimal: all {data['exact']['n_feasible']} distinct orders evaluated")
     v = data.get("validation")
     if v:

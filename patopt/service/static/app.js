@@ -353,6 +353,7 @@ const ci = (c, scale = 1, d = 4) => (c ? `${(scale * c[0]).toFixed(d)} to ${(sca
 function methodView(r) {
   const ex = r.exact;
   if (!ex) return "";
+  if (r.optimal && ex.method === "pruned enumeration") return `<p id="seq-method"><b>Proven optimal</b>: every one of the ${esc(ex.n_feasible)} distinct orders within the limit was bounded, and the ${esc(ex.n_evaluated)} whose bound could beat the best were evaluated (the worst is not proven).</p>`;
   if (r.optimal) return `<p id="seq-method"><b>Proven optimal</b>: every one of the ${esc(ex.n_feasible)} distinct orders within the limit was evaluated.</p>`;
   return `<p id="seq-method">Search result (not proven optimal; no bound on the gap): ${esc(ex.n_distinct)} distinct orders${ex.n_feasible == null ? "" : ", " + esc(ex.n_feasible) + " within the limit"}.</p>`;
 }
