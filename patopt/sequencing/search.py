@@ -326,17 +326,22 @@ class SequenceResult:
     replace : dict or None
         The spare-replacement options (``--replace``).
     optimal : bool
-        True when every distinct feasible order was evaluated (the best and worst are
-        proven); False for a search result.
+        True when the best is proven: every distinct feasible order was evaluated
+        (``exact.method`` "enumeration": the worst proven too), or bounded with the
+        exact lower bounds and evaluated where the bound could beat the best ("pruned
+        enumeration": the worst, when asked for, is searched); False for a search result.
     exact : dict or None
-        How the result was found: ``method`` ("enumeration" or "search"), ``n_distinct``
+        How the result was found: ``method`` ("enumeration", "pruned enumeration" or
+        "search"), ``n_distinct``
         (orders under the symmetries), ``n_feasible`` (within the limit; None when not
-        counted), ``budget``, ``reason``, ``gap`` (best-known gap to the optimum, None
-        when no bound is known), ``estimates`` (candidates the annealing scored by the
-        incremental estimates, never reported), ``cost`` (the budget spent: exact
-        evaluations plus estimates at :data:`ESTIMATE_COST` each), ``estimate_error``
+        counted), ``budget``, ``reason``, ``gap`` (0 for a proven best; None for a
+        search: no lower bound on the optimum is known there), ``estimates``
+        (candidates the annealing scored by the incremental estimates, never reported),
+        ``cost`` (the budget spent: exact evaluations plus estimates at
+        :data:`ESTIMATE_COST` each), ``estimate_error``
         (the estimates' median relative error on the engine-checked sample, None when
-        not tried) and, enumerated, ``best`` and ``worst`` objectives.
+        not tried) and, enumerated, ``best`` and ``worst`` objectives (``worst`` None
+        after a pruned enumeration) and ``n_evaluated`` (orders evaluated exactly).
     validation : dict or None
         Out-of-sample figures on fresh draws
         (:func:`patopt.sequencing.validation.validate`).
@@ -1009,7 +1014,7 @@ def _extremes(p, bal, seed, exact_effort, worst, progress, cancel, effort):
     ss = np.random.SeedSequence
     rng = np.random.default_rng(ss([seed, _STREAM_EXACT]))
     pruned_budget = int(exact_effort * PRUNED_PER_BLADE * p.n)
-    plan = exact_plan(p, _exact_budget(p, exact_effort), rng, pruned_budget)
+    plan = exact_plan(p, _exact_budget(p, exact_effort), rng, pruned_budget, not worst)
     exact = {
         "method": "enumeration" if plan.enumerate else "search",
         "n_distinct": int(plan.n_distinct),
@@ -1171,7 +1176,11 @@ def sequence(
     seed : int
     effort : float
         At most ``effort * EXACT_PER_BLADE * N / n_draws`` distinct feasible orders: all
-        evaluated (proven optimal); else :func:`_search_rounds` (``floor(effort)`` rounds).
+        evaluated (proven optimal); else, for a nominal objective on a model of the
+        incremental evaluator, at most ``effort * PRUNED_PER_BLADE * N`` of them: a
+        bound-pruned enumeration (the best proven; also first, from
+        ``PRUNED_PREFER`` feasible orders, when no worst is asked for); else
+        :func:`_search_rounds` (``floor(effort)`` rounds).
     worst : bool
         Also search the worst balanced order.
     n_random : int
