@@ -22,6 +22,7 @@ from functools import lru_cache
 import numba
 import numpy as np
 
+from patopt.engine.response import forced_response
 from patopt.sequencing.balance import unbalance
 
 __all__ = [
@@ -377,8 +378,6 @@ def bound_grid(p, rng, n_freq=None):
     a half-power width. Any real frequency gives a valid lower bound (the response there
     is at most the peak); the grid only decides how tight it is.
     """
-    from patopt.engine.response import forced_response
-
     ev = p.bounds.ev
     sample = np.array([p.random_order(rng) for _ in range(GRID_SAMPLE)])
     res = forced_response(p.model, p.d[sample], p.eos)
