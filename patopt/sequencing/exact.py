@@ -188,7 +188,8 @@ def _pruned_plan(p, budget, rng, at_least=0):
     """The plan of a bound-pruned enumeration, or None when it does not apply or fit (or
     has fewer than ``at_least`` estimated feasible orders)."""
     total = n_distinct(len(p.free), p.symmetries)
-    if p.bounds is None or p.f.delta is not None or total > PRUNED_GENERATE_CAP:
+    small = len(p.free) < 4  # nothing to prune
+    if small or p.bounds is None or p.f.delta is not None or total > PRUNED_GENERATE_CAP:
         return None
     est = float(total)
     if math.isfinite(p.eff):
@@ -297,16 +298,17 @@ def _leaf_bound(order, k0, cols, zm, uval, force, tuned2, thr2, a, x):
         k = (k0 + kk) % kk_n
         for i in range(n):
             for j in range(n):
-                a[i, j] = cols[k, (i - j) % n]
+                a[i, j] = cols[k, i - j + n]  # circulant: cols[k, q + n] = column q mod n
             a[i, i] -= zm[k] * uval[order[i]]
         for e in range(n_e):
             for i in range(n):
                 x[e, i] = force[e, i]
         for c in range(n):  # LU with partial pivoting, applied to the right-hand sides
-            piv, pm = c, abs(a[c, c])
+            piv, pm = c, a[c, c].real ** 2 + a[c, c].imag ** 2
             for r in range(c + 1, n):
-                if abs(a[r, c]) > pm:
-                    piv, pm = r, abs(a[r, c])
+                v = a[r, c].real ** 2 + a[r, c].imag ** 2
+                if v > pm:
+                    piv, pm = r, v
             if piv != c:
                 for j in range(c, n):
                     t = a[c, j]
@@ -351,14 +353,22 @@ def _scan_block(head, u_head, items, slots, table, w, ph, eff, reflect, grid, th
     a = np.empty((n, n), np.complex128)
     x = np.empty((force.shape[0], n), np.complex128)
     order = head.copy()
+    part = np.empty(s + 1, np.complex128)  # part[j]: U of the head and suffix slots < j
+    part[0] = u_head
+    eff2 = eff * eff if eff >= 0 else -1.0
     n_feas, m = 0, 0
     for r in range(table.shape[0]):
-        u = u_head
-        for j in range(s):
+        # the rows are in lexicographic order: only the slots from the first change on
+        j0 = 0
+        if r > 0:
+            while table[r, j0] == table[r - 1, j0]:
+                j0 += 1
+        for j in range(j0, s):
             b = items[table[r, j]]
             order[slots[j]] = b
-            u += w[b] * ph[slots[j]]
-        if abs(u) > eff or (reflect and order[1] >= order[n - 1]):
+            part[j + 1] = part[j] + w[b] * ph[slots[j]]
+        u = part[s]
+        if u.real * u.real + u.imag * u.imag > eff2 or (reflect and order[1] >= order[n - 1]):
             continue
         n_feas += 1
         v, k0 = _leaf_bound(order, k0, cols, zm, uval, force, tuned2, thr2, a, x)
@@ -386,7 +396,8 @@ def bound_grid(p, rng, n_freq=None):
     eta = float(np.imag(ev.poles).max() / np.real(ev.poles).max())
     lo, hi = lo * (1 - eta / 2), hi * (1 + eta / 2)
     z = np.linspace(lo, hi, int(n_freq or BOUND_FREQUENCIES)) ** 2
-    cols = np.ascontiguousarray(ev._columns(z)[0])
+    col = ev._columns(z)[0]  # (K, N): column q of the circulant, q = 0..N-1
+    cols = np.ascontiguousarray(np.concatenate([col, col], axis=1))  # q + N for q < 0
     force = np.ascontiguousarray(ev.force.T)
     u = ev.values(p.d)
     return cols, np.ascontiguousarray(z * ev.mbb), u, force, np.asarray(ev.tuned) ** 2
