@@ -383,6 +383,12 @@ def bound_grid(p, rng, n_freq=None):
     """The bound grid of a problem: ``(cols, zm, u, force, tuned2)`` for
     :func:`_scan_block`.
 
+    ``cols`` (K, 2N) complex: the first column of the circulant ``G0(z_k)^-1`` of the
+    condensed blade system (:class:`~patopt.sequencing.incremental.SwapEvaluator`),
+    written twice so that column ``q mod N`` is ``cols[k, q + N]``; ``zm`` (K,):
+    ``z_k m_b`` (``z = w^2``); ``u`` (N,): the mass changes of the blades; ``force``
+    (E, N): the engine-order forces; ``tuned2`` (E,): the squared tuned peaks.
+
     ``n_freq`` frequencies (default :data:`BOUND_FREQUENCIES`) spread evenly over the
     range of the blade peak frequencies of :data:`GRID_SAMPLE` random orders, widened by
     a half-power width. Any real frequency gives a valid lower bound (the response there
