@@ -584,3 +584,18 @@ def test_cli_reports_a_pruned_enumeration(tmp_path, monkeypatch):
     assert ex["n_feasible"] == 40320 and 0 < ex["n_evaluated"] < 40320 and ex["gap"] == 0.0
     md = (tmp_path / "o" / "sequence.md").read_text()
     assert "was bounded" in md and f"the {ex['n_evaluated']} whose bound" in md
+
+
+def test_a_search_says_which_effort_would_prune(monkeypatch):
+    """Where the pruned enumeration applies but exceeds its budget, the search result's
+    reason says by how much (the effort that would prove it; N = 9 free: 40,320 orders)."""
+    monkeypatch.setattr(patopt.sequencing.search, "EXACT_PER_BLADE", 1)
+    monkeypatch.setattr(patopt.sequencing.search, "PRUNED_PER_BLADE", 1000)
+    blades, _, _ = _blades(9, seed=9)
+    res = patopt.sequence(
+        _disc(9), blades, [2, 3], objective=objectives.Nominal(), n_random=0, effort=0.3
+    )
+    assert res.exact["method"] == "search" and res.exact["gap"] is None
+    budget = int(0.3 * 1000 * 9)
+    assert f"{40320 / budget:.2g} times what a bound-pruned" in res.exact["reason"]
+    assert f"at this effort ({budget})" in res.exact["reason"]

@@ -176,17 +176,25 @@ def plan(p, budget: int, rng, pruned_budget: int = 0, prefer_pruned: bool = Fals
     """
     if prefer_pruned and pruned_budget > 0:
         first = _pruned_plan(p, pruned_budget, rng, PRUNED_PREFER)
-        if first is not None:
+        if first is not None and first.enumerate:
             return first
     out = _plain_plan(p, budget, rng)
     if out.enumerate or pruned_budget <= 0:
         return out
-    return _pruned_plan(p, pruned_budget, rng) or out
+    pruned = _pruned_plan(p, pruned_budget, rng)
+    if pruned is None:
+        return out
+    if pruned.enumerate:
+        return pruned
+    return ExactPlan(
+        False, out.n_distinct, out.n_feasible, out.budget, f"{out.reason}; {pruned.reason}"
+    )
 
 
 def _pruned_plan(p, budget, rng, at_least=0):
-    """The plan of a bound-pruned enumeration, or None when it does not apply or fit (or
-    has fewer than ``at_least`` estimated feasible orders)."""
+    """The plan of a bound-pruned enumeration (``enumerate`` False, with how many times
+    its budget it would need in ``reason``, when its estimated feasible orders exceed
+    ``budget`` or are fewer than ``at_least``), or None when it does not apply."""
     total = n_distinct(len(p.free), p.symmetries)
     small = len(p.free) < 4  # nothing to prune
     if small or p.bounds is None or p.f.delta is not None or total > PRUNED_GENERATE_CAP:
@@ -196,7 +204,9 @@ def _pruned_plan(p, budget, rng, at_least=0):
         sample = np.array([p.random_order(rng) for _ in range(SHARE_SAMPLE)])
         est = total * float(np.mean(np.abs(unbalance(p.w, sample, p.disc)) <= p.eff))
     if est > budget or est < at_least:
-        return None
+        why = f"about {est:.0f} feasible orders: {est / budget:.2g} times what a bound-pruned"
+        why += f" enumeration may bound at this effort ({budget})"
+        return ExactPlan(False, total, None, budget, why)
     reason = f"about {est:.0f} feasible orders: bound-pruned enumeration (best proven)"
     return ExactPlan(True, total, None, budget, reason, pruned=True)
 
