@@ -55,7 +55,10 @@ DEFINITION = (
     "objective: objectives.Nominal() (nominal AF, max over the EOs) of the arranged "
     "deviations; symmetries: rotation (reflection is not one for the EO set {2, 3}). "
     "best/worst: the lowest/highest objective over every distinct order within the limit "
-    "(orders: blade index by slot, blade 0 in slot 0)."
+    "(orders: blade index by slot, blade 0 in slot 0). An entry with method 'pruned "
+    "enumeration' (sequence_truth.py --pruned) has the best only: every order bounded "
+    "from below, those that could beat the best evaluated (patopt.sequencing.exact."
+    "pruned_best)."
 )
 
 

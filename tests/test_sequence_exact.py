@@ -599,3 +599,30 @@ def test_a_search_says_which_effort_would_prune(monkeypatch):
     budget = int(0.3 * 1000 * 9)
     assert f"{40320 / budget:.2g} times what a bound-pruned" in res.exact["reason"]
     assert f"at this effort ({budget})" in res.exact["reason"]
+
+
+def test_pruned_enumeration_on_a_fan(monkeypatch):
+    """The pruned enumeration on the other model family it supports (a FanDisc, lightly
+    damped: loss factor 0.003, so a denser bound grid): the brute force's best, N = 8."""
+    monkeypatch.setattr(patopt.sequencing.search, "EXACT_PER_BLADE", 1)
+    n = 8
+    fan = patopt.FanDisc(
+        n_blades=n, blade_mass=1.0, disc_mass=0.3, blade_stiffness=1.0,
+        disc_stiffness=[0.1 + 0.3 * k for k in range(n // 2 + 1)], loss_factor=0.003,
+        mistuning="mass",
+    )  # fmt: skip
+    rng = np.random.default_rng(3)
+    dev, w = rng.uniform(-0.02, 0.02, n), rng.normal(1000, 20, n)
+    rows = [
+        (i + 2, {"serial": f"S{i:02d}", "deviation": repr(float(d)),
+                 "moment_weight": repr(float(x))})
+        for i, (d, x) in enumerate(zip(dev, w))
+    ]  # fmt: skip
+    perms = np.array([(0, *q) for q in itertools.permutations(range(1, n))])
+    af = patopt.forced_response(fan, dev[perms], [2, 3]).amplification.max(axis=1)
+    res = patopt.sequence(
+        fan, blade_set(rows, n), [2, 3], objective=objectives.Nominal(), n_random=0
+    )
+    assert res.exact["method"] == "pruned enumeration" and res.optimal
+    assert res.exact["n_feasible"] == len(perms)
+    assert res.exact["best"] == pytest.approx(af.min(), abs=1e-10)

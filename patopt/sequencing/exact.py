@@ -399,9 +399,11 @@ def bound_grid(p, rng, n_freq=None):
     ``z_k m_b`` (``z = w^2``); ``u`` (N,): the mass changes of the blades; ``force``
     (E, N): the engine-order forces; ``tuned2`` (E,): the squared tuned peaks.
 
-    ``n_freq`` frequencies (default :data:`BOUND_FREQUENCIES`) spread evenly over the
-    range of the blade peak frequencies of :data:`GRID_SAMPLE` random orders, widened by
-    a half-power width. Any real frequency gives a valid lower bound (the response there
+    ``n_freq`` frequencies spread evenly over the range of the blade peak frequencies of
+    :data:`GRID_SAMPLE` random orders, widened by a half-power width (default: a quarter
+    of a half-power width ``eta w`` apart, at least :data:`BOUND_FREQUENCIES` and at
+    most 128; the lumped discs of the hit-rate table get 32-36, a fan with loss factor
+    0.003 more). Any real frequency gives a valid lower bound (the response there
     is at most the peak); the grid only decides how tight it is.
     """
     ev = p.bounds.ev
@@ -411,7 +413,9 @@ def bound_grid(p, rng, n_freq=None):
     lo, hi = float(bw.min()), float(bw.max())
     eta = float(np.imag(ev.poles).max() / np.real(ev.poles).max())
     lo, hi = lo * (1 - eta / 2), hi * (1 + eta / 2)
-    z = np.linspace(lo, hi, int(n_freq or BOUND_FREQUENCIES)) ** 2
+    if n_freq is None:  # at least BOUND_FREQUENCIES, a quarter of a half-power width apart
+        n_freq = int(np.clip(np.ceil(np.log(hi / lo) / (eta / 4)), BOUND_FREQUENCIES, 128))
+    z = np.linspace(lo, hi, int(n_freq)) ** 2
     col = ev._columns(z)[0]  # (K, N): column q of the circulant, q = 0..N-1
     cols = np.ascontiguousarray(np.concatenate([col, col], axis=1))  # q + N for q < 0
     force = np.ascontiguousarray(ev.force.T)
