@@ -25,3 +25,18 @@ def test_median_interval_small_and_sorted():
     lo, hi = median_interval(np.arange(100.0))
     assert lo < 49.5 < hi and lo == 39.0 and hi == 60.0  # binomial(100, 1/2) 2.5 %: 40
     assert np.isnan(median_interval([])[0])
+
+
+def test_binomial_quantile_matches_scipy_stats():
+    """The median interval's order statistic (from scipy.special, so that the command does
+    not import scipy.stats) equals scipy.stats' binomial quantile, and the t quantile of
+    the sets' interval equals Student's."""
+    from scipy import special
+
+    from patopt.sequencing.validation import _binomial_half_quantile
+
+    for n in range(0, 801):
+        for q in (0.005, 0.025, 0.05):
+            assert _binomial_half_quantile(q, n) == int(stats.binom.ppf(q, n, 0.5)), (n, q)
+    for df in (1, 2, 9, 49, 199):
+        assert abs(special.stdtrit(df, 0.975) - stats.t.ppf(0.975, df)) < 1e-12

@@ -14,21 +14,11 @@ checkpoints) is described in :mod:`patopt.jobs.contract`.
 
 from __future__ import annotations
 
+import importlib
+from collections.abc import Mapping
 from pathlib import Path
 
 from patopt.errors import ConfigError
-from patopt.jobs import (
-    campbell,
-    evaluate,
-    mc,
-    pareto,
-    run,
-    sensitivity,
-    sequence,
-    study,
-    tolerance,
-)
-from patopt.jobs.common import check_gradients
 from patopt.jobs.contract import (
     Job,
     check_config_counts,
@@ -37,23 +27,52 @@ from patopt.jobs.contract import (
     resolve,
     stderr_progress,
 )
+from patopt.jobs.gradients import check_gradients
 
 __all__ = ["COMMANDS", "Job", "prepare", "read_config", "resolve", "stderr_progress"]
 
+
+class _CommandTable(Mapping):
+    """Command name -> its job module ``patopt.jobs.<name>``, imported on first look-up.
+
+    A command loads only its own module and what that imports: ``patopt sequence`` does
+    not import pandas, optuna and pymoo, which ``run``, ``mc``, ``study`` and ``pareto``
+    need (a third of a second of the sequence command's start-up, measured with
+    ``python -X importtime``). Iterating gives the names without importing anything.
+    """
+
+    def __init__(self, names):
+        self._names = tuple(names)
+
+    def __getitem__(self, name):
+        if name not in self._names:
+            raise KeyError(name)
+        return importlib.import_module(f"{__name__}.{name}")
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self):
+        return len(self._names)
+
+
 #: Command name -> the job module whose ``prepare(cfg, options, base_dir)`` validates the
-#: command and returns its ``run(job, out_dir, progress, cancel)``. The CLI, the service
-#: and :func:`prepare` read this table; nothing registers itself.
-COMMANDS = {
-    "evaluate": evaluate,
-    "run": run,
-    "study": study,
-    "pareto": pareto,
-    "mc": mc,
-    "sequence": sequence,
-    "sensitivity": sensitivity,
-    "tolerance": tolerance,
-    "campbell": campbell,
-}
+#: command and returns its ``run(job, out_dir, progress, cancel)`` (imported on first
+#: look-up, :class:`_CommandTable`). The CLI, the service and :func:`prepare` read this
+#: table; nothing registers itself.
+COMMANDS = _CommandTable(
+    (
+        "evaluate",
+        "run",
+        "study",
+        "pareto",
+        "mc",
+        "sequence",
+        "sensitivity",
+        "tolerance",
+        "campbell",
+    )
+)
 
 
 def prepare(command: str, config, *, base_dir=None, options=None) -> Job:

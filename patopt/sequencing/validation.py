@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 import objectives as _objectives
 from patopt.engine.response import amplification
@@ -70,7 +70,7 @@ def _mean_ci(x) -> dict:
     m = float(x.mean())
     if len(x) < 2:
         return {"mean": m, "ci95": [m, m]}
-    half = float(stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
+    half = float(special.stdtrit(len(x) - 1, 0.975) * x.std(ddof=1) / math.sqrt(len(x)))
     return {"mean": m, "ci95": [m - half, m + half]}
 
 
@@ -94,6 +94,14 @@ def _true_response(p, orders, delta, chunk=8192):
     return np.concatenate(out).reshape(n_o, r, len(p.eos))
 
 
+def _binomial_half_quantile(q: float, n: int) -> int:
+    """The ``q`` quantile of binomial(n, 1/2): the smallest k with P(X <= k) >= q
+    (``scipy.stats.binom.ppf(q, n, 0.5)``, from :func:`scipy.special.bdtr`: scipy.stats
+    costs a third of a second of the command's start-up)."""
+    cdf = special.bdtr(np.arange(n + 1), n, 0.5)
+    return int(np.searchsorted(cdf, q * (1.0 - 1e-12), side="left"))
+
+
 def median_interval(x, level=0.95) -> list:
     """Distribution-free interval of the population median from the sample ``x``
     (order statistics ``k`` and ``n + 1 - k`` with ``k`` the binomial(n, 1/2) quantile),
@@ -102,7 +110,7 @@ def median_interval(x, level=0.95) -> list:
     n = len(x)
     if n == 0:
         return [math.nan, math.nan]
-    k = int(stats.binom.ppf((1.0 - level) / 2.0, n, 0.5))  # 0-based: x[k - 1] ... x[n - k]
+    k = _binomial_half_quantile((1.0 - level) / 2.0, n)  # 0-based: x[k - 1] ... x[n - k]
     if k < 1:
         return [float(x[0]), float(x[-1])]
     return [float(x[k - 1]), float(x[n - k])]
