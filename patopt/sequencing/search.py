@@ -40,7 +40,7 @@ from patopt.sequencing.exact import enumerate_extremes, n_distinct
 from patopt.sequencing.exact import plan as exact_plan
 from patopt.sequencing.explain import explain
 from patopt.sequencing.incremental import OrderBounds, supports
-from patopt.sequencing.validation import validate, wilson
+from patopt.sequencing.validation import LARGE_DISC, validate, wilson
 
 __all__ = [
     "SequenceResult",
@@ -52,6 +52,7 @@ __all__ = [
     "EVALS_PER_BLADE",
     "EXACT_PER_BLADE",
     "N_RANDOM",
+    "N_RANDOM_LARGE",
 ]
 
 #: Order evaluations per blade at ``effort = 1`` for one search (best or worst).
@@ -123,6 +124,11 @@ STALL_STEPS = 50
 #: blades). sequence.json states the recommendation's percentile with its 95 % Wilson
 #: interval over these orders (``percentile_ci95``: +-3 points at the 5th percentile).
 N_RANDOM = 200
+#: ... above :data:`~patopt.sequencing.validation.LARGE_DISC` blades (26) this many (each
+#: scored on the objective's 20 draws: 200 cost about 26 s of CPU at 92 blades and 70 s
+#: at 140): the Wilson interval of the percentile widens from 0..1.9 to 0..3.7 points at
+#: the 0th percentile and from 2.7..9.0 to 2.2..11.2 at the 5th.
+N_RANDOM_LARGE = 100
 #: Independent seed streams (SeedSequence([seed, stream])).
 _STREAM_BALANCE, _STREAM_BEST, _STREAM_WORST, _STREAM_RANDOM, _STREAM_EXACT = 1, 2, 3, 4, 5
 
@@ -1107,7 +1113,7 @@ def sequence(
     seed=0,
     effort=1.0,
     worst=False,
-    n_random=N_RANDOM,
+    n_random=None,
     moment_weight_unit="g*mm",
     progress=None,
     cancel=None,
@@ -1141,8 +1147,9 @@ def sequence(
         evaluated (proven optimal); else :func:`_search_rounds` (``floor(effort)`` rounds).
     worst : bool
         Also search the worst balanced order.
-    n_random : int
-        Random balanced orders of the ``random`` baseline.
+    n_random : int, optional
+        Random balanced orders of the ``random`` baseline (default :data:`N_RANDOM`,
+        :data:`N_RANDOM_LARGE` above 26 blades).
     moment_weight_unit : str
         Only labels the figures.
     progress : callable(fraction, message), optional
@@ -1169,6 +1176,8 @@ def sequence(
     exact["estimates"] = int(p.bounds.n_estimates) if p.bounds is not None else 0
     exact["cost"] = float(_used(p))
     exact["estimate_error"] = p.trust_error
+    if n_random is None:
+        n_random = N_RANDOM if p.n <= LARGE_DISC else N_RANDOM_LARGE
     rand = _random_baseline(p, n_random, seed, progress, cancel)
     res = _assemble(p, blades, best, canonical(bal, p.symmetries), worst_order, rand, objective)
     _percentile_interval(res["baselines"]["random"])

@@ -35,6 +35,9 @@ __all__ = [
     "validate",
     "N_SETS",
     "N_RANDOM_FRESH",
+    "N_RANDOM_FRESH_LARGE",
+    "LARGE_DISC",
+    "n_random_fresh",
     "P_BETTER",
     "FRESH_STREAM",
     "wilson",
@@ -48,10 +51,28 @@ N_SETS = 10
 #: scored on every fresh draw); the median of the random orders' fresh figure carries its
 #: distribution-free 95 % interval over the orders (``random_median_orders_ci95``).
 N_RANDOM_FRESH = 50
+#: Above this many blades the figures outside the search score fewer random orders
+#: (:data:`N_RANDOM_FRESH_LARGE` here, ``N_RANDOM_LARGE`` in the random baseline): each
+#: (order, draw) costs the engine about 0.4 ms of CPU at 26 blades and 6.5 ms at 92, so at
+#: 92 blades the 52 orders x 200 fresh draws of the validation alone took about 70 s of
+#: CPU. Up to this size nothing changes.
+LARGE_DISC = 26
+#: Random orders re-scored on the fresh draws above :data:`LARGE_DISC` blades (the first
+#: of the random baseline): their median's distribution-free 95 % interval goes from the
+#: 18th..33rd of 50 sorted values (coverage 0.967) to the 8th..18th of 25 (0.957), and
+#: the per-set percentile moves in steps of 4 points instead of 2.
+N_RANDOM_FRESH_LARGE = 25
 #: The recommendation must beat balance-only on the true disc with this probability.
 P_BETTER = 0.8
 #: First fresh stream of the objective's draws (the search uses 0, spares 1).
 FRESH_STREAM = 100
+
+
+def n_random_fresh(n_blades: int) -> int:
+    """Random orders :func:`validate` re-scores for a disc of ``n_blades`` blades:
+    :data:`N_RANDOM_FRESH` up to :data:`LARGE_DISC` blades, else
+    :data:`N_RANDOM_FRESH_LARGE`."""
+    return N_RANDOM_FRESH if int(n_blades) <= LARGE_DISC else N_RANDOM_FRESH_LARGE
 
 
 def wilson(k: float, n: int, z: float = 1.959963984540054) -> list:
@@ -130,7 +151,8 @@ def validate(p, recommended, balance_only, random_orders, objective, seed, n_bla
     p : sequencing problem (``patopt.sequencing.search._Problem``)
     recommended, balance_only : ndarray of int, shape (N,)
     random_orders : ndarray of int, shape (K, N)
-        The random baseline's balanced orders; the first :data:`N_RANDOM_FRESH` are used.
+        The random baseline's balanced orders; the first :func:`n_random_fresh` (of
+        ``p.n``) are used.
     objective : objectives.Nominal or objectives.Perturbed
     seed : int
         Recorded only (the fresh draws come from the objective's own seed).
@@ -142,7 +164,7 @@ def validate(p, recommended, balance_only, random_orders, objective, seed, n_bla
     dict
     """
     n = p.n
-    rnd = np.asarray(random_orders, dtype=int).reshape(-1, n)[:N_RANDOM_FRESH]
+    rnd = np.asarray(random_orders, dtype=int).reshape(-1, n)[: n_random_fresh(n)]
     orders = np.vstack([recommended, balance_only, rnd])
     draws = _fresh_draws(objective, n if n_blades is None else int(n_blades))
     if draws is None:
