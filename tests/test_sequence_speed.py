@@ -64,7 +64,9 @@ def test_median_interval_covers_at_the_large_disc_count():
 
 def test_fewer_random_orders_only_above_26_blades():
     """26 blades keep 200 random orders in the baseline and 50 re-scored on fresh draws;
-    27 blades score 100 and 25."""
+    27 blades score 100 and 25; on both, the sensitivity of ``why`` (through the AF-only
+    engine path) equals central differences of the objective computed here with the full
+    engine."""
     got = {}
     for n in (26, 27):
         rng = np.random.default_rng(n)
@@ -79,4 +81,16 @@ def test_fewer_random_orders_only_above_26_blades():
             model, blade_set(rows, n), [3], objective=obj, effort=0.02, exact=False, seed=1
         )
         got[n] = (res.baselines["random"]["n"], res.validation["n_random"])
+        order = [int(x[1:]) for x in res.order]  # serial S07 is blade 7
+        d, delta = np.array(res.deviations), obj.draws(n)[:, order]  # draws follow blades
+        h = 1e-4 * np.eye(n)
+
+        def objective(dev, delta=delta, model=model, n=n):  # mean of the draws (one EO)
+            batch = (dev[:, None, :] + delta[None]).reshape(-1, n)
+            af = patopt.forced_response(model, batch, [3]).amplification.reshape(len(dev), -1)
+            return af.mean(axis=1)
+
+        central = (objective(d + h) - objective(d - h)) / 2e-4
+        sens = np.array(res.why["sensitivity"])
+        assert np.abs(sens - central).max() <= 1e-6 * np.abs(central).max(), n
     assert got == {26: (N_RANDOM, N_RANDOM_FRESH), 27: (N_RANDOM_LARGE, N_RANDOM_FRESH_LARGE)}

@@ -3,6 +3,10 @@
 - **Sensitivity**: the derivative of the objective with respect to each slot's deviation
   at the recommended order, by central differences of step :data:`STEP` (the perturbed
   objective keeps its draws, which follow the blades), shape (N,), per unit deviation.
+  (2 N deviation sets x the draws: about 24 s of CPU at 92 blades with 20 draws. Forward
+  differences would halve it, but where a peak switches within the step, as it does for
+  a few slots of a 27-blade disc, they differ from the central ones by up to 40 % of the
+  largest sensitivity.)
 - **Nearest pattern**: the correlation of the arranged deviations (mean removed) with
   the named intentional patterns: ``alternate`` ((-1)^j, even N), ``harmonic n`` (a
   cosine of n cycles per revolution at the best phase, n = 1..N/2; the amplitude of the
@@ -13,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from patopt.engine.response import forced_response
+from patopt.engine.response import amplification
 
 __all__ = ["explain", "pattern_correlations", "STEP"]
 
@@ -62,11 +66,11 @@ def _objective_of(p, dev_batch, order):
     """The objective of arranged deviations (B, N) with the blades' draws."""
     f = p.f
     if f.delta is None:
-        af = forced_response(p.model, dev_batch, p.eos, band=p.f.band).amplification
+        af = amplification(p.model, dev_batch, p.eos, band=p.f.band)
         return f.aggregate(np.atleast_2d(af).reshape(len(dev_batch), -1))
     k = f.delta.shape[0]
     batch = (dev_batch[:, None, :] + f.delta[:, order][None]).reshape(-1, p.n)
-    af = forced_response(p.model, batch, p.eos, band=p.f.band).amplification
+    af = amplification(p.model, batch, p.eos, band=p.f.band)  # forced_response's AF
     per = f.objective._statistic_of(af.reshape(len(dev_batch), k, len(p.eos)))
     return f.aggregate(per)
 
