@@ -397,7 +397,11 @@ def _phases():
     marks = {"start": time.perf_counter()}
 
     def progress(fraction, message):
-        for key, prefix in (("random", "sequence random"), ("search", "sequence best")):
+        for key, prefix in (
+            ("random", "sequence random"),
+            ("search", "sequence best"),
+            ("validation", "sequence validation"),
+        ):
             if key not in marks and message.startswith(prefix):
                 marks[key] = time.perf_counter()
 
@@ -475,7 +479,8 @@ def speed(sizes=(26, 92, 140), former=False, cap=SPEED_CAP, former_scoring=False
             t_end = marks["start"] + wall
             search_s = marks.get("random", t_end) - marks["start"]
             rest = t_end - marks.get("random", t_end)
-            budget = max(_search.EVALS_PER_BLADE * model.n_blades, _search.MIN_SEARCH_EVALS)
+            random_s = marks.get("validation", t_end) - marks.get("random", t_end)
+            budget = _search._search_budget(model.n_blades)
             state = "complete" if res.complete else f"CANCELLED after {cap:g} s"
             print(
                 f"   {n!s:>3} blades{' (estimated annealing)' if use else ''}"
@@ -483,7 +488,8 @@ def speed(sizes=(26, 92, 140), former=False, cap=SPEED_CAP, former_scoring=False
                 f"({cpu:.1f} s CPU, load {os.getloadavg()[0]:.1f}; target "
                 f"{targets.get(model.n_blades, float('nan')):g} s), {state}: search "
                 f"{search_s:.1f} s, "
-                f"random baseline + validation + report {rest:.1f} s; {res.evaluations} "
+                f"random baseline + validation + report {rest:.1f} s (random baseline "
+                f"{random_s:.1f} s, {res.baselines['random']['n']} orders); {res.evaluations} "
                 f"orders evaluated exactly (budget {budget}), {res.exact['estimates']} "
                 f"estimated, objective {searched(res):.4f}, recommended {res.objective:.6f} "
                 f"({res.recommended})",

@@ -1179,6 +1179,7 @@ def sequence(
     if n_random is None:
         n_random = N_RANDOM if p.n <= LARGE_DISC else N_RANDOM_LARGE
     rand = _random_baseline(p, n_random, seed, progress, cancel)
+    progress(None, "sequence validation: fresh draws, baselines, why")
     res = _assemble(p, blades, best, canonical(bal, p.symmetries), worst_order, rand, objective)
     _percentile_interval(res["baselines"]["random"])
     eff = None if balance_limit is None else float(p.eff)
