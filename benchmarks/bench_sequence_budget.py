@@ -53,6 +53,12 @@ def _run(model, blades, seed, budget):
             v = float(message.rsplit(" ", 1)[1])
             best[0] = min(best[0], v)
             marks.append((int(p.f.n_evaluations), best[0]))
+            if len(marks) % 200 == 0:  # a live line now and then (CPU, load)
+                print(
+                    f"      ... {marks[-1][0]} evaluations: {best[0]:.5f}, "
+                    f"{time.process_time() - c:.0f} s CPU, load {os.getloadavg()[0]:.1f}",
+                    flush=True,
+                )
 
     effort = budget / (_search.EVALS_PER_BLADE * p.n)
     t, c = time.perf_counter(), time.process_time()

@@ -1051,6 +1051,7 @@ def _random_baseline(p, n_random, seed, progress, cancel):
     rng = np.random.default_rng(np.random.SeedSequence([seed, _STREAM_RANDOM]))
     vals, orders, chunk, n_fail = [], [], [], 0
     complete = True
+    progress(None, f"sequence random baseline: 0/{n_random} orders")
     for i in range(n_random):
         if cancel is not None and cancel.is_set():
             complete = False
