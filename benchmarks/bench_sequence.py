@@ -366,7 +366,8 @@ def _speed_case(n, seed=2026):
 FORMER_26 = (
     "former 26 blades: 89.1 s wall, 80.9 s CPU (cProfile on, load 3.7 -> 5.4; search 69.4 s, "
     "random baseline 2.1 s, validation 9.4 s; eigh 21.3 s, peak search 30 s, bound screen "
-    "12.2 s); previous session: 176 s wall, 98 s CPU at load 7.7"
+    "12.2 s); previous session: 176 s wall, 98 s CPU at load 7.7; main at 62a701c (before "
+    "seqbudget): 252.4 s wall, 41.2 s CPU at load 12.8, the same orders"
 )
 #: Seconds after which an end-to-end run is cancelled (its rate is still measured).
 SPEED_CAP = 600.0
