@@ -59,8 +59,9 @@ __all__ = [
 #: above 26 blades too: on an untuned 60-blade set (``benchmarks/bench_sequence_budget.py``,
 #: default objective) the best so far of a budget-4,000 run was 2.8 % above its end at
 #: 1,000 evaluations, 1.4 % at 2,000, 0.8 % at 4,000, and a budget-500 run ended 4.3 %
-#: above it: about 1 % per doubling, not flat before ``100 N`` (docs/guides/assembly-shop.md,
-#: "Effort on a large disc").
+#: above it: about 1 % per doubling, not flat before ``100 N``; on an untuned 92-blade set
+#: a budget-2,000 run was 1.8 % above its end at 1,000 evaluations and still falling
+#: (docs/guides/assembly-shop.md, "Effort on a large disc").
 EVALS_PER_BLADE = 100
 #: ... but at least this many (:func:`_search_budget`): below 26 blades the extra
 #: budget buys restarts. Measured at N = 9 without a limit (blade sets 5-9 of the
