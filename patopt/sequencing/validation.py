@@ -59,8 +59,9 @@ N_RANDOM_FRESH = 50
 LARGE_DISC = 26
 #: Random orders re-scored on the fresh draws above :data:`LARGE_DISC` blades (the first
 #: of the random baseline): their median's distribution-free 95 % interval goes from the
-#: 18th..33rd of 50 sorted values (coverage 0.967) to the 8th..18th of 25 (0.957), and
-#: the per-set percentile moves in steps of 4 points instead of 2.
+#: 18th..33rd of 50 sorted values (coverage 0.967) to the 8th..18th of 25 (0.957): 1.9
+#: times wider on an untuned 60-blade set (0.0177 -> 0.0330 around 1.59), for half the
+#: validation's CPU; the per-set percentile moves in steps of 4 points instead of 2.
 N_RANDOM_FRESH_LARGE = 25
 #: The recommendation must beat balance-only on the true disc with this probability.
 P_BETTER = 0.8
