@@ -401,7 +401,8 @@ def _speed_case(n, seed=2026):
 FORMER_26 = (
     "former 26 blades: 89.1 s wall, 80.9 s CPU (cProfile on, load 3.7 -> 5.4; search 69.4 s, "
     "random baseline 2.1 s, validation 9.4 s; eigh 21.3 s, peak search 30 s, bound screen "
-    "12.2 s); previous session: 176 s wall, 98 s CPU at load 7.7"
+    "12.2 s); previous session: 176 s wall, 98 s CPU at load 7.7; main at 62a701c (before "
+    "seqbudget): 252.4 s wall, 41.2 s CPU at load 12.8, the same orders"
 )
 #: Seconds after which an end-to-end run is cancelled (its rate is still measured).
 SPEED_CAP = 600.0
@@ -432,7 +433,11 @@ def _phases():
     marks = {"start": time.perf_counter()}
 
     def progress(fraction, message):
-        for key, prefix in (("random", "sequence random"), ("search", "sequence best")):
+        for key, prefix in (
+            ("random", "sequence random"),
+            ("search", "sequence best"),
+            ("validation", "sequence validation"),
+        ):
             if key not in marks and message.startswith(prefix):
                 marks[key] = time.perf_counter()
 
@@ -510,7 +515,8 @@ def speed(sizes=(26, 92, 140), former=False, cap=SPEED_CAP, former_scoring=False
             t_end = marks["start"] + wall
             search_s = marks.get("random", t_end) - marks["start"]
             rest = t_end - marks.get("random", t_end)
-            budget = max(_search.EVALS_PER_BLADE * model.n_blades, _search.MIN_SEARCH_EVALS)
+            random_s = marks.get("validation", t_end) - marks.get("random", t_end)
+            budget = _search._search_budget(model.n_blades)
             state = "complete" if res.complete else f"CANCELLED after {cap:g} s"
             print(
                 f"   {n!s:>3} blades{' (estimated annealing)' if use else ''}"
@@ -518,7 +524,8 @@ def speed(sizes=(26, 92, 140), former=False, cap=SPEED_CAP, former_scoring=False
                 f"({cpu:.1f} s CPU, load {os.getloadavg()[0]:.1f}; target "
                 f"{targets.get(model.n_blades, float('nan')):g} s), {state}: search "
                 f"{search_s:.1f} s, "
-                f"random baseline + validation + report {rest:.1f} s; {res.evaluations} "
+                f"random baseline + validation + report {rest:.1f} s (random baseline "
+                f"{random_s:.1f} s, {res.baselines['random']['n']} orders); {res.evaluations} "
                 f"orders evaluated exactly (budget {budget}), {res.exact['estimates']} "
                 f"estimated, objective {searched(res):.4f}, recommended {res.objective:.6f} "
                 f"({res.recommended})",
