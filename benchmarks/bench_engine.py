@@ -2,6 +2,7 @@
 
     python benchmarks/bench_engine.py [--patterns 2000] [--baseline-patterns 8] [--repeat 7]
     python benchmarks/bench_engine.py --fe --run     # also the FE sector and patopt run
+    python benchmarks/bench_engine.py --sizes 26,92,140   # per-stage cost at sequencing sizes
 
 For N = 26 blades, random +-2 % patterns and engine orders 3, 6, 13 it prints the
 pattern x EO evaluations per second of :func:`patopt.forced_response` for the
@@ -10,6 +11,19 @@ of the full system at each of 2,000 grid frequencies over the band, per pattern 
 The ratio compares the two. It also reports the baseline's own peak error (a fixed grid
 is not exact), which the engine does not have, and the engine's time over the batched
 eigen-decompositions alone (the target is 2x).
+
+``--sizes`` (alone: the default section is skipped) profiles
+:func:`patopt.engine.response.amplification` per (order, draw) pattern at the sequencing
+sizes: the shipped 26-blade fan, and at 92 and 140 blades the ``LumpedDisc`` that
+``bench_sequence.py --speed`` builds and a ``FanDisc`` with the fan's parameters (its disc
+curve resampled; nobody tuned on it). Batches like the search's (1 and 2 orders x 20
+draws) and like validation's (512 patterns). Per stage it prints the CPU time per
+pattern of one thread (eigen-decompositions, the rest of the modal system, sampling
+resolvent, sampling product, row maxima, Newton, the rest), then patterns per second of
+the engine as shipped (the batch split over two threads) against the same engine
+serial, and two bit-identical trims of the modal system that were measured and not
+adopted (a fused ``S K S`` formation and one real product for the modal force), each
+with wall time, CPU time and the load average.
 
 ``--fe`` adds ``bench_fe.py`` in the same process (the 26 x 20 FE sector: direct path,
 fast path and reduced model, speed ratios and AF errors, quick settings unless
@@ -20,7 +34,10 @@ fast path and reduced model, speed ratios and AF errors, quick settings unless
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -45,6 +62,220 @@ def naive_peaks(model, d, eos, band, n_grid=2000):
     return np.array(out)
 
 
+def _cpu(fn, repeat):
+    """Median and best thread CPU time of ``fn()`` over ``repeat`` calls (s)."""
+    times = []
+    for _ in range(repeat):
+        c0 = time.thread_time()
+        fn()
+        times.append(time.thread_time() - c0)
+    return float(np.median(times)), min(times)
+
+
+def _sequencing_cases(sizes):
+    """(label, model) at the sequencing sizes (see the module docstring)."""
+    from patopt.config import load_config
+    from patopt.models.fan import disc_stiffness_curve
+
+    root = Path(__file__).resolve().parent.parent
+    for n in sizes:
+        if n == 26:
+            yield "fan26 (configs)", load_config(root / "configs" / "sequence_example.toml").model
+            continue
+        yield f"lumped{n} (bench_sequence)", patopt.LumpedDisc(
+            n_blades=n, blade_mass=1.0, disc_mass=1.0, blade_stiffness=1.0,
+            disc_stiffness=1.0, coupling_stiffness=0.02, loss_factor=0.003,
+        )  # fmt: skip
+        # fan26's calibrated curve (configs/models/fan26.toml), resampled at N blades
+        kd = disc_stiffness_curve(n, 16.3279, 16.3279 * 4.85101, 3.62819, 3.78959)
+        yield f"fan{n} (fan26 curve)", patopt.FanDisc(
+            n_blades=n, blade_mass=1.0, disc_mass=0.377184, blade_stiffness=1.0,
+            disc_stiffness=kd, loss_factor=0.003,
+        )  # fmt: skip
+
+
+def _search_batch(n, orders, seed=0):
+    """``orders`` arrangements of +-2 % blades, each under 20 draws of +-0.5 % (B, n)."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, n, orders]))
+    base = rng.uniform(-0.02, 0.02, (orders, 1, n))
+    return (base + rng.uniform(-0.005, 0.005, (orders, 20, n))).reshape(-1, n)
+
+
+def _stages(model, d, eos, repeat):
+    """Thread CPU time per pattern (us) of each stage of amplification, serial."""
+    from patopt.engine import kernels
+    from patopt.engine import response as engine
+
+    b, out = len(d), {}
+    with engine._single_threaded_blas():
+        cyc = getattr(model, "cyclic", model)
+        a = _former_scaled(cyc, d)
+        out["eigh"] = _cpu(lambda: np.linalg.eigh(a), repeat)[0]
+        ms_t = _cpu(lambda: model.modal_system(d, eos), repeat)[0]
+        out["rest of modal system"] = ms_t - out["eigh"]
+        ms = model.modal_system(d, eos)
+        s_lo, s_hi, pts = engine._band_and_seeds(ms, None)
+        first, stop, _ = ms.band_modes.indices(ms.poles.shape[1])
+        g = np.empty((b, stop - first, len(eos) * pts.shape[1]), np.complex64)
+        out["sampling resolvent"] = _cpu(
+            lambda: kernels.weighted_resolvent(
+                ms.poles, ms.modal_force, pts, first, stop - first, g
+            ),
+            repeat,
+        )[0]
+        a32, g32 = ms.response[:, :, first:stop].astype(np.float32), g.view(np.float32)
+        prod = np.matmul(a32, g32)  # reused, as the engine reuses its scratch buffer
+        out["sampling product"] = _cpu(lambda: np.matmul(a32, g32, prod), repeat)[0]
+        sampled = engine._sampled_response(ms, pts, None)
+        out["row maxima"] = _cpu(lambda: kernels.row_best(sampled), repeat)[0]
+        best = kernels.row_best(sampled).reshape(b, -1, len(eos))
+        keep = best >= np.float32(1.0 - engine.ROW_MARGIN) * best.max(axis=1)[:, None, :]
+        jobs = np.flatnonzero(keep.reshape(b, -1))
+        out["Newton"] = _cpu(
+            lambda: kernels.refine_rows(
+                sampled, pts, ms.response, ms.modal_force, ms.poles, ms.relative_width,
+                s_lo, s_hi, engine.SEED_MARGIN, engine.NEWTON_TOL, engine.MAX_NEWTON, jobs,
+            ),
+            repeat,
+        )[0]  # fmt: skip
+        serial = _serial_engine()
+        with serial:
+            total = _cpu(lambda: engine.amplification(model, d, eos), repeat)[0]
+    out["the rest (bands, checks, Python)"] = total - sum(out.values())
+    return {k: v / b * 1e6 for k, v in out.items()}, total / b * 1e6, float(keep.mean())
+
+
+def _former_scaled(cyc, d):
+    """The mass-normalised stiffness ``S K S`` as CyclicModel._eig forms it (B, n, n)."""
+    nb, n = cyc.n_blades, cyc.n_sector_dofs
+    u = (1.0 + d) ** -2 - 1.0
+    diag = (
+        np.diag(cyc.sector_mass)[None, None, :]
+        + u[:, :, None] * np.diag(cyc.blade_mass_matrix)[None, None, :]
+    )
+    scale = 1.0 / np.sqrt(diag.reshape(len(d), nb * n))
+    return cyc._tuned_stiffness()[None] * (scale[:, :, None] * scale[:, None, :])
+
+
+class _serial_engine:
+    """The engine with its two-thread split turned off (numba kernels on one thread)."""
+
+    def __enter__(self):
+        import numba
+
+        from patopt.engine import response as engine
+
+        self.saved = engine._modal_system, engine._matmul_two_threads, numba.get_num_threads()
+        engine._modal_system = lambda model, d, eos: model.modal_system(d, eos)
+        engine._matmul_two_threads = lambda a, b, out=None: np.matmul(a, b, out)
+        numba.set_num_threads(1)
+        return self
+
+    def __exit__(self, *exc):
+        import numba
+
+        from patopt.engine import response as engine
+
+        engine._modal_system, engine._matmul_two_threads, threads = self.saved
+        numba.set_num_threads(threads)
+
+
+def _rates(model, d, eos, repeat):
+    """Patterns/s of amplification: shipped (two threads) vs serial, interleaved."""
+    from patopt.engine.response import amplification
+
+    out = {"two threads": [], "serial": []}
+    results = {}
+    for _ in range(repeat):
+        for name in out:
+            ctx = _serial_engine() if name == "serial" else contextlib.nullcontext()
+            with ctx:
+                t, c = time.perf_counter(), time.process_time()
+                results[name] = amplification(model, d, eos)
+                out[name].append((time.perf_counter() - t, time.process_time() - c))
+    assert np.array_equal(results["two threads"], results["serial"])  # bit for bit
+    return {k: (min(w for w, _ in v), min(c for _, c in v)) for k, v in out.items()}
+
+
+def sizes_section(sizes, repeat=5):
+    """Print the per-stage profile and the rates at the sequencing sizes."""
+    from patopt.engine import response as engine
+    from patopt.engine.response import amplification
+
+    eos = np.array([3, 6, 13])
+    print("# amplification per (order, draw) pattern, EOs 3, 6, 13 (thread CPU us/pattern)")
+    for label, model in _sequencing_cases(sizes):
+        n = model.n_blades
+        amplification(model, _search_batch(n, 1)[:4], eos)  # compile, tuned reference
+        for orders in (1, 2, 26):
+            d = _search_batch(n, orders)[:512]  # 26 orders: 512 patterns, one chunk
+            stages, total, kept = _stages(model, d, eos, repeat)
+            parts = ", ".join(f"{k} {v:.0f} ({v / total:.0%})" for k, v in stages.items())
+            load = os.getloadavg()[0]
+            print(
+                f"{label}, B = {len(d)}: serial total {total:.0f} us: {parts}; "
+                f"rows refined {kept:.0%} (load {load:.1f})",
+                flush=True,
+            )
+            for name, (wall, cpu) in _rates(model, d, eos, repeat).items():
+                b = len(d)
+                print(
+                    f"    {name:11s}: {b / wall:8.0f} patterns/s wall ({wall / b * 1e3:.3f} "
+                    f"ms/pattern), {cpu / b * 1e3:.3f} ms CPU/pattern, "
+                    f"load {os.getloadavg()[0]:.1f}",
+                    flush=True,
+                )
+        with engine._single_threaded_blas():  # threaded BLAS: 40x slower at load 15
+            _trims(model, _search_batch(n, 2), eos, repeat)
+
+
+def _trims(model, d, eos, repeat):
+    """The two bit-identical trims of the modal system, A/B against the shipped forms."""
+    fused = _fused_scaled()
+    cyc = getattr(model, "cyclic", model)
+    a_old = _former_scaled(cyc, d)
+    nb, n = cyc.n_blades, cyc.n_sector_dofs
+    scale = np.sqrt(a_old.diagonal(axis1=1, axis2=2) / np.diag(cyc._tuned_stiffness()))
+    assert np.allclose(fused(cyc._tuned_stiffness(), scale), a_old)
+    lam, modes = cyc._eig(d)
+    force = cyc._force(eos)
+    mt = np.swapaxes(modes, 1, 2)
+    old_mf = (mt @ force.real) + 1j * (mt @ force.imag)
+    both = mt @ np.concatenate([force.real, force.imag], axis=1)
+    assert np.array_equal(old_mf.real, both[..., : len(eos)])
+    assert np.array_equal(old_mf.imag, both[..., len(eos) :])
+    fr, fi = force.real, force.imag
+    f2 = np.concatenate([fr, fi], axis=1)
+    k = cyc._tuned_stiffness()
+    times = {
+        "S K S numpy": _cpu(lambda: _former_scaled(cyc, d), repeat)[0],
+        "S K S fused": _cpu(lambda: fused(k, scale), repeat)[0],
+        "modal force 2 products": _cpu(lambda: (mt @ fr) + 1j * (mt @ fi), repeat)[0],
+        "modal force 1 product": _cpu(lambda: mt @ f2, repeat)[0],
+        "eigh": _cpu(lambda: np.linalg.eigh(a_old), repeat)[0],
+    }
+    print("    trims (not adopted; us/pattern): " + ", ".join(
+        f"{k} {v / len(d) * 1e6:.0f}" for k, v in times.items()) + f" (n = {nb * n}, load "
+        f"{os.getloadavg()[0]:.1f})", flush=True)  # fmt: skip
+
+
+def _fused_scaled():
+    import numba
+
+    @numba.njit(cache=False, nogil=True)
+    def scaled_symmetric(k, scale):  # pragma: no cover - compiled
+        n_b, n = scale.shape
+        out = np.empty((n_b, n, n))
+        for b in range(n_b):
+            for i in range(n):
+                si = scale[b, i]
+                for j in range(n):
+                    out[b, i, j] = k[i, j] * (si * scale[b, j])
+        return out
+
+    return scaled_symmetric
+
+
 def _timed(fn):
     t0 = time.perf_counter()
     fn()
@@ -64,7 +295,13 @@ def main(argv=None):
     )
     ap.add_argument("--run", action="store_true", help="also run bench_run.py")
     ap.add_argument("--run-args", default="", help="arguments for bench_run.py")
+    ap.add_argument(
+        "--sizes", default="", help="e.g. 26,92,140: per-stage cost at sequencing sizes (alone)"
+    )
     args = ap.parse_args(argv)
+    if args.sizes:
+        sizes_section([int(v) for v in args.sizes.split(",")], repeat=args.repeat)
+        return
 
     lumped = patopt.LumpedDisc(
         n_blades=26,
@@ -139,7 +376,6 @@ def main(argv=None):
         print(f"ratio {name} / naive: {rate / naive_rate:,.0f}x")
 
     import sys
-    from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     if args.fe:
