@@ -21,9 +21,12 @@ draws) and like validation's (512 patterns). Per stage it prints the CPU time pe
 pattern of one thread (eigen-decompositions, the rest of the modal system, sampling
 resolvent, sampling product, row maxima, Newton, the rest), then patterns per second of
 the engine as shipped (the batch split over two threads) against the same engine
-serial, and two bit-identical trims of the modal system that were measured and not
-adopted (a fused ``S K S`` formation and one real product for the modal force), each
-with wall time, CPU time and the load average.
+serial, two bit-identical trims of the modal system that were measured and not
+adopted (a fused ``S K S`` formation and one real product for the modal force) and the
+eigen-solve against ``eigvalsh`` and LAPACK ``dsyevr`` for the band's N eigenpairs only,
+each with wall time, CPU time and the load average. Run it without ``nice``: niced on a
+loaded machine, the two threads wait on each other's time slices and the serial engine
+wins the wall time; at normal priority the split wins (see docs/theory/engine.md).
 
 ``--fe`` adds ``bench_fe.py`` in the same process (the 26 x 20 FE sector: direct path,
 fast path and reduced model, speed ratios and AF errors, quick settings unless
@@ -230,7 +233,8 @@ def sizes_section(sizes, repeat=5):
 
 
 def _trims(model, d, eos, repeat):
-    """The two bit-identical trims of the modal system, A/B against the shipped forms."""
+    """The two bit-identical trims of the modal system, A/B against the shipped forms, and
+    the eigen-solve against its eigenvalues alone and the band's eigenvectors alone."""
     fused = _fused_scaled()
     cyc = getattr(model, "cyclic", model)
     a_old = _former_scaled(cyc, d)
@@ -253,10 +257,20 @@ def _trims(model, d, eos, repeat):
         "modal force 2 products": _cpu(lambda: (mt @ fr) + 1j * (mt @ fi), repeat)[0],
         "modal force 1 product": _cpu(lambda: mt @ f2, repeat)[0],
         "eigh": _cpu(lambda: np.linalg.eigh(a_old), repeat)[0],
+        "eigvalsh": _cpu(lambda: np.linalg.eigvalsh(a_old), repeat)[0],
+        "scipy evr, band vectors only": _cpu(lambda: _band_vectors(a_old, nb), repeat)[0],
     }
     print("    trims (not adopted; us/pattern): " + ", ".join(
         f"{k} {v / len(d) * 1e6:.0f}" for k, v in times.items()) + f" (n = {nb * n}, load "
         f"{os.getloadavg()[0]:.1f})", flush=True)  # fmt: skip
+
+
+def _band_vectors(a, count):
+    """The lowest ``count`` eigenpairs only, by LAPACK ``dsyevr`` (one matrix at a time)."""
+    import scipy.linalg
+
+    for x in a:
+        scipy.linalg.eigh(x, subset_by_index=[0, count - 1], driver="evr", check_finite=False)
 
 
 def _fused_scaled():
