@@ -3,6 +3,7 @@
     python benchmarks/bench_engine.py [--patterns 2000] [--baseline-patterns 8] [--repeat 7]
     python benchmarks/bench_engine.py --fe --run     # also the FE sector and patopt run
     python benchmarks/bench_engine.py --sizes 26,92,140   # per-stage cost at sequencing sizes
+    python benchmarks/bench_engine.py --chunks 26,92,140  # 512-pattern chunks vs bounded
 
 For N = 26 blades, random +-2 % patterns and engine orders 3, 6, 13 it prints the
 pattern x EO evaluations per second of :func:`patopt.forced_response` for the
@@ -27,6 +28,10 @@ eigen-solve against ``eigvalsh`` and LAPACK ``dsyevr`` for the band's N eigenpai
 each with wall time, CPU time and the load average. Run it without ``nice``: niced on a
 loaded machine, the two threads wait on each other's time slices and the serial engine
 wins the wall time; at normal priority the split wins (see docs/theory/engine.md).
+
+``--chunks`` (alone) times 512-pattern calls (validation's size) with the former fixed
+512-pattern chunks against chunks bounded by ``CHUNK_BYTES`` (the same values, asserted)
+on the same cases plus a ``FamilyModel`` of each lumped disc.
 
 ``--fe`` adds ``bench_fe.py`` in the same process (the 26 x 20 FE sector: direct path,
 fast path and reduced model, speed ratios and AF errors, quick settings unless
@@ -290,6 +295,47 @@ def _fused_scaled():
     return scaled_symmetric
 
 
+def chunks_section(sizes, repeat=3, patterns=512):
+    """Validation-sized batches: the former fixed 512-pattern chunks against the chunks
+    bounded by ``CHUNK_BYTES`` (same values, asserted), interleaved, wall and CPU."""
+    from patopt.engine import response as engine
+    from patopt.engine.response import amplification
+
+    eos = np.array([3, 6, 13])
+    cases = list(_sequencing_cases(sizes))
+    for n in sizes:  # a FamilyModel too (n_dof = N; its modal arrays are small)
+        if n != 26:
+            cases.append((f"family{n}", patopt.FamilyModel.from_cyclic(cases[-1][1])))
+    print(f"# {patterns} patterns per call (validation-like), EOs 3, 6, 13")
+    for label, model in cases:
+        d = _search_batch(model.n_blades, -(-patterns // 20))[:patterns]
+        amplification(model, d[:20], eos)
+        runs, out = {"former 512": [], "bounded": []}, {}
+        for _ in range(repeat):
+            for name in runs:
+                saved = engine.CHUNK_BYTES
+                if name == "former 512":
+                    engine.CHUNK_BYTES = 2**62
+                try:
+                    t, c = time.perf_counter(), time.process_time()
+                    out[name] = amplification(model, d, eos)
+                    runs[name].append((time.perf_counter() - t, time.process_time() - c))
+                finally:
+                    engine.CHUNK_BYTES = saved
+        assert np.array_equal(out["former 512"], out["bounded"])
+        (w0, c0), (w1, c1) = (
+            (np.median([w for w, _ in v]), np.median([c for _, c in v])) for v in runs.values()
+        )
+        step = engine._chunk_size(model.n_blades, len(eos))
+        print(
+            f"{label}: chunk 512 -> {step}: CPU {c0 / patterns * 1e3:.2f} -> "
+            f"{c1 / patterns * 1e3:.2f} ms/pattern ({c0 / c1:.2f}x), wall "
+            f"{w0 / patterns * 1e3:.2f} -> {w1 / patterns * 1e3:.2f} ms/pattern "
+            f"({w0 / w1:.2f}x; median of {repeat}, load {os.getloadavg()[0]:.1f})",
+            flush=True,
+        )
+
+
 def _timed(fn):
     t0 = time.perf_counter()
     fn()
@@ -312,9 +358,15 @@ def main(argv=None):
     ap.add_argument(
         "--sizes", default="", help="e.g. 26,92,140: per-stage cost at sequencing sizes (alone)"
     )
+    ap.add_argument(
+        "--chunks", default="", help="e.g. 26,92,140: former 512-pattern chunks vs bounded (alone)"
+    )
     args = ap.parse_args(argv)
     if args.sizes:
         sizes_section([int(v) for v in args.sizes.split(",")], repeat=args.repeat)
+        return
+    if args.chunks:
+        chunks_section([int(v) for v in args.chunks.split(",")], repeat=args.repeat)
         return
 
     lumped = patopt.LumpedDisc(

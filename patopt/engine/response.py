@@ -68,9 +68,16 @@ NEWTON_TOL = 1e-2
 #: lumped disc) of the rows refined (``tests/test_engine_amplification.py`` checks a
 #: subset).
 ROW_MARGIN = 0.5
-#: Patterns per chunk: bounds the memory of the modal-sum arrays (about 50 MB for a
-#: 26-blade lumped disc and 3 EOs); larger chunks amortise fixed costs.
+#: Patterns per chunk at most: bounds the memory of the modal-sum arrays (about 50 MB for
+#: a 26-blade lumped disc and 3 EOs); larger chunks amortise fixed costs.
 CHUNK = 512
+#: Bytes of the two single-precision sampling arrays of one chunk at most (estimated
+#: by :func:`_chunk_size`): they grow as N^2 per pattern (2.4 MB at 92 blades, 5.6 MB at
+#: 140, 3 EOs), and 512 patterns of them (1.2-2.9 GB, allocated afresh above
+#: ``SCRATCH_KEEP_BYTES``) cost a third more CPU per pattern than chunks of 16-64 at
+#: 92 and 140 blades (benchmarks/bench_engine.py --chunks; docs/theory/engine.md). The
+#: chunking does not change any value (each pattern is computed alone).
+CHUNK_BYTES = 100 * 10**6
 
 
 @dataclass(frozen=True)
@@ -327,9 +334,21 @@ def _peaks(model, d, engine_orders, band):
         return _peaks_serial(model, d, engine_orders, band)
 
 
+def _chunk_size(n_blades: int, n_eo: int) -> int:
+    """Patterns per chunk: ``CHUNK``, fewer where the sampling arrays would pass
+    ``CHUNK_BYTES``, at least 16 (the two-thread split's threshold).
+
+    The estimate is for one family of N modes and one response DOF per blade: complex64
+    (8 bytes) at about 6 N points per EO, for N response rows and N modes.
+    """
+    per_pattern = 8 * n_eo * (6 * n_blades) * (2 * n_blades)
+    return int(max(16, min(CHUNK, CHUNK_BYTES // per_pattern)))
+
+
 def _peaks_serial(model, d, engine_orders, band):
+    step = _chunk_size(model.n_blades, len(engine_orders))
     out = [
-        _peaks_chunk(model, d[i : i + CHUNK], engine_orders, band) for i in range(0, len(d), CHUNK)
+        _peaks_chunk(model, d[i : i + step], engine_orders, band) for i in range(0, len(d), step)
     ]
     return tuple(np.concatenate(parts, axis=0) for parts in zip(*out))
 
@@ -493,10 +512,10 @@ def amplification(model, deviations, engine_order, band=None) -> np.ndarray:
     eos, single_eo = as_engine_orders(engine_order)
     band = _check_band(model, band)
     tuned, _ = _tuned_reference(model, tuple(int(e) for e in eos), band)
+    step = _chunk_size(model.n_blades, len(eos))
     with _single_threaded_blas():
         parts = [
-            _amplification_chunk(model, d[i : i + CHUNK], eos, band)
-            for i in range(0, len(d), CHUNK)
+            _amplification_chunk(model, d[i : i + step], eos, band) for i in range(0, len(d), step)
         ]
         peak2 = np.concatenate(parts)
     amp = np.sqrt(peak2) / tuned[None, :]
