@@ -303,9 +303,11 @@ def chunks_section(sizes, repeat=3, patterns=512):
 
     eos = np.array([3, 6, 13])
     cases = list(_sequencing_cases(sizes))
-    for n in sizes:  # a FamilyModel too (n_dof = N; its modal arrays are small)
-        if n != 26:
-            cases.append((f"family{n}", patopt.FamilyModel.from_cyclic(cases[-1][1])))
+    cases += [  # a FamilyModel too (n_dof = N; its modal arrays are small)
+        (f"family{m.n_blades} (of the lumped disc)", patopt.FamilyModel.from_cyclic(m))
+        for label, m in cases
+        if label.startswith("lumped")
+    ]
     print(f"# {patterns} patterns per call (validation-like), EOs 3, 6, 13")
     for label, model in cases:
         d = _search_batch(model.n_blades, -(-patterns // 20))[:patterns]

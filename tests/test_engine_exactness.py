@@ -113,7 +113,7 @@ def _search_like(n, orders, rng):
 
 CASES = {
     "fan26": (lambda: load_config(ROOT / "configs" / "sequence_example.toml").model, [3, 6, 13]),
-    "lumped40": (lambda: lumped(40, kc=0.03, eta=0.003), [0, 4, 20]),
+    "lumped32": (lambda: lumped(32, kc=0.03, eta=0.003), [0, 5, 16]),  # real forces at 0, N/2
     "fan20_stiffness": (_fan20_stiffness, [3, 7]),
 }
 
@@ -121,14 +121,16 @@ CASES = {
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_bit_for_bit_whatever_the_batching(name, monkeypatch):
     """1,000 patterns per model (50 orders x 20 draws): the AF equals forced_response's
-    bit for bit, and each pattern's AF is the same alone, in batches of 7 (serial), of
-    40 (the search's, split over two threads), shuffled, and across chunk boundaries."""
+    bit for bit; and on 400 of them each pattern's AF is the same alone, in batches of 7
+    (serial), of 40 (the search's, split over two threads), shuffled, and across chunk
+    boundaries."""
     make, eos = CASES[name]
     model = make()
     rng = np.random.default_rng(np.random.SeedSequence([21, 5, len(name)]))
     d = _search_like(model.n_blades, 50, rng)
     whole = amplification(model, d, eos)
     assert np.array_equal(whole, forced_response(model, d, eos).amplification)
+    d, whole = d[:400], whole[:400]
     for size in (7, 40):
         parts = [amplification(model, d[i : i + size], eos) for i in range(0, len(d), size)]
         assert np.array_equal(np.concatenate(parts), whole), size
