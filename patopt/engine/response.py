@@ -74,9 +74,10 @@ CHUNK = 512
 #: Bytes of the two single-precision sampling arrays of one chunk at most (estimated
 #: by :func:`_chunk_size`): they grow as N^2 per pattern (2.4 MB at 92 blades, 5.6 MB at
 #: 140, 3 EOs), and 512 patterns of them (1.2-2.9 GB, allocated afresh above
-#: ``SCRATCH_KEEP_BYTES``) cost a third more CPU per pattern than chunks of 16-64 at
-#: 92 and 140 blades (benchmarks/bench_engine.py --chunks; docs/theory/engine.md). The
-#: chunking does not change any value (each pattern is computed alone).
+#: ``SCRATCH_KEEP_BYTES``) cost 1.2-1.6x the CPU per pattern of these bounded chunks at
+#: 92 and 140 blades, and 3.2 GB instead of 0.32 GB at 140 (benchmarks/bench_engine.py
+#: --chunks; docs/theory/engine.md). The chunking changes no value (each pattern is
+#: computed alone; tests/test_engine_exactness.py).
 CHUNK_BYTES = 100 * 10**6
 
 
