@@ -8,6 +8,7 @@ import numpy as np
 
 from patopt.config import ConfigError
 from patopt.engine.checks import check_memory
+from patopt.engine.response import _chunk_size
 from patopt.io.files import check_output_directory
 from patopt.search.runners import check_scheduler
 from patopt.stats.montecarlo import random_deviations
@@ -31,10 +32,6 @@ def check_out(job, out_dir, default_sub=None) -> Path:
     return check_output_directory(output_dir(job, out_dir, default_sub), where)
 
 
-#: Patterns per engine call (the engine's chunk; see patopt.engine.response.CHUNK).
-_ENGINE_CHUNK = 512
-
-
 def guard_memory(model, n_patterns: int, n_eo: int, name: str, results: int = 0) -> None:
     """Estimate, before any computing, the memory ``n_patterns`` evaluations at once need.
 
@@ -45,8 +42,9 @@ def guard_memory(model, n_patterns: int, n_eo: int, name: str, results: int = 0)
     hook = getattr(model, "_bytes_per_pattern", None)
     per = hook() if hook is not None else 6 * 8 * n**2
     n_patterns = int(n_patterns)
+    chunk = _chunk_size(n, int(n_eo))  # the engine's chunk (fewer patterns at large N)
     need = (
-        min(n_patterns, _ENGINE_CHUNK) * per  # the dense modal problem of one chunk
+        min(n_patterns, chunk) * per  # the dense modal problem of one chunk
         + n_patterns * n * (8 + 2 * 8 * n_eo)  # deviations, blade peaks and frequencies
         + int(results)
     )
