@@ -40,6 +40,7 @@ from patopt.sequencing.exact import enumerate_extremes, n_distinct
 from patopt.sequencing.exact import plan as exact_plan
 from patopt.sequencing.explain import explain
 from patopt.sequencing.incremental import OrderBounds, supports
+from patopt.sequencing.screen import ScreenedObjective
 from patopt.sequencing.validation import validate, wilson
 
 __all__ = [
@@ -105,6 +106,12 @@ USE_BOUNDS = True
 #: the bound-screened one reached 1.3304 in 22 s (estimate error 1.5e-10: the
 #: estimates were right; the search built on them was worse).
 USE_ESTIMATES = False
+#: Perturbed objectives on the models of :func:`supports` (no explicit band): the
+#: annealing and the polish score candidates by the reduced evaluator
+#: (:class:`~patopt.sequencing.screen.ScreenedObjective`, draw sharing) and the exact
+#: engine confirms each accepted move and the polish's best few neighbours; every value
+#: kept, cached as exact or reported is the exact engine's.
+USE_SCREEN = True
 #: Estimates that cost one order evaluation in the search budget (their measured cost
 #: ratio to an exact evaluation of the same candidate, 20 draws, 3 EOs: 5 at 26 blades,
 #: 20 at 92, 33 at 140).
@@ -336,7 +343,9 @@ class SequenceResult:
         incremental estimates, never reported), ``cost`` (the budget spent: exact
         evaluations plus estimates at :data:`ESTIMATE_COST` each), ``estimate_error``
         (the estimates' median relative error on the engine-checked sample, None when
-        not tried) and, enumerated, ``best`` and ``worst`` objectives.
+        not tried), ``reduced`` (distinct orders the screen scored by the reduced
+        evaluator, :mod:`patopt.sequencing.screen`; never reported) and, enumerated,
+        ``best`` and ``worst`` objectives.
     validation : dict or None
         Out-of-sample figures on fresh draws
         (:func:`patopt.sequencing.validation.validate`).
@@ -412,6 +421,8 @@ class _Problem:
         self.bounds = None
         if USE_BOUNDS and band is None and supports(model):
             self.bounds = OrderBounds(self.f)
+        use_screen = USE_SCREEN and band is None and supports(model) and self.f.delta is not None
+        self.screen = ScreenedObjective(self.f, canonical) if use_screen else None
 
     def repair(self, order):
         return repair(self.w, order, self.eff, self.disc, self.movable, self.d)
@@ -500,7 +511,8 @@ def _used(p) -> float:
     """The search budget spent: exact evaluations plus estimates at
     :data:`ESTIMATE_COST` per evaluation."""
     est = p.bounds.n_estimates if p.bounds is not None else 0
-    return p.f.n_evaluations + est / ESTIMATE_COST
+    screened = p.screen.n_pending if p.screen is not None else 0  # scored, reduced only
+    return p.f.n_evaluations + est / ESTIMATE_COST + screened
 
 
 def _report(progress, p, used0, budget, label, best_v, phase=""):
@@ -549,7 +561,7 @@ def _bound_screen(p, chains, cands, owner, sign):
     f = p.f
     keys = [k.tobytes() for k in canonical(np.array(cands), p.symmetries)]
     pre = np.full(len(cands), np.inf)
-    known = np.array([k in f.cache for k in keys], dtype=bool)
+    known = np.array([k in f.cache if p.screen is None else p.screen.known(k) for k in keys])
     for c in range(len(chains.cur)):
         new = np.flatnonzero((owner == c) & ~known)
         if len(new):
@@ -561,7 +573,7 @@ def _bound_screen(p, chains, cands, owner, sign):
 def _anneal(p, starts, sa_budget, rng, sign, cancel, report):
     """Simulated-annealing chains with batched evaluation; returns the :class:`_Chains`."""
     f = p.f
-    used0 = f.n_evaluations
+    used0 = _used(p)
     cur = [np.array(s) for s in starts]
     cur_v = list(f(np.array(cur)))
     i = int(np.argmin([sign * v for v in cur_v]))
@@ -569,7 +581,7 @@ def _anneal(p, starts, sa_budget, rng, sign, cancel, report):
     screen = SCREEN if f.delta is not None else 1
     reversal = len(p.free) == p.n
     t0, stall = None, 0
-    while f.n_evaluations - used0 < sa_budget and stall < 50:
+    while _used(p) - used0 < sa_budget and stall < 50:
         if cancel is not None and cancel.is_set():
             ch.complete = False
             break
@@ -577,12 +589,12 @@ def _anneal(p, starts, sa_budget, rng, sign, cancel, report):
         if not cands:
             stall += 1
             continue
-        before = f.n_evaluations
-        vals = f(np.array(cands))
-        stall = stall + 1 if f.n_evaluations == before else 0
+        before = _used(p)
+        vals = f(np.array(cands)) if p.screen is None else p.screen(np.array(cands))
+        stall = stall + 1 if _used(p) == before else 0
         if t0 is None:
             t0 = max(float(np.median(np.abs(vals - np.array(ch.cur_v)[owner]))), 1e-6)
-        temp = t0 * 0.01 ** min(1.0, (f.n_evaluations - used0) / sa_budget)
+        temp = t0 * 0.01 ** min(1.0, (_used(p) - used0) / sa_budget)
         for c in range(len(ch.cur)):
             mine = np.flatnonzero(owner == c)
             if not len(mine):
@@ -590,6 +602,8 @@ def _anneal(p, starts, sa_budget, rng, sign, cancel, report):
             j = mine[np.argmin(sign * vals[mine])]
             delta = sign * (vals[j] - ch.cur_v[c])
             if delta <= 0 or rng.random() < math.exp(-delta / temp):
+                if p.screen is not None:  # the exact engine confirms the accepted move
+                    vals[j] = p.screen.confirm(cands[j])[0]
                 if p.bounds is not None:  # the new state by a rank-r update of the old
                     p.bounds.state(cands[j], parent=ch.cur[c])
                 ch.cur[c], ch.cur_v[c] = cands[j], float(vals[j])
@@ -847,6 +861,8 @@ def _pruned(p, cur, cands, sign) -> np.ndarray:
     ascending bound order until the next bound is above the lowest exact value found, so
     the lowest value is the one a full evaluation gives.
     """
+    if p.screen is not None:  # reduced, the best few confirmed by the exact engine
+        return p.screen.pruned(p.bounds, cur, cands, sign, PRUNE_BATCH, PRUNE_MARGIN)
     if p.bounds is None or sign < 0:
         return p.f(cands)
     lb = p.bounds(cur, cands)
@@ -1169,6 +1185,7 @@ def sequence(
     exact["estimates"] = int(p.bounds.n_estimates) if p.bounds is not None else 0
     exact["cost"] = float(_used(p))
     exact["estimate_error"] = p.trust_error
+    exact["reduced"] = int(p.screen.n_reduced) if p.screen is not None else 0
     rand = _random_baseline(p, n_random, seed, progress, cancel)
     res = _assemble(p, blades, best, canonical(bal, p.symmetries), worst_order, rand, objective)
     _percentile_interval(res["baselines"]["random"])
