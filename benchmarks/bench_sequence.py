@@ -501,7 +501,7 @@ if __name__ == "__main__" and "--speed-only" in sys.argv:
         cap=float(_arg_early("--cap", SPEED_CAP)),
         former_scoring="--former-scoring" in sys.argv,
     )
-elif __name__ == "__main__" and "--generalise" not in sys.argv:
+elif __name__ == "__main__" and "--generalise" not in sys.argv and "--screen" not in sys.argv:
     example()
     if "--skip-92" not in sys.argv:
         ninety_two()
@@ -746,3 +746,150 @@ if __name__ == "__main__" and "--generalise" in sys.argv:
         kw = None if i is None else GEN_CANDIDATES[int(i)][1]
         factor = float(_arg("--meas-factor", math.sqrt(3.0)))
         measurement(int(_arg("--measurement", 10)), effort=eff, kw=kw, factor=factor)
+
+
+# -- 10. --screen: the reduced evaluator that screens (issue 21, item 5) ---------------
+#
+#     python benchmarks/bench_sequence.py --screen [--screen-parts accuracy,search,hit]
+#         [--screen-cases 26,26u,92,140] [--screen-effort 26:1,26u:1,92:0.1,140:0.1]
+#
+# a. Accuracy: the reduced AF (patopt.sequencing.screen.ReducedEvaluator, draw sharing)
+#    against the exact engine (patopt.engine.response.amplification) on SCREEN_ORDERS
+#    random orders x 20 draws (+-0.5 %, following the blades) of each blade set: the
+#    AF error per (pattern, EO), the objective error (mean of the draws, max over EOs),
+#    and the CPU and wall time per order of each, with the load. The sets marked
+#    "built on" are those the evaluator was developed and its options chosen on; the
+#    others were not looked at before this table.
+# b. Search: the best search alone (no enumeration, no baselines) at the given effort
+#    with the screen off (the current path) and on, same process: objective, exact and
+#    reduced evaluations, CPU and wall time, load.
+# c. Hit rate: the --hit-rate --quick table (N = 9) and the N = 10 free cell with the
+#    screen on and off (a nominal objective: the screen does not engage there).
+
+SCREEN_ORDERS = 100
+
+
+def _screen_sets():
+    """``(label, model, deviations, built_on)`` of the accuracy table."""
+    cfg = load_config(ROOT / "configs" / "sequence_example.toml")
+    shipped = read_blades(ROOT / "configs" / "sequence_blades.csv", 26).deviations
+    return [
+        ("fan26, random normal 0.7 % (built on)", cfg.model, None, True),
+        ("lumped92 c=0.02, random normal (built on)", _lumped(92), None, True),
+        ("lumped140 c=0.02, random normal (built on)", _lumped(140), None, True),
+        ("fan26, shipped blades", cfg.model, shipped, False),
+        ("fan26, make_sequence_blades seed 77", cfg.model, _blades(26, 77).deviations, False),
+        ("lumped92, make_sequence_blades seed 5", _lumped(92), _blades(92, 5).deviations, False),
+        ("lumped140, make_sequence_blades seed 5", _lumped(140), _blades(140, 5).deviations, False),
+        ("lumped40 c=0.05 (hit-rate disc), U(-3 %, 3 %)", None, None, False),
+    ]
+
+
+def _screen_accuracy():
+    from patopt.engine.response import amplification
+    from patopt.sequencing.screen import ReducedEvaluator
+
+    eos = [3, 6, 13]
+    print(f"10a. reduced evaluator (draw sharing) against the exact engine, {SCREEN_ORDERS} random")
+    print("     orders x 20 draws +-0.5 % per set, 3, 6, 13EO:")
+    print("     set: AF error max / median; objective error max; exact ms/order CPU (wall);")
+    print("     reduced ms/order CPU (wall); CPU ratio; fallbacks; load")
+    for label, model, dev, _ in _screen_sets():
+        n = model.n_blades if model is not None else 40
+        rng = np.random.default_rng(np.random.SeedSequence([2027, n, len(label)]))
+        if model is None:
+            model = patopt.LumpedDisc(
+                n_blades=40, blade_mass=1.0, disc_mass=1.0, blade_stiffness=1.0,
+                disc_stiffness=1.0, coupling_stiffness=0.05, loss_factor=0.003,
+            )  # fmt: skip
+            dev = rng.uniform(-0.03, 0.03, n)
+        if dev is None:
+            nom = np.clip(rng.normal(0.0, 0.007, (SCREEN_ORDERS, n)), -0.02, 0.02)
+        else:
+            nom = np.array([dev[rng.permutation(n)] for _ in range(SCREEN_ORDERS)])
+        delta = rng.uniform(-0.005, 0.005, (20, n))
+        pats = nom[:, None, :] + delta[None, :, :]
+        ev = ReducedEvaluator(model, eos)
+        ev.amplification(nom[:2], pats[:2])  # compile, tuned reference
+        amplification(model, pats[0], eos)
+        flat = pats.reshape(-1, n)
+        ex, w0, c0 = _timed(lambda m=model, x=flat: amplification(m, x, eos))
+        ex = ex.reshape(SCREEN_ORDERS, 20, -1)
+        red, w1, c1 = _timed(lambda ev=ev, a=nom, x=pats: ev.amplification(a, x))
+        err = np.abs(red - ex)
+        obj = np.abs(red.mean(axis=1).max(axis=1) - ex.mean(axis=1).max(axis=1))
+        print(
+            f"     {label}: {err.max():.2e} / {np.median(err):.2e}; {obj.max():.2e}; "
+            f"{1e3 * c0 / SCREEN_ORDERS:.1f} ({1e3 * w0 / SCREEN_ORDERS:.1f}); "
+            f"{1e3 * c1 / SCREEN_ORDERS:.1f} ({1e3 * w1 / SCREEN_ORDERS:.1f}); {c0 / c1:.2f}; "
+            f"{ev.n_fallback}; {os.getloadavg()[0]:.1f}",
+            flush=True,
+        )
+
+
+def _screen_search_once(model, blades, effort, use):
+    from patopt.sequencing import search as S
+
+    S.USE_SCREEN = use
+    try:
+        obj = objectives.Perturbed(n=20, range=0.005, seed=2026, statistic="mean")
+        t, c = time.perf_counter(), time.process_time()
+        b, eos, obj = S._check_inputs(model, blades, [3, 6, 13], obj, effort, 2026)
+        p, bal, _ = S._balanced_problem(model, b, eos, obj, None, 50.0, 0j, 0.0, 2026, "g*mm")
+        best, _, _, _ = S._extremes(p, bal, 2026, 0.0, False, S._noop, None, effort)
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
+    finally:
+        S.USE_SCREEN = True
+    n_exact = p.f.n_evaluations
+    check = float(patopt.sequencing.search.ArrangementObjective(
+        model, b.deviations, eos, obj, None, p.symmetries
+    )(best)[0])  # fmt: skip
+    red = p.screen.n_reduced if p.screen is not None else 0
+    return float(p.f(best)[0]), check, n_exact, red, wall, cpu
+
+
+def _screen_search(cases, efforts):
+    print("10b. best search alone (no enumeration, no baselines), default objective (mean of 20")
+    print("     draws, 3, 6, 13EO, limit 50 g*mm), screen off (current path) then on:")
+    for n in cases:
+        model, blades = _speed_case(n)
+        patopt.forced_response(model, np.zeros(model.n_blades), [3])  # compile
+        eff = efforts.get(str(n), 1.0)
+        tuned = " (the shipped example: tuned on)" if n == 26 else ""
+        for use in (False, True):
+            v, check, n_ex, red, wall, cpu = _screen_search_once(model, blades, eff, use)
+            print(
+                f"     {n!s:>3} blades{tuned}, effort {eff:g}, screen {'on ' if use else 'off'}: "
+                f"objective {v:.6f} (recomputed {check:.6f}), exact {n_ex}, reduced {red}, "
+                f"{cpu:.1f} s CPU, {wall:.1f} s wall, load {os.getloadavg()[0]:.1f}",
+                flush=True,
+            )
+
+
+def _screen_hit():
+    from patopt.sequencing import search as S
+
+    for use in (False, True):
+        S.USE_SCREEN = use
+        print(f"10c. hit rate, screen {'on' if use else 'off'} (nominal objective: not engaged):")
+        hit_rate((9,))
+        print("   N = 10 free cell:")
+        _hit_cell(10, False, range(10, 15), 5, False)
+    S.USE_SCREEN = True
+
+
+if __name__ == "__main__" and "--screen" in sys.argv:
+    parts = _arg("--screen-parts", "accuracy,search,hit").split(",")
+    if "accuracy" in parts:
+        _screen_accuracy()
+    if "search" in parts:
+        cases = [
+            c if c.endswith("u") else int(c)
+            for c in _arg("--screen-cases", "26,26u,92,140").split(",")
+        ]
+        efforts = dict(
+            kv.split(":") for kv in _arg("--screen-effort", "26:1,26u:1,92:0.1,140:0.1").split(",")
+        )
+        _screen_search(cases, {k: float(v) for k, v in efforts.items()})
+    if "hit" in parts:
+        _screen_hit()
