@@ -58,6 +58,9 @@ __all__ = ["ReducedEvaluator", "ScreenedObjective", "supports", "REFERENCES"]
 REFERENCES = ("nominal", "tuned")
 #: Patterns per batch of the reduced solve (bounds the memory of the N x N problems).
 CHUNK = 256
+#: (Not done: searching each draw's peak only on the blades near the nominal's peak.
+#: With the blades within half the nominal's best ``|x|^2`` kept, a +-0.5 % draw moved
+#: the peak to a blade left out: AF errors up to 0.46 on the fan, 0.33 at 92 blades.)
 #: The polish confirms exactly this many of its best neighbours by the reduced values.
 CONFIRM_KEEP = 2
 
@@ -189,7 +192,7 @@ class ReducedEvaluator:
         ps = phib[:, :, first:stop]  # (O, N, S)
         # Lambda q = mu (I + Ps^T dM Ps) q: with v = Lambda^1/2 q, the symmetric problem
         # Lambda^-1/2 (I + Ps^T dM Ps) Lambda^-1/2 v = v / mu (no Cholesky)
-        mass = np.einsum("ons,opn,onr->opsr", ps, du, ps, optimize=True)
+        mass = np.swapaxes(ps, 1, 2)[:, None] @ (du[..., None] * ps[:, None])  # (O, P, S, S)
         s = ls.shape[1]
         mass[..., np.arange(s), np.arange(s)] += 1.0
         isq = 1.0 / np.sqrt(ls)  # (O, S)
