@@ -40,6 +40,10 @@ bound screen, every kept candidate evaluated exactly), in the same process.
    scoring path patched in (:class:`_FormerScoring`), in the same process.
 7. Out of sample (always, from 1.): the recommendation, balance-only and the random
    median re-scored on 10 fresh draw sets.
+10. ``--screen`` (alone): the reduced evaluator of :mod:`patopt.sequencing.screen`
+   against the exact engine (error, cost per order), the best search with the screen off
+   and on (objective, exact and reduced evaluations, CPU, wall), and the hit rate with
+   it off and on (see the section at the end of this file).
 
 Times are wall-clock on a shared machine (the CPU time is printed too).
 """
@@ -751,6 +755,7 @@ if __name__ == "__main__" and "--generalise" in sys.argv:
 # -- 10. --screen: the reduced evaluator that screens (issue 21, item 5) ---------------
 #
 #     python benchmarks/bench_sequence.py --screen [--screen-parts accuracy,search,hit]
+#         [--screen-reference nominal|tuned]
 #         [--screen-cases 26,26u,92,140] [--screen-effort 26:1,26u:1,92:0.1,140:0.1]
 #
 # a. Accuracy: the reduced AF (patopt.sequencing.screen.ReducedEvaluator, draw sharing)
@@ -785,12 +790,13 @@ def _screen_sets():
     ]
 
 
-def _screen_accuracy():
+def _screen_accuracy(reference="nominal"):
     from patopt.engine.response import amplification
     from patopt.sequencing.screen import ReducedEvaluator
 
     eos = [3, 6, 13]
-    print(f"10a. reduced evaluator (draw sharing) against the exact engine, {SCREEN_ORDERS} random")
+    what = "draw sharing" if reference == "nominal" else "family modes of the tuned disc"
+    print(f"10a. reduced evaluator ({what}) against the exact engine, {SCREEN_ORDERS} random")
     print("     orders x 20 draws +-0.5 % per set, 3, 6, 13EO:")
     print("     set: AF error max / median; objective error max; exact ms/order CPU (wall);")
     print("     reduced ms/order CPU (wall); CPU ratio; fallbacks; load")
@@ -809,7 +815,7 @@ def _screen_accuracy():
             nom = np.array([dev[rng.permutation(n)] for _ in range(SCREEN_ORDERS)])
         delta = rng.uniform(-0.005, 0.005, (20, n))
         pats = nom[:, None, :] + delta[None, :, :]
-        ev = ReducedEvaluator(model, eos)
+        ev = ReducedEvaluator(model, eos, reference=reference)
         ev.amplification(nom[:2], pats[:2])  # compile, tuned reference
         amplification(model, pats[0], eos)
         flat = pats.reshape(-1, n)
@@ -881,7 +887,7 @@ def _screen_hit():
 if __name__ == "__main__" and "--screen" in sys.argv:
     parts = _arg("--screen-parts", "accuracy,search,hit").split(",")
     if "accuracy" in parts:
-        _screen_accuracy()
+        _screen_accuracy(_arg("--screen-reference", "nominal"))
     if "search" in parts:
         cases = [
             c if c.endswith("u") else int(c)
