@@ -509,7 +509,8 @@ class _Chains:
 
 def _used(p) -> float:
     """The search budget spent: exact evaluations plus estimates at
-    :data:`ESTIMATE_COST` per evaluation."""
+    :data:`ESTIMATE_COST` per evaluation, plus the orders the screen scored by the
+    reduced evaluator and the exact engine has not evaluated (an order counts once)."""
     est = p.bounds.n_estimates if p.bounds is not None else 0
     screened = p.screen.n_pending if p.screen is not None else 0  # scored, reduced only
     return p.f.n_evaluations + est / ESTIMATE_COST + screened
