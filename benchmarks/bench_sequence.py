@@ -884,6 +884,50 @@ def _screen_hit():
     S.USE_SCREEN = True
 
 
+def _screen_hit_perturbed(n=9, sets=range(10, 13), n_seeds=3):
+    """The search with the screen off and on against the enumerated optimum of the
+    *perturbed* default objective (mean of 20 draws), on the hit-rate discs: the truth by
+    the default path at an effort whose budget enumerates every order."""
+    from patopt.sequencing import search as S
+
+    print(f"10d. perturbed objective (mean of 20 draws +-0.5 %), N = {n}, hit-rate discs,")
+    print("     truth by enumeration; the search alone, screen off / on:")
+    for tight in (False, True):
+        hits = {False: 0, True: 0}
+        gaps = {False: [], True: []}
+        cpu = {False: 0.0, True: 0.0}
+        runs = 0
+        for k in sets:
+            model, blades, lim = _small(n, k)
+            lim = lim if tight else None
+            obj = objectives.Perturbed(n=20, range=0.005, seed=k, statistic="mean")
+            kw = dict(objective=obj, n_random=0, balance_limit=lim)
+            truth = patopt.sequence(model, blades, [2, 3], seed=0, effort=20.0, **kw)
+            assert truth.optimal, "the truth was not enumerated"
+            for s in range(n_seeds):
+                runs += 1
+                for use in (False, True):
+                    S.USE_SCREEN = use
+                    r, _, c = _timed(
+                        lambda s=s, m=model, b=blades, kw=kw: patopt.sequence(
+                            m, b, [2, 3], seed=s, exact=False, **kw
+                        )
+                    )
+                    v = searched(r)
+                    hits[use] += v <= truth.objective * (1 + 1e-9)
+                    gaps[use].append(100 * (v / truth.objective - 1))
+                    cpu[use] += c
+        S.USE_SCREEN = True
+        for use in (False, True):
+            print(
+                f"     {'tight' if tight else 'free '} screen {'on ' if use else 'off'}: "
+                f"{hits[use]}/{runs} optimal, mean gap {np.mean(gaps[use]):.3f} %, max "
+                f"{np.max(gaps[use]):.3f} %, CPU/run {cpu[use] / runs:.1f} s, load "
+                f"{os.getloadavg()[0]:.1f}",
+                flush=True,
+            )
+
+
 if __name__ == "__main__" and "--screen" in sys.argv:
     parts = _arg("--screen-parts", "accuracy,search,hit").split(",")
     if "accuracy" in parts:
@@ -899,3 +943,5 @@ if __name__ == "__main__" and "--screen" in sys.argv:
         _screen_search(cases, {k: float(v) for k, v in efforts.items()})
     if "hit" in parts:
         _screen_hit()
+    if "hitp" in parts:
+        _screen_hit_perturbed()
