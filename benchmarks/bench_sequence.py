@@ -887,7 +887,9 @@ def _screen_hit():
 def _screen_hit_perturbed(n=9, sets=range(10, 13), n_seeds=3):
     """The search with the screen off and on against the enumerated optimum of the
     *perturbed* default objective (mean of 20 draws), on the hit-rate discs: the truth by
-    the default path at an effort whose budget enumerates every order."""
+    the default path at an effort whose budget enumerates every order. (Measured before
+    ``search.SCREEN_MIN_BLADES``: at N = 9 the screen is now off by default; pass ``n``
+    of 16 or more, or lower that constant, to measure it.)"""
     from patopt.sequencing import search as S
 
     print(f"10d. perturbed objective (mean of 20 draws +-0.5 %), N = {n}, hit-rate discs,")

@@ -78,9 +78,9 @@ def _exact_objective(model, dev, order, obj, eos):
 
 
 def test_search_with_the_screen_returns_the_exact_engines_values():
-    model = _untuned(14)
-    rng = np.random.default_rng(np.random.SeedSequence([77, 14]))
-    blades = _blades(14, rng)
+    model = _untuned(16)
+    rng = np.random.default_rng(np.random.SeedSequence([77, 16]))
+    blades = _blades(16, rng)
     obj = objectives.Perturbed(n=6, range=0.005, seed=5, statistic="mean")
     res = patopt.sequence(
         model, blades, [2, 5], objective=obj, seed=5, effort=0.3, n_random=0, exact=False,
@@ -114,7 +114,7 @@ def test_screen_values_never_enter_the_exact_cache():
 
 def test_screen_is_off_where_the_model_does_not_allow_it():
     rng = np.random.default_rng(8)
-    blades = _blades(10, rng)
+    blades = _blades(16, rng)
     pert = objectives.Perturbed(n=4, range=0.005, seed=1, statistic="mean")
 
     def problem(model, obj, band=None):
@@ -122,14 +122,18 @@ def test_screen_is_off_where_the_model_does_not_allow_it():
         sym = search.exploited_symmetries(model, eos)
         return search._Problem(model, b, eos, obj, band, None, 0j, 0.0, sym)
 
-    assert problem(_untuned(10), pert).screen is not None
-    assert problem(_untuned(10, "stiffness"), pert).screen is None  # stiffness mistuning
-    assert problem(_untuned(10), objectives.Nominal()).screen is None  # no draws to share
-    assert problem(_untuned(10), pert, band=(0.3, 2.0)).screen is None  # an explicit band
+    assert problem(_untuned(16), pert).screen is not None
+    assert problem(_untuned(16, "stiffness"), pert).screen is None  # stiffness mistuning
+    assert problem(_untuned(16), objectives.Nominal()).screen is None  # no draws to share
+    assert problem(_untuned(16), pert, band=(0.3, 2.0)).screen is None  # an explicit band
+    small = _blades(9, rng)  # below SCREEN_MIN_BLADES: the screen saves nothing there
+    b9, eos9, obj9 = search._check_inputs(_untuned(9), small, [2, 3], pert, 1.0, 0)
+    p9 = search._Problem(_untuned(9), b9, eos9, obj9, None, None, 0j, 0.0, frozenset())
+    assert p9.screen is None
     with pytest.raises(ValueError, match="mass mistuning"):
-        ReducedEvaluator(_untuned(10, "stiffness"), [2])
+        ReducedEvaluator(_untuned(16, "stiffness"), [2])
     res = patopt.sequence(
-        _untuned(10, "stiffness"), blades, [2, 3], objective=pert, seed=0, effort=0.1,
+        _untuned(16, "stiffness"), blades, [2, 3], objective=pert, seed=0, effort=0.1,
         n_random=0, exact=False,
     )  # fmt: skip
     assert res.exact["reduced"] == 0
@@ -138,9 +142,9 @@ def test_screen_is_off_where_the_model_does_not_allow_it():
 def test_the_searchs_own_values_and_exact_cache_are_the_engines():
     """What the search itself returns and caches as exact (not only the figures, which
     are recomputed), against the objective recomputed here."""
-    model = _untuned(13)
-    rng = np.random.default_rng(np.random.SeedSequence([91, 13]))
-    blades = _blades(13, rng)
+    model = _untuned(16)
+    rng = np.random.default_rng(np.random.SeedSequence([91, 16]))
+    blades = _blades(16, rng)
     obj = objectives.Perturbed(n=5, range=0.005, seed=2, statistic="mean")
     b, eos, obj = search._check_inputs(model, blades, [2, 5], obj, 1.0, 2)
     p = search._Problem(model, b, eos, obj, None, None, 0j, 0.0, frozenset())

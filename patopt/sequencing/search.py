@@ -112,6 +112,11 @@ USE_ESTIMATES = False
 #: engine confirms each accepted move and the polish's best few neighbours; every value
 #: kept, cached as exact or reported is the exact engine's.
 USE_SCREEN = True
+#: ... from this many movable blades on: at N = 9 (bench_sequence.py --screen, part
+#: hitp) the screened search cost the same or more CPU (9.4 against 9.6 s per run free,
+#: 12.0 against 8.9 s tight: an 18 x 18 eigen-solve costs nothing to save), at 26 blades
+#: 1.3 times less; between the two not measured.
+SCREEN_MIN_BLADES = 16
 #: Estimates that cost one order evaluation in the search budget (their measured cost
 #: ratio to an exact evaluation of the same candidate, 20 draws, 3 EOs: 5 at 26 blades,
 #: 20 at 92, 33 at 140).
@@ -422,6 +427,7 @@ class _Problem:
         if USE_BOUNDS and band is None and supports(model):
             self.bounds = OrderBounds(self.f)
         use_screen = USE_SCREEN and band is None and supports(model) and self.f.delta is not None
+        use_screen = use_screen and len(self.free) >= SCREEN_MIN_BLADES
         self.screen = ScreenedObjective(self.f, canonical) if use_screen else None
 
     def repair(self, order):
