@@ -41,6 +41,10 @@ bound screen, every kept candidate evaluated exactly), in the same process.
    scoring path patched in (:class:`_FormerScoring`), in the same process.
 7. Out of sample (always, from 1.): the recommendation, balance-only and the random
    median re-scored on 10 fresh draw sets.
+10. ``--screen`` (alone): the reduced evaluator of :mod:`patopt.sequencing.screen`
+   against the exact engine (error, cost per order), the best search with the screen off
+   and on (objective, exact and reduced evaluations, CPU, wall), and the hit rate with
+   it off and on (see the section at the end of this file).
 
 Times are wall-clock on a shared machine (the CPU time is printed too).
 """
@@ -543,7 +547,7 @@ if __name__ == "__main__" and "--speed-only" in sys.argv:
         cap=float(_arg_early("--cap", SPEED_CAP)),
         former_scoring="--former-scoring" in sys.argv,
     )
-elif __name__ == "__main__" and "--generalise" not in sys.argv:
+elif __name__ == "__main__" and "--generalise" not in sys.argv and "--screen" not in sys.argv:
     example()
     if "--skip-92" not in sys.argv:
         ninety_two()
@@ -788,3 +792,200 @@ if __name__ == "__main__" and "--generalise" in sys.argv:
         kw = None if i is None else GEN_CANDIDATES[int(i)][1]
         factor = float(_arg("--meas-factor", math.sqrt(3.0)))
         measurement(int(_arg("--measurement", 10)), effort=eff, kw=kw, factor=factor)
+
+
+# -- 10. --screen: the reduced evaluator that screens (issue 21, item 5) ---------------
+#
+#     python benchmarks/bench_sequence.py --screen [--screen-parts accuracy,search,hit]
+#         [--screen-reference nominal|tuned]
+#         [--screen-cases 26,26u,92,140] [--screen-effort 26:1,26u:1,92:0.1,140:0.1]
+#
+# a. Accuracy: the reduced AF (patopt.sequencing.screen.ReducedEvaluator, draw sharing)
+#    against the exact engine (patopt.engine.response.amplification) on SCREEN_ORDERS
+#    random orders x 20 draws (+-0.5 %, following the blades) of each blade set: the
+#    AF error per (pattern, EO), the objective error (mean of the draws, max over EOs),
+#    and the CPU and wall time per order of each, with the load. The sets marked
+#    "built on" are those the evaluator was developed and its options chosen on; the
+#    others were not looked at before this table.
+# b. Search: the best search alone (no enumeration, no baselines) at the given effort
+#    with the screen off (the current path) and on, same process: objective, exact and
+#    reduced evaluations, CPU and wall time, load.
+# c. Hit rate: the --hit-rate --quick table (N = 9) and the N = 10 free cell with the
+#    screen on and off (a nominal objective: the screen does not engage there).
+
+SCREEN_ORDERS = 100
+
+
+def _screen_sets():
+    """``(label, model, deviations, built_on)`` of the accuracy table."""
+    cfg = load_config(ROOT / "configs" / "sequence_example.toml")
+    shipped = read_blades(ROOT / "configs" / "sequence_blades.csv", 26).deviations
+    return [
+        ("fan26, random normal 0.7 % (built on)", cfg.model, None, True),
+        ("lumped92 c=0.02, random normal (built on)", _lumped(92), None, True),
+        ("lumped140 c=0.02, random normal (built on)", _lumped(140), None, True),
+        ("fan26, shipped blades", cfg.model, shipped, False),
+        ("fan26, make_sequence_blades seed 77", cfg.model, _blades(26, 77).deviations, False),
+        ("lumped92, make_sequence_blades seed 5", _lumped(92), _blades(92, 5).deviations, False),
+        ("lumped140, make_sequence_blades seed 5", _lumped(140), _blades(140, 5).deviations, False),
+        ("lumped40 c=0.05 (hit-rate disc), U(-3 %, 3 %)", None, None, False),
+    ]
+
+
+def _screen_accuracy(reference="nominal"):
+    from patopt.engine.response import amplification
+    from patopt.sequencing.screen import ReducedEvaluator
+
+    eos = [3, 6, 13]
+    what = "draw sharing" if reference == "nominal" else "family modes of the tuned disc"
+    print(f"10a. reduced evaluator ({what}) against the exact engine, {SCREEN_ORDERS} random")
+    print("     orders x 20 draws +-0.5 % per set, 3, 6, 13EO:")
+    print("     set: AF error max / median; objective error max; exact ms/order CPU (wall);")
+    print("     reduced ms/order CPU (wall); CPU ratio; fallbacks; load")
+    for label, model, dev, _ in _screen_sets():
+        n = model.n_blades if model is not None else 40
+        rng = np.random.default_rng(np.random.SeedSequence([2027, n, len(label)]))
+        if model is None:
+            model = patopt.LumpedDisc(
+                n_blades=40, blade_mass=1.0, disc_mass=1.0, blade_stiffness=1.0,
+                disc_stiffness=1.0, coupling_stiffness=0.05, loss_factor=0.003,
+            )  # fmt: skip
+            dev = rng.uniform(-0.03, 0.03, n)
+        if dev is None:
+            nom = np.clip(rng.normal(0.0, 0.007, (SCREEN_ORDERS, n)), -0.02, 0.02)
+        else:
+            nom = np.array([dev[rng.permutation(n)] for _ in range(SCREEN_ORDERS)])
+        delta = rng.uniform(-0.005, 0.005, (20, n))
+        pats = nom[:, None, :] + delta[None, :, :]
+        ev = ReducedEvaluator(model, eos, reference=reference)
+        ev.amplification(nom[:2], pats[:2])  # compile, tuned reference
+        amplification(model, pats[0], eos)
+        flat = pats.reshape(-1, n)
+        ex, w0, c0 = _timed(lambda m=model, x=flat: amplification(m, x, eos))
+        ex = ex.reshape(SCREEN_ORDERS, 20, -1)
+        red, w1, c1 = _timed(lambda ev=ev, a=nom, x=pats: ev.amplification(a, x))
+        err = np.abs(red - ex)
+        obj = np.abs(red.mean(axis=1).max(axis=1) - ex.mean(axis=1).max(axis=1))
+        print(
+            f"     {label}: {err.max():.2e} / {np.median(err):.2e}; {obj.max():.2e}; "
+            f"{1e3 * c0 / SCREEN_ORDERS:.1f} ({1e3 * w0 / SCREEN_ORDERS:.1f}); "
+            f"{1e3 * c1 / SCREEN_ORDERS:.1f} ({1e3 * w1 / SCREEN_ORDERS:.1f}); {c0 / c1:.2f}; "
+            f"{ev.n_fallback}; {os.getloadavg()[0]:.1f}",
+            flush=True,
+        )
+
+
+def _screen_search_once(model, blades, effort, use):
+    from patopt.sequencing import search as S
+
+    S.USE_SCREEN = use
+    try:
+        obj = objectives.Perturbed(n=20, range=0.005, seed=2026, statistic="mean")
+        t, c = time.perf_counter(), time.process_time()
+        b, eos, obj = S._check_inputs(model, blades, [3, 6, 13], obj, effort, 2026)
+        p, bal, _ = S._balanced_problem(model, b, eos, obj, None, 50.0, 0j, 0.0, 2026, "g*mm")
+        best, _, _, _ = S._extremes(p, bal, 2026, 0.0, False, S._noop, None, effort)
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
+    finally:
+        S.USE_SCREEN = True
+    n_exact = p.f.n_evaluations
+    check = float(patopt.sequencing.search.ArrangementObjective(
+        model, b.deviations, eos, obj, None, p.symmetries
+    )(best)[0])  # fmt: skip
+    red = p.screen.n_reduced if p.screen is not None else 0
+    return float(p.f(best)[0]), check, n_exact, red, wall, cpu
+
+
+def _screen_search(cases, efforts):
+    print("10b. best search alone (no enumeration, no baselines), default objective (mean of 20")
+    print("     draws, 3, 6, 13EO, limit 50 g*mm), screen off (current path) then on:")
+    for n in cases:
+        model, blades = _speed_case(n)
+        patopt.forced_response(model, np.zeros(model.n_blades), [3])  # compile
+        eff = efforts.get(str(n), 1.0)
+        tuned = " (the shipped example: tuned on)" if n == 26 else ""
+        for use in (False, True):
+            v, check, n_ex, red, wall, cpu = _screen_search_once(model, blades, eff, use)
+            print(
+                f"     {n!s:>3} blades{tuned}, effort {eff:g}, screen {'on ' if use else 'off'}: "
+                f"objective {v:.6f} (recomputed {check:.6f}), exact {n_ex}, reduced {red}, "
+                f"{cpu:.1f} s CPU, {wall:.1f} s wall, load {os.getloadavg()[0]:.1f}",
+                flush=True,
+            )
+
+
+def _screen_hit():
+    from patopt.sequencing import search as S
+
+    for use in (False, True):
+        S.USE_SCREEN = use
+        print(f"10c. hit rate, screen {'on' if use else 'off'} (nominal objective: not engaged):")
+        hit_rate((9,))
+        print("   N = 10 free cell:")
+        _hit_cell(10, False, range(10, 15), 5, False)
+    S.USE_SCREEN = True
+
+
+def _screen_hit_perturbed(n=9, sets=range(10, 13), n_seeds=3):
+    """The search with the screen off and on against the enumerated optimum of the
+    *perturbed* default objective (mean of 20 draws), on the hit-rate discs: the truth by
+    the default path at an effort whose budget enumerates every order. (Measured before
+    ``search.SCREEN_MIN_BLADES``: at N = 9 the screen is now off by default; pass ``n``
+    of 16 or more, or lower that constant, to measure it.)"""
+    from patopt.sequencing import search as S
+
+    print(f"10d. perturbed objective (mean of 20 draws +-0.5 %), N = {n}, hit-rate discs,")
+    print("     truth by enumeration; the search alone, screen off / on:")
+    for tight in (False, True):
+        hits = {False: 0, True: 0}
+        gaps = {False: [], True: []}
+        cpu = {False: 0.0, True: 0.0}
+        runs = 0
+        for k in sets:
+            model, blades, lim = _small(n, k)
+            lim = lim if tight else None
+            obj = objectives.Perturbed(n=20, range=0.005, seed=k, statistic="mean")
+            kw = dict(objective=obj, n_random=0, balance_limit=lim)
+            truth = patopt.sequence(model, blades, [2, 3], seed=0, effort=20.0, **kw)
+            assert truth.optimal, "the truth was not enumerated"
+            for s in range(n_seeds):
+                runs += 1
+                for use in (False, True):
+                    S.USE_SCREEN = use
+                    r, _, c = _timed(
+                        lambda s=s, m=model, b=blades, kw=kw: patopt.sequence(
+                            m, b, [2, 3], seed=s, exact=False, **kw
+                        )
+                    )
+                    v = searched(r)
+                    hits[use] += v <= truth.objective * (1 + 1e-9)
+                    gaps[use].append(100 * (v / truth.objective - 1))
+                    cpu[use] += c
+        S.USE_SCREEN = True
+        for use in (False, True):
+            print(
+                f"     {'tight' if tight else 'free '} screen {'on ' if use else 'off'}: "
+                f"{hits[use]}/{runs} optimal, mean gap {np.mean(gaps[use]):.3f} %, max "
+                f"{np.max(gaps[use]):.3f} %, CPU/run {cpu[use] / runs:.1f} s, load "
+                f"{os.getloadavg()[0]:.1f}",
+                flush=True,
+            )
+
+
+if __name__ == "__main__" and "--screen" in sys.argv:
+    parts = _arg("--screen-parts", "accuracy,search,hit").split(",")
+    if "accuracy" in parts:
+        _screen_accuracy(_arg("--screen-reference", "nominal"))
+    if "search" in parts:
+        cases = [
+            c if c.endswith("u") else int(c)
+            for c in _arg("--screen-cases", "26,26u,92,140").split(",")
+        ]
+        efforts = dict(
+            kv.split(":") for kv in _arg("--screen-effort", "26:1,26u:1,92:0.1,140:0.1").split(",")
+        )
+        _screen_search(cases, {k: float(v) for k, v in efforts.items()})
+    if "hit" in parts:
+        _screen_hit()
+    if "hitp" in parts:
+        _screen_hit_perturbed()

@@ -40,6 +40,7 @@ from patopt.sequencing.exact import PRUNED_PER_BLADE, enumerate_extremes, n_dist
 from patopt.sequencing.exact import plan as exact_plan
 from patopt.sequencing.explain import explain
 from patopt.sequencing.incremental import OrderBounds, supports
+from patopt.sequencing.screen import ScreenedObjective
 from patopt.sequencing.validation import LARGE_DISC, validate, wilson
 
 __all__ = [
@@ -112,6 +113,17 @@ USE_BOUNDS = True
 #: the bound-screened one reached 1.3304 in 22 s (estimate error 1.5e-10: the
 #: estimates were right; the search built on them was worse).
 USE_ESTIMATES = False
+#: Perturbed objectives on the models of :func:`supports` (no explicit band): the
+#: annealing and the polish score candidates by the reduced evaluator
+#: (:class:`~patopt.sequencing.screen.ScreenedObjective`, draw sharing) and the exact
+#: engine confirms each accepted move and the polish's best few neighbours; every value
+#: kept, cached as exact or reported is the exact engine's.
+USE_SCREEN = True
+#: ... from this many movable blades on: at N = 9 (bench_sequence.py --screen, part
+#: hitp) the screened search cost the same or more CPU (9.4 against 9.6 s per run free,
+#: 12.0 against 8.9 s tight: an 18 x 18 eigen-solve costs nothing to save), at 26 blades
+#: 1.3 times less; between the two not measured.
+SCREEN_MIN_BLADES = 16
 #: Estimates that cost one order evaluation in the search budget (their measured cost
 #: ratio to an exact evaluation of the same candidate, 20 draws, 3 EOs: 5 at 26 blades,
 #: 20 at 92, 33 at 140).
@@ -352,8 +364,10 @@ class SequenceResult:
         ``cost`` (the budget spent: exact evaluations plus estimates at
         :data:`ESTIMATE_COST` each), ``estimate_error``
         (the estimates' median relative error on the engine-checked sample, None when
-        not tried) and, enumerated, ``best`` and ``worst`` objectives (``worst`` None
-        after a pruned enumeration) and ``n_evaluated`` (orders evaluated exactly).
+        not tried), ``reduced`` (distinct orders the screen scored by the reduced
+        evaluator, :mod:`patopt.sequencing.screen`; never reported) and, enumerated,
+        ``best`` and ``worst`` objectives (``worst`` None after a pruned enumeration)
+        and ``n_evaluated`` (orders evaluated exactly).
     validation : dict or None
         Out-of-sample figures on fresh draws
         (:func:`patopt.sequencing.validation.validate`).
@@ -429,6 +443,9 @@ class _Problem:
         self.bounds = None
         if USE_BOUNDS and band is None and supports(model):
             self.bounds = OrderBounds(self.f)
+        use_screen = USE_SCREEN and band is None and supports(model) and self.f.delta is not None
+        use_screen = use_screen and len(self.free) >= SCREEN_MIN_BLADES
+        self.screen = ScreenedObjective(self.f, canonical) if use_screen else None
 
     def repair(self, order):
         return repair(self.w, order, self.eff, self.disc, self.movable, self.d)
@@ -515,9 +532,11 @@ class _Chains:
 
 def _used(p) -> float:
     """The search budget spent: exact evaluations plus estimates at
-    :data:`ESTIMATE_COST` per evaluation."""
+    :data:`ESTIMATE_COST` per evaluation, plus the orders the screen scored by the
+    reduced evaluator and the exact engine has not evaluated (an order counts once)."""
     est = p.bounds.n_estimates if p.bounds is not None else 0
-    return p.f.n_evaluations + est / ESTIMATE_COST
+    screened = p.screen.n_pending if p.screen is not None else 0  # scored, reduced only
+    return p.f.n_evaluations + est / ESTIMATE_COST + screened
 
 
 def _report(progress, p, used0, budget, label, best_v, phase=""):
@@ -566,7 +585,7 @@ def _bound_screen(p, chains, cands, owner, sign):
     f = p.f
     keys = [k.tobytes() for k in canonical(np.array(cands), p.symmetries)]
     pre = np.full(len(cands), np.inf)
-    known = np.array([k in f.cache for k in keys], dtype=bool)
+    known = np.array([k in f.cache if p.screen is None else p.screen.known(k) for k in keys])
     for c in range(len(chains.cur)):
         new = np.flatnonzero((owner == c) & ~known)
         if len(new):
@@ -578,7 +597,7 @@ def _bound_screen(p, chains, cands, owner, sign):
 def _anneal(p, starts, sa_budget, rng, sign, cancel, report):
     """Simulated-annealing chains with batched evaluation; returns the :class:`_Chains`."""
     f = p.f
-    used0 = f.n_evaluations
+    used0 = _used(p)
     cur = [np.array(s) for s in starts]
     cur_v = list(f(np.array(cur)))
     i = int(np.argmin([sign * v for v in cur_v]))
@@ -586,7 +605,7 @@ def _anneal(p, starts, sa_budget, rng, sign, cancel, report):
     screen = SCREEN if f.delta is not None else 1
     reversal = len(p.free) == p.n
     t0, stall = None, 0
-    while f.n_evaluations - used0 < sa_budget and stall < 50:
+    while _used(p) - used0 < sa_budget and stall < 50:
         if cancel is not None and cancel.is_set():
             ch.complete = False
             break
@@ -594,12 +613,12 @@ def _anneal(p, starts, sa_budget, rng, sign, cancel, report):
         if not cands:
             stall += 1
             continue
-        before = f.n_evaluations
-        vals = f(np.array(cands))
-        stall = stall + 1 if f.n_evaluations == before else 0
+        before = _used(p)
+        vals = f(np.array(cands)) if p.screen is None else p.screen(np.array(cands))
+        stall = stall + 1 if _used(p) == before else 0
         if t0 is None:
             t0 = max(float(np.median(np.abs(vals - np.array(ch.cur_v)[owner]))), 1e-6)
-        temp = t0 * 0.01 ** min(1.0, (f.n_evaluations - used0) / sa_budget)
+        temp = t0 * 0.01 ** min(1.0, (_used(p) - used0) / sa_budget)
         for c in range(len(ch.cur)):
             mine = np.flatnonzero(owner == c)
             if not len(mine):
@@ -607,6 +626,8 @@ def _anneal(p, starts, sa_budget, rng, sign, cancel, report):
             j = mine[np.argmin(sign * vals[mine])]
             delta = sign * (vals[j] - ch.cur_v[c])
             if delta <= 0 or rng.random() < math.exp(-delta / temp):
+                if p.screen is not None:  # the exact engine confirms the accepted move
+                    vals[j] = p.screen.confirm(cands[j])[0]
                 if p.bounds is not None:  # the new state by a rank-r update of the old
                     p.bounds.state(cands[j], parent=ch.cur[c])
                 ch.cur[c], ch.cur_v[c] = cands[j], float(vals[j])
@@ -864,6 +885,8 @@ def _pruned(p, cur, cands, sign) -> np.ndarray:
     ascending bound order until the next bound is above the lowest exact value found, so
     the lowest value is the one a full evaluation gives.
     """
+    if p.screen is not None:  # reduced, the best few confirmed by the exact engine
+        return p.screen.pruned(p.bounds, cur, cands, sign, PRUNE_BATCH, PRUNE_MARGIN)
     if p.bounds is None or sign < 0:
         return p.f(cands)
     lb = p.bounds(cur, cands)
@@ -1225,6 +1248,7 @@ def sequence(
     exact["estimates"] = int(p.bounds.n_estimates) if p.bounds is not None else 0
     exact["cost"] = float(_used(p))
     exact["estimate_error"] = p.trust_error
+    exact["reduced"] = int(p.screen.n_reduced) if p.screen is not None else 0
     if n_random is None:
         n_random = N_RANDOM if p.n <= LARGE_DISC else N_RANDOM_LARGE
     rand = _random_baseline(p, n_random, seed, progress, cancel)
