@@ -461,10 +461,17 @@ def forced_response(model, deviations, engine_order, band=None) -> ForcedRespons
 
 def _amplification_chunk(model, d, engine_orders, band):
     """``max |x|^2`` over the rows of each pattern and EO, shape (B, E) (NaN: not finite)."""
-    ms = _modal_system(model, d, engine_orders)
+    return _system_peak2(_modal_system(model, d, engine_orders), band)
+
+
+def _system_peak2(ms, band=None):
+    """``max |x|^2`` over the response rows of each pattern and EO of a modal system,
+    shape (B, E) (NaN: not finite): the peak search of :func:`amplification` (sampled
+    rows within ``ROW_MARGIN`` of the best refined by Newton), for a system built
+    elsewhere (e.g. a reduced one, :mod:`patopt.sequencing.screen`)."""
     s_lo, s_hi, pts = _band_and_seeds(ms, band)
     sampled = _sampled_response(ms, pts, band)
-    n_b, n_e = len(d), ms.modal_force.shape[2]
+    n_b, n_e = ms.poles.shape[0], ms.modal_force.shape[2]
     best = kernels.row_best(sampled).reshape(n_b, -1, n_e)  # rows r * E + e
     top = best.max(axis=1)  # NaN when a row is not finite
     keep = best >= np.float32(1.0 - ROW_MARGIN) * top[:, None, :]

@@ -38,18 +38,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from patopt.engine import kernels
 from patopt.engine.modal import ModalSystem
-from patopt.engine.response import (
-    MAX_NEWTON,
-    NEWTON_TOL,
-    ROW_MARGIN,
-    SEED_MARGIN,
-    _band_and_seeds,
-    _sampled_response,
-    _single_threaded_blas,
-    forced_response,
-)
+from patopt.engine.response import _single_threaded_blas, _system_peak2, forced_response
 from patopt.sequencing.incremental import _cyclic, supports
 
 __all__ = ["ReducedEvaluator", "ScreenedObjective", "supports", "REFERENCES"]
@@ -177,7 +167,7 @@ class ReducedEvaluator:
             band_modes=ms0.band_modes,
             loss_factor=ms0.loss_factor,
         )
-        af = np.sqrt(_peak2(ms)) / self.tuned[None, :]
+        af = np.sqrt(_system_peak2(ms)) / self.tuned[None, :]
         if not ok.all():  # a reduced frequency left the family: the exact engine there
             bad = np.flatnonzero(~ok)
             flat = patterns.reshape(o * p, n)
@@ -217,25 +207,6 @@ class ReducedEvaluator:
         coup = np.swapaxes(pk, 1, 2)[:, None] @ (du[..., None] * psi)  # (O, P, K, S)
         coef = coup * mu[:, :, None, :] / (lk[:, None, :, None] - mu[:, :, None, :])
         return pk[:, None] @ coef
-
-
-def _peak2(ms):
-    """``max |x|^2`` over the blades of each pattern and EO, shape (B, E): the engine's
-    AF-only search (:func:`patopt.engine.response.amplification`) on a given system."""
-    s_lo, s_hi, pts = _band_and_seeds(ms, None)
-    sampled = _sampled_response(ms, pts, None)
-    n_b, n_e = ms.poles.shape[0], ms.modal_force.shape[2]
-    best = kernels.row_best(sampled).reshape(n_b, -1, n_e)
-    top = best.max(axis=1)
-    keep = best >= np.float32(1.0 - ROW_MARGIN) * top[:, None, :]
-    jobs = np.flatnonzero(keep.reshape(n_b, -1))
-    peak2, _ = kernels.refine_rows(
-        sampled, pts, ms.response, ms.modal_force, ms.poles, ms.relative_width,
-        s_lo, s_hi, SEED_MARGIN, NEWTON_TOL, MAX_NEWTON, jobs,
-    )  # fmt: skip
-    rows = np.full(best.size, -np.inf)
-    rows[jobs] = peak2
-    return rows.reshape(n_b, -1, n_e).max(axis=1)
 
 
 class ScreenedObjective:
