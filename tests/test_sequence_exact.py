@@ -626,3 +626,24 @@ def test_pruned_enumeration_on_a_fan(monkeypatch):
     assert res.exact["method"] == "pruned enumeration" and res.optimal
     assert res.exact["n_feasible"] == len(perms)
     assert res.exact["best"] == pytest.approx(af.min(), abs=1e-10)
+
+
+def test_pruned_enumeration_not_planned_for_a_mean_over_the_eos(monkeypatch):
+    """The pruned scan's bound is the max over the EOs of each EO's bound: a lower bound
+    of the max, not of the mean, so it could prune the optimum of ``aggregate = "mean"``.
+    There the default path must not claim a pruned proof; with the plain enumeration's
+    budget back it proves the brute force's mean optimum."""
+    monkeypatch.setattr(patopt.sequencing.search, "EXACT_PER_BLADE", 1)
+    n = 9
+    blades, dev, _ = _blades(n, seed=n)
+    perms = np.array([(0, *p) for p in itertools.permutations(range(1, n))])
+    af = patopt.forced_response(_disc(n), dev[perms], [2, 7]).amplification
+    mean = af.reshape(len(perms), -1).mean(axis=1)
+    common = dict(objective=objectives.Nominal(aggregate="mean"), n_random=0, seed=2)
+    res = patopt.sequence(_disc(n), blades, [2, 7], effort=0.2, **common)
+    assert res.exact["method"] == "search" and res.optimal is False
+    monkeypatch.setattr(patopt.sequencing.search, "EXACT_PER_BLADE", 12_000)
+    res = patopt.sequence(_disc(n), blades, [2, 7], effort=1.0, **common)
+    assert res.exact["method"] == "enumeration" and res.optimal is True
+    found = (res.searched or {"objective": res.objective})["objective"]
+    assert found == pytest.approx(mean.min(), abs=1e-10)

@@ -168,8 +168,9 @@ def plan(p, budget: int, rng, pruned_budget: int = 0, prefer_pruned: bool = Fals
     when the estimate is within twice the budget and generation stays below
     :data:`GENERATE_CAP`. When that says no, a bound-pruned enumeration
     (:func:`pruned_best`) is planned if the problem allows one (the incremental
-    evaluator's model, a nominal objective, at most :data:`PRUNED_GENERATE_CAP` distinct
-    orders) and its estimated feasible orders are at most ``pruned_budget``. With
+    evaluator's model, a nominal objective aggregated by the max over the EOs, at most
+    :data:`PRUNED_GENERATE_CAP` distinct orders) and its estimated feasible orders are
+    at most ``pruned_budget``. With
     ``prefer_pruned`` (no worst order asked for), the pruned enumeration is planned first
     when it applies to at least :data:`PRUNED_PREFER` estimated feasible orders (it costs
     a few percent of the plain one there: 0.8 s of CPU against 11-16 s at N = 11 tight).
@@ -198,6 +199,8 @@ def _pruned_plan(p, budget, rng, at_least=0):
     total = n_distinct(len(p.free), p.symmetries)
     small = len(p.free) < 4  # nothing to prune
     if small or p.bounds is None or p.f.delta is not None or total > PRUNED_GENERATE_CAP:
+        return None
+    if p.f.objective.aggregate != "max":  # the bound is a max over the EOs: not one of a mean
         return None
     est = float(total)
     if math.isfinite(p.eff):
