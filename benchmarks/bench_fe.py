@@ -444,8 +444,7 @@ def mesh_table(grids, bricks: bool = False, n_reference: int = 0, shape_loads=No
     ``shape_loads`` overrides the model's default (``0``: the previous round's basis)."""
     import scipy.sparse.linalg
 
-    from patopt.models.mesh import MeshSectorModel, annular_sector_mesh
-    from patopt.testing import sparse_disc
+    from patopt.testing import plate_sector, sparse_disc
 
     print(
         "| bricks | sector DOFs | disc DOFs | reduced DOFs | build | per pattern x EO (CPU,"
@@ -455,25 +454,7 @@ def mesh_table(grids, bricks: bool = False, n_reference: int = 0, shape_loads=No
     for grid in grids:
         nr, nc = (int(v) for v in grid.split("x"))
         t, c = time.perf_counter(), time.process_time()
-        mesh = annular_sector_mesh(
-            0.03, 0.3, 0.006, 24, nr, nc, 1, grading=3.0, blade_radius=0.18, bricks=bricks
-        )
-        model = MeshSectorModel(
-            mesh=mesh,
-            n_blades=24,
-            young_modulus=200e9,
-            poisson_ratio=0.3,
-            density=7800.0,
-            low_group="low",
-            high_group="high",
-            clamped_group="hub",
-            blade_group="blade",
-            force_point=[0.3, 0.0, 0.006],
-            loss_factor=0.003,
-            mistuning="stiffness",
-            families=[0, 1],
-            shape_loads=shape_loads,
-        )
+        model = plate_sector(24, nr, nc, bricks=bricks, shape_loads=shape_loads)
         t_build, c_build = time.perf_counter() - t, time.process_time() - c
         rng = np.random.default_rng(np.random.SeedSequence(22))
         d = rng.uniform(-0.05, 0.05, (16, 24))

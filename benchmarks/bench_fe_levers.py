@@ -38,7 +38,8 @@ import numpy as np
 
 import patopt
 import patopt.models.cmm as cmm
-from patopt.models.mesh import MeshSectorModel, annular_sector_mesh
+from patopt.models.mesh import MeshSectorModel
+from patopt.testing import plate_sector
 
 EOS = (2, 3, 5)
 RANGES = (0.05, 0.20)
@@ -94,25 +95,7 @@ def lever(name: str) -> dict:
 
 def build(grid: str, bricks: bool, **kw):
     nr, nc = (int(v) for v in grid.split("x"))
-    mesh = annular_sector_mesh(
-        0.03, 0.3, 0.006, 24, nr, nc, 1, grading=3.0, blade_radius=0.18, bricks=bricks
-    )
-    return KrylovCMM(
-        mesh=mesh,
-        n_blades=24,
-        young_modulus=200e9,
-        poisson_ratio=0.3,
-        density=7800.0,
-        low_group="low",
-        high_group="high",
-        clamped_group="hub",
-        blade_group="blade",
-        force_point=[0.3, 0.0, 0.006],
-        loss_factor=0.003,
-        mistuning="stiffness",
-        families=kw.pop("families", [0, 1]),
-        **kw,
-    )
+    return plate_sector(24, nr, nc, bricks=bricks, cls=KrylovCMM, **kw)
 
 
 def references(model, n: int, cache: Path | None, seed: int, cached_only=False) -> list:

@@ -43,18 +43,51 @@ import scipy.sparse.linalg
 import threadpoolctl
 
 from patopt.engine.response import forced_response
+from patopt.models.mesh import MeshSectorModel, annular_sector_mesh
 
 __all__ = [
     "CHECKS",
     "check_model",
     "dense_peaks",
     "disc_order",
+    "plate_sector",
     "sparse_disc",
     "sparse_exact_response",
     "sparse_reference",
 ]
 
 CHECKS = ("modal", "tuned", "rotation", "reversal", "aliasing", "batch", "dense")
+
+
+def plate_sector(n_blades, n_radial, n_circ, *, bricks=False, cls=MeshSectorModel, **settings):
+    """The solid steel plate sector of the FE tests and benchmarks: an annulus 0.03-0.3 m,
+    6 mm thick, blade from r = 0.18 m (``annular_sector_mesh`` with grading 3), steel
+    (200 GPa, 0.3, 7800 kg/m^3), clamped at the hub, forced at the tip, loss factor 0.003,
+    stiffness mistuning of families 0 and 1.
+
+    Parameters
+    ----------
+    n_blades : int
+    n_radial, n_circ : int
+        Elements of the blade radially and across (one through the thickness).
+    bricks : bool
+        20-node bricks instead of tetrahedra.
+    cls : type
+        :class:`~patopt.models.mesh.MeshSectorModel` or a subclass.
+    **settings
+        Replace or add model settings (e.g. ``families``, ``shape_loads``).
+    """
+    mesh = annular_sector_mesh(
+        0.03, 0.3, 0.006, n_blades, n_radial, n_circ, 1, grading=3.0, blade_radius=0.18,
+        bricks=bricks,
+    )  # fmt: skip
+    base = dict(
+        young_modulus=200e9, poisson_ratio=0.3, density=7800.0, low_group="low",
+        high_group="high", clamped_group="hub", blade_group="blade",
+        force_point=[0.3, 0.0, 0.006], loss_factor=0.003, mistuning="stiffness",
+        families=[0, 1],
+    )  # fmt: skip
+    return cls(mesh=mesh, n_blades=n_blades, **{**base, **settings})
 
 
 def _fail(model, check, message):

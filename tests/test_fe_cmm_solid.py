@@ -12,8 +12,7 @@ pytest.importorskip("meshio", reason='the mesh path needs the "mesh" extra (mesh
 import dataclasses  # noqa: E402
 
 import patopt  # noqa: E402
-from patopt.models.mesh import MeshSectorModel, annular_sector_mesh  # noqa: E402
-from patopt.testing import sparse_reference  # noqa: E402
+from patopt.testing import plate_sector, sparse_reference  # noqa: E402
 
 N_BLADES = 16
 
@@ -24,22 +23,7 @@ def plate():
     324 sector DOFs, 3,456 disc DOFs), its outer ring (r >= 0.18 m) the blade, stiffness
     mistuned; one +-20 % pattern at EO 1, the AF searched in +-30 % around the tuned
     family-0 ND-1 frequency; the sparse reference AF computed once."""
-    mesh = annular_sector_mesh(0.03, 0.3, 0.006, N_BLADES, 6, 1, 1, grading=3.0, blade_radius=0.18)
-    model = MeshSectorModel(
-        mesh=mesh,
-        n_blades=N_BLADES,
-        young_modulus=200e9,
-        poisson_ratio=0.3,
-        density=7800.0,
-        low_group="low",
-        high_group="high",
-        clamped_group="hub",
-        blade_group="blade",
-        force_point=[0.3, 0.0, 0.006],
-        loss_factor=0.003,
-        mistuning="stiffness",
-        families=[0, 1],
-    )
+    model = plate_sector(N_BLADES, 6, 1)
     rng = np.random.default_rng(np.random.SeedSequence([1, N_BLADES, 6]))
     d = rng.uniform(-0.2, 0.2, (2, N_BLADES))[1]
     f = model.family_table()[1, 0]

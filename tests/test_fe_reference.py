@@ -90,26 +90,7 @@ def test_disc_order_factors_the_disc_like_a_dense_solve():
     beam = _cmm(n_blades=8, blade_elements=20, blade_strips=3)
     models = [beam]
     if importlib.util.find_spec("skfem") and importlib.util.find_spec("meshio"):
-        from patopt.models.mesh import MeshSectorModel, annular_sector_mesh
-
-        mesh = annular_sector_mesh(0.03, 0.3, 0.006, 12, 4, 1, 1, grading=3.0, blade_radius=0.18)
-        models.append(
-            MeshSectorModel(
-                mesh=mesh,
-                n_blades=12,
-                young_modulus=200e9,
-                poisson_ratio=0.3,
-                density=7800.0,
-                low_group="low",
-                high_group="high",
-                clamped_group="hub",
-                blade_group="blade",
-                force_point=[0.3, 0.0, 0.006],
-                loss_factor=0.003,
-                mistuning="stiffness",
-                families=[0],
-            )
-        )
+        models.append(testing.plate_sector(12, 4, 1, families=[0]))
     for model in models:
         sector = model._ops["sector"]
         n, nb = sector.n_dofs, model.n_blades
